@@ -1,0 +1,345 @@
+"""The one camera model of segfly. Every module projects, unprojects and remaps through here.
+
+Conventions (stated once, used everywhere):
+
+- Poses are world-to-camera: ``X_cam = R @ X_world + t``; the camera centre is ``C = -R.T @ t``.
+- Camera axes are OpenCV/COLMAP's: x right, y down, z forward (viewing direction).
+- Pixel coordinates are OpenCV's: the centre of the pixel in column ``j``, row ``i`` is at
+  ``(u, v) = (j, i)``, so an image spans ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``. COLMAP puts pixel
+  centres at ``+0.5``; converting a principal point is ``c_colmap = c_segfly + 0.5``
+  (:func:`Camera.to_colmap_params` / :func:`Camera.from_colmap_params`).
+- Distortion is OpenCV's radial-tangential model ``(k1, k2, p1, p2, k3)`` on normalised
+  coordinates ``(x, y) = (X/Z, Y/Z)``::
+
+      r2 = x^2 + y^2,  radial = 1 + k1 r2 + k2 r2^2 + k3 r2^3
+      x_d = x radial + 2 p1 x y + p2 (r2 + 2 x^2)
+      y_d = y radial + p1 (r2 + 2 y^2) + 2 p2 x y
+      u = fx x_d + cx,  v = fy y_d + cy
+
+- Depth is the camera-frame z of a point (not its range along the ray).
+- Quaternions are Hamilton, scalar first ``(qw, qx, qy, qz)``, as in COLMAP's ``images.txt``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+DIST_NAMES = ("k1", "k2", "p1", "p2", "k3")
+
+
+# --------------------------------------------------------------------------- distortion
+def distort(xy: np.ndarray, dist) -> np.ndarray:
+    """Apply the radial-tangential model to normalised coordinates ``xy`` (..., 2)."""
+    k1, k2, p1, p2, k3 = (float(d) for d in dist)
+    x, y = xy[..., 0], xy[..., 1]
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([xd, yd], axis=-1)
+
+
+def _distort_jacobian(x, y, dist):
+    k1, k2, p1, p2, k3 = (float(d) for d in dist)
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+    j11 = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+    j12 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+    j21 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+    j22 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+    return j11, j12, j21, j22
+
+
+def undistort(xy_d: np.ndarray, dist, iterations: int = 20, tol: float = 1e-14) -> np.ndarray:
+    """Invert :func:`distort` by Newton's method (converges in a few steps for lens-like models).
+
+    Returns the undistorted normalised coordinates; points where the model is not invertible
+    (outside the monotonic part of the lens, which no real image reaches) come back as NaN.
+    """
+    xy_d = np.asarray(xy_d, dtype=np.float64)
+    if not np.any(np.asarray(dist, dtype=np.float64)):
+        return xy_d.copy()
+    xy = xy_d.copy()
+    for _ in range(iterations):
+        x, y = xy[..., 0], xy[..., 1]
+        residual = distort(xy, dist) - xy_d
+        j11, j12, j21, j22 = _distort_jacobian(x, y, dist)
+        det = j11 * j22 - j12 * j21
+        dx = (j22 * residual[..., 0] - j12 * residual[..., 1]) / det
+        dy = (-j21 * residual[..., 0] + j11 * residual[..., 1]) / det
+        xy[..., 0] -= dx
+        xy[..., 1] -= dy
+        if np.nanmax(np.abs(residual), initial=0.0) < tol:
+            break
+    bad = np.abs(distort(xy, dist) - xy_d).max(axis=-1) > 1e-9
+    xy[bad] = np.nan
+    return xy
+
+
+# --------------------------------------------------------------------------- rotations
+def quaternion_to_matrix(q) -> np.ndarray:
+    """Hamilton quaternion (qw, qx, qy, qz) -> 3x3 rotation matrix (normalised first)."""
+    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """3x3 rotation matrix -> Hamilton quaternion (qw, qx, qy, qz) with qw >= 0."""
+    R = np.asarray(R, dtype=np.float64)
+    # Shepperd's method: pivot on the largest diagonal term for numerical stability.
+    trace = np.trace(R)
+    diag = np.array([trace, R[0, 0], R[1, 1], R[2, 2]])
+    k = int(np.argmax(diag))
+    if k == 0:
+        s = 2.0 * np.sqrt(1.0 + trace)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    elif k == 1:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+    elif k == 2:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+    q = np.asarray(q)
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0 else -q
+
+
+def axis_angle_to_matrix(rotvec) -> np.ndarray:
+    """Rodrigues: rotation vector (axis * angle in radians) -> 3x3 matrix."""
+    rotvec = np.asarray(rotvec, dtype=np.float64)
+    angle = np.linalg.norm(rotvec)
+    if angle < 1e-15:
+        return np.eye(3)
+    k = rotvec / angle
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)
+
+
+def rotation_angle_deg(R: np.ndarray) -> float:
+    """Angle of a rotation matrix in degrees (e.g. of ``R_a @ R_b.T`` for a pose error)."""
+    return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+# --------------------------------------------------------------------------- pose
+@dataclass(frozen=True)
+class Pose:
+    """World-to-camera rigid transform: ``X_cam = R @ X_world + t``."""
+
+    R: np.ndarray
+    t: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "R", np.asarray(self.R, dtype=np.float64).reshape(3, 3))
+        object.__setattr__(self, "t", np.asarray(self.t, dtype=np.float64).reshape(3))
+
+    @classmethod
+    def from_quaternion(cls, q, t) -> Pose:
+        return cls(quaternion_to_matrix(q), t)
+
+    @classmethod
+    def from_center(cls, R, center) -> Pose:
+        """Pose from a world-to-camera rotation and the camera centre in the world."""
+        R = np.asarray(R, dtype=np.float64)
+        return cls(R, -R @ np.asarray(center, dtype=np.float64))
+
+    @property
+    def center(self) -> np.ndarray:
+        return -self.R.T @ self.t
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        return matrix_to_quaternion(self.R)
+
+    def inverse(self) -> Pose:
+        return Pose(self.R.T, -self.R.T @ self.t)
+
+    def compose(self, other: Pose) -> Pose:
+        """``self o other``: apply ``other`` first, then ``self``."""
+        return Pose(self.R @ other.R, self.R @ other.t + self.t)
+
+    def transform(self, points: np.ndarray) -> np.ndarray:
+        """Map (N, 3) points through the transform."""
+        return np.asarray(points, dtype=np.float64) @ self.R.T + self.t
+
+    def matrix(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.R, self.t
+        return T
+
+
+# --------------------------------------------------------------------------- camera
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole intrinsics plus OpenCV radial-tangential distortion (see module docstring)."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    dist: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
+    id: str = field(default="camera", compare=False)
+
+    def __post_init__(self):
+        dist = tuple(float(d) for d in self.dist)
+        if len(dist) != 5:
+            raise ValueError(f"camera {self.id}: distortion needs 5 coefficients {DIST_NAMES}, got {len(dist)}")
+        object.__setattr__(self, "dist", dist)
+
+    # ---- construction and serialisation
+    @classmethod
+    def from_dict(cls, d: dict, camera_id: str = "camera") -> Camera:
+        dist = tuple(float(d.get(name, 0.0)) for name in DIST_NAMES)
+        return cls(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
+                   float(d["cx"]), float(d["cy"]), dist, id=camera_id)
+
+    def to_dict(self) -> dict:
+        d = {"model": "OPENCV", "width": self.width, "height": self.height,
+             "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy}
+        d.update(zip(DIST_NAMES, self.dist))
+        return d
+
+    def to_colmap_params(self) -> tuple[str, list[float]]:
+        """COLMAP model name and parameter list (principal point shifted to COLMAP's +0.5 centres).
+
+        COLMAP's ``OPENCV`` has no k3; ``FULL_OPENCV`` with k4 = k5 = k6 = 0 is exactly this model.
+        """
+        k1, k2, p1, p2, k3 = self.dist
+        base = [self.fx, self.fy, self.cx + 0.5, self.cy + 0.5, k1, k2, p1, p2]
+        if k3 == 0.0:
+            return "OPENCV", base
+        return "FULL_OPENCV", base + [k3, 0.0, 0.0, 0.0]
+
+    @classmethod
+    def from_colmap_params(cls, model: str, width: int, height: int, params, camera_id="camera") -> Camera:
+        p = list(map(float, params))
+        if model == "SIMPLE_PINHOLE":
+            f, cx, cy = p
+            return cls(width, height, f, f, cx - 0.5, cy - 0.5, id=camera_id)
+        if model == "PINHOLE":
+            return cls(width, height, p[0], p[1], p[2] - 0.5, p[3] - 0.5, id=camera_id)
+        if model == "SIMPLE_RADIAL":
+            f, cx, cy, k = p
+            return cls(width, height, f, f, cx - 0.5, cy - 0.5, (k, 0, 0, 0, 0), id=camera_id)
+        if model == "RADIAL":
+            f, cx, cy, k1, k2 = p
+            return cls(width, height, f, f, cx - 0.5, cy - 0.5, (k1, k2, 0, 0, 0), id=camera_id)
+        if model == "OPENCV":
+            return cls(width, height, p[0], p[1], p[2] - 0.5, p[3] - 0.5, (*p[4:8], 0.0), id=camera_id)
+        if model == "FULL_OPENCV":
+            if any(abs(k) > 0 for k in p[9:12]):
+                raise ValueError(f"camera {camera_id}: FULL_OPENCV with rational terms k4..k6 is not supported")
+            return cls(width, height, p[0], p[1], p[2] - 0.5, p[3] - 0.5, tuple(p[4:9]), id=camera_id)
+        raise ValueError(f"camera {camera_id}: unsupported COLMAP camera model {model!r}")
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height), the order OpenCV's functions take."""
+        return (self.width, self.height)
+
+    def scaled(self, factor: float) -> Camera:
+        """The same lens on an image resized by ``factor`` (pixel edges, not centres, scale)."""
+        w, h = round(self.width * factor), round(self.height * factor)
+        sx, sy = w / self.width, h / self.height
+        return Camera(w, h, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5,
+                      (self.cy + 0.5) * sy - 0.5, self.dist, id=self.id)
+
+    # ---- pixels <-> normalised coordinates
+    def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """Undistorted normalised coordinates -> distorted pixel coordinates."""
+        xd = distort(xy, self.dist)
+        return np.stack([self.fx * xd[..., 0] + self.cx, self.fy * xd[..., 1] + self.cy], axis=-1)
+
+    def pixels_to_normalized(self, uv: np.ndarray) -> np.ndarray:
+        """Distorted pixel coordinates -> undistorted normalised coordinates (iterative)."""
+        uv = np.asarray(uv, dtype=np.float64)
+        xd = np.stack([(uv[..., 0] - self.cx) / self.fx, (uv[..., 1] - self.cy) / self.fy], axis=-1)
+        return undistort(xd, self.dist)
+
+    def pixel_grid(self) -> np.ndarray:
+        """(H, W, 2) pixel-centre coordinates ``(u, v)``."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        return np.stack([u, v], axis=-1)
+
+    def ray_directions(self) -> np.ndarray:
+        """(H, W, 3) camera-frame ray through every pixel centre, scaled to z = 1.
+
+        Because z = 1, a ray parameter ``s`` at a surface hit *is* that point's depth.
+        """
+        xy = self.pixels_to_normalized(self.pixel_grid())
+        return np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1)
+
+    def contains(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Mask of pixel coordinates that fall inside the image (pixel edges at -0.5, W-0.5)."""
+        u, v = uv[..., 0], uv[..., 1]
+        return ((u >= -0.5 - margin) & (u < self.width - 0.5 + margin)
+                & (v >= -0.5 - margin) & (v < self.height - 0.5 + margin))
+
+    # ---- camera frame <-> pixels
+    def project_camera_points(self, points_cam: np.ndarray, min_depth: float = 1e-6):
+        """Camera-frame points (N, 3) -> pixel coordinates (N, 2) and depth (N,).
+
+        Points at depth <= ``min_depth`` (behind the camera) get NaN pixel coordinates.
+        """
+        points_cam = np.asarray(points_cam, dtype=np.float64)
+        z = points_cam[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = points_cam[..., :2] / z[..., None]
+        uv = self.normalized_to_pixels(xy)
+        uv[z <= min_depth] = np.nan
+        return uv, z
+
+    # ---- remap grids (cv2.remap takes, per output pixel, the source pixel to sample)
+    def undistort_maps(self, K_new: np.ndarray | None = None, size: tuple[int, int] | None = None):
+        """Maps that resample this camera's (distorted) image into a pinhole image.
+
+        ``K_new``/``size`` describe the pinhole target (default: this camera's K and size).
+        Returns ``(map_x, map_y)`` float32 arrays for ``cv2.remap``.
+        """
+        K_new = self.K if K_new is None else np.asarray(K_new, dtype=np.float64)
+        w, h = self.size if size is None else size
+        pinhole = Camera(w, h, K_new[0, 0], K_new[1, 1], K_new[0, 2], K_new[1, 2])
+        xy = pinhole.pixels_to_normalized(pinhole.pixel_grid())
+        uv = self.normalized_to_pixels(xy)
+        return uv[..., 0].astype(np.float32), uv[..., 1].astype(np.float32)
+
+    def distort_maps(self, K_src: np.ndarray):
+        """Maps that resample a pinhole image with intrinsics ``K_src`` into this (distorted) camera.
+
+        The inverse of :meth:`undistort_maps`; pixels whose source falls outside the pinhole
+        image sample nothing (cv2.remap's border value).
+        """
+        K_src = np.asarray(K_src, dtype=np.float64)
+        xy = self.pixels_to_normalized(self.pixel_grid())
+        u = K_src[0, 0] * xy[..., 0] + K_src[0, 2]
+        v = K_src[1, 1] * xy[..., 1] + K_src[1, 2]
+        return u.astype(np.float32), v.astype(np.float32)
+
+
+# --------------------------------------------------------------------------- world <-> pixels
+def project(points_world: np.ndarray, pose: Pose, camera: Camera):
+    """World points (N, 3) -> pixel coordinates (N, 2) and depth (N,) in ``camera`` at ``pose``."""
+    return camera.project_camera_points(pose.transform(points_world))
+
+
+def unproject(uv: np.ndarray, depth: np.ndarray, pose: Pose, camera: Camera) -> np.ndarray:
+    """Pixel coordinates (N, 2) with depth (N,) -> world points (N, 3)."""
+    xy = camera.pixels_to_normalized(uv)
+    depth = np.asarray(depth, dtype=np.float64)
+    points_cam = np.concatenate([xy * depth[..., None], depth[..., None]], axis=-1)
+    return (points_cam - pose.t) @ pose.R  # R^T (X_cam - t), row-vector form
