@@ -1,0 +1,99 @@
+"""The class taxonomy, loaded from ``config/taxonomy.yaml`` (ids, names, colours, the SegFly remap).
+
+Label maps are uint8 arrays of class ids; every lookup here is a 256-entry table, so remapping
+and colouring a label map cost one gather per pixel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+
+class TaxonomyError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class SemanticClass:
+    id: int
+    name: str
+    color: tuple[int, int, int]
+
+
+class Taxonomy:
+    def __init__(self, classes: list[SemanticClass], unlabeled: str, merge: dict[str, str],
+                 ignore: list[str], source: str = "<taxonomy>"):
+        self.source = source
+        self.classes = sorted(classes, key=lambda c: c.id)
+        self._by_name = {c.name: c for c in self.classes}
+        self._by_id = {c.id: c for c in self.classes}
+        if len(self._by_name) != len(self.classes) or len(self._by_id) != len(self.classes):
+            raise TaxonomyError(f"{source}: class ids and names must be unique")
+        self.unlabeled_id = self.id_of(unlabeled)
+
+        self.valid_lut = np.zeros(256, dtype=bool)
+        self.color_lut = np.zeros((256, 3), dtype=np.uint8)
+        for c in self.classes:
+            self.valid_lut[c.id] = True
+            self.color_lut[c.id] = c.color
+
+        # SegFly remap: identity on valid ids, then merges, then ignored classes to unlabeled.
+        self.segfly_lut = np.full(256, self.unlabeled_id, dtype=np.uint8)
+        for c in self.classes:
+            self.segfly_lut[c.id] = c.id
+        for src, dst in merge.items():
+            if dst in merge or dst in ignore:
+                raise TaxonomyError(f"{source}: merge target {dst!r} is itself remapped")
+            self.segfly_lut[self.id_of(src)] = self.id_of(dst)
+        for name in ignore:
+            self.segfly_lut[self.id_of(name)] = self.unlabeled_id
+        kept = sorted({int(self.segfly_lut[c.id]) for c in self.classes} - {self.unlabeled_id})
+        self.segfly_classes = [self._by_id[i] for i in kept]
+
+    @classmethod
+    def load(cls, path: str | Path) -> Taxonomy:
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text())
+            classes = [SemanticClass(int(c["id"]), str(c["name"]), tuple(int(v) for v in c["color"]))
+                       for c in data["classes"]]
+            segfly = data.get("segfly", {})
+        except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as err:
+            raise TaxonomyError(f"{path}: cannot read taxonomy: {err}") from err
+        for c in classes:
+            if not 0 <= c.id <= 255 or len(c.color) != 3 or not all(0 <= v <= 255 for v in c.color):
+                raise TaxonomyError(f"{path}: class {c.name!r}: id must be 0..255 and color three 0..255 values")
+        return cls(classes, data.get("unlabeled", "unlabeled"), dict(segfly.get("merge", {})),
+                   list(segfly.get("ignore", [])), source=str(path))
+
+    # ---- lookups
+    def id_of(self, name: str) -> int:
+        try:
+            return self._by_name[name].id
+        except KeyError:
+            raise TaxonomyError(f"{self.source}: unknown class name {name!r}") from None
+
+    def name_of(self, class_id: int) -> str:
+        return self._by_id[int(class_id)].name
+
+    @property
+    def ids(self) -> np.ndarray:
+        return np.array([c.id for c in self.classes], dtype=np.uint8)
+
+    # ---- label maps
+    def invalid_ids(self, labels: np.ndarray) -> list[int]:
+        """Ids present in ``labels`` that the taxonomy does not define."""
+        present = np.flatnonzero(np.bincount(np.asarray(labels, dtype=np.uint8).ravel(), minlength=256))
+        return [int(i) for i in present if not self.valid_lut[i]]
+
+    def to_segfly(self, labels: np.ndarray) -> np.ndarray:
+        """Apply the SegFly 15-class mapping (merges, ignored classes -> unlabeled)."""
+        return self.segfly_lut[labels]
+
+    def colorize(self, labels: np.ndarray) -> np.ndarray:
+        """(H, W) ids -> (H, W, 3) RGB colour preview."""
+        return self.color_lut[labels]
