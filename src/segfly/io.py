@@ -1,0 +1,116 @@
+"""File I/O with one rule: a target appears complete or not at all.
+
+Every writer goes through :func:`atomic_output`: the data goes to a temporary name in the target's
+folder and is renamed over the target only when complete, so an interrupted run leaves no
+half-written file behind (only a ``.tmp-*`` file that the next write of the same target replaces).
+Images are RGB in memory; OpenCV's BGR order stays inside this module.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import yaml
+
+
+class ImageReadError(OSError):
+    pass
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path):
+    """Yield a temporary path beside ``path`` (same suffix); rename it to ``path`` on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_image(path: str | Path, image: np.ndarray, params: list[int] | None = None) -> None:
+    """Write an (H, W) or (H, W, 3) RGB image; the format follows the suffix (.png, .jpg)."""
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    with atomic_output(path) as tmp:
+        if not cv2.imwrite(str(tmp), image, params or []):
+            raise OSError(f"{path}: OpenCV could not encode the image")
+
+
+def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
+    """Read an image as RGB (H, W, 3) uint8, or as stored (H, W) when ``grayscale``."""
+    flag = cv2.IMREAD_UNCHANGED if grayscale else cv2.IMREAD_COLOR
+    image = cv2.imread(str(path), flag)
+    if image is None:
+        raise ImageReadError(f"{path}: cannot read image (missing, truncated or not an image)")
+    if grayscale:
+        if image.ndim != 2:
+            raise ImageReadError(f"{path}: expected a single-channel image, got {image.shape[2]} channels")
+        return image
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def write_label(path: str | Path, labels: np.ndarray) -> None:
+    """Write a class-id map as a single-channel 8-bit PNG."""
+    if labels.dtype != np.uint8 or labels.ndim != 2:
+        raise ValueError(f"{path}: label maps are (H, W) uint8, got {labels.dtype} {labels.shape}")
+    write_image(path, labels, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+
+
+def write_parquet(path: str | Path, frame: pd.DataFrame) -> None:
+    with atomic_output(path) as tmp:
+        frame.to_parquet(tmp, index=False)
+
+
+def write_csv(path: str | Path, frame: pd.DataFrame) -> None:
+    with atomic_output(path) as tmp:
+        frame.to_csv(tmp, index=False)
+
+
+def write_text(path: str | Path, text: str) -> None:
+    with atomic_output(path) as tmp:
+        tmp.write_text(text)
+
+
+def write_yaml(path: str | Path, data) -> None:
+    write_text(path, yaml.safe_dump(data, sort_keys=False))
+
+
+def write_npy(path: str | Path, array: np.ndarray) -> None:
+    with atomic_output(path) as tmp:
+        np.save(tmp, array)
+
+
+def write_npz(path: str | Path, **arrays) -> None:
+    with atomic_output(path) as tmp:
+        np.savez_compressed(tmp, **arrays)
+
+
+def markdown_table(frame: pd.DataFrame, floatfmt: str = "{:.3f}") -> str:
+    """A GitHub-flavoured Markdown table of ``frame`` (floats formatted with ``floatfmt``)."""
+    def cell(value):
+        if isinstance(value, (float, np.floating)):
+            return floatfmt.format(value)
+        return str(value)
+
+    header = "| " + " | ".join(map(str, frame.columns)) + " |"
+    rule = "|" + "|".join("---" for _ in frame.columns) + "|"
+    rows = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join([header, rule, *rows]) + "\n"
+
+
+def write_table(path_stem: str | Path, frame: pd.DataFrame) -> None:
+    """Write ``frame`` as ``<stem>.parquet`` and ``<stem>.md``."""
+    path_stem = Path(path_stem)
+    write_parquet(path_stem.with_suffix(".parquet"), frame)
+    write_text(path_stem.with_suffix(".md"), markdown_table(frame))

@@ -1,0 +1,52 @@
+"""Atomic writes and tables."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from segfly.io import atomic_output, markdown_table, read_image, write_image, write_label, write_table
+
+
+def test_atomic_output_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "out.txt"
+    with pytest.raises(RuntimeError):
+        with atomic_output(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("interrupted")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_output_replaces_whole(tmp_path):
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+    with atomic_output(target) as tmp:
+        tmp.write_text("new")
+        assert target.read_text() == "old"  # untouched until complete
+    assert target.read_text() == "new" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_images_round_trip_in_rgb_order(tmp_path):
+    image = np.zeros((4, 5, 3), np.uint8)
+    image[..., 0] = 200  # red
+    write_image(tmp_path / "a.png", image)
+    np.testing.assert_array_equal(read_image(tmp_path / "a.png"), image)
+    labels = np.arange(20, dtype=np.uint8).reshape(4, 5)
+    write_label(tmp_path / "l.png", labels)
+    np.testing.assert_array_equal(read_image(tmp_path / "l.png", grayscale=True), labels)
+    with pytest.raises(ValueError, match="uint8"):
+        write_label(tmp_path / "bad.png", labels.astype(np.int32))
+
+
+def test_read_image_names_the_file(tmp_path):
+    path = tmp_path / "broken.jpg"
+    path.write_bytes(b"\x00\x01")
+    with pytest.raises(OSError, match="broken.jpg"):
+        read_image(path)
+
+
+def test_tables_in_parquet_and_markdown(tmp_path):
+    frame = pd.DataFrame({"scene": ["a", "b"], "accuracy": [0.91234, 0.5]})
+    write_table(tmp_path / "t", frame)
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "t.parquet"), frame)
+    assert (tmp_path / "t.md").read_text() == "| scene | accuracy |\n|---|---|\n| a | 0.912 |\n| b | 0.500 |\n"
+    assert markdown_table(frame.iloc[:0]).startswith("| scene | accuracy |")
