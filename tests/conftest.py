@@ -1,0 +1,44 @@
+"""Shared fixtures: the project's taxonomy and one tiny synthetic RGB-T survey, generated once."""
+
+from pathlib import Path
+import shutil
+
+import pytest
+
+from segfly.synth import SynthConfig, generate_survey
+from segfly.taxonomy import Taxonomy
+
+REPO = Path(__file__).resolve().parents[1]
+
+# A small world flown once at 40 m with small cameras (keeps the suite fast; same code paths).
+TINY = dict(
+    size_m=40.0, altitudes_m=[40],
+    rgb_camera=dict(width=320, height=240, fx=243.0, fy=243.0, cx=160.2, cy=119.6,
+                    k1=-0.09, k2=0.05, p1=0.0008, p2=-0.0005, k3=-0.01),
+    thermal_camera=dict(width=160, height=128, fx=180.0, fy=180.0, cx=80.3, cy=63.8,
+                        k1=-0.24, k2=0.14, p1=0.001, p2=0.0012, k3=-0.04),
+)
+
+
+def tiny_config(**overrides) -> SynthConfig:
+    return SynthConfig.from_dict({**TINY, "seed": 5, "thermal": True, "tilt_deg": 8.0, **overrides})
+
+
+@pytest.fixture(scope="session")
+def taxonomy() -> Taxonomy:
+    return Taxonomy.load(REPO / "config" / "taxonomy.yaml")
+
+
+@pytest.fixture(scope="session")
+def tiny_survey(tmp_path_factory, taxonomy) -> Path:
+    """A generated survey; tests must not modify it (copy it with `survey_copy`)."""
+    out = tmp_path_factory.mktemp("surveys") / "tiny"
+    generate_survey(out, "tiny", tiny_config(), taxonomy, workers=2)
+    return out
+
+
+@pytest.fixture
+def survey_copy(tiny_survey, tmp_path) -> Path:
+    dst = tmp_path / "survey"
+    shutil.copytree(tiny_survey, dst)
+    return dst
