@@ -1,0 +1,69 @@
+"""Survey flights: lawnmower plans at a given altitude and overlap, and the camera poses they give.
+
+A drone flies lines along world x, alternating direction; image columns run across-track and
+the top of the image looks forward, as DJI mapping missions do. The gimbal pitch is ``-90 + tilt``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import Camera, Pose, axis_angle_to_matrix
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    line: int
+    index: int            # running index along the whole flight
+    time_s: float
+    position: np.ndarray  # drone position (world, metres)
+    heading: float        # direction of travel, radians from +x towards +y
+
+
+def lawnmower(area: float, altitude: float, camera: Camera, forward_overlap: float, side_overlap: float,
+              speed: float, ground_z: float = 0.0, turn_s: float = 8.0) -> list[Waypoint]:
+    """Trigger positions covering ``[0, area]^2`` at ``altitude`` above ``ground_z``.
+
+    Spacing follows the pinhole footprint at the nominal altitude: along-track from the image
+    height, across-track from the image width.
+    """
+    along = altitude * camera.height / camera.fy
+    across = altitude * camera.width / camera.fx
+    step = (1.0 - forward_overlap) * along
+    spacing = (1.0 - side_overlap) * across
+    n_lines = int(np.ceil(area / spacing)) + 1
+    n_frames = int(np.ceil(area / step)) + 1
+    ys = np.linspace(0.0, area, n_lines)
+    xs = np.linspace(0.0, area, n_frames)
+    dt = (xs[1] - xs[0]) / speed
+    waypoints, t = [], 0.0
+    for line, y in enumerate(ys):
+        forward = line % 2 == 0
+        heading = 0.0 if forward else np.pi
+        for x in (xs if forward else xs[::-1]):
+            waypoints.append(Waypoint(line, len(waypoints), t, np.array([x, y, ground_z + altitude]), heading))
+            t += dt
+        t += turn_s
+    return waypoints
+
+
+def nadir_rotation(heading: float, tilt_deg: float = 0.0) -> np.ndarray:
+    """World-to-camera rotation of a camera looking down, top of image forward, tilted forward by tilt."""
+    h = np.array([np.cos(heading), np.sin(heading), 0.0])
+    right = np.array([np.sin(heading), -np.cos(heading), 0.0])
+    tilt = np.radians(tilt_deg)
+    z = np.cos(tilt) * np.array([0.0, 0.0, -1.0]) + np.sin(tilt) * h
+    y = np.cross(z, right)
+    return np.stack([right, y, z])  # rows: camera axes in world coordinates
+
+
+def perturb(pose: Pose, rng: np.random.Generator, position_m: float, rotation_deg: float) -> Pose:
+    """The pose with Gaussian noise on the centre (metres) and the attitude (degrees, per axis)."""
+    dR = axis_angle_to_matrix(rng.normal(0.0, np.radians(rotation_deg), 3))
+    return Pose.from_center(dR @ pose.R, pose.center + rng.normal(0.0, position_m, 3))
+
+
+def speed_vector(waypoint: Waypoint, speed: float) -> np.ndarray:
+    return speed * np.array([np.cos(waypoint.heading), np.sin(waypoint.heading), 0.0])

@@ -1,0 +1,48 @@
+"""Reading the held-out ground truth of a synthetic survey (``<survey>/truth/``).
+
+Only oracle geometry and evaluation may use this; every other stage sees what a real survey has.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..camera import Pose
+from ..io import read_image
+from ..survey import load_poses, pose_of
+
+DEPTH_UNIT_M = 0.002  # depth PNGs: uint16 camera-frame z in 2 mm steps (to 131 m), 0 = no surface
+
+
+def label_path(survey: Path, frame_id: str) -> Path:
+    return Path(survey) / "truth" / "labels" / f"{frame_id}.png"
+
+
+def depth_path(survey: Path, frame_id: str) -> Path:
+    return Path(survey) / "truth" / "depth" / f"{frame_id}.png"
+
+
+def encode_depth(depth_m: np.ndarray) -> np.ndarray:
+    steps = np.round(depth_m / DEPTH_UNIT_M)
+    return np.where(steps < 65536, steps, 0).astype(np.uint16)
+
+
+def read_depth(survey: Path, frame_id: str) -> np.ndarray:
+    """True depth in metres (float32), 0 where the ray hit nothing."""
+    return read_image(depth_path(survey, frame_id), grayscale=True).astype(np.float32) * DEPTH_UNIT_M
+
+
+def read_label(survey: Path, frame_id: str) -> np.ndarray:
+    return read_image(label_path(survey, frame_id), grayscale=True)
+
+
+def true_poses(survey: Path) -> dict[str, Pose]:
+    table = load_poses(Path(survey) / "truth" / "poses.csv")
+    return {row.frame_id: pose_of(row) for row in table.itertuples(index=False)}
+
+
+def true_pose_table(survey: Path) -> pd.DataFrame:
+    return load_poses(Path(survey) / "truth" / "poses.csv")
