@@ -1,0 +1,81 @@
+"""``segfly`` command line: the package's steps without Snakemake (the workflow calls the same functions)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import yaml
+
+from .io import write_parquet
+from .logs import logging_to
+from .manifest import scene_manifest, summary
+from .survey import SurveyError
+from .taxonomy import Taxonomy, TaxonomyError
+
+DEFAULT_TAXONOMY = "config/taxonomy.yaml"
+
+
+def _synth(args) -> None:
+    from .synth import SynthConfig, generate_survey
+
+    settings = {}
+    if args.config:
+        synthetic = (yaml.safe_load(Path(args.config).read_text()) or {}).get("synthetic", {})
+        settings = {k: v for k, v in synthetic.items() if k != "scenes"}
+        settings.update(synthetic.get("scenes", {}).get(args.scene, {}))
+    settings.update(seed=args.seed, thermal=args.thermal)
+    for item in args.set or []:
+        key, _, value = item.partition("=")
+        settings[key] = yaml.safe_load(value)
+    generate_survey(args.out, args.scene, SynthConfig.from_dict(settings), Taxonomy.load(args.taxonomy),
+                    workers=args.workers)
+
+
+def _validate(args) -> None:
+    frames = scene_manifest(args.scene or Path(args.survey).name, args.survey, Taxonomy.load(args.taxonomy),
+                            split=args.split, decode_images=args.decode)
+    print(summary(frames).to_string(index=False))
+    if args.out:
+        write_parquet(args.out, frames)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="segfly", description=__doc__)
+    parser.add_argument("--taxonomy", default=DEFAULT_TAXONOMY, help="class taxonomy YAML (default: %(default)s)")
+    parser.add_argument("--log", help="also write the log to this file")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("synth", help="generate a synthetic survey (images, poses, calibration, truth/)")
+    p.add_argument("out", help="survey folder to create")
+    p.add_argument("--scene", default="synthetic", help="scene name (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--thermal", action="store_true", help="fly an unsynchronised thermal camera too")
+    p.add_argument("--config", help="workflow config whose `synthetic:` section (and per-scene overrides) to use")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one setting, e.g. size_m=80")
+    p.add_argument("--workers", type=int, default=2, help="rendering processes (default: %(default)s)")
+    p.set_defaults(func=_synth)
+
+    p = sub.add_parser("ingest", help="validate a survey folder and write its frame manifest")
+    p.add_argument("survey", help="survey folder in segfly's input format")
+    p.add_argument("--scene", help="scene name (default: the folder's name)")
+    p.add_argument("--split", default="train", choices=["train", "val", "test"])
+    p.add_argument("--decode", action="store_true", help="decode every image fully, not only its header")
+    p.add_argument("-o", "--out", help="frames.parquet to write (default: only validate and print counts)")
+    p.set_defaults(func=_validate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        with logging_to(args.log):
+            args.func(args)
+    except (SurveyError, TaxonomyError, ValueError, OSError):
+        return 1  # logging_to has reported the error
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
