@@ -1,0 +1,20 @@
+# segfly: aerial RGB / RGB-thermal segmentation datasets by the 2D-3D-2D paradigm.
+# Usage: snakemake -j2 all   (the default config builds two synthetic scenes; see README.md)
+from snakemake.utils import min_version
+
+min_version("8.0")
+
+
+configfile: "config/config.yaml"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/synth.smk"
+include: "workflow/rules/ingest.smk"
+include: "workflow/rules/previews.smk"
+
+
+rule all:
+    input:
+        all_targets(),
+    default_target: True

@@ -1,0 +1,31 @@
+# segfly configuration. Checked against workflow/schemas/config.schema.yaml at start-up, which
+# also supplies the defaults of any key left out here.
+
+# The scene sheet: one row per scene (columns in workflow/schemas/scenes.schema.yaml).
+scenes: config/scenes.tsv
+# Class ids, colours and the SegFly 15-class mapping.
+taxonomy: config/taxonomy.yaml
+
+ingest:
+  # false: check each image's header (size, format); true: decode every image fully (slow at scale).
+  decode_images: false
+
+# The synthetic survey generator (the embedded default data source); keys are those of
+# segfly.synth.SynthConfig. `scenes` holds per-scene overrides; the seed and thermal flag come from
+# the scene sheet.
+synthetic:
+  size_m: 150
+  altitudes_m: [30, 40, 50]
+  forward_overlap: 0.8
+  side_overlap: 0.7
+  speed_mps: 5.0
+  rgb_camera: {width: 1000, height: 750, fx: 760.0, fy: 760.0, cx: 501.3, cy: 376.2,
+               k1: -0.09, k2: 0.05, p1: 0.0008, p2: -0.0005, k3: -0.01}
+  thermal_camera: {width: 640, height: 512, fx: 720.0, fy: 720.0, cx: 322.4, cy: 254.1,
+                   k1: -0.24, k2: 0.14, p1: 0.001, p2: 0.0012, k3: -0.04}
+  thermal_time_offset_s: 0.3
+  scenes:
+    synth_rgbt: {tilt_deg: 10}
+
+previews:
+  frames_per_altitude: 2   # sample frames per modality and altitude in the preview panels

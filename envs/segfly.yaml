@@ -1,0 +1,24 @@
+# Conda environment for `snakemake --sdm conda`: the same pins as envs/requirements.txt (a test
+# keeps the two lists equal). The workflow puts its own src/ on PYTHONPATH, so jobs import the
+# segfly package of the checkout that runs them. open3d needs libusb-1.0 (conda-forge: libusb).
+name: segfly
+channels:
+  - conda-forge
+  - nodefaults
+dependencies:
+  - python=3.11
+  - pip
+  - libusb
+  - pip:
+      - numpy==2.4.6
+      - pandas==3.1.2
+      - pyarrow==26.0.1
+      - scipy==1.17.1
+      - numba==0.68.1
+      - opencv-python-headless==5.1.0.95
+      - open3d-cpu==0.20.0
+      - pycolmap==4.2.1
+      - pyyaml==6.0.4
+      - jsonschema==4.26.0
+      - matplotlib==3.11.2
+      - pillow==13.0.0

@@ -1,0 +1,88 @@
+"""The Snakemake workflow: lint, a whole run of a tiny configuration, incremental reruns, bad sheets."""
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from conftest import REPO, TINY
+
+SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile")]
+SHEET = ("scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\n"
+         "tiny_rgb\t\trgb\t3\ttrain\tspring\turban\n"
+         "tiny_rgbt\t\trgbt\t4\ttest\tsummer\trural\n")
+
+
+def make_project(root: Path, sheet: str = SHEET) -> Path:
+    (root / "config").mkdir(parents=True)
+    shutil.copy(REPO / "config" / "taxonomy.yaml", root / "config")
+    (root / "config" / "scenes.tsv").write_text(sheet)
+    config = {"scenes": "config/scenes.tsv", "taxonomy": "config/taxonomy.yaml",
+              "synthetic": {**TINY, "scenes": {"tiny_rgbt": {"tilt_deg": 10}}}}
+    (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
+    return root
+
+
+def snakemake(root: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(SNAKEMAKE + ["--directory", str(root), *args], capture_output=True, text=True)
+
+
+def test_lint_is_clean():
+    result = subprocess.run(SNAKEMAKE + ["--lint"], capture_output=True, text=True, cwd=REPO)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.slow
+def test_whole_workflow_on_a_tiny_configuration(tmp_path):
+    root = make_project(tmp_path / "project")
+    run = snakemake(root, "-j2", "all")
+    assert run.returncode == 0, run.stderr[-3000:]
+
+    frames = pd.read_parquet(root / "results" / "frames.parquet")
+    assert set(frames.scene) == {"tiny_rgb", "tiny_rgbt"}
+    assert set(frames[frames.scene == "tiny_rgbt"].modality) == {"rgb", "thermal"}
+    assert set(frames[frames.scene == "tiny_rgb"].split) == {"train"}
+    assert "| tiny_rgbt | test | thermal | 40 |" in (root / "results" / "frames_summary.md").read_text()
+    for scene in ("tiny_rgb", "tiny_rgbt"):
+        assert (root / "results" / scene / "previews" / "flight_plan.png").stat().st_size > 0
+        assert (root / "results" / scene / "previews" / "samples.jpg").stat().st_size > 0
+        check = pd.read_parquet(root / "results" / scene / "synth_check" / "consistency.parquet")
+        assert (check.label_agreement > 0.9).all()
+        assert (root / "logs" / "synth" / f"{scene}.log").read_text().count("render") >= 2
+    assert (root / "benchmarks" / "synth" / "tiny_rgb.tsv").exists()
+
+    # Nothing to redo; forcing one scene's ingest redoes that scene's products only.
+    assert "Nothing to be done" in snakemake(root, "-n", "all").stdout
+    plan = snakemake(root, "-n", "results/tiny_rgb/previews", "--forcerun", "ingest")
+    assert plan.returncode == 0, plan.stderr
+    assert "tiny_rgbt" not in plan.stdout and "synth_survey" not in plan.stdout
+    assert re.search(r"ingest\s+1\n", plan.stdout) and re.search(r"previews\s+1\n", plan.stdout)
+
+
+def test_bad_scene_sheet_stops_with_a_message(tmp_path):
+    root = make_project(tmp_path / "bad", SHEET.replace("\ttrain\t", "\ttraining\t"))
+    run = snakemake(root, "-n", "all")
+    assert run.returncode != 0
+    assert "training" in run.stdout + run.stderr
+
+
+def test_real_scene_needs_a_survey_folder(tmp_path):
+    root = make_project(tmp_path / "bad", SHEET + "field\t\t\t0\tval\t\t\n")
+    run = snakemake(root, "-n", "all")
+    assert run.returncode != 0
+    assert "scene field: give a survey folder" in run.stdout + run.stderr
+
+
+def test_conda_environment_pins_match_requirements():
+    """envs/segfly.yaml (for --sdm conda) lists exactly the pins of envs/requirements.txt."""
+    pins = {line.strip() for line in (REPO / "envs" / "requirements.txt").read_text().splitlines()
+            if line.strip() and not line.startswith("#")}
+    env = yaml.safe_load((REPO / "envs" / "segfly.yaml").read_text())
+    pip = next(d["pip"] for d in env["dependencies"] if isinstance(d, dict))
+    tools = {p for p in pins if p.split("==")[0] in ("snakemake", "pytest")}  # the driver's, not the jobs'
+    assert set(pip) == pins - tools

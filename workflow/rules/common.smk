@@ -1,0 +1,76 @@
+# Configuration, the scene sheet, and the input functions every rule file uses.
+import glob
+import re
+
+import pandas as pd
+from snakemake.utils import validate
+
+validate(config, "../schemas/config.schema.yaml")
+
+# Each workflow script puts this checkout's src/ first on sys.path, so jobs run the package
+# version of the workflow that launched them (in .venv, under --sdm conda, on cluster nodes).
+CONDA_ENV = "../../envs/segfly.yaml"
+
+SYNTHETIC_ROOT = "resources/surveys"
+
+
+def _load_scene_sheet(path):
+    sheet = pd.read_csv(path, sep="\t", dtype=str, comment="#", keep_default_na=False)
+    validate(sheet, "../schemas/scenes.schema.yaml")
+    problems = []
+    if sheet.scene.duplicated().any():
+        problems.append(f"duplicated scene names: {sorted(set(sheet.scene[sheet.scene.duplicated()]))}")
+    for row in sheet.itertuples():
+        if not row.synthetic and not row.survey:
+            problems.append(f"scene {row.scene}: give a survey folder, or synthetic: rgb|rgbt")
+        if row.synthetic and row.survey:
+            problems.append(f"scene {row.scene}: a synthetic scene is generated into {SYNTHETIC_ROOT}/{row.scene}; leave survey empty")
+    if problems:
+        raise ValueError(f"{path}: " + "; ".join(problems))
+    sheet["survey"] = [r.survey or f"{SYNTHETIC_ROOT}/{r.scene}" for r in sheet.itertuples()]
+    return sheet.set_index("scene", drop=False)
+
+
+SCENES = _load_scene_sheet(config["scenes"])
+SYNTHETIC = SCENES[SCENES.synthetic != ""]
+
+
+wildcard_constraints:
+    scene="|".join(map(re.escape, SCENES.index)),
+
+
+def survey_dir(wildcards):
+    return SCENES.loc[wildcards.scene, "survey"]
+
+
+def survey_inputs(wildcards):
+    """A synthetic survey is one directory target; a real one is tracked by its tables and labels."""
+    root = survey_dir(wildcards)
+    if wildcards.scene in SYNTHETIC.index:
+        return {"survey": root}
+    labels = sorted(glob.glob(f"{root}/labels/*.png"))
+    return {"tables": [f"{root}/{name}" for name in ("survey.yaml", "cameras.yaml", "poses.csv")], "labels": labels}
+
+
+def synth_settings(wildcards):
+    """The generator's settings for one scene: config defaults, per-scene overrides, sheet seed."""
+    settings = {k: v for k, v in config.get("synthetic", {}).items() if k != "scenes"}
+    settings.update(config.get("synthetic", {}).get("scenes", {}).get(wildcards.scene, {}))
+    row = SCENES.loc[wildcards.scene]
+    settings.update(seed=int(row.seed or 0), thermal=row.synthetic == "rgbt")
+    return settings
+
+
+def synth_frame_estimate(wildcards):
+    """Frames a synthetic scene will have (for resources); flights scale with area / altitude^2."""
+    s = synth_settings(wildcards)
+    size = s.get("size_m", 150.0)
+    per_altitude = sum((size / (0.09 * a) + 1) ** 2 for a in s.get("altitudes_m", [30, 40, 50]))
+    return int(per_altitude * (2 if s["thermal"] else 1))
+
+
+def all_targets():
+    targets = ["results/frames.parquet", "results/frames_summary.md"]
+    targets += expand("results/{scene}/previews", scene=SCENES.index)
+    targets += expand("results/{scene}/synth_check", scene=SYNTHETIC.index)
+    return targets

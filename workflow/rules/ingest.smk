@@ -1,0 +1,41 @@
+# Survey validation and the frame manifest.
+
+
+rule ingest:
+    input:
+        unpack(survey_inputs),
+    output:
+        "results/{scene}/frames.parquet",
+    params:
+        survey=survey_dir,
+        taxonomy=config["taxonomy"],
+        split=lambda wc: SCENES.loc[wc.scene, "split"],
+        season=lambda wc: SCENES.loc[wc.scene, "season"],
+        environment=lambda wc: SCENES.loc[wc.scene, "environment"],
+        decode_images=config["ingest"]["decode_images"],
+    threads: 4
+    resources:
+        mem_mb=1000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/ingest/{scene}.log",
+    benchmark:
+        "benchmarks/ingest/{scene}.tsv"
+    script:
+        "../scripts/ingest.py"
+
+
+rule manifest:
+    input:
+        expand("results/{scene}/frames.parquet", scene=SCENES.index),
+    output:
+        frames="results/frames.parquet",
+        summary="results/frames_summary.md",
+    conda:
+        CONDA_ENV
+    log:
+        "logs/manifest.log",
+    script:
+        "../scripts/manifest.py"

@@ -1,0 +1,41 @@
+# The embedded default data source: synthetic surveys with held-out truth.
+
+
+rule synth_survey:
+    output:
+        directory(f"{SYNTHETIC_ROOT}/{{scene}}"),
+    params:
+        settings=synth_settings,
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
+    threads: 8
+    resources:
+        mem_mb=lambda wc, threads: 2500 + 700 * threads,
+        runtime=lambda wc: 10 + synth_frame_estimate(wc) // 60,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/synth/{scene}.log",
+    benchmark:
+        "benchmarks/synth/{scene}.tsv"
+    script:
+        "../scripts/synth_survey.py"
+
+
+rule synth_check:
+    """Ground-truth panels and cross-view consistency of a synthetic survey (reads truth/)."""
+    input:
+        survey=survey_dir,
+        frames="results/{scene}/frames.parquet",
+    output:
+        directory("results/{scene}/synth_check"),
+    params:
+        taxonomy=config["taxonomy"],
+        frames_per_altitude=config["previews"]["frames_per_altitude"],
+    conda:
+        CONDA_ENV
+    log:
+        "logs/synth_check/{scene}.log",
+    script:
+        "../scripts/synth_check.py"

@@ -1,0 +1,13 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+import pandas as pd
+
+from segfly.logs import logging_to
+from segfly.synth.check import synth_check
+from segfly.taxonomy import Taxonomy
+
+with logging_to(snakemake.log[0]):
+    synth_check(snakemake.input.survey, pd.read_parquet(snakemake.input.frames),
+                Taxonomy.load(snakemake.params.taxonomy), snakemake.output[0], snakemake.params.frames_per_altitude)

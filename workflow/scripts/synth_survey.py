@@ -1,0 +1,12 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+from segfly.logs import logging_to
+from segfly.synth import SynthConfig, generate_survey
+from segfly.taxonomy import Taxonomy
+
+with logging_to(snakemake.log[0]):
+    generate_survey(snakemake.output[0], snakemake.wildcards.scene,
+                    SynthConfig.from_dict(snakemake.params.settings),
+                    Taxonomy.load(snakemake.params.taxonomy), workers=snakemake.threads)
