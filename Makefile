@@ -20,12 +20,16 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(VENV)/bin/python -m segfly.bench
 
-# open3d links against libusb-1.0 at import time; install it when the loader cannot find it.
+# System packages: libusb-1.0 (open3d links against it at import time) and, where Debian's
+# Python lacks it, the venv module. Installed only when missing.
 system-deps:
-	@if ! ldconfig -p | grep -q 'libusb-1.0.so.0'; then \
-	  echo "installing libusb-1.0-0 (needed by open3d)"; \
+	@missing=""; \
+	/sbin/ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || missing="$$missing libusb-1.0-0"; \
+	$(PYTHON) -c 'import ensurepip, venv' 2>/dev/null || missing="$$missing python3-venv"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages:$$missing"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
-	  $$SUDO apt-get update -q && $$SUDO apt-get install -y -q libusb-1.0-0; \
+	  $$SUDO apt-get update -q && $$SUDO apt-get install -y -q $$missing; \
 	fi
 
 $(STAMP): envs/requirements.txt pyproject.toml | system-deps

@@ -12,9 +12,10 @@ ingest:
 
 # The synthetic survey generator (the embedded default data source); keys are those of
 # segfly.synth.SynthConfig. `scenes` holds per-scene overrides; the seed and thermal flag come from
-# the scene sheet.
+# the scene sheet. The generator's own default world is 150 m; 100 m keeps the default build to
+# a few minutes on two cores (about 380 frames per scene instead of 760).
 synthetic:
-  size_m: 150
+  size_m: 100
   altitudes_m: [30, 40, 50]
   forward_overlap: 0.8
   side_overlap: 0.7

@@ -1,7 +1,7 @@
 """Shared fixtures: the project's taxonomy and one tiny synthetic RGB-T survey, generated once."""
 
-from pathlib import Path
 import shutil
+from pathlib import Path
 
 import pytest
 

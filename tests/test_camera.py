@@ -5,8 +5,17 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from segfly.camera import (Camera, Pose, axis_angle_to_matrix, distort, matrix_to_quaternion, project,
-                           quaternion_to_matrix, undistort, unproject)
+from segfly.camera import (
+    Camera,
+    Pose,
+    axis_angle_to_matrix,
+    distort,
+    matrix_to_quaternion,
+    project,
+    quaternion_to_matrix,
+    undistort,
+    unproject,
+)
 
 RNG = np.random.default_rng(1234)
 

@@ -4,7 +4,6 @@ import subprocess
 import sys
 
 import pandas as pd
-
 from conftest import REPO
 
 SEGFLY = [sys.executable, "-m", "segfly.cli", "--taxonomy", str(REPO / "config" / "taxonomy.yaml")]

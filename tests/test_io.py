@@ -4,7 +4,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from segfly.io import atomic_output, markdown_table, read_image, write_image, write_label, write_table
+from segfly.io import (
+    atomic_output,
+    markdown_table,
+    read_image,
+    write_image,
+    write_label,
+    write_table,
+)
 
 
 def test_atomic_output_leaves_nothing_on_failure(tmp_path):

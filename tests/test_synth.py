@@ -6,16 +6,15 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 import pytest
-
 from conftest import tiny_config
+
 from segfly.camera import Camera, Pose, project
 from segfly.survey import load_cameras, load_poses, pose_of
-from segfly.synth import generate_survey
-from segfly.synth.generate import survey_world
 from segfly.synth import generate as generate_module
-from segfly.synth import truth
+from segfly.synth import generate_survey, truth
 from segfly.synth.check import reproject_depth
 from segfly.synth.flight import lawnmower, nadir_rotation
+from segfly.synth.generate import survey_world
 from segfly.synth.render import Renderer
 from segfly.synth.world import generate_world
 

@@ -11,6 +11,7 @@ import logging
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+from matplotlib.collections import PolyCollection
 import numpy as np
 import pandas as pd
 
@@ -79,11 +80,16 @@ def world_layout(survey: Path, frames: pd.DataFrame, taxonomy: Taxonomy, path: P
     extent = (x0, x0 + layout.shape[1] * res * 5, y0, y0 + layout.shape[0] * res * 5)
     fig, ax = plt.subplots(figsize=(7, 7))
     ax.imshow(taxonomy.colorize(layout), origin="lower", extent=extent)
+    # Objects seen from above: triangles drawn low to high, so roofs and crowns end on top.
+    vertices, triangles = world["object_vertices"], world["object_triangles"]
+    order = np.argsort(vertices[triangles, 2].mean(axis=1))
+    colours = taxonomy.color_lut[world["object_classes"][order]] / 255.0
+    ax.add_collection(PolyCollection(vertices[triangles[order], :2], facecolors=colours, edgecolors="none"))
     rgb = frames[frames.modality == "rgb"]
     for alt, group in rgb.groupby("altitude_m"):
         ax.plot(group.cx_w, group.cy_w, ".-", ms=3, lw=0.5, label=f"{alt} m")
     ax.set_xlabel("x east [m]"), ax.set_ylabel("y north [m]"), ax.legend(fontsize=8)
-    ax.set_title("ground classes (truth) and RGB flight lines")
+    ax.set_title("classes from above (truth) and RGB flight lines")
     save_figure(fig, path)
 
 

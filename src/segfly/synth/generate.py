@@ -113,42 +113,43 @@ def image_relpath(modality: str, altitude: int, fid: str) -> str:
 
 
 # --------------------------------------------------------------------------- flight -> poses
+def _row(frame: str, modality: str, altitude: int, pose: Pose, time_s: float, pair: str | None) -> dict:
+    row = dict(frame_id=frame, modality=modality, altitude_m=int(altitude),
+               image=image_relpath(modality, altitude, frame), camera_id=modality,
+               timestamp_s=round(time_s, 4), pose=pose)
+    return row if pair is None else {**row, "pair_id": pair}
+
+
 def plan_frames(cfg: SynthConfig, world_height) -> tuple[list[FrameTask], list[dict], list[dict]]:
-    """True poses (render tasks) and the recorded/true pose rows of every frame."""
+    """Render tasks (true poses) and the recorded and true poses.csv rows of every frame."""
     cams = cfg.cameras()
     lever = np.asarray(cfg.thermal_lever_arm_m, float)
     boresight = axis_angle_to_matrix(np.radians(cfg.thermal_boresight_deg))
+    dt = cfg.thermal_time_offset_s
     ground_z = float(world_height(np.array([cfg.size_m / 2]), np.array([cfg.size_m / 2]))[0])
     tasks, recorded, true = [], [], []
-    for alt in cfg.altitudes_m:
-        rng = np.random.default_rng([cfg.seed, 7, int(alt)])
+    for alt in (int(a) for a in cfg.altitudes_m):
+        rng = np.random.default_rng([cfg.seed, 7, alt])
         for wp in lawnmower(cfg.size_m, alt, cams["rgb"], cfg.forward_overlap, cfg.side_overlap,
                             cfg.speed_mps, ground_z):
             jitter = axis_angle_to_matrix(rng.normal(0, np.radians(cfg.attitude_jitter_deg), 3))
             rgb_true = Pose.from_center(jitter @ nadir_rotation(wp.heading, cfg.tilt_deg), wp.position)
             rgb_recorded = perturb(rgb_true, rng, cfg.rgb_pose_noise_m, cfg.rgb_pose_noise_deg)
-            rgb_id = frame_id("rgb", alt, wp.index)
-            th_id = frame_id("thermal", alt, wp.index)
-            common = dict(altitude_m=int(alt), timestamp_s=round(wp.time_s, 4))
-            pair = dict(pair_id=th_id) if cfg.thermal else {}
-            for rows, pose in ((recorded, rgb_recorded), (true, rgb_true)):
-                rows.append(dict(frame_id=rgb_id, modality="rgb", image=image_relpath("rgb", alt, rgb_id),
-                                 camera_id="rgb", pose=pose, **common, **pair))
-            tasks.append(FrameTask(rgb_id, "rgb", int(alt), cams["rgb"], rgb_true, (cfg.seed, 1, int(alt), wp.index)))
+            rgb_id, th_id = frame_id("rgb", alt, wp.index), frame_id("thermal", alt, wp.index)
+            twin = th_id if cfg.thermal else None
+            recorded.append(_row(rgb_id, "rgb", alt, rgb_recorded, wp.time_s, twin))
+            true.append(_row(rgb_id, "rgb", alt, rgb_true, wp.time_s, twin))
+            tasks.append(FrameTask(rgb_id, "rgb", alt, cams["rgb"], rgb_true, (cfg.seed, 1, alt, wp.index)))
             if not cfg.thermal:
                 continue
-            # The thermal camera fires time_offset later, sits lever_arm away and is rotated by the
-            # boresight; its recorded pose knows none of this (the GNSS/IMU sample at the trigger).
-            dt = cfg.thermal_time_offset_s
+            # The thermal camera fires dt later, sits lever_arm away and is rotated by the boresight;
+            # its recorded pose knows none of this (the GNSS/IMU sample at the RGB trigger, plus noise).
             centre = wp.position + speed_vector(wp, cfg.speed_mps) * dt + rgb_true.R.T @ lever
             th_true = Pose.from_center(boresight @ rgb_true.R, centre)
             th_recorded = perturb(rgb_recorded, rng, cfg.thermal_pose_noise_m, cfg.thermal_pose_noise_deg)
-            th_common = dict(altitude_m=int(alt), pair_id=rgb_id)
-            recorded.append(dict(frame_id=th_id, modality="thermal", image=image_relpath("thermal", alt, th_id),
-                                 camera_id="thermal", pose=th_recorded, timestamp_s=common["timestamp_s"], **th_common))
-            true.append(dict(frame_id=th_id, modality="thermal", image=image_relpath("thermal", alt, th_id),
-                             camera_id="thermal", pose=th_true, timestamp_s=round(wp.time_s + dt, 4), **th_common))
-            tasks.append(FrameTask(th_id, "thermal", int(alt), cams["thermal"], th_true, (cfg.seed, 2, int(alt), wp.index)))
+            recorded.append(_row(th_id, "thermal", alt, th_recorded, wp.time_s, rgb_id))
+            true.append(_row(th_id, "thermal", alt, th_true, wp.time_s + dt, rgb_id))
+            tasks.append(FrameTask(th_id, "thermal", alt, cams["thermal"], th_true, (cfg.seed, 2, alt, wp.index)))
     return tasks, recorded, true
 
 

@@ -16,7 +16,7 @@ import open3d as o3d
 
 from ..camera import Camera, Pose
 from ..taxonomy import Taxonomy
-from .shading import shadow_rays, surface_attributes
+from .shading import apply_shadow_map, surface_attributes
 from .world import MATERIALS, Raster, World
 
 SUN = np.array([0.35, 0.25, 0.9]) / np.linalg.norm([0.35, 0.25, 0.9])
@@ -24,6 +24,7 @@ SKY_RGB = (135, 170, 210)
 PAINT_RGB = (232, 232, 226)
 AMBIENT = 0.42
 THERMAL_RANGE_C = (0.0, 60.0)   # temperature mapped to DN 0..255
+SHADOW_MAP_RES_M = 0.08  # sun depth-map texel; filtered, so shadow edges stay smooth
 
 
 @dataclass
@@ -61,6 +62,34 @@ class Renderer:
             i = taxonomy.id_of(name)
             self.albedo_lut[i], self.texture_lut[i], self.temperature_lut[i] = m["albedo"], m["texture"], m["temperature_c"]
         self._rays: dict[Camera, np.ndarray] = {}
+        self.sun_depth, self.sun_frame = self._sun_depth_map()
+
+    def _sun_depth_map(self):
+        """Depth of the world seen from the sun (orthographic): cast shadows for every view at the
+        cost of one ray per map cell, once, instead of one shadow ray per pixel and frame."""
+        sun = SUN
+        e1 = np.cross([0.0, 0.0, 1.0], sun)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(sun, e1)
+        lo = self.world.terrain_vertices.min(axis=0)
+        hi = np.maximum(self.world.terrain_vertices.max(axis=0),
+                        self.world.object_vertices.max(axis=0) if len(self.world.object_vertices) else lo)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        a, b, h = corners @ e1, corners @ e2, corners @ sun
+        top = h.max() + 1.0
+        n_a = int(np.ceil((a.max() - a.min()) / SHADOW_MAP_RES_M))
+        n_b = int(np.ceil((b.max() - b.min()) / SHADOW_MAP_RES_M))
+        ga = a.min() + (np.arange(n_a) + 0.5) * SHADOW_MAP_RES_M
+        gb = b.min() + (np.arange(n_b) + 0.5) * SHADOW_MAP_RES_M
+        depth = np.empty((n_b, n_a), np.float32)
+        for i0 in range(0, n_b, 512):  # in bands, to bound memory
+            A, B = np.meshgrid(ga, gb[i0:i0 + 512])
+            origins = A[..., None] * e1 + B[..., None] * e2 + top * sun
+            rays = np.concatenate([origins, np.broadcast_to(-sun, origins.shape)], axis=-1).astype(np.float32)
+            t = self.scene.cast_rays(o3d.core.Tensor(rays.reshape(-1, 6)), nthreads=self.threads)["t_hit"].numpy()
+            depth[i0:i0 + 512] = np.minimum(t, 1e6).reshape(A.shape)
+        frame = np.array([e1, e2, sun, [a.min(), b.min(), top]], np.float64)
+        return depth, frame
 
     def _camera_rays(self, camera: Camera) -> np.ndarray:
         if camera not in self._rays:
@@ -71,7 +100,7 @@ class Renderer:
         dirs = self._camera_rays(camera).reshape(-1, 3) @ pose.R.astype(np.float32)  # R^T d, row form
         origin = pose.center.astype(np.float32)
         rays = np.concatenate([np.broadcast_to(origin, dirs.shape), dirs], axis=1)
-        ans = self.scene.cast_rays(o3d.core.Tensor(rays), nthreads=self.threads)
+        ans = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.threads)
         w = self.world
         depth, labels, points, normals, albedo, coarse, cos_sun = surface_attributes(
             ans["t_hit"].numpy(), ans["geometry_ids"].numpy(), ans["primitive_ids"].numpy(),
@@ -80,10 +109,7 @@ class Renderer:
             w.object_classes, w.object_albedo, self.albedo_lut, self.texture_lut,
             np.asarray(SKY_RGB, np.float32), np.asarray(PAINT_RGB, np.float32), SUN.astype(np.float32))
 
-        # Cast shadows: one ray towards the sun from every surface that faces it.
-        rays, lit = shadow_rays(points, normals, cos_sun, SUN.astype(np.float32))
-        occluded = self.scene.test_occlusions(o3d.core.Tensor(rays), nthreads=self.threads).numpy()
-        cos_sun[lit[occluded]] = 0.0
+        apply_shadow_map(points, cos_sun, self.sun_depth, self.sun_frame, SHADOW_MAP_RES_M, 0.05)
 
         shape = (camera.height, camera.width)
         return SurfaceHits(depth=depth.reshape(shape), labels=labels.reshape(shape), points=points.reshape(shape + (3,)),

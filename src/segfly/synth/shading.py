@@ -95,13 +95,29 @@ def surface_attributes(t_hit, geometry, primitive, normals, dirs, origin, terrai
 
 
 @njit(cache=True)
-def shadow_rays(points, normals, cos_sun, sun, offset=0.05):
-    """Rays towards the sun from every surface that faces it, and the pixel index of each."""
-    index = np.flatnonzero(cos_sun > 0)
-    rays = np.empty((index.shape[0], 6), np.float32)
-    for m in range(index.shape[0]):
-        k = index[m]
-        for a in range(3):
-            rays[m, a] = points[k, a] + offset * normals[k, a]
-            rays[m, 3 + a] = sun[a]
-    return rays, index
+def apply_shadow_map(points, cos_sun, sun_depth, frame, res, bias):
+    """Scale ``cos_sun`` by how much of the point the sun's depth map sees (0 = in shadow).
+
+    ``frame`` rows: e1, e2 (map axes), sun direction, and (a0, b0, height) of the map's plane.
+    """
+    e1, e2, sun, geo = frame[0], frame[1], frame[2], frame[3]
+    for k in range(points.shape[0]):
+        if cos_sun[k] <= 0:
+            continue
+        p0, p1, p2 = points[k, 0], points[k, 1], points[k, 2]
+        a = p0 * e1[0] + p1 * e1[1] + p2 * e1[2]
+        b = p0 * e2[0] + p1 * e2[1] + p2 * e2[2]
+        along = geo[2] - (p0 * sun[0] + p1 * sun[1] + p2 * sun[2])  # distance from the map plane
+        # Bilinear percentage-closer filtering: the lit fraction of the four nearest texels gives
+        # soft, world-anchored shadow edges instead of texel-sized steps.
+        c = (a - geo[0]) / res - 0.5
+        r = (b - geo[1]) / res - 0.5
+        j, i = int(np.floor(c)), int(np.floor(r))
+        if i < 0 or j < 0 or i + 1 >= sun_depth.shape[0] or j + 1 >= sun_depth.shape[1]:
+            continue
+        fc, fr = c - j, r - i
+        # the bias grows on surfaces the sun grazes, where depth varies most within a texel
+        limit = along - (bias + 2.0 * res / max(cos_sun[k], 0.2))
+        lit = ((sun_depth[i, j] >= limit) * (1 - fc) * (1 - fr) + (sun_depth[i, j + 1] >= limit) * fc * (1 - fr)
+               + (sun_depth[i + 1, j] >= limit) * (1 - fc) * fr + (sun_depth[i + 1, j + 1] >= limit) * fc * fr)
+        cos_sun[k] *= lit

@@ -206,179 +206,177 @@ def _paint_ground(lay: _Layout, rng) -> dict:
 
 
 # --------------------------------------------------------------------------- objects
-def _place(lay: _Layout, rng, length, width, clearance, tries=200, region=None):
-    """Random free footprint (cx, cy, yaw) inside the flown area, or None."""
-    x0, x1, y0, y1 = region or (length, lay.size - length, length, lay.size - length)
-    if x1 <= x0 or y1 <= y0:
-        return None  # the world is too small for this footprint
-    for _ in range(tries):
-        cx, cy, yaw = rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(0, np.pi)
-        mask = lay.polygon_mask(_rect_corners(cx, cy, length, width, yaw))
-        if lay.is_free(mask, clearance):
-            lay.blocked[mask] = 1
-            return cx, cy, yaw
-    return None
+class _Objects:
+    """Places the world's objects on the painted ground, in a fixed order (so a seed fixes them)."""
 
+    def __init__(self, lay: _Layout, rng, ground: dict, height_at, tax: Taxonomy, mesh: MeshBuilder):
+        self.lay, self.rng, self.ground, self.height_at, self.mesh = lay, rng, ground, height_at, mesh
+        self.id = tax.id_of
+        self.counts: dict[str, int] = {}
 
-def _colour(name, rng, spread=0.12):
-    base = np.asarray(MATERIALS[name]["albedo"], np.float32)
-    return np.clip(base * rng.uniform(1 - spread, 1 + spread, 3), 0, 255)
+    def add(self, shape, name: str, colour, label: str | None = None):
+        self.mesh.add(shape, self.id(name), colour)
+        if label is not None:
+            self.counts[label] = self.counts.get(label, 0) + 1
 
+    def colour(self, name, spread=0.12):
+        base = np.asarray(MATERIALS[name]["albedo"], np.float32)
+        return np.clip(base * self.rng.uniform(1 - spread, 1 + spread, 3), 0, 255)
 
-def _add_objects(lay: _Layout, rng, ground: dict, height_at, tax: Taxonomy, mesh: MeshBuilder) -> dict:
-    cid = tax.id_of
-    counts = {}
+    def base_z(self, cx, cy, r):
+        """Ground under a footprint of radius r, sunk slightly so no gap shows under walls."""
+        xs, ys = cx + np.array([-r, r, 0, 0, 0]), cy + np.array([0, 0, -r, r, 0])
+        return float(np.min(self.height_at(xs, ys))) - 0.2
 
-    def count(name):
-        counts[name] = counts.get(name, 0) + 1
+    def place(self, length, width, clearance, tries=200):
+        """A random free footprint (cx, cy, yaw) inside the flown area, marked taken; or None."""
+        lo, hi = length, self.lay.size - length
+        if hi <= lo:
+            return None  # the world is too small for this footprint
+        for _ in range(tries):
+            cx, cy, yaw = self.rng.uniform(lo, hi), self.rng.uniform(lo, hi), self.rng.uniform(0, np.pi)
+            mask = self.lay.polygon_mask(_rect_corners(cx, cy, length, width, yaw))
+            if self.lay.is_free(mask, clearance):
+                self.lay.blocked[mask] = 1
+                return cx, cy, yaw
+        return None
 
-    def base_z(cx, cy, r):
-        xs = cx + np.array([-r, r, 0, 0, 0]); ys = cy + np.array([0, 0, -r, r, 0])
-        return float(np.min(height_at(xs, ys))) - 0.2  # sink slightly: no gap under walls
+    def buildings(self, n=9):
+        """Walls are 'building', roofs 'roof' (flat or gabled)."""
+        rng = self.rng
+        for _ in range(n):
+            length, width = rng.uniform(10, 22), rng.uniform(8, 14)
+            spot = self.place(length, width, clearance=3.0)
+            if spot is None:
+                continue
+            cx, cy, yaw = spot
+            z0, h = self.base_z(cx, cy, max(length, width) / 2), rng.uniform(4, 12)
+            walls = self.colour("building")
+            roof = self.colour("roof", 0.3) if rng.random() < 0.6 else self.colour("gravel")
+            v, t = shapes.box((cx, cy), z0, (length, width, h), yaw)
+            self.add((v, t[4:]), "building", walls, "building")  # box faces: bottom 0-1, top 2-3, walls 4-
+            if rng.random() < 0.5:
+                self.add((v, t[2:4]), "roof", roof)
+            else:
+                slopes, gables = shapes.gable_roof((cx, cy), z0 + h, length, width, rng.uniform(2, 4), yaw)
+                self.add(slopes, "roof", roof)
+                self.add(gables, "building", walls)
 
-    # Buildings: walls are 'building', roofs 'roof' (flat or gabled).
-    for _ in range(9):
-        length, width = rng.uniform(10, 22), rng.uniform(8, 14)
-        spot = _place(lay, rng, length, width, clearance=3.0)
-        if spot is None:
-            continue
-        cx, cy, yaw = spot
-        z0, h = base_z(cx, cy, max(length, width) / 2), rng.uniform(4, 12)
-        walls = _colour("building", rng)
-        roof = _colour("roof", rng, 0.3) if rng.random() < 0.6 else _colour("gravel", rng)
-        v, t = shapes.box((cx, cy), z0, (length, width, h), yaw)
-        side = t[4:]  # box faces: bottom (0,1), top (2,3), walls (4..)
-        mesh.add((v, side), cid("building"), walls)
-        if rng.random() < 0.5:
-            mesh.add((v, t[2:4]), cid("roof"), roof)
-        else:
-            slopes, gables = shapes.gable_roof((cx, cy), z0 + h, length, width, rng.uniform(2, 4), yaw)
-            mesh.add(slopes, cid("roof"), roof)
-            mesh.add(gables, cid("building"), walls)
-        count("building")
+    def construction_site(self):
+        """Material piles, a crane, containers (ground obstacles) and a truck."""
+        rng, (sx, sy) = self.rng, self.ground["site"]
+        for _ in range(3):
+            px, py, r = sx + rng.uniform(4, 26), sy + rng.uniform(4, 20), rng.uniform(1.5, 3.0)
+            pile = shapes.blob((px, py, self.base_z(px, py, r) + 0.2), (r, r * rng.uniform(0.8, 1.2), r * 0.6), rng)
+            self.add(pile, "construction", self.colour("construction"), "construction pile")
+        mx, my = sx + 24.0, sy + 19.0
+        mz = self.base_z(mx, my, 1.0)
+        self.add(shapes.box((mx, my), mz, (1.6, 1.6, 24.0)), "crane", self.colour("crane", 0.05), "crane")
+        jib = rng.uniform(0, 2 * np.pi)
+        jx, jy = mx + 9.0 * np.cos(jib), my + 9.0 * np.sin(jib)
+        self.add(shapes.box((jx, jy), mz + 24.0, (30.0, 1.2, 1.4), jib), "crane", self.colour("crane", 0.05))
+        for k in range(3):
+            ox, oy = sx + 3.0 + 7.0 * k, sy + 2.5
+            self.add(shapes.box((ox, oy), self.base_z(ox, oy, 3), (6.0, 2.4, 2.6)), "ground_obstacle",
+                     self.colour("ground_obstacle", 0.25), "ground_obstacle")
+        tx, ty = sx + 8.0, sy + 12.0
+        self.add(shapes.box((tx, ty), self.base_z(tx, ty, 5), (10.0, 2.5, 3.4), rng.uniform(0, np.pi)), "truck",
+                 self.colour("truck"), "truck")
 
-    # Construction site: material piles, a crane, containers (ground obstacles), a truck.
-    sx, sy = ground["site"]
-    for _ in range(3):
-        px, py = sx + rng.uniform(4, 26), sy + rng.uniform(4, 20)
-        r = rng.uniform(1.5, 3.0)
-        mesh.add(shapes.blob((px, py, base_z(px, py, r) + 0.2), (r, r * rng.uniform(0.8, 1.2), r * 0.6), rng),
-                 cid("construction"), _colour("construction", rng))
-        count("construction pile")
-    mx, my = sx + 24.0, sy + 19.0
-    mz = base_z(mx, my, 1.0)
-    mesh.add(shapes.box((mx, my), mz, (1.6, 1.6, 24.0)), cid("crane"), _colour("crane", rng, 0.05))
-    jib_yaw = rng.uniform(0, 2 * np.pi)
-    jx, jy = mx + 9.0 * np.cos(jib_yaw), my + 9.0 * np.sin(jib_yaw)
-    mesh.add(shapes.box((jx, jy), mz + 24.0, (30.0, 1.2, 1.4), jib_yaw), cid("crane"), _colour("crane", rng, 0.05))
-    count("crane")
-    for k in range(3):
-        ox, oy = sx + 3.0 + 7.0 * k, sy + 2.5
-        mesh.add(shapes.box((ox, oy), base_z(ox, oy, 3), (6.0, 2.4, 2.6)), cid("ground_obstacle"),
-                 _colour("ground_obstacle", rng, 0.25))
-        count("ground_obstacle")
-    tx, ty = sx + 8.0, sy + 12.0
-    mesh.add(shapes.box((tx, ty), base_z(tx, ty, 5), (10.0, 2.5, 3.4), rng.uniform(0, np.pi)), cid("truck"),
-             _colour("truck", rng))
-    count("truck")
+    def car(self, x, y, heading):
+        colour = self.rng.choice([[200, 200, 205], [30, 30, 35], [150, 20, 25], [40, 60, 120], [160, 160, 165]])
+        colour = np.asarray(colour, np.float32) * self.rng.uniform(0.9, 1.1)
+        z0 = self.base_z(x, y, 2)
+        self.add(shapes.box((x, y), z0 + 0.2, (4.4, 1.8, 0.9), heading), "vehicle", colour, "vehicle")
+        self.add(shapes.box((x, y), z0 + 1.1, (2.4, 1.6, 0.55), heading, top_scale=0.85), "vehicle", colour * 0.6)
 
-    # Vehicles on the parking lot (in bays) and on the roads; trucks on the north-south road.
-    lx, ly = ground["lot"]
-    bays = rng.choice(11, size=7, replace=False)
-    for i, bay in enumerate(bays):
-        bx = lx + 1.3 + 2.6 * bay
-        by = ly + 2.7 if i % 2 == 0 else ly + 15.3
-        _add_car(mesh, rng, cid("vehicle"), bx, by, np.pi / 2, base_z(bx, by, 2))
-        count("vehicle")
-    for k in range(4):
-        x = rng.uniform(0.05, 0.95) * lay.size
-        y = ground["y_road"] + ground["bend"] * np.sin(x / 35.0) + (1.7 if k % 2 else -1.7)
-        heading = np.arctan(ground["bend"] / 35.0 * np.cos(x / 35.0))
-        _add_car(mesh, rng, cid("vehicle"), x, y, heading, base_z(x, y, 2))
-        count("vehicle")
-    for k in range(2):
-        x, y = ground["x_road"] + (1.8 if k else -1.8), rng.uniform(0.1, 0.9) * lay.size
-        mesh.add(shapes.box((x, y), base_z(x, y, 5), (10.0, 2.5, 3.5), np.pi / 2), cid("truck"), _colour("truck", rng))
-        count("truck")
+    def traffic(self):
+        """Cars in the parking bays and on the roads; trucks on the north-south road."""
+        rng, g = self.rng, self.ground
+        lx, ly = g["lot"]
+        for i, bay in enumerate(rng.choice(11, size=7, replace=False)):
+            self.car(lx + 1.3 + 2.6 * bay, ly + 2.7 if i % 2 == 0 else ly + 15.3, np.pi / 2)
+        for k in range(4):
+            x = rng.uniform(0.05, 0.95) * self.lay.size
+            y = g["y_road"] + g["bend"] * np.sin(x / 35.0) + (1.7 if k % 2 else -1.7)
+            self.car(x, y, np.arctan(g["bend"] / 35.0 * np.cos(x / 35.0)))
+        for k in range(2):
+            x, y = g["x_road"] + (1.8 if k else -1.8), rng.uniform(0.1, 0.9) * self.lay.size
+            self.add(shapes.box((x, y), self.base_z(x, y, 5), (10.0, 2.5, 3.5), np.pi / 2), "truck",
+                     self.colour("truck"), "truck")
 
-    # Cable towers on a line across the area, with sagging cables between their tops.
-    tower_y = rng.uniform(0.85, 0.93) * lay.size
-    tops = []
-    for x in np.linspace(0.12, 0.88, 3) * lay.size:
-        z0 = base_z(x, tower_y, 1.5)
-        mesh.add(shapes.box((x, tower_y), z0, (3.0, 3.0, 18.0), 0.0, top_scale=0.35), cid("cable_tower"),
-                 _colour("cable_tower", rng, 0.05))
-        mesh.add(shapes.box((x, tower_y), z0 + 17.0, (0.6, 6.0, 0.5)), cid("cable_tower"), _colour("cable_tower", rng, 0.05))
-        tops.append((x, z0 + 17.5))
-        lay.blocked[lay.disk(x, tower_y, 3.0)] = 1
-        count("cable_tower")
-    for (xa, za), (xb, zb) in zip(tops[:-1], tops[1:]):
-        for dy in (-2.5, 0.0, 2.5):
-            s = np.linspace(0, 1, 13)
-            pts = np.c_[xa + (xb - xa) * s, np.full_like(s, tower_y + dy), za + (zb - za) * s - 4.0 * s * (1 - s)]
-            for p0, p1 in zip(pts[:-1], pts[1:]):
-                mesh.add(shapes.cylinder(p0, p1, 0.08, sides=6), cid("cable"), _colour("cable", rng, 0.0))
-            count("cable")
+    def power_line(self):
+        """Cable towers on a line across the area, with three sagging cables between their tops."""
+        tower_y = self.rng.uniform(0.85, 0.93) * self.lay.size
+        tops = []
+        for x in np.linspace(0.12, 0.88, 3) * self.lay.size:
+            z0 = self.base_z(x, tower_y, 1.5)
+            steel = self.colour("cable_tower", 0.05)
+            self.add(shapes.box((x, tower_y), z0, (3.0, 3.0, 18.0), 0.0, top_scale=0.35), "cable_tower", steel,
+                     "cable_tower")
+            self.add(shapes.box((x, tower_y), z0 + 17.0, (0.6, 6.0, 0.5)), "cable_tower", steel)
+            tops.append((x, z0 + 17.5))
+            self.lay.blocked[self.lay.disk(x, tower_y, 3.0)] = 1
+        s = np.linspace(0, 1, 13)
+        for (xa, za), (xb, zb) in zip(tops[:-1], tops[1:]):
+            for dy in (-2.5, 0.0, 2.5):
+                pts = np.c_[xa + (xb - xa) * s, np.full_like(s, tower_y + dy), za + (zb - za) * s - 4.0 * s * (1 - s)]
+                for p0, p1 in zip(pts[:-1], pts[1:]):
+                    self.add(shapes.cylinder(p0, p1, 0.08, sides=6), "cable", self.colour("cable", 0.0))
+                self.counts["cable"] = self.counts.get("cable", 0) + 1
 
-    # Trees (trunk + crown), bushes, rocks: in free ground.
-    for _ in range(45):
-        r = rng.uniform(2.0, 4.0)
-        spot = _place(lay, rng, 2 * r, 2 * r, clearance=0.5, tries=50)
-        if spot is None:
-            continue
-        x, y, _ = spot
-        z0 = base_z(x, y, 0.5)
-        trunk_h = rng.uniform(1.5, 3.5)
-        mesh.add(shapes.cylinder((x, y, z0), (x, y, z0 + trunk_h + r), 0.25), cid("tree"), _colour("tree", rng) * 0.7)
-        mesh.add(shapes.blob((x, y, z0 + trunk_h + r * 0.8), (r, r, r * 0.85), rng, 0.25), cid("tree"), _colour("tree", rng))
-        count("tree")
-    for _ in range(60):
-        r = rng.uniform(0.6, 1.4)
-        spot = _place(lay, rng, 2 * r, 2 * r, clearance=0.2, tries=30)
-        if spot is None:
-            continue
-        x, y, _ = spot
-        mesh.add(shapes.blob((x, y, base_z(x, y, r) + 0.2), (r, r * 0.8, r * 0.6), rng, 0.3),
-                 cid("vegetation"), _colour("vegetation", rng))
-        count("vegetation bush")
-    for _ in range(7):
-        r = rng.uniform(0.5, 1.2)
-        spot = _place(lay, rng, 2 * r, 2 * r, clearance=0.2, tries=30)
-        if spot is None:
-            continue
-        x, y, _ = spot
-        mesh.add(shapes.blob((x, y, base_z(x, y, r)), (r, r * 0.8, r * 0.55), rng, 0.35, subdivisions=1),
-                 cid("rock"), _colour("rock", rng))
-        count("rock")
+    def blobs(self, n, radius, name, shape, lift=0.0, roughness=0.25, clearance=0.2, subdivisions=2):
+        """Irregular objects (bushes, rocks) of radius in ``radius`` with (x, y, z) scales ``shape``."""
+        for _ in range(n):
+            r = self.rng.uniform(*radius)
+            spot = self.place(2 * r, 2 * r, clearance=clearance, tries=30)
+            if spot is not None:
+                x, y, _ = spot
+                self.add(shapes.blob((x, y, self.base_z(x, y, r) + lift), np.multiply(r, shape), self.rng,
+                                     roughness, subdivisions), name, self.colour(name), name)
 
-    # Ground obstacles (barriers, bins), people and bicycles on the walkways.
-    for _ in range(6):
-        spot = _place(lay, rng, 2.0, 0.6, clearance=0.3, tries=40)
-        if spot:
-            x, y, yaw = spot
-            mesh.add(shapes.box((x, y), base_z(x, y, 1), (2.0, 0.6, 1.0), yaw), cid("ground_obstacle"),
-                     _colour("ground_obstacle", rng, 0.3))
-            count("ground_obstacle")
-    walk_y = ground["y_road"] - ground["half"] - 1.0
-    for k in range(6):
-        x = rng.uniform(0.05, 0.95) * lay.size
-        y = walk_y + ground["bend"] * np.sin(x / 35.0)
-        mesh.add(shapes.box((x, y), base_z(x, y, 0.3), (0.5, 0.35, 1.75), rng.uniform(0, np.pi)),
-                 cid("person"), _colour("person", rng, 0.4))
-        count("person")
-    for k in range(3):
-        x, y = ground["x_road"] + ground["half"] + 1.0, rng.uniform(0.1, 0.9) * lay.size
-        mesh.add(shapes.box((x, y), base_z(x, y, 1), (1.7, 0.2, 1.0), np.pi / 2 + rng.normal(0, 0.2)),
-                 cid("bicycle"), _colour("bicycle", rng, 0.3))
-        count("bicycle")
-    return counts
+    def trees(self, n=45):
+        for _ in range(n):
+            r = self.rng.uniform(2.0, 4.0)
+            spot = self.place(2 * r, 2 * r, clearance=0.5, tries=50)
+            if spot is None:
+                continue
+            x, y, _ = spot
+            z0, trunk = self.base_z(x, y, 0.5), self.rng.uniform(1.5, 3.5)
+            self.add(shapes.cylinder((x, y, z0), (x, y, z0 + trunk + r), 0.25), "tree", self.colour("tree") * 0.7)
+            crown = shapes.blob((x, y, z0 + trunk + r * 0.8), (r, r, r * 0.85), self.rng, 0.25)
+            self.add(crown, "tree", self.colour("tree"), "tree")
 
+    def street_objects(self):
+        """Barriers and bins (ground obstacles); people and bicycles on the walkways (rare classes)."""
+        rng, g = self.rng, self.ground
+        for _ in range(6):
+            spot = self.place(2.0, 0.6, clearance=0.3, tries=40)
+            if spot:
+                x, y, yaw = spot
+                self.add(shapes.box((x, y), self.base_z(x, y, 1), (2.0, 0.6, 1.0), yaw), "ground_obstacle",
+                         self.colour("ground_obstacle", 0.3), "ground_obstacle")
+        walk_y = g["y_road"] - g["half"] - 1.0
+        for _ in range(6):
+            x = rng.uniform(0.05, 0.95) * self.lay.size
+            y = walk_y + g["bend"] * np.sin(x / 35.0)
+            self.add(shapes.box((x, y), self.base_z(x, y, 0.3), (0.5, 0.35, 1.75), rng.uniform(0, np.pi)),
+                     "person", self.colour("person", 0.4), "person")
+        for _ in range(3):
+            x, y = g["x_road"] + g["half"] + 1.0, rng.uniform(0.1, 0.9) * self.lay.size
+            self.add(shapes.box((x, y), self.base_z(x, y, 1), (1.7, 0.2, 1.0), np.pi / 2 + rng.normal(0, 0.2)),
+                     "bicycle", self.colour("bicycle", 0.3), "bicycle")
 
-def _add_car(mesh, rng, class_id, x, y, heading, z0):
-    colour = rng.choice([[200, 200, 205], [30, 30, 35], [150, 20, 25], [40, 60, 120], [160, 160, 165]])
-    colour = np.asarray(colour, np.float32) * rng.uniform(0.9, 1.1)
-    mesh.add(shapes.box((x, y), z0 + 0.2, (4.4, 1.8, 0.9), heading), class_id, colour)
-    mesh.add(shapes.box((x, y), z0 + 1.1, (2.4, 1.6, 0.55), heading, top_scale=0.85), class_id, colour * 0.6)
+    def populate(self) -> dict:
+        self.buildings()
+        self.construction_site()
+        self.traffic()
+        self.power_line()
+        self.trees()
+        self.blobs(60, (0.6, 1.4), "vegetation", (1.0, 0.8, 0.6), lift=0.2, roughness=0.3)
+        self.blobs(7, (0.5, 1.2), "rock", (1.0, 0.8, 0.55), roughness=0.35, subdivisions=1)
+        self.street_objects()
+        return self.counts
 
 
 # --------------------------------------------------------------------------- terrain
@@ -412,9 +410,9 @@ def generate_world(seed: int, taxonomy: Taxonomy, size: float = 150.0, margin: f
     lay = _Layout(rng, taxonomy, size, margin, layout_res)
     ground = _paint_ground(lay, rng)
     heights, tv, tt = _terrain(rng, lay, size, margin)
-    height_at = lambda x, y: heights.sample(np.asarray(x, np.float64), np.asarray(y, np.float64), cv2.INTER_LINEAR)
     mesh = MeshBuilder()
-    counts = _add_objects(lay, rng, ground, height_at, taxonomy, mesh)
+    height_at = lambda x, y: heights.sample(x, y, cv2.INTER_LINEAR)  # noqa: E731
+    counts = _Objects(lay, rng, ground, height_at, taxonomy, mesh).populate()
     ov, ot, oc, oa = mesh.arrays()
     n_tex = int(round((size + 2 * margin) / texture_res))
     tex = fractal_noise(np.random.default_rng([seed, 1]), (n_tex, n_tex), texture_res)
