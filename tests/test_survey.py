@@ -68,6 +68,13 @@ def test_pose_row_without_image(survey_copy, taxonomy):
     assert_problem(survey_copy, taxonomy, "ghost", "does not exist")
 
 
+def test_pose_row_with_no_image_path(survey_copy, taxonomy):
+    poses = pd.read_csv(survey_copy / "poses.csv")
+    poses.loc[3, "image"] = None
+    poses.to_csv(survey_copy / "poses.csv", index=False)
+    assert_problem(survey_copy, taxonomy, "line 5", "no image path given")
+
+
 def test_unknown_camera_and_bad_pose_values(survey_copy, taxonomy):
     poses = pd.read_csv(survey_copy / "poses.csv")
     poses.loc[0, "camera_id"] = "drone2"

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import Camera, Pose, project
+from .camera import Pose, project
+from .synth.generate import SynthConfig
 from .taxonomy import Taxonomy
 
 REPO_TAXONOMY = Path(__file__).resolve().parents[2] / "config" / "taxonomy.yaml"
-RGB = Camera(1000, 750, 760.0, 760.0, 501.3, 376.2, (-0.09, 0.05, 8e-4, -5e-4, -0.01))
-THERMAL = Camera(640, 512, 720.0, 720.0, 322.4, 254.1, (-0.24, 0.14, 1e-3, 1.2e-3, -0.04))
+CAMERAS = SynthConfig(thermal=True).cameras()  # the synthetic survey's default RGB and thermal cameras
+RGB, THERMAL = CAMERAS["rgb"], CAMERAS["thermal"]
 
 
 def _best_of(fn, repeats: int) -> float:

@@ -107,6 +107,8 @@ def _check_rows(poses: pd.DataFrame, cameras: dict[str, Camera], root: Path) -> 
         problems.append(f"{csv}: frame_id {dup} appears more than once")
     for i, row in enumerate(poses.itertuples(index=False), start=2):  # line 1 is the header
         where = f"{csv} line {i} ({row.frame_id})"
+        if not isinstance(row.image, str) or not row.image.strip():
+            problems.append(f"{where}: no image path given")
         if row.modality not in MODALITIES:
             problems.append(f"{where}: modality {row.modality!r} is not one of {MODALITIES}")
         if row.camera_id not in cameras:
@@ -138,6 +140,8 @@ def _check_images(poses: pd.DataFrame, cameras: dict[str, Camera], root: Path, d
     csv = root / "poses.csv"
     existing = []
     for row in poses.itertuples(index=False):
+        if not isinstance(row.image, str):
+            continue  # reported by _check_rows
         if not (root / row.image).is_file():
             problems.append(f"{csv}: frame {row.frame_id}: image {root / row.image} does not exist")
         else:
@@ -160,7 +164,7 @@ def _check_images(poses: pd.DataFrame, cameras: dict[str, Camera], root: Path, d
                 problems.append(f"{root / row.image}: image is {size[0]}x{size[1]} but camera "
                                 f"{row.camera_id} is {camera.width}x{camera.height}")
 
-    referenced = {(root / p).resolve() for p in poses.image}
+    referenced = {(root / p).resolve() for p in poses.image if isinstance(p, str)}
     images_dir = root / "images"
     if images_dir.is_dir():
         for path in sorted(images_dir.rglob("*")):

@@ -61,6 +61,16 @@ def synth_settings(wildcards):
     return settings
 
 
+def synth_mem_mb(wildcards, threads):
+    """Per rendering process: world, sun map and buffers of about 150 bytes per pixel of the larger camera."""
+    s = synth_settings(wildcards)
+    cameras = [s.get("rgb_camera", {"width": 1000, "height": 750})]
+    if s["thermal"]:
+        cameras.append(s.get("thermal_camera", {"width": 640, "height": 512}))
+    pixels = max(c["width"] * c["height"] for c in cameras)
+    return int(1500 + threads * (1000 + 150 * pixels / 1e6))
+
+
 def synth_frame_estimate(wildcards):
     """Frames a synthetic scene will have (for resources); flights scale with area / altitude^2."""
     s = synth_settings(wildcards)

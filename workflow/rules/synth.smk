@@ -11,7 +11,7 @@ rule synth_survey:
         scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
     threads: 8
     resources:
-        mem_mb=lambda wc, threads: 2500 + 700 * threads,
+        mem_mb=synth_mem_mb,
         runtime=lambda wc: 10 + synth_frame_estimate(wc) // 60,
     conda:
         CONDA_ENV
