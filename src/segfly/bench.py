@@ -58,7 +58,7 @@ def bench_render(repeats: int) -> None:
         renderer.cast(cam, pose)  # ray directions cached, numba compiled
         t = _best_of(lambda: shade(renderer.cast(cam, pose), rng), repeats)
         print(f"render {name:<8} {cam.width}x{cam.height}, 1 thread  {t * 1e3:8.1f} ms  "
-              f"{cam.width * cam.height / t / 1e6:6.2f} Mrays/s (plus shadow rays)")
+              f"{cam.width * cam.height / t / 1e6:6.2f} Mrays/s (plus sun-map shadows)")
 
 
 def main(argv=None) -> None:

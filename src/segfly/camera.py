@@ -25,32 +25,93 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 DIST_NAMES = ("k1", "k2", "p1", "p2", "k3")
 
 
 # --------------------------------------------------------------------------- distortion
+# One implementation, compiled: the scalar model below is used by every vectorised function.
+# Single-threaded on purpose: jobs run in parallel (Snakemake, forked renderers), and numba's
+# thread pools are not safe across fork.
+@njit(inline="always", cache=True)
+def _distort_xy(x, y, k1, k2, p1, p2, k3):
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    return (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+
+
+@njit(inline="always", cache=True)
+def _undistort_xy(xd, yd, k1, k2, p1, p2, k3, iterations, tol):
+    """Newton's method on the 2x2 system distort(x, y) = (xd, yd), started at (xd, yd)."""
+    x, y = xd, yd
+    for _ in range(iterations):
+        fx, fy = _distort_xy(x, y, k1, k2, p1, p2, k3)
+        ex, ey = fx - xd, fy - yd
+        if abs(ex) < tol and abs(ey) < tol:
+            return x, y
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
+        j11 = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
+        j12 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
+        j22 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
+        det = j11 * j22 - j12 * j12  # the Jacobian is symmetric
+        x -= (j22 * ex - j12 * ey) / det
+        y -= (-j12 * ex + j11 * ey) / det
+    fx, fy = _distort_xy(x, y, k1, k2, p1, p2, k3)
+    if abs(fx - xd) > 1e-9 or abs(fy - yd) > 1e-9:
+        return np.nan, np.nan  # outside the invertible part of the lens
+    return x, y
+
+
+@njit(cache=True)
+def _distort_many(xy, dist):
+    out = np.empty_like(xy)
+    for i in range(xy.shape[0]):
+        out[i, 0], out[i, 1] = _distort_xy(xy[i, 0], xy[i, 1], dist[0], dist[1], dist[2], dist[3], dist[4])
+    return out
+
+
+@njit(cache=True)
+def _undistort_many(xy_d, dist, iterations, tol):
+    out = np.empty_like(xy_d)
+    for i in range(xy_d.shape[0]):
+        out[i, 0], out[i, 1] = _undistort_xy(xy_d[i, 0], xy_d[i, 1], dist[0], dist[1], dist[2], dist[3], dist[4],
+                                             iterations, tol)
+    return out
+
+
+@njit(cache=True)
+def _project_many(points, R, t, fx, fy, cx, cy, dist, min_depth):
+    """World points -> (u, v, depth) in one pass over memory."""
+    n = points.shape[0]
+    uv = np.empty((n, 2))
+    depth = np.empty(n)
+    for i in range(n):
+        X, Y, Z = points[i, 0], points[i, 1], points[i, 2]
+        xc = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z + t[0]
+        yc = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z + t[1]
+        zc = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z + t[2]
+        depth[i] = zc
+        if zc <= min_depth:
+            uv[i, 0] = uv[i, 1] = np.nan
+            continue
+        xd, yd = _distort_xy(xc / zc, yc / zc, dist[0], dist[1], dist[2], dist[3], dist[4])
+        uv[i, 0], uv[i, 1] = fx * xd + cx, fy * yd + cy
+    return uv, depth
+
+
+def _flat2(a) -> tuple[np.ndarray, tuple]:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return a.reshape(-1, 2), a.shape
+
+
 def distort(xy: np.ndarray, dist) -> np.ndarray:
     """Apply the radial-tangential model to normalised coordinates ``xy`` (..., 2)."""
-    k1, k2, p1, p2, k3 = (float(d) for d in dist)
-    x, y = xy[..., 0], xy[..., 1]
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    return np.stack([xd, yd], axis=-1)
-
-
-def _distort_jacobian(x, y, dist):
-    k1, k2, p1, p2, k3 = (float(d) for d in dist)
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    dradial = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d radial / d r2
-    j11 = radial + 2.0 * x * x * dradial + 2.0 * p1 * y + 6.0 * p2 * x
-    j12 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
-    j21 = 2.0 * x * y * dradial + 2.0 * p1 * x + 2.0 * p2 * y
-    j22 = radial + 2.0 * y * y * dradial + 6.0 * p1 * y + 2.0 * p2 * x
-    return j11, j12, j21, j22
+    flat, shape = _flat2(xy)
+    return _distort_many(flat, np.asarray(dist, dtype=np.float64)).reshape(shape)
 
 
 def undistort(xy_d: np.ndarray, dist, iterations: int = 20, tol: float = 1e-14) -> np.ndarray:
@@ -59,24 +120,8 @@ def undistort(xy_d: np.ndarray, dist, iterations: int = 20, tol: float = 1e-14) 
     Returns the undistorted normalised coordinates; points where the model is not invertible
     (outside the monotonic part of the lens, which no real image reaches) come back as NaN.
     """
-    xy_d = np.asarray(xy_d, dtype=np.float64)
-    if not np.any(np.asarray(dist, dtype=np.float64)):
-        return xy_d.copy()
-    xy = xy_d.copy()
-    for _ in range(iterations):
-        x, y = xy[..., 0], xy[..., 1]
-        residual = distort(xy, dist) - xy_d
-        j11, j12, j21, j22 = _distort_jacobian(x, y, dist)
-        det = j11 * j22 - j12 * j21
-        dx = (j22 * residual[..., 0] - j12 * residual[..., 1]) / det
-        dy = (-j21 * residual[..., 0] + j11 * residual[..., 1]) / det
-        xy[..., 0] -= dx
-        xy[..., 1] -= dy
-        if np.nanmax(np.abs(residual), initial=0.0) < tol:
-            break
-    bad = np.abs(distort(xy, dist) - xy_d).max(axis=-1) > 1e-9
-    xy[bad] = np.nan
-    return xy
+    flat, shape = _flat2(xy_d)
+    return _undistort_many(flat, np.asarray(dist, dtype=np.float64), iterations, tol).reshape(shape)
 
 
 # --------------------------------------------------------------------------- rotations
@@ -332,9 +377,14 @@ class Camera:
 
 
 # --------------------------------------------------------------------------- world <-> pixels
-def project(points_world: np.ndarray, pose: Pose, camera: Camera):
-    """World points (N, 3) -> pixel coordinates (N, 2) and depth (N,) in ``camera`` at ``pose``."""
-    return camera.project_camera_points(pose.transform(points_world))
+def project(points_world: np.ndarray, pose: Pose, camera: Camera, min_depth: float = 1e-6):
+    """World points (N, 3) -> pixel coordinates (N, 2) and depth (N,) in ``camera`` at ``pose``.
+
+    Points at depth <= ``min_depth`` get NaN pixel coordinates.
+    """
+    points = np.ascontiguousarray(points_world, dtype=np.float64).reshape(-1, 3)
+    return _project_many(points, pose.R, pose.t, camera.fx, camera.fy, camera.cx, camera.cy,
+                         np.asarray(camera.dist), min_depth)
 
 
 def unproject(uv: np.ndarray, depth: np.ndarray, pose: Pose, camera: Camera) -> np.ndarray:
