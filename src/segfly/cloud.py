@@ -1,0 +1,128 @@
+"""Point clouds on disk: PLY (float32 xyz, optional uint8 label, float32 normals, uint8 colours) and a
+visibility sidecar (which frames see each point) as CSR arrays in ``.npz``.
+
+The PLY is binary little-endian with one ``vertex`` element, readable by open3d and CloudCompare;
+the reader also takes ASCII PLY and any scalar vertex properties.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .io import atomic_output
+
+_PLY_TYPES = {"char": "i1", "uchar": "u1", "int8": "i1", "uint8": "u1", "short": "i2", "ushort": "u2",
+              "int16": "i2", "uint16": "u2", "int": "i4", "uint": "u4", "int32": "i4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+class CloudError(ValueError):
+    pass
+
+
+def write_ply(path: str | Path, xyz: np.ndarray, label: np.ndarray | None = None,
+              normals: np.ndarray | None = None, colors: np.ndarray | None = None) -> None:
+    xyz = np.asarray(xyz)
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if normals is not None:
+        fields += [("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4")]
+    if colors is not None:
+        fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    if label is not None:
+        fields += [("label", "u1")]
+    data = np.empty(len(xyz), dtype=fields)
+    data["x"], data["y"], data["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    if normals is not None:
+        data["nx"], data["ny"], data["nz"] = normals[:, 0], normals[:, 1], normals[:, 2]
+    if colors is not None:
+        data["red"], data["green"], data["blue"] = colors[:, 0], colors[:, 1], colors[:, 2]
+    if label is not None:
+        data["label"] = label
+    ply_names = {"<f4": "float", "u1": "uchar"}
+    header = ["ply", "format binary_little_endian 1.0", "comment written by segfly", f"element vertex {len(xyz)}"]
+    header += [f"property {ply_names[t]} {name}" for name, t in fields] + ["end_header"]
+    with atomic_output(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(("\n".join(header) + "\n").encode("ascii"))
+            f.write(data.tobytes())
+
+
+def read_ply(path: str | Path) -> dict[str, np.ndarray]:
+    """Vertex properties of a PLY file: ``xyz`` (N, 3) float64 plus every other property by name."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        if f.readline().strip() != b"ply":
+            raise CloudError(f"{path}: not a PLY file")
+        fmt, count, props, element = None, 0, [], None
+        while True:
+            line = f.readline()
+            if not line:
+                raise CloudError(f"{path}: PLY header has no end_header")
+            words = line.decode("ascii", "replace").split()
+            if not words:
+                continue
+            if words[0] == "format":
+                fmt = words[1]
+            elif words[0] == "element":
+                element = words[1]
+                if element == "vertex":
+                    count = int(words[2])
+            elif words[0] == "property" and element == "vertex":
+                if words[1] == "list":
+                    raise CloudError(f"{path}: list properties on vertices are not supported")
+                props.append((words[2], _PLY_TYPES[words[1]]))
+            elif words[0] == "end_header":
+                break
+        if fmt == "binary_little_endian":
+            data = np.frombuffer(f.read(count * np.dtype([(n, "<" + t) for n, t in props]).itemsize),
+                                 dtype=[(n, "<" + t) for n, t in props], count=count)
+        elif fmt == "ascii":
+            table = np.loadtxt(f, max_rows=count, ndmin=2)
+            data = np.empty(count, dtype=[(n, t) for n, t in props])
+            for k, (n, _) in enumerate(props):
+                data[n] = table[:, k]
+        else:
+            raise CloudError(f"{path}: PLY format {fmt!r} is not supported (binary_little_endian or ascii)")
+    names = [n for n, _ in props]
+    if not {"x", "y", "z"} <= set(names):
+        raise CloudError(f"{path}: vertices need x, y and z properties")
+    out = {"xyz": np.stack([data["x"], data["y"], data["z"]], axis=1).astype(np.float64)}
+    out.update({n: np.asarray(data[n]) for n in names if n not in ("x", "y", "z")})
+    return out
+
+
+@dataclass
+class Visibility:
+    """Which frames see each point: frames ``frame_ids[indices[indptr[i]:indptr[i+1]]]`` see point i."""
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    frame_ids: np.ndarray
+
+    @classmethod
+    def from_pairs(cls, points: np.ndarray, frames: np.ndarray, n_points: int, frame_ids) -> Visibility:
+        order = np.lexsort((frames, points))
+        points, frames = points[order], frames[order]
+        keep = np.ones(len(points), bool)
+        keep[1:] = (points[1:] != points[:-1]) | (frames[1:] != frames[:-1])
+        points, frames = points[keep], frames[keep]
+        indptr = np.zeros(n_points + 1, np.int64)
+        np.add.at(indptr, points + 1, 1)
+        return cls(np.cumsum(indptr), frames.astype(np.int32), np.asarray(frame_ids, dtype=str))
+
+    def seen_by(self, frame_index: int) -> np.ndarray:
+        """Indices of the points that frame ``frame_index`` sees."""
+        rows = np.repeat(np.arange(len(self.indptr) - 1), np.diff(self.indptr))
+        return rows[self.indices == frame_index]
+
+    def save(self, path: str | Path) -> None:
+        from .io import write_npz
+        write_npz(path, indptr=self.indptr, indices=self.indices, frame_ids=self.frame_ids)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Visibility:
+        with np.load(path) as z:
+            return cls(z["indptr"], z["indices"], z["frame_ids"])

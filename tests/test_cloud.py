@@ -1,0 +1,49 @@
+"""PLY and visibility sidecar I/O."""
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from segfly.cloud import CloudError, Visibility, read_ply, write_ply
+
+
+def test_ply_round_trip_and_open3d_reads_it(tmp_path):
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(size=(1000, 3)) * 50
+    label = rng.integers(0, 37, 1000).astype(np.uint8)
+    normals = rng.normal(size=(1000, 3))
+    write_ply(tmp_path / "c.ply", xyz, label=label, normals=normals)
+    back = read_ply(tmp_path / "c.ply")
+    np.testing.assert_allclose(back["xyz"], xyz.astype(np.float32))
+    np.testing.assert_array_equal(back["label"], label)
+    np.testing.assert_allclose(np.c_[back["nx"], back["ny"], back["nz"]], normals.astype(np.float32))
+    theirs = o3d.io.read_point_cloud(str(tmp_path / "c.ply"))
+    np.testing.assert_allclose(np.asarray(theirs.points), xyz.astype(np.float32), atol=1e-6)
+
+
+def test_ascii_ply_is_read(tmp_path):
+    path = tmp_path / "a.ply"
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                    "property float z\nproperty uchar label\nend_header\n1 2 3 6\n4 5 6 16\n")
+    back = read_ply(path)
+    np.testing.assert_array_equal(back["xyz"], [[1, 2, 3], [4, 5, 6]])
+    np.testing.assert_array_equal(back["label"], [6, 16])
+
+
+def test_not_a_ply_names_the_file(tmp_path):
+    path = tmp_path / "x.ply"
+    path.write_text("hello")
+    with pytest.raises(CloudError, match="x.ply: not a PLY file"):
+        read_ply(path)
+
+
+def test_visibility_pairs(tmp_path):
+    points = np.array([0, 2, 2, 0, 2, 3])
+    frames = np.array([1, 0, 1, 1, 0, 2])  # (0,1) and (2,0) appear twice
+    vis = Visibility.from_pairs(points, frames, 4, ["a", "b", "c"])
+    np.testing.assert_array_equal(vis.indptr, [0, 1, 1, 3, 4])
+    np.testing.assert_array_equal(vis.seen_by(1), [0, 2])
+    vis.save(tmp_path / "v.npz")
+    again = Visibility.load(tmp_path / "v.npz")
+    np.testing.assert_array_equal(again.indices, vis.indices)
+    assert list(again.frame_ids) == ["a", "b", "c"]

@@ -1,0 +1,63 @@
+"""Source selection and coverage; oracle geometry on the tiny synthetic survey."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from segfly.manifest import scene_manifest
+from segfly.oracle import oracle_cloud
+from segfly.select import coverage, select_sources
+from segfly.survey import load_cameras, pose_of
+from segfly.synth import truth
+
+
+def grid_frames(step=10.0, n=11, altitude=50):
+    xs = np.arange(n) * step
+    X, Y = np.meshgrid(xs, xs)
+    return pd.DataFrame({"frame_id": [f"f{k}" for k in range(X.size)], "modality": "rgb", "altitude_m": altitude,
+                         "camera_id": "rgb", "image_path": "", "cx_w": X.ravel(), "cy_w": Y.ravel(),
+                         "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0, "tx": 0.0, "ty": 0.0, "tz": 0.0})
+
+
+def test_one_frame_per_cell_nearest_the_centre():
+    chosen = select_sources(grid_frames(), cell_m=25.0)
+    assert len(chosen) == 16  # 100 m extent in 25 m cells
+    # cell centres at 12.5, 37.5, ...; the nearest grid camera is at 10/20, 40, ... within 3.6 m
+    assert (chosen.distance_m <= np.hypot(2.5, 2.5) + 1e-9).all()
+    assert chosen.frame_id.is_unique
+
+
+def test_no_source_altitude_is_an_error():
+    with pytest.raises(ValueError, match="no RGB frames at 50 m"):
+        select_sources(grid_frames(altitude=30))
+
+
+@pytest.fixture(scope="module")
+def tiny_oracle(tiny_survey, taxonomy):
+    frames = scene_manifest("tiny", tiny_survey, taxonomy, split="train")
+    rgb = frames[frames.modality == "rgb"]
+    xyz, visibility = oracle_cloud(tiny_survey, rgb, voxel_m=0.2, stride=2)
+    return frames, xyz, visibility
+
+
+def test_oracle_points_lie_on_the_true_surface(tiny_survey, tiny_oracle):
+    frames, xyz, visibility = tiny_oracle
+    cameras, poses = load_cameras(tiny_survey / "cameras.yaml"), truth.true_poses(tiny_survey)
+    row = frames[frames.modality == "rgb"].iloc[5]
+    seen = visibility.seen_by(list(visibility.frame_ids).index(row.frame_id))
+    from segfly.camera import project
+    uv, depth = project(xyz[seen], poses[row.frame_id], cameras[row.camera_id])
+    true_depth = truth.read_depth(tiny_survey, row.frame_id)
+    col, r = np.round(uv).astype(int).T
+    inside = (col >= 0) & (col < true_depth.shape[1]) & (r >= 0) & (r < true_depth.shape[0])
+    residual = np.abs(depth[inside] - true_depth[r[inside], col[inside]])
+    assert np.median(residual) < 0.1  # within a voxel
+
+
+def test_coverage_grows_with_the_sources(tiny_survey, tiny_oracle):
+    frames, xyz, _ = tiny_oracle
+    cameras = load_cameras(tiny_survey / "cameras.yaml")
+    rgb = frames[frames.modality == "rgb"]
+    one = coverage(xyz, rgb.iloc[[len(rgb) // 2]], cameras)
+    everything = coverage(xyz, rgb, cameras)
+    assert 0 < one < everything and everything > 0.95
