@@ -192,3 +192,17 @@ def test_colmap_parameters_round_trip():
 def test_camera_rejects_wrong_distortion_length():
     with pytest.raises(ValueError, match="5 coefficients"):
         Camera(10, 10, 1.0, 1.0, 4.5, 4.5, (0.1, 0.2))
+
+
+def test_points_beyond_the_lens_fold_do_not_wrap_into_the_image():
+    # This lens turns back near r = 1.8; a point at r = 2.4 would land inside the image (OpenCV
+    # projects it there), but it lies far outside the field of view.
+    cam = Camera(1000, 750, 760.0, 760.0, 501.3, 376.2, (-0.09, 0.05, 8e-4, -5e-4, -0.01))
+    point = np.array([[2.4, 0.0, 1.0]])
+    rvec = np.zeros(3)
+    wrapped, _ = cv2.projectPoints(point, rvec, np.zeros(3), cam.K, np.array(cam.dist))
+    assert cam.contains(wrapped.reshape(1, 2))[0]  # the model's fold, as OpenCV evaluates it
+    uv, _ = project(point, Pose(np.eye(3), np.zeros(3)), cam)
+    assert np.isnan(uv).all()
+    uv, _ = cam.project_camera_points(point)
+    assert np.isnan(uv).all()

@@ -36,12 +36,12 @@ def test_no_source_altitude_is_an_error():
 def tiny_oracle(tiny_survey, taxonomy):
     frames = scene_manifest("tiny", tiny_survey, taxonomy, split="train")
     rgb = frames[frames.modality == "rgb"]
-    xyz, visibility = oracle_cloud(tiny_survey, rgb, voxel_m=0.2, stride=2)
-    return frames, xyz, visibility
+    xyz, visibility, labels = oracle_cloud(tiny_survey, rgb, voxel_m=0.2, stride=2)
+    return frames, xyz, visibility, labels
 
 
 def test_oracle_points_lie_on_the_true_surface(tiny_survey, tiny_oracle):
-    frames, xyz, visibility = tiny_oracle
+    frames, xyz, visibility, _ = tiny_oracle
     cameras, poses = load_cameras(tiny_survey / "cameras.yaml"), truth.true_poses(tiny_survey)
     row = frames[frames.modality == "rgb"].iloc[5]
     seen = visibility.seen_by(list(visibility.frame_ids).index(row.frame_id))
@@ -55,7 +55,7 @@ def test_oracle_points_lie_on_the_true_surface(tiny_survey, tiny_oracle):
 
 
 def test_coverage_grows_with_the_sources(tiny_survey, tiny_oracle):
-    frames, xyz, _ = tiny_oracle
+    frames, xyz, _, _ = tiny_oracle
     cameras = load_cameras(tiny_survey / "cameras.yaml")
     rgb = frames[frames.modality == "rgb"]
     one = coverage(xyz, rgb.iloc[[len(rgb) // 2]], cameras)

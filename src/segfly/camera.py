@@ -22,6 +22,7 @@ Conventions (stated once, used everywhere):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -84,8 +85,8 @@ def _undistort_many(xy_d, dist, iterations, tol):
 
 
 @njit(cache=True)
-def _project_many(points, R, t, fx, fy, cx, cy, dist, min_depth):
-    """World points -> (u, v, depth) in one pass over memory."""
+def _project_many(points, R, t, fx, fy, cx, cy, dist, min_depth, r2_max):
+    """World points -> (u, v, depth) in one pass over memory; NaN pixels outside the lens's domain."""
     n = points.shape[0]
     uv = np.empty((n, 2))
     depth = np.empty(n)
@@ -98,9 +99,28 @@ def _project_many(points, R, t, fx, fy, cx, cy, dist, min_depth):
         if zc <= min_depth:
             uv[i, 0] = uv[i, 1] = np.nan
             continue
-        xd, yd = _distort_xy(xc / zc, yc / zc, dist[0], dist[1], dist[2], dist[3], dist[4])
+        x, y = xc / zc, yc / zc
+        if x * x + y * y > r2_max:  # beyond the fold of the lens model: would wrap back into the image
+            uv[i, 0] = uv[i, 1] = np.nan
+            continue
+        xd, yd = _distort_xy(x, y, dist[0], dist[1], dist[2], dist[3], dist[4])
         uv[i, 0], uv[i, 1] = fx * xd + cx, fy * yd + cy
     return uv, depth
+
+
+@functools.lru_cache(maxsize=64)
+def valid_radius2(dist: tuple) -> float:
+    """Squared normalised radius up to which the radial model is monotonic (at most 25).
+
+    Polynomial lens models turn back beyond some field angle, so points far outside the field
+    of view would project into the image; projection treats them as outside.
+    """
+    k1, k2, _, _, k3 = dist
+    r = np.linspace(0.0, 5.0, 50001)
+    r2 = r * r
+    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 ** 3  # d(r * radial) / dr
+    fold = np.flatnonzero(slope <= 0.0)
+    return float(r[fold[0]] ** 2) if len(fold) else 25.0
 
 
 def _flat2(a) -> tuple[np.ndarray, tuple]:
@@ -339,14 +359,15 @@ class Camera:
     def project_camera_points(self, points_cam: np.ndarray, min_depth: float = 1e-6):
         """Camera-frame points (N, 3) -> pixel coordinates (N, 2) and depth (N,).
 
-        Points at depth <= ``min_depth`` (behind the camera) get NaN pixel coordinates.
+        Points at depth <= ``min_depth`` (behind the camera) or beyond the lens model's fold
+        (:func:`valid_radius2`) get NaN pixel coordinates.
         """
         points_cam = np.asarray(points_cam, dtype=np.float64)
         z = points_cam[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             xy = points_cam[..., :2] / z[..., None]
         uv = self.normalized_to_pixels(xy)
-        uv[z <= min_depth] = np.nan
+        uv[(z <= min_depth) | (np.sum(xy * xy, axis=-1) > valid_radius2(self.dist))] = np.nan
         return uv, z
 
     # ---- remap grids (cv2.remap takes, per output pixel, the source pixel to sample)
@@ -380,11 +401,11 @@ class Camera:
 def project(points_world: np.ndarray, pose: Pose, camera: Camera, min_depth: float = 1e-6):
     """World points (N, 3) -> pixel coordinates (N, 2) and depth (N,) in ``camera`` at ``pose``.
 
-    Points at depth <= ``min_depth`` get NaN pixel coordinates.
+    Points at depth <= ``min_depth`` or beyond the lens model's fold get NaN pixel coordinates.
     """
     points = np.ascontiguousarray(points_world, dtype=np.float64).reshape(-1, 3)
     return _project_many(points, pose.R, pose.t, camera.fx, camera.fy, camera.cx, camera.cy,
-                         np.asarray(camera.dist), min_depth)
+                         np.asarray(camera.dist), min_depth, valid_radius2(camera.dist))
 
 
 def unproject(uv: np.ndarray, depth: np.ndarray, pose: Pose, camera: Camera) -> np.ndarray:

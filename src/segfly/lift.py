@@ -1,0 +1,95 @@
+"""2D -> 3D label lifting (paper, section 3.3, after OccuFly).
+
+Every point collects one vote per labelled source view that sees it (the reconstruction's
+visibility where given, else a z-buffer test); the majority wins, ties go to the class that
+comes first in a fixed class-frequency prior. Points without votes take an inverse-distance-
+weighted kNN vote of the labelled points; a second kNN majority pass over all points removes
+isolated mistakes.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .camera import Camera, Pose, project
+from .progress import Progress
+from .render.zbuffer import visible_points
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LiftSettings:
+    tolerance_m: float = 0.2      # z-buffer visibility depth tolerance
+    window: int = 3               # z-buffer visibility window (pixels)
+    fill_k: int = 8               # IDW kNN for points without votes
+    denoise_k: int = 8            # second, majority kNN pass
+
+
+def _prior_rank(class_ids: np.ndarray, prior: list[int]) -> np.ndarray:
+    """Tie-break bonus per class column: below one vote, larger for classes earlier in the prior."""
+    rank = {c: k for k, c in enumerate(prior)}
+    order = np.array([rank.get(int(c), len(prior)) for c in class_ids], float)
+    return 0.5 * (1.0 - (order + 1) / (len(prior) + 2))
+
+
+def vote(points: np.ndarray, sources: list[tuple[Pose, Camera, np.ndarray]], class_ids: np.ndarray,
+         settings: LiftSettings, seen: list[np.ndarray] | None = None) -> np.ndarray:
+    """(N, C) vote counts; ``sources`` are (pose, camera, label map); ``seen`` optional visibility per source."""
+    column = np.full(256, -1, np.int64)
+    column[class_ids] = np.arange(len(class_ids))
+    votes = np.zeros((len(points), len(class_ids)), np.uint16)
+    progress = Progress("lift votes", len(sources), log)
+    for k, (pose, camera, labels) in enumerate(sources):
+        idx = seen[k] if seen is not None else visible_points(points, pose, camera, settings.tolerance_m,
+                                                               settings.window)
+        uv, _ = project(points[idx], pose, camera)
+        inside = camera.contains(uv)
+        idx, uv = idx[inside], uv[inside]
+        col, row = np.floor(uv + 0.5).astype(np.int64).T
+        c = column[labels[row, col]]
+        ok = c >= 0
+        np.add.at(votes, (idx[ok], c[ok]), 1)
+        progress.step()
+    return votes
+
+
+def _knn_vote(tree: cKDTree, labelled_classes: np.ndarray, queries: np.ndarray, k: int, n_classes: int,
+              weighted: bool) -> np.ndarray:
+    k = min(k, tree.n)
+    dist, nn = tree.query(queries, k=k)
+    dist, nn = dist.reshape(len(queries), k), nn.reshape(len(queries), k)
+    weights = 1.0 / np.maximum(dist, 1e-3) if weighted else np.ones_like(dist)
+    scores = np.zeros((len(queries), n_classes))
+    np.add.at(scores, (np.repeat(np.arange(len(queries)), k), labelled_classes[nn].ravel()), weights.ravel())
+    return scores.argmax(axis=1)
+
+
+def lift(points: np.ndarray, sources, class_ids, prior: list[int], settings: LiftSettings = LiftSettings(),
+         seen=None):
+    """Labels (uint8 class ids) of every point, and statistics of how they were decided."""
+    class_ids = np.asarray(class_ids, dtype=np.int64)
+    votes = vote(points, sources, class_ids, settings, seen)
+    total = votes.sum(axis=1)
+    voted = total > 0
+    score = votes + _prior_rank(class_ids, prior)
+    column = score.argmax(axis=1)
+    top = np.sort(votes, axis=1)
+    ties = voted & (top[:, -1] == top[:, -2]) if votes.shape[1] > 1 else np.zeros(len(points), bool)
+    stats = {"points": len(points), "voted": int(voted.sum()), "ties": int(ties.sum()),
+             "filled_by_knn": int((~voted).sum())}
+    if not voted.any():
+        raise ValueError("no point is seen by any labelled source view: nothing to lift")
+    tree = cKDTree(points[voted])
+    if (~voted).any():
+        column[~voted] = _knn_vote(tree, column[voted], points[~voted], settings.fill_k, len(class_ids), True)
+    if settings.denoise_k > 1:
+        tree = cKDTree(points)
+        denoised = _knn_vote(tree, column, points, settings.denoise_k, len(class_ids), False)
+        stats["changed_by_denoise"] = int((denoised != column).sum())
+        column = denoised
+    return class_ids[column].astype(np.uint8), stats
