@@ -30,3 +30,36 @@ synthetic:
 
 previews:
   frames_per_altitude: 2   # sample frames per modality and altitude in the preview panels
+
+# Where the point cloud and the refined RGB poses come from. oracle: the synthetic truth (true
+# depth back-projected into voxel_m voxels from every stride-th pixel of every RGB frame); the
+# reconstruction stage adds its modes here.
+geometry:
+  source: oracle
+  voxel_m: 0.1
+  stride: 3
+
+# Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
+sources:
+  cell_m: 25
+  altitude_m: 50
+
+# 2D -> 3D lifting. class_prior breaks vote ties: earlier classes win.
+lift:
+  tolerance_m: 0.2
+  window: 3
+  fill_k: 8
+  denoise_k: 8
+  class_prior: [grass, vegetation, tree, road, roof, building, dirt, walkway, parking_lot, gravel, water,
+                vehicle, construction, ground_obstacle, truck, rock, cable_tower, person, bicycle, cable, crane]
+
+# 3D -> 2D rendering per modality: any field of segfly.render.semantic.RenderSettings, in pixels.
+# Left out, window and splat radius are the paper's (RGB 9x9, r=3 at 5472 px wide; thermal 5x5,
+# r=1 at 640 px) scaled to the frame's width; tau 0.2 m, fill k=5, final k 9 (RGB) / 13 (thermal).
+render:
+  rgb: {}
+  thermal: {}
+
+evaluation:
+  tradeoff_fractions: [0.333, 0.667, 1.0]   # shares of the source frames kept (supplement table)
+  tradeoff_frames: 20                        # RGB target frames rendered per trade-off point

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .camera import Camera, Pose, project
+from .io import read_image
 from .progress import Progress
 from .render.zbuffer import visible_points
 
@@ -93,3 +95,22 @@ def lift(points: np.ndarray, sources, class_ids, prior: list[int], settings: Lif
         stats["changed_by_denoise"] = int((denoised != column).sum())
         column = denoised
     return class_ids[column].astype(np.uint8), stats
+
+
+def load_sources(annotation_list, labels_dir: Path, poses: dict, cameras: dict, camera_of: dict, taxonomy):
+    """(pose, camera, label map) of every annotated frame; bad label files stop with their name."""
+    sources = []
+    for frame_id in annotation_list.frame_id:
+        path = Path(labels_dir) / f"{frame_id}.png"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: manual label of source frame {frame_id} is missing")
+        labels = read_image(path, grayscale=True)
+        camera = cameras[camera_of[frame_id]]
+        if labels.shape != (camera.height, camera.width):
+            raise ValueError(f"{path}: label is {labels.shape[1]}x{labels.shape[0]} but frame {frame_id} "
+                             f"is {camera.width}x{camera.height}")
+        bad = taxonomy.invalid_ids(labels)
+        if bad:
+            raise ValueError(f"{path}: class ids {bad} are not in the taxonomy ({taxonomy.source})")
+        sources.append((poses[frame_id], camera, labels))
+    return sources

@@ -54,3 +54,11 @@ def summary(frames: pd.DataFrame) -> pd.DataFrame:
     """Frame counts per scene, modality and altitude, with the number of manual labels."""
     return (frames.groupby(["scene", "split", "modality", "altitude_m"], as_index=False)
             .agg(frames=("frame_id", "size"), manual=("is_manual", "sum")))
+
+
+def frame_poses(frames: pd.DataFrame, refined: pd.DataFrame | None = None) -> dict:
+    """frame_id -> Pose: a geometry stage's refined pose where it has one, else the recorded pose."""
+    poses = {row.frame_id: pose_of(row) for row in frames.itertuples(index=False)}
+    if refined is not None:
+        poses.update({row.frame_id: pose_of(row) for row in refined.itertuples(index=False)})
+    return poses

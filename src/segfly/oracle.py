@@ -15,12 +15,15 @@ import numpy as np
 import pandas as pd
 
 from .camera import unproject
-from .cloud import Visibility
+from .cloud import Visibility, write_ply
+from .io import write_npy, write_parquet
 from .progress import Progress
 from .survey import load_cameras
 from .synth import truth
 
 log = logging.getLogger(__name__)
+
+POSE_TABLE_COLUMNS = ["frame_id", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]  # a geometry stage's refined poses
 
 
 def _voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -53,7 +56,34 @@ def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1,
     counts = np.bincount(voxel_of, minlength=len(unique)).astype(np.float64)
     xyz = np.stack([np.bincount(voxel_of, sums[:, a], len(unique)) for a in range(3)], axis=1) / counts[:, None]
     visibility = Visibility.from_pairs(voxel_of, owners, len(unique), frames.frame_id.to_numpy())
-    votes = np.zeros((len(unique), 256), np.uint32)
-    np.add.at(votes, (voxel_of, classes), 1)
     log.info("oracle cloud: %d points from %d frames (voxel %.2f m)", len(xyz), len(frames), voxel_m)
-    return xyz, visibility, votes.argmax(axis=1).astype(np.uint8)
+    return xyz, visibility, _majority(voxel_of, classes, len(unique))
+
+
+def _majority(group: np.ndarray, value: np.ndarray, n_groups: int) -> np.ndarray:
+    """Most frequent uint8 value per group (ties: the smaller value)."""
+    pairs, counts = np.unique(group.astype(np.int64) * 256 + value, return_counts=True)
+    g, v = pairs // 256, (pairs % 256).astype(np.uint8)
+    order = np.lexsort((-counts, g))  # per group, the largest count first
+    first = np.ones(len(order), bool)
+    first[1:] = g[order][1:] != g[order][:-1]
+    out = np.zeros(n_groups, np.uint8)
+    out[g[order][first]] = v[order][first]
+    return out
+
+
+def write_oracle_geometry(survey: str | Path, frames: pd.DataFrame, out_dir: str | Path, voxel_m: float = 0.1,
+                          stride: int = 3) -> dict:
+    """The geometry stage's outputs from truth: ``points.ply`` (xyz), ``visibility.npz``, ``poses.parquet``
+    (the RGB frames' true poses, standing in for refined ones) and, for evaluation only,
+    ``truth_labels.npy`` (the true class of each point)."""
+    out_dir = Path(out_dir)
+    rgb = frames[frames.modality == "rgb"]
+    xyz, visibility, labels = oracle_cloud(survey, rgb, voxel_m, stride)
+    write_ply(out_dir / "points.ply", xyz)
+    visibility.save(out_dir / "visibility.npz")
+    poses = truth.true_pose_table(survey)
+    write_parquet(out_dir / "poses.parquet", poses[poses.frame_id.isin(rgb.frame_id)][POSE_TABLE_COLUMNS])
+    write_npy(out_dir / "truth_labels.npy", labels)
+    return {"points": len(xyz), "frames": len(rgb)}
+

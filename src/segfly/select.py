@@ -7,9 +7,12 @@ the share of cloud points that at least one chosen frame sees (the paper's targe
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 
+from .io import write_csv, write_parquet, write_table
 from .render.zbuffer import visible_points
 from .survey import pose_of
 
@@ -43,3 +46,19 @@ def coverage(points: np.ndarray, sources: pd.DataFrame, cameras: dict, tolerance
     for row in sources.itertuples(index=False):
         seen[visible_points(points, pose_of(row), cameras[row.camera_id], tolerance_m)] = True
     return float(seen.mean()) if len(points) else 0.0
+
+
+def write_selection(frames: pd.DataFrame, points: np.ndarray, cameras: dict, out_dir, cell_m: float = 25.0,
+                    altitude_m: int = 50) -> pd.DataFrame:
+    """``annotation_list.{parquet,csv}`` (frames to label) and ``coverage.{parquet,md}``."""
+    out_dir = Path(out_dir)
+    chosen = select_sources(frames, cell_m, altitude_m)
+    listing = chosen[["frame_id", "altitude_m", "image_path", "cell_x", "cell_y", "distance_m"]]
+    write_parquet(out_dir / "annotation_list.parquet", listing)
+    write_csv(out_dir / "annotation_list.csv", listing)
+    n_rgb = int((frames.modality == "rgb").sum())
+    summary = pd.DataFrame([{"scene": frames.scene.iloc[0], "sources": len(chosen), "rgb_frames": n_rgb,
+                             "manual_share": len(chosen) / n_rgb, "cell_m": cell_m, "altitude_m": altitude_m,
+                             "coverage": coverage(points, chosen, cameras)}])
+    write_table(out_dir / "coverage", summary)
+    return summary

@@ -83,4 +83,41 @@ def all_targets():
     targets = ["results/frames.parquet", "results/frames_summary.md"]
     targets += expand("results/{scene}/previews", scene=SCENES.index)
     targets += expand("results/{scene}/synth_check", scene=SYNTHETIC.index)
-    return targets
+    return targets + core_targets()
+
+
+# ---- the 2D-3D-2D core
+# Scenes whose geometry is available: with the oracle source, the synthetic ones (it reads truth/).
+CORE = SYNTHETIC if config["geometry"]["source"] == "oracle" else SCENES.iloc[:0]
+
+
+def scene_layout(scene):
+    """(modalities, altitudes) of a scene, known before it is built."""
+    s = synth_settings(type("W", (), {"scene": scene}))
+    modalities = ["rgb", "thermal"] if s["thermal"] else ["rgb"]
+    return modalities, [int(a) for a in s.get("altitudes_m", [30, 40, 50])]
+
+
+def rendered_targets(wildcards):
+    modalities, altitudes = scene_layout(wildcards.scene)
+    return expand("results/{scene}/labels/{modality}/{alt}m", scene=wildcards.scene, modality=modalities, alt=altitudes)
+
+
+def manual_labels(wildcards):
+    """Label files of the frames on the (checkpointed) annotation list."""
+    listing = checkpoints.select_sources.get(scene=wildcards.scene).output.listing
+    frame_ids = pd.read_parquet(listing).frame_id
+    if wildcards.scene in SYNTHETIC.index:
+        return [f"resources/annotations/{wildcards.scene}/{f}.png" for f in frame_ids]
+    return [f"{survey_dir(wildcards)}/labels/{f}.png" for f in frame_ids]
+
+
+def labels_dir(wildcards):
+    if wildcards.scene in SYNTHETIC.index:
+        return f"resources/annotations/{wildcards.scene}"
+    return f"{survey_dir(wildcards)}/labels"
+
+
+def core_targets():
+    return (expand("results/{scene}/evaluation", scene=CORE.index)
+            + (["results/evaluation/transfer.md"] if len(CORE) else []))

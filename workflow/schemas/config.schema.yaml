@@ -45,6 +45,45 @@ properties:
         minimum: 1
         default: 2
     additionalProperties: false
+  geometry:
+    type: object
+    default: {}
+    properties:
+      source: {type: string, enum: [oracle], default: oracle}
+      voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
+      stride: {type: integer, minimum: 1, default: 3}
+    additionalProperties: false
+  sources:
+    type: object
+    default: {}
+    properties:
+      cell_m: {type: number, exclusiveMinimum: 0, default: 25}
+      altitude_m: {type: integer, default: 50}
+    additionalProperties: false
+  lift:
+    type: object
+    default: {}
+    properties:
+      tolerance_m: {type: number, exclusiveMinimum: 0, default: 0.2}
+      window: {type: integer, minimum: 1, default: 3}
+      fill_k: {type: integer, minimum: 1, default: 8}
+      denoise_k: {type: integer, minimum: 1, default: 8}
+      class_prior: {type: array, items: {type: string}, default: []}
+    additionalProperties: false
+  render:
+    type: object
+    default: {}
+    properties:
+      rgb: {type: object, default: {}}
+      thermal: {type: object, default: {}}
+    additionalProperties: false
+  evaluation:
+    type: object
+    default: {}
+    properties:
+      tradeoff_fractions: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.333, 0.667, 1.0]}
+      tradeoff_frames: {type: integer, minimum: 1, default: 20}
+    additionalProperties: false
 required: [scenes, taxonomy]
 additionalProperties: false
 $defs:

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from ..camera import Camera, Pose
+from .tiles import PointTiles
 from .zbuffer import in_frustum, zbuffer
 
 
@@ -36,9 +37,16 @@ class RenderSettings:
     max_fill_px: int = 40
 
     @classmethod
-    def for_modality(cls, modality: str, **overrides) -> RenderSettings:
-        """The paper's defaults: 9x9 / r=3 for RGB, 5x5 / r=1 / k=13 for thermal."""
-        base = {} if modality == "rgb" else dict(occlusion_window=5, splat_radius=1, final_k=13)
+    def for_modality(cls, modality: str, width: int | None = None, **overrides) -> RenderSettings:
+        """The paper's defaults, scaled from its image width to ``width``; ``overrides`` are taken as given.
+
+        The paper's pixel sizes (RGB: 9x9 window, r = 3 at 5472 px; thermal: 5x5, r = 1, k = 13 at
+        640 px) describe neighbourhoods on the ground, so a 1000 px RGB frame gets 3x3 and r = 1.
+        """
+        window, radius, k, reference = (9, 3, 9, 5472) if modality == "rgb" else (5, 1, 13, 640)
+        f = 1.0 if width is None else width / reference
+        base = dict(occlusion_window=max(3, 2 * round((window * f - 1) / 2) + 1),
+                    splat_radius=max(1, round(radius * f)), final_k=k)
         return cls(**{**base, **overrides})
 
 
@@ -91,51 +99,41 @@ def _splat(labels, depth, radius):
     return out_l, out_d
 
 
+def _disk_offsets(max_r: int):
+    """Pixel offsets within ``max_r``, nearest first: walking them finds the k nearest labelled pixels."""
+    d = np.arange(-max_r, max_r + 1)
+    di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
+    dist2 = di * di + dj * dj
+    keep = dist2 <= max_r * max_r
+    order = np.lexsort((dj[keep], di[keep], dist2[keep]))  # fixed order among equal distances
+    return di[keep][order].astype(np.int64), dj[keep][order].astype(np.int64)
+
+
 @njit(cache=True)
-def _neighbours(labels, i, j, k, max_r, cand_i, cand_j, cand_d):
-    """The k nearest labelled pixels of (i, j) (Euclidean), written into cand_*; returns their count."""
+def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j):
+    """Up to k nearest labelled pixels of (i, j), nearest first; returns how many were found."""
     h, w = labels.shape
-    found = 0
-    reach = -1
-    for r in range(0, max_r + 1):  # smallest square that holds k labelled pixels
-        for di in range(-r, r + 1):
-            for dj in range(-r, r + 1):
-                if max(abs(di), abs(dj)) != r:
-                    continue
-                y, x = i + di, j + dj
-                if 0 <= y < h and 0 <= x < w and labels[y, x] != 0:
-                    found += 1
-        if found >= k:
-            reach = r
-            break
-    if reach < 0:
-        return 0
-    # the k nearest by Euclidean distance may lie up to reach * sqrt(2) away
-    R = min(max_r, int(np.ceil(reach * 1.4143)))
     n = 0
-    for di in range(-R, R + 1):
-        for dj in range(-R, R + 1):
-            y, x = i + di, j + dj
-            if 0 <= y < h and 0 <= x < w and labels[y, x] != 0 and n < cand_i.shape[0]:
-                cand_i[n], cand_j[n], cand_d[n] = y, x, di * di + dj * dj
-                n += 1
-    order = np.argsort(cand_d[:n])[:k]
-    cand_i[:len(order)], cand_j[:len(order)], cand_d[:len(order)] = (cand_i[order].copy(), cand_j[order].copy(),
-                                                                       cand_d[order].copy())
-    return len(order)
+    for m in range(off_i.shape[0]):
+        y, x = i + off_i[m], j + off_j[m]
+        if 0 <= y < h and 0 <= x < w and labels[y, x] != 0:
+            out_i[n], out_j[n] = y, x
+            n += 1
+            if n == k:
+                break
+    return n
 
 
 @njit(cache=True)
-def _depth_guided_fill(labels, depth, k, max_r):
+def _depth_guided_fill(labels, depth, k, off_i, off_j):
     h, w = labels.shape
     out_l, out_d = labels.copy(), depth.copy()
-    size = (2 * max_r + 1) ** 2
-    ci, cj, cd = np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64)
+    ci, cj = np.empty(k, np.int64), np.empty(k, np.int64)
     for i in range(h):
         for j in range(w):
             if labels[i, j] != 0:
                 continue
-            n = _neighbours(labels, i, j, k, max_r, ci, cj, cd)
+            n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj)
             best, best_z = -1, np.inf
             for m in range(n):  # foreground priority: the nearest to the camera wins
                 z = depth[ci[m], cj[m]]
@@ -148,18 +146,17 @@ def _depth_guided_fill(labels, depth, k, max_r):
 
 
 @njit(cache=True)
-def _knn_majority(labels, k, max_r):
+def _knn_majority(labels, k, off_i, off_j):
     h, w = labels.shape
     out = labels.copy()
-    size = (2 * max_r + 1) ** 2
-    ci, cj, cd = np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64)
+    ci, cj = np.empty(k, np.int64), np.empty(k, np.int64)
     for i in range(h):
         for j in range(w):
             if labels[i, j] == 0:
                 continue
-            n = _neighbours(labels, i, j, k, max_r, ci, cj, cd)
+            n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj)
             best, best_count = labels[i, j], 0
-            for a in range(n):  # majority; candidates are sorted by distance, so ties go to the nearest
+            for a in range(n):  # majority; candidates come nearest first, so ties go to the nearest
                 c = labels[ci[a], cj[a]]
                 count = 0
                 for b in range(n):
@@ -172,16 +169,18 @@ def _knn_majority(labels, k, max_r):
 
 
 def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera,
-                  settings: RenderSettings = RenderSettings()):
+                  settings: RenderSettings = RenderSettings(), tiles: PointTiles | None = None):
     """Label map (uint8 class ids, 0 = none) and depth map (float32, inf = none) of one view.
 
+    With ``tiles`` (an index over ``points``) only the points under the frustum are projected.
     An empty view (no point in front of the camera inside the image) gives an all-zero label map.
     """
-    index, uv, depth = in_frustum(points, pose, camera, margin_px=0.0)
+    subset = tiles.candidates(pose, camera) if tiles is not None else np.arange(len(points))
+    index, uv, depth = in_frustum(points[subset], pose, camera, margin_px=0.0)
     zmap, imap = zbuffer(uv[index], depth[index], camera)
     labels = np.zeros((camera.height, camera.width), np.uint8)
     hit = imap >= 0
-    labels[hit] = point_labels[index[imap[hit]]]
+    labels[hit] = point_labels[subset[index[imap[hit]]]]
     zmap = zmap.astype(np.float32)
     zmap[labels == 0] = np.inf
     if settings.occlusion:
@@ -190,6 +189,7 @@ def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
     if settings.splat and settings.splat_radius > 0:
         labels, zmap = _splat(labels, zmap, settings.splat_radius)
     if settings.fill:
-        labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px)
-        labels = _knn_majority(labels, settings.final_k, settings.max_fill_px)
+        off_i, off_j = _disk_offsets(settings.max_fill_px)
+        labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, off_i, off_j)
+        labels = _knn_majority(labels, settings.final_k, off_i, off_j)
     return labels, zmap

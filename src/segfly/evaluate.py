@@ -1,0 +1,173 @@
+"""Evaluation of pseudo labels against held-out ground truth, as the paper measures them (section 5.3,
+supplement): label transfer per altitude and modality (Table 3), the rendering ablation in the
+source views (Table 4), the quality-efficiency trade-off of fewer annotated frames, and the class
+frequency discrepancy between manual and pseudo labels. All over the SegFly classes, 0 ignored.
+
+Reads ``truth/`` of a synthetic survey (evaluation is one of the two stages allowed to).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .io import read_image, write_table
+from .lift import LiftSettings, lift
+from .metrics import confusion, scores
+from .progress import Progress
+from .render.semantic import RenderSettings, render_labels
+from .render.tiles import PointTiles
+from .synth import truth
+from .taxonomy import Taxonomy
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class SceneData:
+    """Everything evaluation reads for one scene."""
+
+    survey: Path
+    frames: pd.DataFrame
+    sources: list            # (pose, camera, manual label map) per annotated frame
+    source_ids: list[str]
+    points: np.ndarray
+    labels: np.ndarray       # lifted class per point
+    poses: dict              # the pipeline's poses (refined RGB, recorded thermal)
+    cameras: dict
+    rendered_dir: Path       # results/<scene>/labels: <modality>/<alt>m/<frame_id>.png
+    taxonomy: Taxonomy
+    render: dict             # modality -> RenderSettings (the modalities the scene has)
+    lift: LiftSettings
+    prior: list[int]
+
+
+def _score_row(matrix, ids, **keys) -> dict:
+    s = scores(matrix, ids)
+    return {**keys, "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels}
+
+
+def _truth_segfly(d: SceneData, frame_id: str) -> np.ndarray:
+    return d.taxonomy.to_segfly(truth.read_label(d.survey, frame_id))
+
+
+def transfer(d: SceneData) -> pd.DataFrame:
+    """Accuracy / FWmIoU of the pipeline's pseudo labels of every non-source frame, per altitude."""
+    ids = [c.id for c in d.taxonomy.segfly_classes]
+    targets = d.frames[~d.frames.frame_id.isin(d.source_ids)]
+    n_rgb = int((d.frames.modality == "rgb").sum())
+    rows = []
+    for modality, group in targets.groupby("modality"):
+        total = 0
+        for alt, frames in group.groupby("altitude_m"):
+            m = 0
+            for row in frames.itertuples(index=False):
+                path = d.rendered_dir / modality / f"{alt}m" / f"{row.frame_id}.png"
+                m = m + confusion(_truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(read_image(path, True)), ids)
+            rows.append(_score_row(m, ids, modality=modality, altitude=f"{alt}m", frames=len(frames)))
+            total = total + m
+        share = len(d.source_ids) / n_rgb if modality == "rgb" else 0.0
+        rows.append(_score_row(total, ids, modality=modality, altitude="combined", frames=len(group),
+                               manual_share=share))
+    return pd.DataFrame(rows)
+
+
+def render_and_score(d: SceneData, frames: pd.DataFrame, poses: dict, labels: np.ndarray,
+                     settings_of, what: str) -> np.ndarray:
+    ids = [c.id for c in d.taxonomy.segfly_classes]
+    tiles = PointTiles(d.points)
+    m = 0
+    progress = Progress(what, len(frames), log)
+    for row in frames.itertuples(index=False):
+        rendered, _ = render_labels(d.points, labels, poses[row.frame_id], d.cameras[row.camera_id],
+                                    settings_of(row.modality), tiles)
+        m = m + confusion(_truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(rendered), ids)
+        progress.step()
+    return m
+
+
+def thermal_true_poses(d: SceneData) -> pd.DataFrame:
+    """Thermal labels rendered with the true poses: what registration can reach (vs recorded poses)."""
+    ids = [c.id for c in d.taxonomy.segfly_classes]
+    thermal = d.frames[d.frames.modality == "thermal"]
+    if thermal.empty:
+        return pd.DataFrame()
+    true = truth.true_poses(d.survey)
+    rows, total = [], 0
+    for alt, frames in thermal.groupby("altitude_m"):
+        m = render_and_score(d, frames, true, d.labels, d.render.get, f"thermal {alt} m, true poses")
+        rows.append(_score_row(m, ids, poses="true", altitude=f"{alt}m", frames=len(frames)))
+        total = total + m
+    rows.append(_score_row(total, ids, poses="true", altitude="combined", frames=len(thermal)))
+    return pd.DataFrame(rows)
+
+
+ABLATION = {"A (no occlusion filtering)": dict(occlusion=False), "B (no splatting)": dict(splat=False),
+            "C (no depth-guided distribution)": dict(fill=False), "D (all stages)": {}}
+
+
+def ablation(d: SceneData) -> pd.DataFrame:
+    """Render into the source views and compare with their manual labels (the paper's Table 4)."""
+    ids = [c.id for c in d.taxonomy.segfly_classes]
+    rows = []
+    for name, change in ABLATION.items():
+        m = 0
+        for pose, camera, manual in d.sources:
+            settings = dataclasses.replace(d.render["rgb"], **change)
+            rendered, _ = render_labels(d.points, d.labels, pose, camera, settings)
+            m = m + confusion(d.taxonomy.to_segfly(manual), d.taxonomy.to_segfly(rendered), ids)
+        rows.append(_score_row(m, ids, variant=name, frames=len(d.sources)))
+    return pd.DataFrame(rows)
+
+
+def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) -> pd.DataFrame:
+    """Fewer annotated frames: lift from a subset of the sources, render into a sample of RGB targets."""
+    ids = [c.id for c in d.taxonomy.segfly_classes]
+    targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
+    sample = targets.iloc[np.unique(np.linspace(0, len(targets) - 1, min(n_frames, len(targets))).astype(int))]
+    n_rgb = int((d.frames.modality == "rgb").sum())
+    rows = []
+    for fraction in fractions:
+        k = max(1, round(fraction * len(d.sources)))
+        keep = np.unique(np.linspace(0, len(d.sources) - 1, k).round().astype(int))
+        labels = d.labels if k == len(d.sources) else lift(
+            d.points, [d.sources[i] for i in keep], d.taxonomy.ids[1:], d.prior, d.lift)[0]
+        m = render_and_score(d, sample, d.poses, labels, d.render.get, f"trade-off {len(keep)} sources")
+        rows.append(_score_row(m, ids, sources=len(keep), manual_share=len(keep) / n_rgb, frames=len(sample)))
+    return pd.DataFrame(rows)
+
+
+def class_frequency(d: SceneData) -> pd.DataFrame:
+    """Per-class pixel shares (%) in the manual labels and in the RGB pseudo labels, and their difference."""
+    ids = [c.id for c in d.taxonomy.segfly_classes]
+    manual = np.zeros(256)
+    for _, _, labels in d.sources:
+        manual += np.bincount(d.taxonomy.to_segfly(labels).ravel(), minlength=256)
+    pseudo = np.zeros(256)
+    for path in sorted((d.rendered_dir / "rgb").glob("*m/*.png")):
+        pseudo += np.bincount(d.taxonomy.to_segfly(read_image(path, True)).ravel(), minlength=256)
+    manual_pct = 100 * manual[ids] / max(manual[ids].sum(), 1)
+    pseudo_pct = 100 * pseudo[ids] / max(pseudo[ids].sum(), 1)
+    table = pd.DataFrame({"class": [d.taxonomy.name_of(i) for i in ids], "manual_pct": manual_pct,
+                          "pseudo_pct": pseudo_pct, "abs_diff_pct": np.abs(manual_pct - pseudo_pct)})
+    mean = {"class": "mean", "manual_pct": np.nan, "pseudo_pct": np.nan, "abs_diff_pct": table.abs_diff_pct.mean()}
+    return pd.concat([table, pd.DataFrame([mean])], ignore_index=True)
+
+
+def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.ndarray | None = None,
+                   tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20) -> dict[str, pd.DataFrame]:
+    out_dir = Path(out_dir)
+    scene = d.frames.scene.iloc[0]
+    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d), "ablation": ablation(d),
+              "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames), "class_frequency": class_frequency(d)}
+    if truth_point_labels is not None:
+        tables["lifting"] = pd.DataFrame([{"points": len(d.labels),
+                                           "agreement_with_true_point_labels": float(np.mean(d.labels == truth_point_labels))}])
+    for name, table in tables.items():
+        if not table.empty:
+            write_table(out_dir / name, table.assign(scene=scene)[["scene", *table.columns]])
+    return tables

@@ -1,0 +1,37 @@
+"""Rendering the semantic cloud into a batch of frames (one scene, modality and altitude per job)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..io import write_image, write_label, write_parquet
+from ..progress import Progress
+from ..taxonomy import Taxonomy
+from .semantic import RenderSettings, render_labels
+from .tiles import PointTiles
+
+log = logging.getLogger(__name__)
+
+
+def render_frames(points: np.ndarray, labels: np.ndarray, frames: pd.DataFrame, poses: dict, cameras: dict,
+                  settings: RenderSettings, taxonomy: Taxonomy, out_dir: str | Path) -> pd.DataFrame:
+    """``<frame_id>.png`` (class ids), ``previews/<frame_id>.png`` (colours) and ``coverage.parquet``."""
+    out_dir = Path(out_dir)
+    tiles = PointTiles(points)
+    rows = []
+    progress = Progress(f"render {len(frames)} frames", len(frames), log)
+    for row in frames.itertuples(index=False):
+        rendered, _ = render_labels(points, labels, poses[row.frame_id], cameras[row.camera_id], settings, tiles)
+        write_label(out_dir / f"{row.frame_id}.png", rendered)
+        write_image(out_dir / "previews" / f"{row.frame_id}.png", taxonomy.colorize(rendered))
+        rows.append({"frame_id": row.frame_id, "labelled_fraction": float((rendered != 0).mean())})
+        if rows[-1]["labelled_fraction"] == 0.0:
+            log.warning("%s: no point of the cloud in view; its label map is all unlabeled (0)", row.frame_id)
+        progress.step()
+    coverage = pd.DataFrame(rows, columns=["frame_id", "labelled_fraction"])
+    write_parquet(out_dir / "coverage.parquet", coverage)
+    return coverage

@@ -1,0 +1,98 @@
+"""The four rendering stages on hand-built cases, and the frustum tile index."""
+
+import numpy as np
+
+from segfly.camera import Camera, Pose
+from segfly.render import semantic
+from segfly.render.semantic import RenderSettings, render_labels
+from segfly.render.tiles import PointTiles
+
+CAM = Camera(80, 60, 60.0, 60.0, 39.5, 29.5, (-0.05, 0.01, 0.0, 0.0, 0.0))
+DOWN = Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 10.0])  # at z = 10, looking down
+
+
+def grid(half, step, z):
+    g = np.arange(-half, half + 1e-9, step)
+    X, Y = np.meshgrid(g, g)
+    return np.c_[X.ravel(), Y.ravel(), np.full(X.size, z)]
+
+
+def test_projection_keeps_the_nearest_point():
+    ground, roof = grid(8, 0.05, 0.0), grid(1, 0.05, 4.0)
+    points = np.concatenate([ground, roof])
+    labels = np.r_[np.full(len(ground), 6), np.full(len(roof), 17)].astype(np.uint8)
+    out, depth = render_labels(points, labels, DOWN, CAM, RenderSettings(occlusion=False, splat=False, fill=False))
+    assert out[29, 39] == 17 and np.isclose(depth[29, 39], 6.0, atol=0.01)
+    assert out[5, 5] == 6 and set(np.unique(out)) <= {0, 6, 17}
+
+
+def test_occlusion_filter_drops_pixels_hidden_by_a_nearer_class():
+    labels = np.array([[6, 16, 6, 6, 6]], np.uint8)
+    depth = np.array([[10.0, 5.0, 10.0, 9.9, 10.0]], np.float32)
+    out = semantic._occlusion_filter(labels, depth, 3, 0.2)
+    # pixel 0 and 2 see a nearer roof (16) beside them; pixel 3 is nearer but the same class
+    np.testing.assert_array_equal(out, [[0, 16, 0, 6, 6]])
+    out = semantic._occlusion_filter(labels, np.array([[10.0, 9.9, 10.0, 10.0, 10.0]], np.float32), 3, 0.2)
+    np.testing.assert_array_equal(out, labels)  # nearer by less than tau: kept
+
+
+def test_splats_are_drawn_back_to_front():
+    labels = np.zeros((5, 5), np.uint8)
+    depth = np.full((5, 5), np.inf, np.float32)
+    labels[2, 1], depth[2, 1] = 6, 10.0   # far
+    labels[2, 3], depth[2, 3] = 16, 5.0   # near
+    out, out_depth = semantic._splat(labels, depth, 1)
+    assert out[2, 2] == 16 and out_depth[2, 2] == 5.0  # the shared pixel goes to the nearer label
+    assert out[2, 0] == 6 and out[2, 4] == 16 and out[0, 0] == 0
+
+
+def test_fill_prefers_the_foreground_and_majority_cleans_up():
+    labels = np.zeros((1, 7), np.uint8)
+    depth = np.full((1, 7), np.inf, np.float32)
+    labels[0, 1], depth[0, 1] = 6, 10.0
+    labels[0, 5], depth[0, 5] = 16, 5.0
+    off_i, off_j = semantic._disk_offsets(5)
+    out, _ = semantic._depth_guided_fill(labels, depth, 2, off_i, off_j)
+    assert out[0, 3] == 16  # equidistant neighbours: the nearer-to-camera wins
+    noisy = np.full((5, 5), 6, np.uint8)
+    noisy[2, 2] = 1
+    np.testing.assert_array_equal(semantic._knn_majority(noisy, 9, off_i, off_j), np.full((5, 5), 6))
+
+
+def test_full_pipeline_fills_a_sparse_cloud_and_leaves_the_outside_empty():
+    rng = np.random.default_rng(0)
+    points = np.c_[rng.uniform(-3, 3, (3000, 2)), np.zeros(3000)]  # 6 m square, sparse
+    labels = np.where(points[:, 0] < 0, 6, 1).astype(np.uint8)
+    out, _ = render_labels(points, labels, DOWN, CAM, RenderSettings(max_fill_px=4))
+    centre_left, centre_right = out[29, 30], out[29, 50]
+    assert centre_left == 6 and centre_right == 1
+    assert out[0, 0] == 0  # beyond the cloud (the image sees +-6.6 m): outside the scene stays 0
+    inner = out[20:40, 25:55]
+    assert (inner != 0).all()
+
+
+def test_a_view_with_nothing_in_it_is_empty():
+    points = grid(2, 0.1, 20.0)  # above a camera that looks down
+    out, depth = render_labels(points, np.ones(len(points), np.uint8), DOWN, CAM)
+    assert not out.any() and np.isinf(depth).all()
+
+
+def test_tiles_give_the_same_labels_with_fewer_points():
+    rng = np.random.default_rng(1)
+    points = np.c_[rng.uniform(-100, 100, (200_000, 2)), rng.uniform(-1, 3, 200_000)]
+    labels = rng.choice([1, 6, 16], len(points)).astype(np.uint8)
+    tiles = PointTiles(points, tile_m=5.0)
+    assert len(tiles.candidates(DOWN, CAM)) < len(points) / 20
+    a, _ = render_labels(points, labels, DOWN, CAM)
+    b, _ = render_labels(points, labels, DOWN, CAM, tiles=tiles)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_paper_defaults_scale_with_the_image_width():
+    assert RenderSettings.for_modality("rgb", 5472).splat_radius == 3
+    assert RenderSettings.for_modality("rgb", 5472).occlusion_window == 9
+    small = RenderSettings.for_modality("rgb", 1000)
+    assert (small.occlusion_window, small.splat_radius) == (3, 1)
+    thermal = RenderSettings.for_modality("thermal", 640)
+    assert (thermal.occlusion_window, thermal.splat_radius, thermal.final_k) == (5, 1, 13)
+    assert RenderSettings.for_modality("rgb", 1000, splat_radius=4).splat_radius == 4

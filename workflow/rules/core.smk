@@ -1,0 +1,175 @@
+# The 2D-3D-2D core: geometry, source selection, annotation, lifting, rendering, evaluation.
+
+
+rule geometry_oracle:
+    """Point cloud, visibility and refined RGB poses from the synthetic truth (geometry.source: oracle)."""
+    input:
+        survey=survey_dir,
+        frames="results/{scene}/frames.parquet",
+    output:
+        points="results/{scene}/geometry/points.ply",
+        visibility="results/{scene}/geometry/visibility.npz",
+        poses="results/{scene}/geometry/poses.parquet",
+        truth_labels="results/{scene}/geometry/truth_labels.npy",
+    params:
+        voxel_m=config["geometry"]["voxel_m"],
+        stride=config["geometry"]["stride"],
+    wildcard_constraints:
+        scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
+    resources:
+        mem_mb=6000,
+        runtime=20,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/geometry/{scene}.log",
+    benchmark:
+        "benchmarks/geometry/{scene}.tsv"
+    script:
+        "../scripts/geometry_oracle.py"
+
+
+checkpoint select_sources:
+    input:
+        frames="results/{scene}/frames.parquet",
+        points="results/{scene}/geometry/points.ply",
+        survey=survey_dir,
+    output:
+        listing="results/{scene}/sources/annotation_list.parquet",
+        csv="results/{scene}/sources/annotation_list.csv",
+        coverage="results/{scene}/sources/coverage.md",
+    params:
+        cell_m=config["sources"]["cell_m"],
+        altitude_m=config["sources"]["altitude_m"],
+    resources:
+        mem_mb=3000,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/select_sources/{scene}.log",
+    script:
+        "../scripts/select_sources.py"
+
+
+rule annotate_synthetic:
+    """Stands in for the person labelling one selected frame: copies its truth label."""
+    input:
+        survey=survey_dir,
+        listing="results/{scene}/sources/annotation_list.parquet",
+    output:
+        "resources/annotations/{scene}/{frame}.png",
+    wildcard_constraints:
+        scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
+    group:
+        "annotate"
+    conda:
+        CONDA_ENV
+    log:
+        "logs/annotate/{scene}/{frame}.log",
+    script:
+        "../scripts/annotate.py"
+
+
+rule lift_labels:
+    input:
+        frames="results/{scene}/frames.parquet",
+        points="results/{scene}/geometry/points.ply",
+        poses="results/{scene}/geometry/poses.parquet",
+        listing="results/{scene}/sources/annotation_list.parquet",
+        labels=manual_labels,
+        survey=survey_dir,
+    output:
+        cloud="results/{scene}/semantic/semantic.ply",
+        stats="results/{scene}/semantic/lift_stats.md",
+    params:
+        labels_dir=labels_dir,
+        settings={k: v for k, v in config["lift"].items() if k != "class_prior"},
+        prior=config["lift"]["class_prior"],
+        taxonomy=config["taxonomy"],
+    threads: 2
+    resources:
+        mem_mb=6000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/lift/{scene}.log",
+    benchmark:
+        "benchmarks/lift/{scene}.tsv"
+    script:
+        "../scripts/lift_labels.py"
+
+
+rule render_labels:
+    """Pseudo labels of every frame of one scene, modality and altitude."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        cloud="results/{scene}/semantic/semantic.ply",
+        poses="results/{scene}/geometry/poses.parquet",
+        survey=survey_dir,
+    output:
+        directory("results/{scene}/labels/{modality}/{alt}m"),
+    params:
+        settings=lambda wc: config["render"][wc.modality],
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        modality="rgb|thermal",
+        alt=r"\d+",
+    resources:
+        mem_mb=3000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/render/{scene}/{modality}_{alt}m.log",
+    benchmark:
+        "benchmarks/render/{scene}/{modality}_{alt}m.tsv"
+    script:
+        "../scripts/render_labels.py"
+
+
+rule evaluate_scene:
+    input:
+        frames="results/{scene}/frames.parquet",
+        cloud="results/{scene}/semantic/semantic.ply",
+        poses="results/{scene}/geometry/poses.parquet",
+        truth_labels="results/{scene}/geometry/truth_labels.npy",
+        listing="results/{scene}/sources/annotation_list.parquet",
+        labels=manual_labels,
+        rendered=rendered_targets,
+        survey=survey_dir,
+    output:
+        directory("results/{scene}/evaluation"),
+    params:
+        labels_dir=labels_dir,
+        lift={k: v for k, v in config["lift"].items() if k != "class_prior"},
+        prior=config["lift"]["class_prior"],
+        render=config["render"],
+        tradeoff_fractions=config["evaluation"]["tradeoff_fractions"],
+        tradeoff_frames=config["evaluation"]["tradeoff_frames"],
+        taxonomy=config["taxonomy"],
+    resources:
+        mem_mb=6000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/evaluate/{scene}.log",
+    benchmark:
+        "benchmarks/evaluate/{scene}.tsv"
+    script:
+        "../scripts/evaluate_scene.py"
+
+
+rule evaluation_summary:
+    input:
+        expand("results/{scene}/evaluation", scene=CORE.index),
+    output:
+        "results/evaluation/transfer.md",
+        "results/evaluation/transfer.parquet",
+    conda:
+        CONDA_ENV
+    log:
+        "logs/evaluation_summary.log",
+    script:
+        "../scripts/evaluation_summary.py"

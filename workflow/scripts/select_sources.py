@@ -1,0 +1,18 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+from pathlib import Path
+
+import pandas as pd
+
+from segfly.cloud import read_ply
+from segfly.logs import logging_to
+from segfly.select import write_selection
+from segfly.survey import load_cameras
+
+with logging_to(snakemake.log[0]) as log:
+    summary = write_selection(pd.read_parquet(snakemake.input.frames), read_ply(snakemake.input.points)["xyz"],
+                              load_cameras(Path(snakemake.input.survey) / "cameras.yaml"),
+                              Path(snakemake.output.listing).parent, snakemake.params.cell_m, snakemake.params.altitude_m)
+    log.info("%s", summary.to_dict("records"))
