@@ -32,6 +32,15 @@ def test_atomic_output_replaces_whole(tmp_path):
     assert target.read_text() == "new" and len(list(tmp_path.iterdir())) == 1
 
 
+def test_outputs_get_the_umask_mode_not_mkstemps_0600(tmp_path):
+    import os
+    import stat
+    write_table(tmp_path / "t", pd.DataFrame({"a": [1]}))
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "t.md").stat().st_mode) == 0o666 & ~mask
+
+
 def test_images_round_trip_in_rgb_order(tmp_path):
     image = np.zeros((4, 5, 3), np.uint8)
     image[..., 0] = 200  # red

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 import yaml
 from conftest import REPO, TINY
+from segfly.io import read_image, write_label
 
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile")]
 SHEET = ("scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\n"
@@ -22,7 +23,8 @@ def make_project(root: Path, sheet: str = SHEET) -> Path:
     shutil.copy(REPO / "config" / "taxonomy.yaml", root / "config")
     (root / "config" / "scenes.tsv").write_text(sheet)
     config = {"scenes": "config/scenes.tsv", "taxonomy": "config/taxonomy.yaml",
-              "synthetic": {**TINY, "scenes": {"tiny_rgbt": {"tilt_deg": 10}}}}
+              "synthetic": {**TINY, "scenes": {"tiny_rgbt": {"tilt_deg": 10}}},
+              "sources": {"altitude_m": 40, "cell_m": 20}, "evaluation": {"tradeoff_frames": 4}}
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
     return root
 
@@ -55,9 +57,29 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
         assert (root / "logs" / "synth" / f"{scene}.log").read_text().count("render") >= 2
     assert (root / "benchmarks" / "synth" / "tiny_rgb.tsv").exists()
 
+    transfer = pd.read_parquet(root / "results" / "evaluation" / "transfer.parquet")
+    rgb = transfer[(transfer.modality == "rgb") & (transfer.altitude == "combined")]
+    assert len(rgb) == 2 and (rgb.accuracy > 0.8).all()
+    for table in ("ablation", "tradeoff", "class_frequency", "lifting"):
+        assert (root / "results" / "tiny_rgb" / "evaluation" / f"{table}.md").exists()
+    assert (root / "results" / "tiny_rgbt" / "evaluation" / "thermal_true_poses.md").exists()
+    listing = pd.read_csv(root / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
+    assert len(list((root / "resources" / "annotations" / "tiny_rgb").glob("*.png"))) == len(listing)
+
+    # Editing one scene's manual labels reruns that scene's lifting, rendering and evaluation only.
+    # (Snakemake compares checksums: a touch alone is not an edit.)
+    label = root / "resources" / "annotations" / "tiny_rgb" / f"{listing.frame_id[0]}.png"
+    edited = read_image(label, grayscale=True)
+    edited[:20, :20] = 4  # a person paints gravel into one corner
+    write_label(label, edited)
+    plan = snakemake(root, "-n", "all").stdout
+    assert re.search(r"lift_labels\s+1\n", plan) and re.search(r"render_labels\s+1\n", plan), plan
+    assert re.search(r"evaluate_scene\s+1\n", plan) and "tiny_rgbt" not in plan.split("Job stats")[0]
+    assert snakemake(root, "-j2", "all").returncode == 0
+
     # Nothing to redo; forcing one scene's ingest redoes that scene's products only.
     assert "Nothing to be done" in snakemake(root, "-n", "all").stdout
-    plan = snakemake(root, "-n", "results/tiny_rgb/previews", "--forcerun", "ingest")
+    plan = snakemake(root, "-n", "results/tiny_rgb/previews", "--forcerun", "ingest")  # previews only
     assert plan.returncode == 0, plan.stderr
     assert "tiny_rgbt" not in plan.stdout and "synth_survey" not in plan.stdout
     assert re.search(r"ingest\s+1\n", plan.stdout) and re.search(r"previews\s+1\n", plan.stdout)

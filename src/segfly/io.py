@@ -19,6 +19,15 @@ import pandas as pd
 import yaml
 
 
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_FILE_MODE = _umask_mode()
+
+
 class ImageReadError(OSError):
     pass
 
@@ -33,6 +42,7 @@ def atomic_output(path: str | Path):
     tmp = Path(tmp)
     try:
         yield tmp
+        os.chmod(tmp, _FILE_MODE)  # mkstemp makes 0600 files; outputs get the usual umask-based mode
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
