@@ -61,12 +61,64 @@ def bench_render(repeats: int) -> None:
               f"{cam.width * cam.height / t / 1e6:6.2f} Mrays/s (plus sun-map shadows)")
 
 
+def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: int = 3000,
+                          repeats: int = 3) -> dict:
+    """The four-stage renderer on one frame with ``n_points`` in view, beside open3d's depth projection."""
+    import open3d as o3d
+
+    from .camera import Camera
+    from .render.semantic import RenderSettings, render_labels
+    from .render.tiles import PointTiles
+    from .render.zbuffer import in_frustum, zbuffer
+
+    rng = np.random.default_rng(0)
+    camera = Camera(width, height, 0.76 * width, 0.76 * width, (width - 1) / 2, (height - 1) / 2,
+                    (-0.09, 0.05, 8e-4, -5e-4, -0.01))
+    pose = Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 40.0])  # 40 m above the ground, looking down
+    half_x, half_y = 0.5 * 40 * width / camera.fx, 0.5 * 40 * height / camera.fy
+    xy = rng.uniform([-half_x, -half_y], [half_x, half_y], (n_points, 2))
+    blocks = (np.floor(xy[:, 0] / 6) + 7 * np.floor(xy[:, 1] / 6)).astype(np.int64)
+    roofs = (blocks % 5) == 0
+    points = np.c_[xy, np.where(roofs, 6.0, 0.0)]
+    labels = np.where(roofs, 17, np.array([1, 6, 3, 4, 13])[blocks % 5]).astype(np.uint8)
+    settings = RenderSettings.for_modality("rgb", width)
+    tiles = PointTiles(points)
+
+    in_view = len(in_frustum(points, pose, camera)[0])
+    full = _best_of(lambda: render_labels(points, labels, pose, camera, settings, tiles), repeats)
+
+    def project_and_zbuffer():
+        index, uv, depth = in_frustum(points, pose, camera)
+        zbuffer(uv[index], depth[index], camera)
+
+    zbuf = _best_of(project_and_zbuffer, repeats)
+    cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points.astype(np.float32)))
+    K = o3d.core.Tensor(camera.K.astype(np.float32))
+    extrinsic = o3d.core.Tensor(pose.matrix().astype(np.float32))
+    o3d_depth = _best_of(lambda: cloud.project_to_depth_image(width, height, K, extrinsic, 1.0, 1000.0), repeats)
+    return {"points": n_points, "points_in_view": in_view, "width": width, "height": height,
+            "render_four_stages_s": round(full, 4), "project_and_zbuffer_s": round(zbuf, 4),
+            "open3d_project_to_depth_image_s": round(o3d_depth, 4),
+            "settings": {"occlusion_window": settings.occlusion_window, "splat_radius": settings.splat_radius,
+                         "final_k": settings.final_k}}
+
+
 def main(argv=None) -> None:
+    import json
+
     parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render"], default="all")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
+    parser.add_argument("--width", type=int, default=4000, help="render: image width")
+    parser.add_argument("--height", type=int, default=3000, help="render: image height")
     args = parser.parse_args(argv)
-    bench_projection(args.repeats)
-    bench_render(args.repeats)
+    if args.what in ("all", "camera"):
+        bench_projection(args.repeats)
+    if args.what in ("all", "synth"):
+        bench_render(args.repeats)
+    if args.what in ("all", "render"):
+        print(json.dumps(bench_semantic_render(args.points, args.width, args.height, args.repeats), indent=2))
 
 
 if __name__ == "__main__":

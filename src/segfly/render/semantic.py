@@ -16,12 +16,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numba import njit
 
-from ..camera import Camera, Pose
+from ..camera import Camera, Pose, project
 from .tiles import PointTiles
-from .zbuffer import in_frustum, zbuffer
 
 
 @dataclass(frozen=True)
@@ -51,16 +51,16 @@ class RenderSettings:
 
 
 @njit(cache=True)
-def _occlusion_filter(labels, depth, window, tau):
+def _occlusion_filter_kernel(labels, depth, window_min, window, tau):
     h, w = labels.shape
     out = labels.copy()
     r = window // 2
     for i in range(h):
         for j in range(w):
             c = labels[i, j]
-            if c == 0:
-                continue
             limit = depth[i, j] - tau
+            if c == 0 or window_min[i, j] >= limit:
+                continue  # nothing in the window is nearer by more than tau: no need to look at classes
             for di in range(-r, r + 1):
                 ii = i + di
                 if ii < 0 or ii >= h:
@@ -77,26 +77,55 @@ def _occlusion_filter(labels, depth, window, tau):
     return out
 
 
+def _occlusion_filter(labels, depth, window, tau):
+    """Drop labelled pixels that a pixel of another class in the window hides (nearer by > tau)."""
+    window_min = cv2.erode(depth, np.ones((window, window), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    return _occlusion_filter_kernel(labels, depth, window_min, window, tau)
+
+
 @njit(cache=True)
 def _splat(labels, depth, radius):
+    """Disks of ``radius`` around labelled pixels; where disks overlap the nearer label wins.
+
+    A depth test gives the result of drawing back to front without sorting the pixels.
+    """
     h, w = labels.shape
-    ii, jj = np.nonzero(labels)
-    order = np.argsort(-depth[ii, jj])  # far to near: nearer labels are drawn last and win
     out_l = np.zeros_like(labels)
     out_d = np.full(depth.shape, np.inf, np.float32)
     r2 = radius * radius
-    for n in order:
-        i, j = ii[n], jj[n]
-        c, z = labels[i, j], depth[i, j]
-        for di in range(-radius, radius + 1):
-            for dj in range(-radius, radius + 1):
-                if di * di + dj * dj > r2:
+    for i in range(h):
+        for j in range(w):
+            c = labels[i, j]
+            if c == 0:
+                continue
+            z = depth[i, j]
+            for di in range(-radius, radius + 1):
+                y = i + di
+                if y < 0 or y >= h:
                     continue
-                y, x = i + di, j + dj
-                if 0 <= y < h and 0 <= x < w:
-                    out_l[y, x] = c
-                    out_d[y, x] = z
+                for dj in range(-radius, radius + 1):
+                    x = j + dj
+                    if 0 <= x < w and di * di + dj * dj <= r2 and z < out_d[y, x]:
+                        out_l[y, x] = c
+                        out_d[y, x] = z
     return out_l, out_d
+
+
+@njit(cache=True)
+def _project_labels(uv, depth, point_labels, width, height):
+    """Stage 1: per pixel the label and depth of the nearest point (0 / inf where none)."""
+    labels = np.zeros((height, width), np.uint8)
+    zmap = np.full((height, width), np.inf, np.float32)
+    for k in range(uv.shape[0]):
+        z = depth[k]
+        u, v = uv[k, 0], uv[k, 1]
+        if not (z > 0 and u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
+            continue
+        j, i = int(u + 0.5), int(v + 0.5)
+        if z < zmap[i, j] and point_labels[k] != 0:
+            zmap[i, j] = z
+            labels[i, j] = point_labels[k]
+    return labels, zmap
 
 
 def _disk_offsets(max_r: int):
@@ -110,11 +139,14 @@ def _disk_offsets(max_r: int):
 
 
 @njit(cache=True)
-def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j):
-    """Up to k nearest labelled pixels of (i, j), nearest first; returns how many were found."""
+def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j, start=0):
+    """Up to k nearest labelled pixels of (i, j), nearest first; returns how many were found.
+
+    ``start`` skips offsets known to be unlabelled (inside the empty disk around the pixel).
+    """
     h, w = labels.shape
     n = 0
-    for m in range(off_i.shape[0]):
+    for m in range(start, off_i.shape[0]):
         y, x = i + off_i[m], j + off_j[m]
         if 0 <= y < h and 0 <= x < w and labels[y, x] != 0:
             out_i[n], out_j[n] = y, x
@@ -125,15 +157,18 @@ def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j):
 
 
 @njit(cache=True)
-def _depth_guided_fill(labels, depth, k, off_i, off_j):
+def _depth_guided_fill_kernel(labels, depth, k, off_i, off_j, gap, max_r):
     h, w = labels.shape
     out_l, out_d = labels.copy(), depth.copy()
     ci, cj = np.empty(k, np.int64), np.empty(k, np.int64)
+    off_d2 = off_i * off_i + off_j * off_j
     for i in range(h):
         for j in range(w):
-            if labels[i, j] != 0:
-                continue
-            n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj)
+            if labels[i, j] != 0 or gap[i, j] > max_r:
+                continue  # labelled already, or outside the scene
+            inner = max(gap[i, j] - 1.5, 0.0)  # no labelled pixel lies closer than the gap
+            start = np.searchsorted(off_d2, inner * inner)
+            n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj, start)
             best, best_z = -1, np.inf
             for m in range(n):  # foreground priority: the nearest to the camera wins
                 z = depth[ci[m], cj[m]]
@@ -145,6 +180,13 @@ def _depth_guided_fill(labels, depth, k, off_i, off_j):
     return out_l, out_d
 
 
+def _depth_guided_fill(labels, depth, k, off_i, off_j):
+    """Each unlabelled pixel takes the nearest-to-camera of its k nearest labelled pixels."""
+    max_r = int(np.abs(off_i).max()) if len(off_i) else 0
+    gap = cv2.distanceTransform((labels == 0).astype(np.uint8), cv2.DIST_L2, 5)  # distance to a label
+    return _depth_guided_fill_kernel(labels, depth, k, off_i, off_j, gap, max_r)
+
+
 @njit(cache=True)
 def _knn_majority(labels, k, off_i, off_j):
     h, w = labels.shape
@@ -152,8 +194,17 @@ def _knn_majority(labels, k, off_i, off_j):
     ci, cj = np.empty(k, np.int64), np.empty(k, np.int64)
     for i in range(h):
         for j in range(w):
-            if labels[i, j] == 0:
+            c0 = labels[i, j]
+            if c0 == 0:
                 continue
+            if k <= 9 and 0 < i < h - 1 and 0 < j < w - 1:  # fast path: a uniform 3x3 block is its own answer
+                uniform = True
+                for di in range(-1, 2):
+                    for dj in range(-1, 2):
+                        if labels[i + di, j + dj] != c0:
+                            uniform = False
+                if uniform:
+                    continue
             n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj)
             best, best_count = labels[i, j], 0
             for a in range(n):  # majority; candidates come nearest first, so ties go to the nearest
@@ -164,6 +215,8 @@ def _knn_majority(labels, k, off_i, off_j):
                         count += 1
                 if count > best_count:
                     best, best_count = c, count
+                if 2 * best_count > n:
+                    break  # a strict majority cannot be beaten
             out[i, j] = best
     return out
 
@@ -176,13 +229,8 @@ def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
     An empty view (no point in front of the camera inside the image) gives an all-zero label map.
     """
     subset = tiles.candidates(pose, camera) if tiles is not None else np.arange(len(points))
-    index, uv, depth = in_frustum(points[subset], pose, camera, margin_px=0.0)
-    zmap, imap = zbuffer(uv[index], depth[index], camera)
-    labels = np.zeros((camera.height, camera.width), np.uint8)
-    hit = imap >= 0
-    labels[hit] = point_labels[subset[index[imap[hit]]]]
-    zmap = zmap.astype(np.float32)
-    zmap[labels == 0] = np.inf
+    uv, depth = project(points[subset], pose, camera)
+    labels, zmap = _project_labels(uv, depth, point_labels[subset], camera.width, camera.height)
     if settings.occlusion:
         labels = _occlusion_filter(labels, zmap, settings.occlusion_window, settings.tau_m)
         zmap[labels == 0] = np.inf
