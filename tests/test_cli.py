@@ -35,3 +35,13 @@ def test_synth_from_the_command_line(tmp_path):
     assert run.returncode == 0, run.stderr
     poses = pd.read_csv(out / "poses.csv")
     assert set(poses.modality) == {"rgb"} and set(poses.altitude_m) == {50}
+
+
+def test_bench_render_prints_json():
+    import json
+    run = subprocess.run([sys.executable, "-m", "segfly.cli", "bench", "render", "--points", "20000",
+                          "--width", "200", "--height", "150", "--repeats", "1"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    figures = json.loads(run.stdout)
+    assert figures["points"] == 20000 and figures["points_in_view"] > 15000
+    assert {"render_four_stages_s", "project_and_zbuffer_s", "open3d_project_to_depth_image_s"} <= set(figures)

@@ -41,6 +41,11 @@ def _validate(args) -> None:
         write_parquet(args.out, frames)
 
 
+def _bench(args) -> None:
+    from . import bench
+    bench.main(args.bench_args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="segfly", description=__doc__)
     parser.add_argument("--taxonomy", default=DEFAULT_TAXONOMY, help="class taxonomy YAML (default: %(default)s)")
@@ -64,6 +69,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--decode", action="store_true", help="decode every image fully, not only its header")
     p.add_argument("-o", "--out", help="frames.parquet to write (default: only validate and print counts)")
     p.set_defaults(func=_validate)
+
+    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench [all|camera|synth|render] "
+                                     "[--points N --width W --height H]", add_help=False)
+    p.add_argument("bench_args", nargs=argparse.REMAINDER)
+    p.set_defaults(func=_bench)
     return parser
 
 
