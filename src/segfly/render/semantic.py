@@ -22,6 +22,7 @@ from numba import njit
 
 from ..camera import Camera, Pose, project
 from .tiles import PointTiles
+from .zbuffer import pixel_of
 
 
 @dataclass(frozen=True)
@@ -118,11 +119,8 @@ def _project_labels(uv, depth, point_labels, width, height):
     zmap = np.full((height, width), np.inf, np.float32)
     for k in range(uv.shape[0]):
         z = depth[k]
-        u, v = uv[k, 0], uv[k, 1]
-        if not (z > 0 and u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
-            continue
-        j, i = int(u + 0.5), int(v + 0.5)
-        if z < zmap[i, j] and point_labels[k] != 0:
+        i, j = pixel_of(uv[k, 0], uv[k, 1], z, width, height)
+        if i >= 0 and z < zmap[i, j] and point_labels[k] != 0:
             zmap[i, j] = z
             labels[i, j] = point_labels[k]
     return labels, zmap

@@ -12,6 +12,14 @@ from numba import njit
 from ..camera import Camera, Pose, project
 
 
+@njit(inline="always", cache=True)
+def pixel_of(u, v, z, width, height):
+    """(row, col) of the pixel whose centre is nearest (u, v), or (-1, -1) if outside or behind."""
+    if not (z > 0 and u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
+        return -1, -1
+    return int(v + 0.5), int(u + 0.5)  # pixel centres at integers
+
+
 @njit(cache=True)
 def _zbuffer(uv, depth, width, height):
     """Nearest point per pixel: (depth map, index map); pixels without points have depth inf, index -1."""
@@ -19,13 +27,8 @@ def _zbuffer(uv, depth, width, height):
     imap = np.full((height, width), -1, np.int64)
     for k in range(uv.shape[0]):
         z = depth[k]
-        if not z > 0:
-            continue
-        u, v = uv[k, 0], uv[k, 1]
-        if not (u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
-            continue
-        j, i = int(u + 0.5), int(v + 0.5)  # pixel centres at integers
-        if z < zmap[i, j]:
+        i, j = pixel_of(uv[k, 0], uv[k, 1], z, width, height)
+        if i >= 0 and z < zmap[i, j]:
             zmap[i, j] = z
             imap[i, j] = k
     return zmap, imap
@@ -39,10 +42,9 @@ def _visible(uv, depth, zmap, window, tolerance):
     r = window // 2
     for k in range(uv.shape[0]):
         z = depth[k]
-        u, v = uv[k, 0], uv[k, 1]
-        if not (z > 0 and u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
+        i, j = pixel_of(uv[k, 0], uv[k, 1], z, width, height)
+        if i < 0:
             continue
-        j, i = int(u + 0.5), int(v + 0.5)
         nearest = np.inf
         for di in range(-r, r + 1):
             for dj in range(-r, r + 1):
