@@ -7,7 +7,7 @@ import pytest
 from segfly.manifest import scene_manifest
 from segfly.oracle import oracle_cloud
 from segfly.select import coverage, select_sources
-from segfly.survey import load_cameras, pose_of
+from segfly.survey import load_cameras
 from segfly.synth import truth
 
 

@@ -19,7 +19,7 @@ from .io import read_image, write_table
 from .lift import LiftSettings, lift
 from .metrics import confusion, scores
 from .progress import Progress
-from .render.semantic import RenderSettings, render_labels
+from .render.semantic import render_labels
 from .render.tiles import PointTiles
 from .synth import truth
 from .taxonomy import Taxonomy
