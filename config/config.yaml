@@ -32,12 +32,13 @@ previews:
   frames_per_altitude: 2   # sample frames per modality and altitude in the preview panels
 
 # Where the point cloud and the refined RGB poses come from. oracle: the synthetic truth (true
-# depth back-projected into voxel_m voxels from every stride-th pixel of every RGB frame); the
-# reconstruction stage adds its modes here.
+# depth back-projected into voxel_m voxels from every stride-th pixel of every RGB frame, keeping
+# voxels seen by min_views frames, as MVS fusion does); the reconstruction stage adds its modes here.
 geometry:
   source: oracle
   voxel_m: 0.1
   stride: 3
+  min_views: 5
 
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
 sources:

@@ -61,3 +61,15 @@ def test_coverage_grows_with_the_sources(tiny_survey, tiny_oracle):
     one = coverage(xyz, rgb.iloc[[len(rgb) // 2]], cameras)
     everything = coverage(xyz, rgb, cameras)
     assert 0 < one < everything and everything > 0.95
+
+
+def test_min_views_drops_weakly_seen_points(tiny_survey, tiny_oracle):
+    frames, xyz, visibility, labels = tiny_oracle
+    rgb = frames[frames.modality == "rgb"]
+    xyz5, vis5, labels5 = oracle_cloud(tiny_survey, rgb, voxel_m=0.2, stride=2, min_views=5)
+    views = np.diff(visibility.indptr)
+    assert len(xyz5) == int((views >= 5).sum()) < len(xyz)
+    assert (np.diff(vis5.indptr) >= 5).all()
+    kept = views >= 5
+    np.testing.assert_allclose(xyz5, xyz[kept])
+    np.testing.assert_array_equal(labels5, labels[kept])

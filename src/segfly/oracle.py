@@ -31,11 +31,14 @@ def _voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
 
 
-def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1, stride: int = 3):
+def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1, stride: int = 3,
+                 min_views: int = 1):
     """Back-project the true depth of ``frames`` (every ``stride``-th pixel) and average per voxel.
 
     Returns (xyz (N, 3) float64, Visibility over the frames in ``frames`` order, true labels (N,):
-    the most frequent true class of each voxel's samples, for evaluating the lifting).
+    the most frequent true class of each voxel's samples, for evaluating the lifting). Voxels seen
+    by fewer than ``min_views`` frames are dropped, as MVS fusion drops weakly supported points
+    (COLMAP's stereo fusion needs 5 images by default).
     """
     survey = Path(survey)
     cameras, poses = load_cameras(survey / "cameras.yaml"), truth.true_poses(survey)
@@ -56,8 +59,19 @@ def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1,
     counts = np.bincount(voxel_of, minlength=len(unique)).astype(np.float64)
     xyz = np.stack([np.bincount(voxel_of, sums[:, a], len(unique)) for a in range(3)], axis=1) / counts[:, None]
     visibility = Visibility.from_pairs(voxel_of, owners, len(unique), frames.frame_id.to_numpy())
-    log.info("oracle cloud: %d points from %d frames (voxel %.2f m)", len(xyz), len(frames), voxel_m)
-    return xyz, visibility, _majority(voxel_of, classes, len(unique))
+    labels = _majority(voxel_of, classes, len(unique))
+    views = np.diff(visibility.indptr)
+    if min_views > 1:
+        keep = views >= min_views
+        new_index = np.cumsum(keep) - 1
+        rows = np.repeat(np.arange(len(unique)), views)
+        pair_keep = keep[rows]
+        visibility = Visibility.from_pairs(new_index[rows[pair_keep]], visibility.indices[pair_keep],
+                                           int(keep.sum()), visibility.frame_ids)
+        xyz, labels = xyz[keep], labels[keep]
+    log.info("oracle cloud: %d points from %d frames (voxel %.2f m, seen by >= %d frames)", len(xyz), len(frames),
+             voxel_m, min_views)
+    return xyz, visibility, labels
 
 
 def _majority(group: np.ndarray, value: np.ndarray, n_groups: int) -> np.ndarray:
@@ -73,13 +87,13 @@ def _majority(group: np.ndarray, value: np.ndarray, n_groups: int) -> np.ndarray
 
 
 def write_oracle_geometry(survey: str | Path, frames: pd.DataFrame, out_dir: str | Path, voxel_m: float = 0.1,
-                          stride: int = 3) -> dict:
+                          stride: int = 3, min_views: int = 1) -> dict:
     """The geometry stage's outputs from truth: ``points.ply`` (xyz), ``visibility.npz``, ``poses.parquet``
     (the RGB frames' true poses, standing in for refined ones) and, for evaluation only,
     ``truth_labels.npy`` (the true class of each point)."""
     out_dir = Path(out_dir)
     rgb = frames[frames.modality == "rgb"]
-    xyz, visibility, labels = oracle_cloud(survey, rgb, voxel_m, stride)
+    xyz, visibility, labels = oracle_cloud(survey, rgb, voxel_m, stride, min_views)
     write_ply(out_dir / "points.ply", xyz)
     visibility.save(out_dir / "visibility.npz")
     poses = truth.true_pose_table(survey)

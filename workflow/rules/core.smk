@@ -14,6 +14,7 @@ rule geometry_oracle:
     params:
         voxel_m=config["geometry"]["voxel_m"],
         stride=config["geometry"]["stride"],
+        min_views=config["geometry"]["min_views"],
     wildcard_constraints:
         scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
     resources:

@@ -52,6 +52,7 @@ properties:
       source: {type: string, enum: [oracle], default: oracle}
       voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
       stride: {type: integer, minimum: 1, default: 3}
+      min_views: {type: integer, minimum: 1, default: 5}
     additionalProperties: false
   sources:
     type: object
