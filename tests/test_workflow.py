@@ -24,7 +24,8 @@ def make_project(root: Path, sheet: str = SHEET) -> Path:
     (root / "config" / "scenes.tsv").write_text(sheet)
     config = {"scenes": "config/scenes.tsv", "taxonomy": "config/taxonomy.yaml",
               "synthetic": {**TINY, "scenes": {"tiny_rgbt": {"tilt_deg": 10}}},
-              "sources": {"altitude_m": 40, "cell_m": 20}, "evaluation": {"tradeoff_frames": 4}}
+              "sources": {"altitude_m": 40, "cell_m": 20}, "evaluation": {"tradeoff_frames": 4},
+              "geometry": {"min_views": 1}}  # one altitude over a small world: few views per point
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
     return root
 
