@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import atomic_output
+from .io import atomic_output, write_npz
 
 _PLY_TYPES = {"char": "i1", "uchar": "u1", "int8": "i1", "uint8": "u1", "short": "i2", "ushort": "u2",
               "int16": "i2", "uint16": "u2", "int": "i4", "uint": "u4", "int32": "i4", "uint32": "u4",
@@ -119,7 +119,6 @@ class Visibility:
         return rows[self.indices == frame_index]
 
     def save(self, path: str | Path) -> None:
-        from .io import write_npz
         write_npz(path, indptr=self.indptr, indices=self.indices, frame_ids=self.frame_ids)
 
     @classmethod

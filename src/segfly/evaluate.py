@@ -9,6 +9,7 @@ Reads ``truth/`` of a synthetic survey (evaluation is one of the two stages allo
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from .io import read_image, write_table
 from .lift import LiftSettings, lift
 from .metrics import confusion, scores
 from .progress import Progress
-from .render.semantic import render_labels
+from .render.semantic import RenderSettings, render_labels
 from .render.tiles import PointTiles
 from .synth import truth
 from .taxonomy import Taxonomy
@@ -45,6 +46,11 @@ class SceneData:
     lift: LiftSettings
     prior: list[int]
 
+    @functools.cached_property
+    def tiles(self) -> PointTiles:
+        """One frustum index over the cloud, shared by every render of the evaluation."""
+        return PointTiles(self.points)
+
 
 def _score_row(matrix, ids, **keys) -> dict:
     s = scores(matrix, ids)
@@ -55,37 +61,47 @@ def _truth_segfly(d: SceneData, frame_id: str) -> np.ndarray:
     return d.taxonomy.to_segfly(truth.read_label(d.survey, frame_id))
 
 
+def _per_altitude(frames: pd.DataFrame, frame_confusion, ids, **keys) -> list[dict]:
+    """Score rows per altitude and one 'combined' row, summing each frame's confusion matrix."""
+    rows, total = [], 0
+    for alt, group in frames.groupby("altitude_m"):
+        m = sum(frame_confusion(row) for row in group.itertuples(index=False))
+        rows.append(_score_row(m, ids, **keys, altitude=f"{alt}m", frames=len(group)))
+        total = total + m
+    rows.append(_score_row(total, ids, **keys, altitude="combined", frames=len(frames)))
+    return rows
+
+
 def transfer(d: SceneData) -> pd.DataFrame:
     """Accuracy / FWmIoU of the pipeline's pseudo labels of every non-source frame, per altitude."""
     ids = [c.id for c in d.taxonomy.segfly_classes]
     targets = d.frames[~d.frames.frame_id.isin(d.source_ids)]
     n_rgb = int((d.frames.modality == "rgb").sum())
+
+    def frame_confusion(row):
+        path = d.rendered_dir / row.modality / f"{row.altitude_m}m" / f"{row.frame_id}.png"
+        return confusion(_truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(read_image(path, True)), ids)
+
     rows = []
     for modality, group in targets.groupby("modality"):
-        total = 0
-        for alt, frames in group.groupby("altitude_m"):
-            m = 0
-            for row in frames.itertuples(index=False):
-                path = d.rendered_dir / modality / f"{alt}m" / f"{row.frame_id}.png"
-                m = m + confusion(_truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(read_image(path, True)), ids)
-            rows.append(_score_row(m, ids, modality=modality, altitude=f"{alt}m", frames=len(frames)))
-            total = total + m
-        share = len(d.source_ids) / n_rgb if modality == "rgb" else 0.0
-        rows.append(_score_row(total, ids, modality=modality, altitude="combined", frames=len(group),
-                               manual_share=share))
+        rows += _per_altitude(group, frame_confusion, ids, modality=modality)
+        rows[-1]["manual_share"] = len(d.source_ids) / n_rgb if modality == "rgb" else 0.0
     return pd.DataFrame(rows)
 
 
-def render_and_score(d: SceneData, frames: pd.DataFrame, poses: dict, labels: np.ndarray,
-                     settings_of, what: str) -> np.ndarray:
+def _render_confusion(d: SceneData, row, pose, labels: np.ndarray, settings: RenderSettings, truth_labels):
+    rendered, _ = render_labels(d.points, labels, pose, d.cameras[row.camera_id], settings, d.tiles)
     ids = [c.id for c in d.taxonomy.segfly_classes]
-    tiles = PointTiles(d.points)
+    return confusion(d.taxonomy.to_segfly(truth_labels), d.taxonomy.to_segfly(rendered), ids)
+
+
+def render_and_score(d: SceneData, frames: pd.DataFrame, poses: dict, labels: np.ndarray, what: str) -> np.ndarray:
+    """Render ``labels`` into ``frames`` at ``poses``; the summed confusion matrix against truth."""
     m = 0
     progress = Progress(what, len(frames), log)
     for row in frames.itertuples(index=False):
-        rendered, _ = render_labels(d.points, labels, poses[row.frame_id], d.cameras[row.camera_id],
-                                    settings_of(row.modality), tiles)
-        m = m + confusion(_truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(rendered), ids)
+        m = m + _render_confusion(d, row, poses[row.frame_id], labels, d.render[row.modality],
+                                  truth.read_label(d.survey, row.frame_id))
         progress.step()
     return m
 
@@ -97,13 +113,14 @@ def thermal_true_poses(d: SceneData) -> pd.DataFrame:
     if thermal.empty:
         return pd.DataFrame()
     true = truth.true_poses(d.survey)
-    rows, total = [], 0
-    for alt, frames in thermal.groupby("altitude_m"):
-        m = render_and_score(d, frames, true, d.labels, d.render.get, f"thermal {alt} m, true poses")
-        rows.append(_score_row(m, ids, poses="true", altitude=f"{alt}m", frames=len(frames)))
-        total = total + m
-    rows.append(_score_row(total, ids, poses="true", altitude="combined", frames=len(thermal)))
-    return pd.DataFrame(rows)
+    progress = Progress("thermal, true poses", len(thermal), log)
+
+    def frame_confusion(row):
+        progress.step()
+        return _render_confusion(d, row, true[row.frame_id], d.labels, d.render["thermal"],
+                                 truth.read_label(d.survey, row.frame_id))
+
+    return pd.DataFrame(_per_altitude(thermal, frame_confusion, ids, poses="true"))
 
 
 ABLATION = {"A (no occlusion filtering)": dict(occlusion=False), "B (no splatting)": dict(splat=False),
@@ -118,7 +135,7 @@ def ablation(d: SceneData) -> pd.DataFrame:
         m = 0
         for pose, camera, manual in d.sources:
             settings = dataclasses.replace(d.render["rgb"], **change)
-            rendered, _ = render_labels(d.points, d.labels, pose, camera, settings)
+            rendered, _ = render_labels(d.points, d.labels, pose, camera, settings, d.tiles)
             m = m + confusion(d.taxonomy.to_segfly(manual), d.taxonomy.to_segfly(rendered), ids)
         rows.append(_score_row(m, ids, variant=name, frames=len(d.sources)))
     return pd.DataFrame(rows)
@@ -136,7 +153,7 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
         keep = np.unique(np.linspace(0, len(d.sources) - 1, k).round().astype(int))
         labels = d.labels if k == len(d.sources) else lift(
             d.points, [d.sources[i] for i in keep], d.taxonomy.ids[1:], d.prior, d.lift)[0]
-        m = render_and_score(d, sample, d.poses, labels, d.render.get, f"trade-off {len(keep)} sources")
+        m = render_and_score(d, sample, d.poses, labels, f"trade-off {len(keep)} sources")
         rows.append(_score_row(m, ids, sources=len(keep), manual_share=len(keep) / n_rgb, frames=len(sample)))
     return pd.DataFrame(rows)
 

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 import yaml
 
+from ..io import write_npz
 from ..taxonomy import Taxonomy
 from . import shapes
 
@@ -99,7 +100,6 @@ class World:
 
     def save(self, path: Path) -> None:
         """Write the true geometry (meshes, layout) for evaluation; textures are re-derived from the seed."""
-        from ..io import write_npz
         write_npz(path, size=self.size, margin=self.margin, seed=self.seed,
                   layout=self.layout.data, layout_origin=[self.layout.x0, self.layout.y0, self.layout.res],
                   terrain_vertices=self.terrain_vertices, terrain_triangles=self.terrain_triangles,
