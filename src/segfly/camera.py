@@ -308,6 +308,22 @@ class Camera:
             return cls(width, height, p[0], p[1], p[2] - 0.5, p[3] - 0.5, tuple(p[4:9]), id=camera_id)
         raise ValueError(f"camera {camera_id}: unsupported COLMAP camera model {model!r}")
 
+    @staticmethod
+    def fit_distortion(xy: np.ndarray, xy_d: np.ndarray) -> tuple[tuple, float]:
+        """Least-squares (k1, k2, p1, p2, k3) taking normalised points ``xy`` to distorted ``xy_d``
+        (the model is linear in its coefficients), and the largest residual (normalised units).
+
+        Converts another lens model (COLMAP's rational FULL_OPENCV after bundle adjustment) to this one.
+        """
+        x, y = xy[:, 0], xy[:, 1]
+        r2 = x * x + y * y
+        ax = np.stack([x * r2, x * r2 * r2, 2 * x * y, r2 + 2 * x * x, x * r2 ** 3], axis=1)
+        ay = np.stack([y * r2, y * r2 * r2, r2 + 2 * y * y, 2 * x * y, y * r2 ** 3], axis=1)
+        A = np.concatenate([ax, ay])
+        b = np.concatenate([xy_d[:, 0] - x, xy_d[:, 1] - y])
+        k1, k2, p1, p2, k3 = np.linalg.lstsq(A, b, rcond=None)[0]
+        return (float(k1), float(k2), float(p1), float(p2), float(k3)), float(np.abs(A @ [k1, k2, p1, p2, k3] - b).max())
+
     @property
     def K(self) -> np.ndarray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])

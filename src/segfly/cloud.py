@@ -125,3 +125,29 @@ class Visibility:
     def load(cls, path: str | Path) -> Visibility:
         with np.load(path) as z:
             return cls(z["indptr"], z["indices"], z["frame_ids"])
+
+
+def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One int64 key per point naming its voxel (|coordinates| < 100 km)."""
+    cells = np.floor(points / voxel).astype(np.int64) + (1 << 20)
+    return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
+
+
+def voxel_mean(points: np.ndarray, owners: np.ndarray, voxel: float, frame_ids, min_views: int = 1):
+    """Average samples per voxel, as MVS fusion does: (xyz (N, 3), Visibility, voxel of each sample).
+
+    ``owners`` names the frame (index into ``frame_ids``) each sample came from; a voxel sampled by
+    fewer than ``min_views`` frames is dropped (its samples get voxel -1).
+    """
+    unique, voxel_of = np.unique(voxel_keys(points, voxel), return_inverse=True)
+    counts = np.bincount(voxel_of, minlength=len(unique)).astype(np.float64)
+    xyz = np.stack([np.bincount(voxel_of, points[:, a], len(unique)) for a in range(3)], axis=1) / counts[:, None]
+    visibility = Visibility.from_pairs(voxel_of, owners, len(unique), frame_ids)
+    views = np.diff(visibility.indptr)
+    keep = views >= min_views
+    new_index = np.where(keep, np.cumsum(keep) - 1, -1)
+    rows = np.repeat(np.arange(len(unique)), views)
+    pair_keep = keep[rows]
+    visibility = Visibility.from_pairs(new_index[rows[pair_keep]], visibility.indices[pair_keep], int(keep.sum()),
+                                       visibility.frame_ids)
+    return xyz[keep], visibility, new_index[voxel_of]

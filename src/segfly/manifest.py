@@ -20,6 +20,7 @@ from .taxonomy import Taxonomy
 COLUMNS = ["scene", "split", "season", "environment", "modality", "altitude_m", "frame_id", "survey",
            "image_path", "label_path", "is_manual", "width", "height", "camera_id", "timestamp_s",
            "qw", "qx", "qy", "qz", "tx", "ty", "tz", "cx_w", "cy_w", "cz_w", "pair_id"]
+POSE_TABLE_COLUMNS = ["frame_id", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]  # a geometry stage's refined poses
 
 
 def scene_manifest(scene: str, survey: str | Path, taxonomy: Taxonomy, split: str, season: str = "",

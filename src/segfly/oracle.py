@@ -13,22 +13,17 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.spatial import cKDTree
 
 from .camera import unproject
-from .cloud import Visibility, write_ply
+from .cloud import voxel_mean, write_ply
 from .io import write_npy, write_parquet
+from .manifest import POSE_TABLE_COLUMNS
 from .progress import Progress
-from .survey import load_cameras
+from .survey import load_cameras, write_cameras
 from .synth import truth
 
 log = logging.getLogger(__name__)
-
-POSE_TABLE_COLUMNS = ["frame_id", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]  # a geometry stage's refined poses
-
-
-def _voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
-    cells = np.floor(points / voxel).astype(np.int64) + (1 << 20)  # non-negative for |coordinates| < 100 km
-    return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
 
 
 def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1, stride: int = 3,
@@ -42,33 +37,21 @@ def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1,
     """
     survey = Path(survey)
     cameras, poses = load_cameras(survey / "cameras.yaml"), truth.true_poses(survey)
-    keys, sums, owners, classes = [], [], [], []
+    sums, owners, classes = [], [], []
     progress = Progress("oracle cloud", len(frames), log)
     for k, row in enumerate(frames.itertuples(index=False)):
         camera = cameras[row.camera_id]
         depth = truth.read_depth(survey, row.frame_id)[::stride, ::stride]
         uv = camera.pixel_grid()[::stride, ::stride][depth > 0]
         points = unproject(uv, depth[depth > 0], poses[row.frame_id], camera)
-        keys.append(_voxel_keys(points, voxel_m))
         sums.append(points)
         owners.append(np.full(len(points), k, np.int32))
         classes.append(truth.read_label(survey, row.frame_id)[::stride, ::stride][depth > 0])
         progress.step()
-    keys, sums, owners, classes = (np.concatenate(a) for a in (keys, sums, owners, classes))
-    unique, voxel_of = np.unique(keys, return_inverse=True)
-    counts = np.bincount(voxel_of, minlength=len(unique)).astype(np.float64)
-    xyz = np.stack([np.bincount(voxel_of, sums[:, a], len(unique)) for a in range(3)], axis=1) / counts[:, None]
-    visibility = Visibility.from_pairs(voxel_of, owners, len(unique), frames.frame_id.to_numpy())
-    labels = _majority(voxel_of, classes, len(unique))
-    views = np.diff(visibility.indptr)
-    if min_views > 1:
-        keep = views >= min_views
-        new_index = np.cumsum(keep) - 1
-        rows = np.repeat(np.arange(len(unique)), views)
-        pair_keep = keep[rows]
-        visibility = Visibility.from_pairs(new_index[rows[pair_keep]], visibility.indices[pair_keep],
-                                           int(keep.sum()), visibility.frame_ids)
-        xyz, labels = xyz[keep], labels[keep]
+    sums, owners, classes = (np.concatenate(a) for a in (sums, owners, classes))
+    xyz, visibility, voxel_of = voxel_mean(sums, owners, voxel_m, frames.frame_id.to_numpy(), min_views)
+    kept = voxel_of >= 0
+    labels = _majority(voxel_of[kept], classes[kept], len(xyz))
     log.info("oracle cloud: %d points from %d frames (voxel %.2f m, seen by >= %d frames)", len(xyz), len(frames),
              voxel_m, min_views)
     return xyz, visibility, labels
@@ -90,14 +73,25 @@ def write_oracle_geometry(survey: str | Path, frames: pd.DataFrame, out_dir: str
                           stride: int = 3, min_views: int = 1) -> dict:
     """The geometry stage's outputs from truth: ``points.ply`` (xyz), ``visibility.npz``, ``poses.parquet``
     (the RGB frames' true poses, standing in for refined ones) and, for evaluation only,
-    ``truth_labels.npy`` (the true class of each point)."""
-    out_dir = Path(out_dir)
+    ``truth_labels.npy`` (the true class of each point); ``cameras.yaml`` is the survey's (exact)."""
+    survey, out_dir = Path(survey), Path(out_dir)
     rgb = frames[frames.modality == "rgb"]
     xyz, visibility, labels = oracle_cloud(survey, rgb, voxel_m, stride, min_views)
     write_ply(out_dir / "points.ply", xyz)
     visibility.save(out_dir / "visibility.npz")
+    write_cameras(out_dir / "cameras.yaml", load_cameras(survey / "cameras.yaml"))
     poses = truth.true_pose_table(survey)
     write_parquet(out_dir / "poses.parquet", poses[poses.frame_id.isin(rgb.frame_id)][POSE_TABLE_COLUMNS])
     write_npy(out_dir / "truth_labels.npy", labels)
     return {"points": len(xyz), "frames": len(rgb)}
 
+
+
+def transfer_labels(points: np.ndarray, oracle_xyz: np.ndarray, oracle_labels: np.ndarray,
+                    max_distance_m: float) -> np.ndarray:
+    """Each point's true class: its nearest oracle point's, or 0 (unknown) beyond ``max_distance_m``."""
+    distance, nearest = cKDTree(oracle_xyz).query(points, distance_upper_bound=max_distance_m, workers=-1)
+    found = np.isfinite(distance)
+    out = np.zeros(len(points), np.uint8)
+    out[found] = oracle_labels[nearest[found]]
+    return out

@@ -46,3 +46,12 @@ def true_poses(survey: Path) -> dict[str, Pose]:
 
 def true_pose_table(survey: Path) -> pd.DataFrame:
     return load_poses(Path(survey) / "truth" / "poses.csv")
+
+
+def world_mesh(survey: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The true surface: (vertices (V, 3) float32, triangles (T, 3) uint32) of terrain and objects."""
+    with np.load(Path(survey) / "truth" / "world.npz") as w:
+        offset = len(w["terrain_vertices"])
+        vertices = np.concatenate([w["terrain_vertices"], w["object_vertices"]]).astype(np.float32)
+        triangles = np.concatenate([w["terrain_triangles"], w["object_triangles"] + offset]).astype(np.uint32)
+    return vertices, triangles

@@ -1,0 +1,107 @@
+"""The dense stage: a fused point cloud with per-point visibility and normals from the sparse model.
+
+``cpu`` is our multi-view stereo (:mod:`segfly.recon.mvs_cpu`); ``colmap`` runs COLMAP's
+patch-match stereo and fusion, which need pycolmap built with CUDA.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pycolmap
+
+from ..cloud import read_ply, voxel_mean, write_ply
+from ..io import write_table
+from ..survey import load_cameras
+from . import mvs_cpu
+from .sfm import ReconstructionError, SparseModel, image_names
+
+log = logging.getLogger(__name__)
+
+METHODS = ("cpu", "colmap")
+
+
+def load_sparse(frames: pd.DataFrame, sparse_dir: str | Path, modality: str):
+    """(frames of the modality that registered, camera, refined poses, sparse model) of a sparse stage."""
+    sparse_dir = Path(sparse_dir)
+    frames = frames[frames.modality == modality].reset_index(drop=True)
+    root, names = image_names(frames)
+    model = SparseModel.read(sparse_dir / "model", dict(zip(names, frames.frame_id)))
+    camera = load_cameras(sparse_dir / "cameras.yaml")[frames.camera_id.iloc[0]]
+    poses = model.poses()
+    return frames[frames.frame_id.isin(poses)].reset_index(drop=True), camera, poses, model
+
+
+def cpu_mvs(frames, camera, poses, model, work_dir: Path, settings: mvs_cpu.MvsSettings, threads: int):
+    ids = list(frames.frame_id)
+    xyz, seen = model.points()
+    centres = np.array([poses[f].center for f in ids])
+    neighbours = mvs_cpu.choose_neighbours(ids, centres, xyz, seen, settings.consistency_neighbours,
+                                           settings.min_angle_deg)
+    lonely = [f for f in ids if not neighbours[f]]
+    if lonely:
+        log.warning("%d frames share too few points with any other frame for stereo: %s", len(lonely), lonely[:10])
+    cache = mvs_cpu.DepthCache(work_dir / "depth", camera, settings)
+    paths = mvs_cpu.compute_depth_maps(ids, dict(zip(frames.frame_id, frames.image_path)), camera, poses, xyz,
+                                       seen, neighbours, cache, settings, threads)
+    return mvs_cpu.fuse(ids, camera, poses, paths, neighbours, settings)
+
+
+def colmap_mvs(frames, sparse_dir: Path, work_dir: Path, voxel_m: float, min_views: int):
+    """COLMAP's undistortion, patch-match stereo and fusion (CUDA only), voxelised like the cpu path."""
+    if not pycolmap.has_cuda:
+        raise ReconstructionError(
+            "reconstruction.dense: colmap needs pycolmap built with CUDA, and this pycolmap has none "
+            "(pycolmap.has_cuda is False); use reconstruction.dense: cpu here")
+    root, _ = image_names(frames)
+    mvs_dir = work_dir / "colmap_mvs"
+    pycolmap.undistort_images(mvs_dir, sparse_dir / "model", root)
+    pycolmap.patch_match_stereo(mvs_dir)
+    fused = mvs_dir / "fused.ply"
+    pycolmap.stereo_fusion(fused, mvs_dir)
+    xyz = read_ply(fused)["xyz"]
+    # fused.ply.vis: uint64 count, then per point uint32 n and n uint32 image indices, in the order of
+    # the undistorted model's registered images.
+    undistorted = pycolmap.Reconstruction(str(mvs_dir / "sparse"))
+    order = [undistorted.images[i].name for i in sorted(undistorted.reg_image_ids())]
+    name_to_frame = dict(zip(image_names(frames)[1], frames.frame_id))
+    frame_ids = np.array([name_to_frame[n] for n in order])
+    data = (mvs_dir / "fused.ply.vis").read_bytes()
+    (count,), pos, samples, owners = struct.unpack_from("<Q", data, 0), 8, [], []
+    for k in range(count):
+        (n,) = struct.unpack_from("<I", data, pos)
+        idx = np.frombuffer(data, "<u4", n, pos + 4)
+        samples.append(np.full(n, k))
+        owners.append(idx)
+        pos += 4 + 4 * n
+    samples, owners = np.concatenate(samples), np.concatenate(owners).astype(np.int32)
+    points, visibility, _ = voxel_mean(xyz[samples], owners, voxel_m, frame_ids, min_views)
+    return points, mvs_cpu.estimate_normals(points, voxel_m), visibility
+
+
+def write_dense(frames: pd.DataFrame, sparse_dir: str | Path, modality: str, out_dir: str | Path,
+                work_dir: str | Path, method: str, settings: mvs_cpu.MvsSettings, threads: int = 2) -> dict:
+    """``points.ply`` (xyz + normals), ``visibility.npz`` and ``report`` (.parquet/.md) of one modality."""
+    if method not in METHODS:
+        raise ReconstructionError(f"reconstruction.dense: {method!r} is not one of {METHODS}")
+    out_dir, work_dir = Path(out_dir), Path(work_dir)
+    start = time.perf_counter()
+    frames, camera, poses, model = load_sparse(frames, sparse_dir, modality)
+    if method == "cpu":
+        xyz, normals, visibility = cpu_mvs(frames, camera, poses, model, work_dir, settings, threads)
+    else:
+        xyz, normals, visibility = colmap_mvs(frames, Path(sparse_dir), work_dir, settings.voxel_m, settings.min_views)
+    if len(xyz) == 0:
+        raise ReconstructionError(f"{modality}: the dense reconstruction is empty (no depth agreed across views)")
+    write_ply(out_dir / "points.ply", xyz, normals=normals)
+    visibility.save(out_dir / "visibility.npz")
+    views = np.diff(visibility.indptr)
+    report = {"modality": modality, "method": method, "frames": len(frames), "points": len(xyz),
+              "median_views": float(np.median(views)), "seconds": round(time.perf_counter() - start, 1)}
+    write_table(out_dir / "report", pd.DataFrame([report]))
+    return report

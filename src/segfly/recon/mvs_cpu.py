@@ -1,0 +1,284 @@
+"""Dense multi-view stereo on the CPU from calibrated, posed images.
+
+Per reference view: the neighbours that share the most sparse points at a useful triangulation
+angle (COLMAP's view selection idea) are chosen; with each of the best few, the pair is rectified
+(OpenCV ``stereoRectify``, distortion included), matched with semi-global matching (SGBM), and the
+disparities turned into world points and z-buffered into a depth map of the reference view; pairs
+that disagree cancel. Fusion then keeps a depth only where it agrees with the depth maps of
+``min_consistent`` other views (geometric consistency), and averages the kept points into voxels,
+recording which views produced each voxel (visibility) and estimating normals (open3d).
+
+Depth maps are cached per view under a key of the view's pose, camera and settings, so an
+interrupted run resumes and a rerun with the same inputs reuses them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from ..camera import Camera, Pose, project, unproject
+from ..cloud import voxel_mean
+from ..io import read_image
+from ..progress import Progress
+from ..render.zbuffer import zbuffer
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class MvsSettings:
+    stereo_neighbours: int = 2        # pairs matched per reference view
+    consistency_neighbours: int = 6   # views a depth is checked against
+    min_consistent: int = 2           # ... of which this many must agree
+    depth_tolerance: float = 0.01     # relative depth agreement (between pairs and across views)
+    min_angle_deg: float = 5.0        # neighbours below this triangulation angle are down-weighted
+    scale: float = 1.0                # image scale for matching (0.5: 4x faster, coarser depth)
+    block_size: int = 5               # SGBM matching window
+    max_disparities: int = 320        # SGBM search range cap (pixels)
+    fusion_stride: int = 2            # every n-th depth pixel enters fusion
+    voxel_m: float = 0.1
+    min_views: int = 3                # a voxel needs depths from this many views
+
+
+# --------------------------------------------------------------------------- view selection
+def choose_neighbours(frame_ids: list[str], centres: np.ndarray, sparse_xyz: np.ndarray,
+                      seen: dict[str, np.ndarray], count: int, min_angle_deg: float) -> dict[str, list[str]]:
+    """Per frame, up to ``count`` neighbours ranked by shared sparse points weighted by the median
+    triangulation angle (small angles give poor depth) and the scale ratio (similar distance)."""
+    index = {f: k for k, f in enumerate(frame_ids)}
+    owners = np.concatenate([np.full(len(seen.get(f, [])), index[f]) for f in frame_ids]).astype(np.int64)
+    points = np.concatenate([seen.get(f, np.zeros(0, np.int64)) for f in frame_ids]).astype(np.int64)
+    order = np.argsort(points, kind="stable")
+    points, owners = points[order], owners[order]
+    starts = np.searchsorted(points, np.arange(len(sparse_xyz) + 1))
+    out = {}
+    for f in frame_ids:
+        mine = seen.get(f, np.zeros(0, np.int64))
+        others = np.concatenate([owners[starts[p]:starts[p + 1]] for p in mine]) if len(mine) else mine
+        shared = np.bincount(others, minlength=len(frame_ids))
+        shared[index[f]] = 0
+        candidates = np.flatnonzero(shared >= 20)
+        scores = []
+        for c in candidates:
+            common = np.intersect1d(mine, seen[frame_ids[c]])[:200]
+            a, b = sparse_xyz[common] - centres[index[f]], sparse_xyz[common] - centres[c]
+            na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+            angle = np.degrees(np.median(np.arccos(np.clip((a * b).sum(1) / (na * nb), -1, 1))))
+            scale = abs(np.log(np.median(na) / np.median(nb)))
+            scores.append(shared[c] * min(angle / min_angle_deg, 1.0) ** 2 * np.exp(-4.0 * scale))
+        best = candidates[np.argsort(scores)[::-1][:count]]
+        out[f] = [frame_ids[c] for c in best]
+    return out
+
+
+# --------------------------------------------------------------------------- pair stereo
+def _sgbm(left: np.ndarray, right: np.ndarray, min_disp: int, num_disp: int, block: int) -> np.ndarray:
+    matcher = cv2.StereoSGBM_create(minDisparity=min_disp, numDisparities=num_disp, blockSize=block,
+                                    P1=8 * block * block, P2=32 * block * block, disp12MaxDiff=1,
+                                    uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+                                    mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    raw = matcher.compute(left, right).astype(np.float32) / 16.0
+    raw[raw < min_disp] = np.nan
+    return raw
+
+
+def refine_subpixel(left: np.ndarray, right: np.ndarray, disp: np.ndarray, window: int = 7,
+                    iterations: int = 3) -> np.ndarray:
+    """Lucas-Kanade refinement of disparities along x: SGBM's sub-pixel interpolation locks onto
+    whole pixels (a true 80.25 px reads 80.06), which is a depth bias of several cm at survey altitude.
+    Each step solves min sum_window (L(x) - R(x - d - delta))^2 linearised in delta."""
+    L, R = left.astype(np.float32), right.astype(np.float32)
+    grad = cv2.Sobel(R, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+    rows, cols = np.indices(L.shape, dtype=np.float32)
+    d = np.where(np.isfinite(disp), disp, 0).astype(np.float32)
+    for _ in range(iterations):
+        warped = cv2.remap(R, cols - d, rows, cv2.INTER_LINEAR)
+        gx = cv2.remap(grad, cols - d, rows, cv2.INTER_LINEAR)
+        err = L - warped
+        num = cv2.boxFilter(err * gx, -1, (window, window), normalize=False)
+        den = cv2.boxFilter(gx * gx, -1, (window, window), normalize=False)
+        step = np.clip(num / np.maximum(den, 1e-3), -0.5, 0.5)  # R(x - d - delta) ~ warped - delta * gx
+        d = d - step
+    return np.where(np.isfinite(disp), d, np.nan)
+
+
+def pair_points(camera: Camera, pose_r: Pose, pose_n: Pose, image_r: np.ndarray, image_n: np.ndarray,
+                depth_range: tuple[float, float], settings: MvsSettings) -> np.ndarray:
+    """World points (M, 3) matched between reference and neighbour by rectified SGBM."""
+    K, D, size = camera.K, np.asarray(camera.dist, np.float64), camera.size
+    R_rel = pose_n.R @ pose_r.R.T
+    t_rel = (pose_n.t - R_rel @ pose_r.t).reshape(3, 1)
+    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(K, D, K, D, size, R_rel, t_rel, flags=cv2.CALIB_ZERO_DISPARITY,
+                                                alpha=0)
+    horizontal = abs(P2[0, 3]) >= abs(P2[1, 3])
+    shift = P2[0, 3] if horizontal else P2[1, 3]
+    focal, baseline = P1[0, 0], abs(shift) / P1[0, 0]
+    rect = []
+    for image, R, P in ((image_r, R1, P1), (image_n, R2, P2)):
+        mx, my = cv2.initUndistortRectifyMap(K, D, R, P, size, cv2.CV_32FC1)
+        warped = cv2.remap(image, mx, my, cv2.INTER_LINEAR)
+        warped = warped if horizontal else warped.T
+        rect.append(np.ascontiguousarray(warped[:, ::-1] if shift > 0 else warped))
+    # SGBM wants the second camera on the right: transposing/flipping makes it so; undone below.
+    d_min = focal * baseline / depth_range[1]
+    d_max = focal * baseline / depth_range[0]
+    min_disp = max(int(np.floor(d_min)) - 2, 0)
+    num_disp = int(np.ceil((d_max - min_disp + 2) / 16.0)) * 16
+    num_disp = min(num_disp, settings.max_disparities)
+    if min_disp + num_disp >= rect[0].shape[1] - settings.block_size:
+        return np.zeros((0, 3))  # baseline too long for this image: nothing left to match
+    disp = refine_subpixel(rect[0], rect[1], _sgbm(rect[0], rect[1], min_disp, num_disp, settings.block_size))
+    if shift > 0:
+        disp = -disp[:, ::-1]
+    if not horizontal:
+        disp = disp.T
+    ok = np.isfinite(disp)
+    points = cv2.reprojectImageTo3D(np.where(ok, disp, 0).astype(np.float32), Q)[ok].astype(np.float64)
+    points_r = points @ R1  # rectified camera -> reference camera (R1 rotates reference into rectified)
+    return (points_r - pose_r.t) @ pose_r.R  # -> world
+
+
+def depth_map(camera: Camera, pose: Pose, point_sets: list[np.ndarray], tolerance: float) -> np.ndarray:
+    """The reference view's depth (0 = none) from each pair's points; pairs that disagree cancel."""
+    maps = []
+    for points in point_sets:
+        uv, z = project(points, pose, camera)
+        inside = np.isfinite(uv[:, 0])
+        zmap, _ = zbuffer(uv[inside], z[inside], camera)
+        maps.append(np.where(np.isfinite(zmap), zmap, np.nan).astype(np.float32))
+    if not maps:
+        return np.zeros(camera.size[::-1], np.float32)
+    stack = np.stack(maps)
+    found = np.isfinite(stack)
+    count = found.sum(0)
+    mean = np.where(found, stack, 0).sum(0) / np.maximum(count, 1)
+    spread = np.where(found, stack, -np.inf).max(0) - np.where(found, stack, np.inf).min(0)
+    agree = (count > 0) & ~(spread > tolerance * mean)
+    return np.where(agree, mean, 0).astype(np.float32)
+
+
+# --------------------------------------------------------------------------- the whole scene
+class DepthCache:
+    """Per-view depth maps on disk, keyed by what they depend on."""
+
+    def __init__(self, root: Path, camera: Camera, settings: MvsSettings):
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.common = json.dumps([camera.to_dict(), asdict(settings)], sort_keys=True, default=float)
+
+    def path(self, frame_id: str, pose: Pose, neighbours: list[str], neighbour_poses: list[Pose]) -> Path:
+        key = json.dumps([self.common, pose.matrix().round(9).tolist(), neighbours,
+                          [p.matrix().round(9).tolist() for p in neighbour_poses]])
+        return self.root / f"{frame_id}-{hashlib.sha1(key.encode()).hexdigest()[:12]}.npy"
+
+
+def _depth_range(camera: Camera, pose: Pose, sparse_xyz: np.ndarray) -> tuple[float, float]:
+    _, z = project(sparse_xyz, pose, camera)
+    z = z[z > 0]
+    lo, hi = np.percentile(z, [1, 99])
+    return 0.8 * lo, 1.2 * hi
+
+
+def compute_depth_maps(frame_ids, images: dict[str, str], camera: Camera, poses: dict[str, Pose],
+                       sparse_xyz: np.ndarray, seen: dict[str, np.ndarray], neighbours: dict[str, list[str]],
+                       cache: DepthCache, settings: MvsSettings, threads: int = 2) -> dict[str, Path]:
+    """Depth map files of every frame (computed in parallel where not cached)."""
+    cam = camera.scaled(settings.scale)
+    paths, todo = {}, []
+    for f in frame_ids:
+        stereo = neighbours[f][:settings.stereo_neighbours]
+        paths[f] = cache.path(f, poses[f], stereo, [poses[n] for n in stereo])
+        if not paths[f].exists():
+            todo.append(f)
+    log.info("depth maps: %d views, %d cached, %d to compute", len(frame_ids), len(frame_ids) - len(todo), len(todo))
+    progress = Progress("depth maps", len(todo), log)
+
+    def load(f):
+        image = cv2.cvtColor(read_image(images[f]), cv2.COLOR_RGB2GRAY)
+        return image if settings.scale == 1.0 else cv2.resize(image, cam.size, interpolation=cv2.INTER_AREA)
+
+    def one(f):
+        ref = load(f)
+        depth_range = _depth_range(cam, poses[f], sparse_xyz[seen[f]]) if len(seen.get(f, [])) else None
+        sets = [] if depth_range is None else [
+            pair_points(cam, poses[f], poses[n], ref, load(n), depth_range, settings)
+            for n in neighbours[f][:settings.stereo_neighbours]]
+        depth = depth_map(cam, poses[f], sets, settings.depth_tolerance)
+        tmp = paths[f].with_suffix(".tmp.npy")
+        np.save(tmp, depth)
+        tmp.replace(paths[f])
+        progress.step()
+
+    cv2.setNumThreads(1)  # parallel across views instead
+    with ThreadPoolExecutor(max(threads, 1)) as pool:
+        list(pool.map(one, todo))
+    return paths
+
+
+def consistent_points(frame_id: str, camera: Camera, poses: dict[str, Pose], depth_of, others: list[str],
+                      settings: MvsSettings) -> np.ndarray:
+    """World points of ``frame_id``'s depth map confirmed by ``min_consistent`` of ``others``."""
+    depth = depth_of(frame_id)
+    s = settings.fusion_stride
+    sub = depth[::s, ::s]
+    rows, cols = np.nonzero(sub > 0)
+    if len(rows) == 0:
+        return np.zeros((0, 3))
+    uv = np.stack([cols * s, rows * s], axis=1).astype(np.float64)
+    points = unproject(uv, sub[rows, cols].astype(np.float64), poses[frame_id], camera)
+    agree = np.zeros(len(points), np.int32)
+    for other in others:
+        d_other = depth_of(other)
+        uv_o, z_o = project(points, poses[other], camera)
+        r = np.rint(uv_o[:, 1])
+        c = np.rint(uv_o[:, 0])
+        inside = np.isfinite(r) & (r >= 0) & (r < d_other.shape[0]) & (c >= 0) & (c < d_other.shape[1])
+        found = np.zeros(len(points))
+        found[inside] = d_other[r[inside].astype(int), c[inside].astype(int)]
+        agree += (found > 0) & (np.abs(found - z_o) <= settings.depth_tolerance * z_o)
+    return points[agree >= settings.min_consistent]
+
+
+def fuse(frame_ids, camera: Camera, poses: dict[str, Pose], depth_paths: dict[str, Path],
+         neighbours: dict[str, list[str]], settings: MvsSettings):
+    """(xyz, normals, Visibility) of the fused cloud."""
+    cam = camera.scaled(settings.scale)
+    cache: dict[str, np.ndarray] = {}
+
+    def depth_of(f):
+        if f not in cache:
+            if len(cache) > 64:
+                cache.pop(next(iter(cache)))
+            cache[f] = np.load(depth_paths[f])
+        return cache[f]
+
+    progress = Progress("fusion", len(frame_ids), log)
+    points, owners = [], []
+    for k, f in enumerate(frame_ids):
+        kept = consistent_points(f, cam, poses, depth_of, neighbours[f][:settings.consistency_neighbours], settings)
+        points.append(kept)
+        owners.append(np.full(len(kept), k, np.int32))
+        progress.step()
+    points, owners = np.concatenate(points), np.concatenate(owners)
+    xyz, visibility, _ = voxel_mean(points, owners, settings.voxel_m, np.asarray(frame_ids), settings.min_views)
+    normals = estimate_normals(xyz, settings.voxel_m)
+    log.info("fused cloud: %d points (voxel %.2f m, from >= %d views) from %d consistent depths", len(xyz),
+             settings.voxel_m, settings.min_views, len(points))
+    return xyz, normals, visibility
+
+
+def estimate_normals(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Unit normals from local planes (open3d), turned upwards: aerial views all look down."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * voxel_m, max_nn=24))
+    normals = np.asarray(cloud.normals)
+    return np.where(normals[:, 2:3] < 0, -normals, normals)

@@ -1,0 +1,327 @@
+"""Structure from motion with known poses (pycolmap): features, prior-guided matching, triangulation
+from the recorded poses, and bundle adjustment that refines poses and distortion under the pose priors.
+
+Aerial surveys come geo-referenced, so there is no incremental registration: every frame enters with
+its recorded pose, image pairs come from overlapping ground footprints (cost linear in frames, not
+quadratic), points are triangulated from the recorded poses, and bundle adjustment with position
+priors (COLMAP's pose-prior adjuster) refines poses, points and the lens distortion while the priors
+hold the block in the survey's world frame. Triangulate -> adjust is repeated, as COLMAP's
+point_triangulator does. Frames left with too few 3D observations are reported by name and dropped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pycolmap
+from scipy.spatial import cKDTree
+
+from ..camera import Camera, Pose
+from ..io import write_parquet, write_table
+from ..manifest import POSE_TABLE_COLUMNS
+from ..survey import pose_of, write_cameras
+
+log = logging.getLogger(__name__)
+pycolmap.logging.minloglevel = pycolmap.logging.WARNING  # COLMAP's per-image INFO lines drown the job logs
+
+
+@dataclass(frozen=True)
+class SfmSettings:
+    max_features: int = 4000          # SIFT keypoints per image
+    first_octave: int = 0             # -1 upsamples 2x first: 3-4x slower, more features in small/blurry frames
+    peak_threshold: float = 0.0067    # SIFT contrast threshold (COLMAP's); lower for flat thermal frames
+    neighbours: int = 8              # image pairs per frame, nearest ground footprints first
+    min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
+    prior_position_std_m: float = 0.05  # GNSS position prior (RTK: a few cm)
+    refine_distortion: bool = True    # the paper estimates the RGB distortion here
+    refine_focal: bool = False        # a free focal drifts on flat nadir blocks (see Brighton Beach README)
+    rounds: int = 2                   # triangulate -> bundle-adjust rounds
+    ba_iterations: int = 15           # per adjustment; starting from GNSS poses it converges early
+    min_observations: int = 30        # a frame with fewer 3D observations failed to register
+
+
+def footprint_centres(frames: pd.DataFrame, camera_of) -> tuple[np.ndarray, np.ndarray]:
+    """Ground point under each optical axis (at the take-off ground, z = centre - relative altitude) and
+    the footprint's half width in metres."""
+    centres, half_widths = [], []
+    for row in frames.itertuples(index=False):
+        pose, camera = pose_of(row), camera_of(row)
+        axis = pose.R[2]  # the optical axis in world coordinates (third row of world-to-camera R)
+        height = max(float(row.altitude_m), 1.0)
+        scale = height / max(-axis[2], 0.2)  # oblique views reach further; clamp near-horizontal ones
+        centres.append(pose.center + scale * axis)
+        half_widths.append(height * 0.5 * min(camera.width / camera.fx, camera.height / camera.fy))
+    return np.array(centres).reshape(-1, 3), np.array(half_widths)
+
+
+def image_pairs(frames: pd.DataFrame, camera_of, neighbours: int, min_overlap: float) -> list[tuple[int, int]]:
+    """Pairs (i < j) of frames whose ground footprints overlap: for each frame, its ``neighbours`` nearest
+    footprints among those closer than (1 - min_overlap) of the two footprints' widths."""
+    centres, half = footprint_centres(frames, camera_of)
+    if len(frames) < 2:
+        return []
+    tree = cKDTree(centres[:, :2])
+    k = min(neighbours + 1, len(frames))
+    dist, idx = tree.query(centres[:, :2], k=k)
+    pairs = set()
+    for i in range(len(frames)):
+        for d, j in zip(np.atleast_1d(dist[i]), np.atleast_1d(idx[i])):
+            if j != i and d < (1.0 - min_overlap) * (half[i] + half[j]):
+                pairs.add((min(i, j), max(i, j)))
+    return sorted(pairs)
+
+
+def _rigid(pose: Pose) -> pycolmap.Rigid3d:
+    return pycolmap.Rigid3d(pycolmap.Rotation3d(pose.R), pose.t)
+
+
+def _pose(rigid: pycolmap.Rigid3d) -> Pose:
+    matrix = rigid.matrix()
+    return Pose(matrix[:, :3], matrix[:, 3])
+
+
+def _five_term(cam: pycolmap.Camera, camera_id: str = "camera") -> Camera:
+    """A COLMAP camera in our five-term model (FULL_OPENCV's rational terms fitted away)."""
+    params = list(cam.params)
+    if cam.model_name != "FULL_OPENCV" or not any(params[9:12]):
+        return Camera.from_colmap_params(cam.model_name, cam.width, cam.height, params, camera_id)
+    u, v = np.meshgrid(np.linspace(0, cam.width, 41), np.linspace(0, cam.height, 31))
+    uv = np.stack([u.ravel(), v.ravel()], axis=1)  # COLMAP pixel coordinates
+    xy = np.asarray(cam.cam_from_img(uv))[:, :2]
+    xy_d = (uv - params[2:4]) / params[0:2]
+    dist, residual = Camera.fit_distortion(xy, xy_d)
+    log.info("lens: rational terms fitted by k1..k3, p1, p2 (largest residual %.4f px)", residual * params[0])
+    base = Camera.from_colmap_params("OPENCV", cam.width, cam.height, params[:8], camera_id)
+    return dataclasses.replace(base, dist=dist)
+
+
+def _five_term_params(cam: pycolmap.Camera) -> np.ndarray:
+    model, params = _five_term(cam).to_colmap_params()
+    return np.array(params if model == cam.model_name else params + [0.0] * (len(cam.params) - len(params)))
+
+
+class SparseModel:
+    """A bundle-adjusted COLMAP reconstruction keyed by our frame ids."""
+
+    def __init__(self, reconstruction: pycolmap.Reconstruction, frame_of_name: dict[str, str]):
+        self.reconstruction = reconstruction
+        self.frame_of_name = frame_of_name
+
+    @classmethod
+    def read(cls, path: str | Path, frame_of_name: dict[str, str]) -> SparseModel:
+        return cls(pycolmap.Reconstruction(str(path)), frame_of_name)
+
+    def camera(self, camera_id: str = "camera") -> Camera:
+        """The refined calibration in our five-term model."""
+        return _five_term(next(iter(self.reconstruction.cameras.values())), camera_id)
+
+    def poses(self) -> dict[str, Pose]:
+        return {self.frame_of_name[img.name]: _pose(img.cam_from_world())
+                for img in self.reconstruction.images.values() if img.has_pose}
+
+    def pose_table(self) -> pd.DataFrame:
+        rows = []
+        for frame_id, pose in sorted(self.poses().items()):
+            q = pose.quaternion
+            rows.append(dict(frame_id=frame_id, qw=q[0], qx=q[1], qy=q[2], qz=q[3],
+                             tx=pose.t[0], ty=pose.t[1], tz=pose.t[2]))
+        return pd.DataFrame(rows, columns=POSE_TABLE_COLUMNS)
+
+    def observations(self) -> pd.DataFrame:
+        """Per frame: 3D points observed and their mean reprojection error (pixels)."""
+        rec, rows = self.reconstruction, []
+        for img in rec.images.values():
+            ids = [p.point3D_id for p in img.points2D if p.has_point3D()]
+            errors = [rec.points3D[i].error for i in ids]
+            rows.append(dict(frame_id=self.frame_of_name[img.name], observations=len(ids),
+                             mean_error_px=float(np.mean(errors)) if errors else float("nan")))
+        return pd.DataFrame(rows).sort_values("frame_id", ignore_index=True)
+
+    def points(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Sparse xyz (N, 3) and, per frame id, the indices of the points it observes."""
+        rec = self.reconstruction
+        ids = np.array(sorted(rec.points3D), dtype=np.int64)
+        xyz = np.array([rec.points3D[i].xyz for i in ids]).reshape(-1, 3)
+        index = {int(i): k for k, i in enumerate(ids)}
+        seen = {}
+        for img in rec.images.values():
+            seen[self.frame_of_name[img.name]] = np.array(
+                [index[p.point3D_id] for p in img.points2D if p.has_point3D()], dtype=np.int64)
+        return xyz, seen
+
+
+def image_names(frames: pd.DataFrame) -> tuple[Path, list[str]]:
+    """The folder above all of ``frames``' images and each image's name under it (COLMAP's image name)."""
+    paths = [os.path.abspath(p) for p in frames.image_path]
+    root = Path(os.path.commonpath([os.path.dirname(p) for p in paths]))
+    return root, [os.path.relpath(p, root) for p in paths]
+
+
+def _extract_and_match(db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int,
+                       settings: SfmSettings) -> None:
+    model, params = camera.to_colmap_params()
+    reader = pycolmap.ImageReaderOptions(camera_model=model, camera_params=",".join(f"{p:.12g}" for p in params))
+    extraction = pycolmap.FeatureExtractionOptions(num_threads=threads)
+    extraction.sift.max_num_features = settings.max_features
+    extraction.sift.first_octave = settings.first_octave
+    extraction.sift.peak_threshold = settings.peak_threshold
+    log.info("SIFT features of %d images (%d threads)", len(names), threads)
+    pycolmap.extract_features(db_path, root, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
+                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+    pairs_path = db_path.with_name("pairs.txt")
+    pairs_path.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
+    log.info("matching %d image pairs chosen from the pose priors", len(pairs))
+    pycolmap.match_image_pairs(db_path, pycolmap.FeatureMatchingOptions(num_threads=threads),
+                               pycolmap.ImportedPairingOptions(match_list_path=str(pairs_path)),
+                               device=pycolmap.Device.cpu)
+
+
+def _posed_reconstruction(db_path: Path, poses: dict[str, Pose], camera_params=None):
+    """An empty reconstruction holding the database's images at ``poses`` (by image name), with the
+    database's camera or, given, refined ``camera_params``."""
+    db = pycolmap.Database.open(db_path)
+    try:
+        cameras, images = db.read_all_cameras(), db.read_all_images()
+        keypoints = {img.image_id: db.read_keypoints(img.image_id)[:, :2] for img in images}
+    finally:
+        db.close()
+    rec = pycolmap.Reconstruction()
+    for cam in cameras:
+        if camera_params is not None:
+            cam.params = camera_params
+        rec.add_camera_with_trivial_rig(cam)
+    for img in images:
+        image = pycolmap.Image(name=img.name, keypoints=keypoints[img.image_id].astype(np.float64),
+                               camera_id=img.camera_id, image_id=img.image_id)
+        rec.add_image_with_trivial_frame(image, _rigid(poses[img.name]))
+    return rec
+
+
+def _pose_priors(rec: pycolmap.Reconstruction, centres: dict[str, np.ndarray], std_m: float):
+    priors = []
+    for img in rec.images.values():
+        priors.append(pycolmap.PosePrior(
+            position=centres[img.name], position_covariance=np.eye(3) * std_m ** 2,
+            coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN, corr_data_id=img.data_id))
+    return priors
+
+
+def _adjust(rec: pycolmap.Reconstruction, priors, settings: SfmSettings, threads: int) -> None:
+    options = pycolmap.BundleAdjustmentOptions(
+        refine_focal_length=settings.refine_focal, refine_principal_point=False,
+        refine_extra_params=settings.refine_distortion, print_summary=False)
+    options.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY  # robust to remaining false matches
+    options.ceres.solver_options.max_num_iterations = settings.ba_iterations
+    options.ceres.solver_options.function_tolerance = 1e-7  # starts near the optimum: stop when flat
+    options.ceres.solver_options.num_threads = threads
+    config = pycolmap.BundleAdjustmentConfig()
+    for image_id in rec.reg_image_ids():
+        config.add_image(image_id)
+    adjuster = pycolmap.create_pose_prior_bundle_adjuster(options, pycolmap.PosePriorBundleAdjustmentOptions(),
+                                                          config, priors, rec)
+    summary = adjuster.solve()
+    log.info("bundle adjustment: %s", summary.brief_report())
+
+
+def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path, settings: SfmSettings,
+                       threads: int = 2) -> SparseModel:
+    """SfM of ``frames`` (one camera) from their recorded poses; ``workdir`` holds the database."""
+    workdir = Path(workdir)
+    if workdir.exists():
+        shutil.rmtree(workdir)  # a rerun starts clean: the database is not resumable mid-way
+    workdir.mkdir(parents=True)
+    root, names = image_names(frames)
+    frame_ids = list(frames.frame_id)
+    name_of_frame, frame_of_name = dict(zip(frame_ids, names)), dict(zip(names, frame_ids))
+    pairs = image_pairs(frames, lambda row: camera, settings.neighbours, settings.min_footprint_overlap)
+    if not pairs:
+        raise ValueError(f"no overlapping image pairs among {len(frames)} frames: check the poses in the survey")
+    db_path = workdir / "database.db"
+    _extract_and_match(db_path, root, names, camera, pairs, threads, settings)
+    poses = {name_of_frame[row.frame_id]: pose_of(row) for row in frames.itertuples(index=False)}
+    priors_at = {name: pose.center for name, pose in poses.items()}
+    # The triangulator's own point-only adjustment: one pass is enough before the full adjustment.
+    options = pycolmap.IncrementalPipelineOptions(num_threads=threads, ba_global_max_refinements=1,
+                                                  ba_global_function_tolerance=1e-6)
+    camera_params = None
+    for round_ in range(settings.rounds):
+        # Each round triangulates afresh from the latest poses (COLMAP's retriangulation step).
+        rec = _posed_reconstruction(db_path, poses, camera_params)
+        rec = pycolmap.triangulate_points(rec, db_path, root, workdir / "triangulated", clear_points=True,
+                                          options=options, refine_intrinsics=False)
+        log.info("round %d: %d points triangulated; adjusting", round_ + 1, rec.num_points3D())
+        _adjust(rec, _pose_priors(rec, priors_at, settings.prior_position_std_m), settings, threads)
+        poses = {img.name: _pose(img.cam_from_world()) for img in rec.images.values() if img.has_pose}
+        # The next round starts from the five-term fit: free rational terms can wander past COLMAP's
+        # plausibility bound (|k| <= 1), and the triangulator then skips every image of the camera.
+        camera_params = _five_term_params(next(iter(rec.cameras.values())))
+    model = SparseModel(rec, frame_of_name)
+    _drop_unregistered(model, settings.min_observations)
+    shutil.rmtree(workdir / "triangulated", ignore_errors=True)
+    return model
+
+
+def _drop_unregistered(model: SparseModel, min_observations: int) -> None:
+    """Deregister frames with too few observations (reported by name; they get no refined pose)."""
+    obs = model.observations()
+    failed = obs[obs.observations < min_observations]
+    rec = model.reconstruction
+    name_of = {v: k for k, v in model.frame_of_name.items()}
+    for frame_id in failed.frame_id:
+        image = rec.find_image_with_name(name_of[frame_id])
+        rec.deregister_frame(image.frame_id)
+        log.warning("frame %s failed to register (%d observations < %d); it is left out", frame_id,
+                    int(obs.set_index("frame_id").observations[frame_id]), min_observations)
+
+
+def write_sparse(frames: pd.DataFrame, cameras: dict[str, Camera], modality: str, out_dir: str | Path,
+                 work_dir: str | Path, settings: SfmSettings, threads: int = 2,
+                 min_registered: float = 0.5) -> pd.DataFrame:
+    """The sparse stage's outputs for one modality of a scene: ``model/`` (COLMAP binary),
+    ``poses.parquet`` (refined, registered frames only), ``cameras.yaml`` (the survey's cameras with
+    this modality's refined) and ``report`` (.parquet/.md: observations per frame, failures named).
+
+    Raises ReconstructionError when fewer than ``min_registered`` of the frames register.
+    """
+    out_dir = Path(out_dir)
+    frames = frames[frames.modality == modality].reset_index(drop=True)
+    camera_ids = sorted(set(frames.camera_id))
+    if len(camera_ids) != 1:
+        raise ReconstructionError(f"{modality} frames use {len(camera_ids)} cameras {camera_ids}; "
+                                  "the sparse stage reconstructs one camera per modality")
+    model = reconstruct_sparse(frames, cameras[camera_ids[0]], work_dir, settings, threads)
+    report = model.observations()
+    report["registered"] = report.observations >= settings.min_observations
+    share = report.registered.mean() if len(report) else 0.0
+    if share < min_registered:
+        failed = list(report.frame_id[~report.registered])
+        raise ReconstructionError(f"{modality}: only {report.registered.sum()} of {len(report)} frames registered "
+                                  f"(failed: {failed[:10]}{' ...' if len(failed) > 10 else ''}); too few matches: "
+                                  "check image overlap, texture and the recorded poses")
+    refined = dict(cameras)
+    refined[camera_ids[0]] = model.camera(camera_ids[0])
+    write_parquet(out_dir / "poses.parquet", model.pose_table())
+    write_cameras(out_dir / "cameras.yaml", refined)
+    write_table(out_dir / "report", report)
+    model_dir = out_dir / "model"
+    staging = out_dir / ".model.partial"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    model.reconstruction.write(staging)
+    shutil.rmtree(model_dir, ignore_errors=True)
+    staging.rename(model_dir)
+    log.info("%s: %d of %d frames registered, %d points, mean reprojection error %.3f px", modality,
+             report.registered.sum(), len(report), model.reconstruction.num_points3D(),
+             model.reconstruction.compute_mean_reprojection_error())
+    return report
+
+
+class ReconstructionError(RuntimeError):
+    pass

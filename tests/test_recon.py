@@ -1,0 +1,159 @@
+"""Reconstruction: pair choice, lens conversion, rectified pair stereo, fusion, SfM, imports, bad input."""
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from segfly.camera import Camera, Pose, axis_angle_to_matrix
+from segfly.cloud import write_ply
+from segfly.recon import dense, imports, mvs_cpu
+from segfly.recon.sfm import ReconstructionError, image_pairs
+
+CAM = Camera(480, 360, 400.0, 400.0, 239.6, 180.3, (-0.08, 0.04, 0.0006, -0.0004, -0.01))
+NADIR = np.diag([1.0, -1.0, -1.0])  # camera x east, y south, z down: looking straight down
+
+
+def nadir_pose(x, y, z, yaw_deg=0.0, tilt=(0.0, 0.0)) -> Pose:
+    R = axis_angle_to_matrix([tilt[0], tilt[1], np.radians(yaw_deg)]) @ NADIR
+    return Pose.from_center(R, np.array([x, y, z]))
+
+
+def frame_table(centres, altitude=30.0) -> pd.DataFrame:
+    rows = []
+    for k, (x, y) in enumerate(centres):
+        q, t = nadir_pose(x, y, altitude).quaternion, nadir_pose(x, y, altitude).t
+        rows.append(dict(frame_id=f"f{k}", altitude_m=altitude, qw=q[0], qx=q[1], qy=q[2], qz=q[3],
+                         tx=t[0], ty=t[1], tz=t[2]))
+    return pd.DataFrame(rows)
+
+
+def test_pairs_are_overlapping_footprints_only():
+    # Footprint width at 30 m: 30 * 360 / 400 = 27 m (the smaller side); half width 13.5 m.
+    frames = frame_table([(0, 0), (5, 0), (10, 0), (100, 0), (105, 0)])
+    pairs = image_pairs(frames, lambda row: CAM, neighbours=8, min_overlap=0.5)
+    # Overlap 0.5 pairs centres closer than 0.5 * 27 m = 13.5 m: the two clusters stay apart.
+    assert pairs == [(0, 1), (0, 2), (1, 2), (3, 4)]
+    assert image_pairs(frames, lambda row: CAM, neighbours=1, min_overlap=0.5) == [(0, 1), (1, 2), (3, 4)]
+
+
+def test_fitted_lens_reproduces_opencv_projection():
+    """A lens sampled from cv2.projectPoints is recovered by the linear fit."""
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-0.6, 0.6, (500, 2))
+    dist = np.array([-0.11, 0.06, 0.0009, -0.0007, -0.012])
+    projected, _ = cv2.projectPoints(np.c_[xy, np.ones(len(xy))], np.zeros(3), np.zeros(3), np.eye(3), dist)
+    fitted, residual = Camera.fit_distortion(xy, projected.reshape(-1, 2))
+    np.testing.assert_allclose(fitted, dist, atol=1e-9)
+    assert residual < 1e-12
+
+
+def render_plane(camera: Camera, pose: Pose, texture: np.ndarray, metres_per_texel: float, height=0.0):
+    """Grey image of the textured plane z = height (texture centred on the origin), by ray casting."""
+    uv = camera.pixel_grid().reshape(-1, 2)
+    rays = np.c_[camera.pixels_to_normalized(uv), np.ones(len(uv))] @ pose.R  # world directions
+    s = (height - pose.center[2]) / rays[:, 2]
+    ground = pose.center + s[:, None] * rays
+    tx = (ground[:, 0] / metres_per_texel + texture.shape[1] / 2).astype(np.float32)
+    ty = (ground[:, 1] / metres_per_texel + texture.shape[0] / 2).astype(np.float32)
+    image = cv2.remap(texture, tx.reshape(camera.height, camera.width), ty.reshape(camera.height, camera.width),
+                      cv2.INTER_LINEAR)
+    return image
+
+
+@pytest.fixture(scope="module")
+def texture():
+    rng = np.random.default_rng(1)
+    noise = rng.uniform(0, 255, (1500, 1500)).astype(np.float32)
+    return np.clip(cv2.GaussianBlur(noise, (0, 0), 1.2) * 3 - 255, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("offset", [(6.0, 0.0), (-6.0, 0.0), (0.0, 6.0), (0.0, -6.0)],
+                         ids=["right", "left", "behind", "ahead"])
+def test_pair_stereo_recovers_a_plane_whatever_the_baseline_direction(texture, offset):
+    """Rectification handles horizontal and vertical baselines in both directions (flips undone)."""
+    ref, other = nadir_pose(0, 0, 30), nadir_pose(offset[0], offset[1], 30, yaw_deg=2.0, tilt=(0.01, -0.01))
+    images = [render_plane(CAM, p, texture, 0.05) for p in (ref, other)]
+    points = mvs_cpu.pair_points(CAM, ref, other, images[0], images[1], (20.0, 45.0), mvs_cpu.MvsSettings())
+    assert len(points) > 0.4 * CAM.width * CAM.height
+    # One pixel of disparity is 30^2 / (400 * 6) = 0.375 m of depth here: the sub-pixel refinement
+    # must get within about a tenth of a pixel, without bias (SGBM alone: 0.24 px, biased 0.22 px).
+    assert np.median(np.abs(points[:, 2])) < 0.04
+    assert abs(np.median(points[:, 2])) < 0.02
+
+
+def test_depth_maps_and_fusion_keep_only_consistent_depths(texture, tmp_path):
+    """Three views of a plane with a box: fused points lie on the true surface, with visibility."""
+    poses = {f"v{k}": nadir_pose(x, y, 30) for k, (x, y) in enumerate([(0, 0), (5, 0), (0, 5), (5, 5)])}
+    images = {}
+    for f, p in poses.items():
+        path = tmp_path / f"{f}.png"
+        cv2.imwrite(str(path), cv2.cvtColor(render_plane(CAM, p, texture, 0.05), cv2.COLOR_GRAY2BGR))
+        images[f] = str(path)
+    ids = list(poses)
+    neighbours = {f: [g for g in ids if g != f] for f in ids}
+    sparse = np.array([[x, y, 0.0] for x in range(-8, 14, 2) for y in range(-8, 14, 2)], float)
+    seen = {f: np.arange(len(sparse)) for f in ids}
+    settings = mvs_cpu.MvsSettings(min_consistent=2, min_views=2, consistency_neighbours=3)
+    cache = mvs_cpu.DepthCache(tmp_path / "depth", CAM, settings)
+    paths = mvs_cpu.compute_depth_maps(ids, images, CAM, poses, sparse, seen, neighbours, cache, settings, threads=2)
+    again = mvs_cpu.compute_depth_maps(ids, images, CAM, poses, sparse, seen, neighbours, cache, settings, threads=2)
+    assert paths == again and all(p.exists() for p in paths.values())  # the second call reuses the cache
+    xyz, normals, visibility = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings)
+    assert len(xyz) > 10000
+    assert np.median(np.abs(xyz[:, 2])) < 0.04  # 10 cm voxels straddling the plane: centroids off by ~1-2 cm
+    assert np.median(normals[:, 2]) > 0.99  # a horizontal plane: normals up
+    assert np.diff(visibility.indptr).min() >= 2 and set(visibility.frame_ids) == set(ids)
+
+
+def test_colmap_dense_without_cuda_says_what_to_use(tmp_path):
+    if dense.pycolmap.has_cuda:
+        pytest.skip("this pycolmap has CUDA")
+    with pytest.raises(ReconstructionError, match="needs pycolmap built with CUDA.*use reconstruction.dense: cpu"):
+        dense.colmap_mvs(pd.DataFrame({"image_path": ["a/b.jpg"], "frame_id": ["b"]}), tmp_path, tmp_path, 0.1, 3)
+
+
+def test_import_refuses_a_cloud_in_another_frame(tmp_path):
+    frames = frame_table([(0, 0), (10, 0)]).assign(modality="rgb", camera_id="cam",
+                                                    image_path=["i/f0.jpg", "i/f1.jpg"])
+    poses = tmp_path / "poses.csv"
+    frames[["frame_id", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]].to_csv(poses, index=False)
+    cloud = tmp_path / "cloud.ply"
+    write_ply(cloud, np.array([[500000.0 + x, 5300000.0, 10.0] for x in range(100)]))  # UTM, not local ENU
+    with pytest.raises(ReconstructionError, match=r"cloud.ply: the cloud is not in the survey's world frame"):
+        imports.write_import(frames, {"cam": CAM}, cloud, poses, tmp_path / "out")
+    write_ply(cloud, np.array([[x * 0.5, y * 0.5, 0.0] for x in range(-20, 40) for y in range(-20, 20)]))
+    summary = imports.write_import(frames, {"cam": CAM}, cloud, poses, tmp_path / "out", voxel_m=0.5)
+    assert summary["frames"] == 2 and summary["points"] == 60 * 40
+    assert (tmp_path / "out" / "visibility.npz").exists()
+
+
+def test_import_pose_table_needs_its_columns(tmp_path):
+    frames = frame_table([(0, 0)]).assign(modality="rgb", camera_id="cam", image_path=["i/f0.jpg"])
+    poses = tmp_path / "poses.csv"
+    frames[["frame_id", "qw", "tx"]].to_csv(poses, index=False)
+    with pytest.raises(ReconstructionError, match=r"poses.csv: pose table lacks columns \['qx', 'qy', 'qz', 'ty', 'tz'\]"):
+        imports.read_poses(poses, frames)
+
+
+def test_sfm_refines_the_poses_and_names_a_frame_that_cannot_register(survey_copy, taxonomy, tmp_path):
+    from segfly.manifest import scene_manifest
+    from segfly.recon.evaluate import pose_errors
+    from segfly.recon.sfm import SfmSettings, write_sparse
+    from segfly.survey import load_cameras
+
+    frames = scene_manifest("tiny", survey_copy, taxonomy, "train")
+    rgb = frames[frames.modality == "rgb"]
+    blank = rgb.image_path.iloc[3]
+    cv2.imwrite(blank, np.full((240, 320, 3), 128, np.uint8))  # a lens cap: no features at all
+    report = write_sparse(frames, load_cameras(survey_copy / "cameras.yaml"), "rgb", tmp_path / "sparse",
+                          tmp_path / "work", SfmSettings(min_observations=20))
+    failed = report[~report.registered]
+    assert list(failed.frame_id) == [rgb.frame_id.iloc[3]]
+    assert rgb.frame_id.iloc[3] in (tmp_path / "sparse" / "report.md").read_text()
+    refined = pd.read_parquet(tmp_path / "sparse" / "poses.parquet")
+    assert len(refined) == len(rgb) - 1 and rgb.frame_id.iloc[3] not in set(refined.frame_id)
+    errors = pose_errors(rgb, refined, survey_copy).dropna()
+    assert errors.refined_deg.median() < errors.recorded_deg.median()
+    model = dense.pycolmap.Reconstruction(str(tmp_path / "sparse" / "model"))  # COLMAP reads it back
+    assert model.num_reg_images() == len(rgb) - 1 and model.num_points3D() > 200
