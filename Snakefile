@@ -12,6 +12,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/synth.smk"
 include: "workflow/rules/ingest.smk"
 include: "workflow/rules/previews.smk"
+include: "workflow/rules/reconstruction.smk"
 include: "workflow/rules/core.smk"
 
 

@@ -31,14 +31,29 @@ synthetic:
 previews:
   frames_per_altitude: 2   # sample frames per modality and altitude in the preview panels
 
-# Where the point cloud and the refined RGB poses come from. oracle: the synthetic truth (true
-# depth back-projected into voxel_m voxels from every stride-th pixel of every RGB frame, keeping
-# voxels seen by min_views frames, as MVS fusion does); the reconstruction stage adds its modes here.
+# Where the point cloud and the refined RGB poses that lifting and rendering use come from.
+# reconstruction: SfM + dense MVS below. oracle: the synthetic truth (true depth back-projected into
+# voxel_m voxels from every stride-th pixel of every RGB frame, keeping voxels seen by min_views
+# frames, as MVS fusion does). import: reconstruction.import. compare_oracle: on synthetic scenes the
+# evaluation also lifts and renders with the oracle cloud, side by side.
 geometry:
-  source: oracle
-  voxel_m: 0.1
-  stride: 3
-  min_views: 5
+  source: reconstruction
+  compare_oracle: true
+  oracle: {voxel_m: 0.1, stride: 3, min_views: 5}
+
+# SfM with the recorded poses as priors (pycolmap), then dense MVS: cpu (rectified SGBM pairs,
+# cross-view consistency, voxel fusion) or colmap (patch-match stereo; needs pycolmap with CUDA).
+# sfm / mvs take the fields of segfly.recon.sfm.SfmSettings / segfly.recon.mvs_cpu.MvsSettings.
+reconstruction:
+  dense: cpu
+  modalities: [rgb, thermal]
+  sfm:
+    rgb: {}
+    # Unsynchronised thermal triggers put the priors metres off; flat, blurred frames need SIFT at
+    # double resolution and a low contrast threshold (5x the features), and a third round.
+    thermal: {prior_position_std_m: 2.0, first_octave: -1, peak_threshold: 0.001, rounds: 3}
+  mvs: {}
+  # import: {my_scene: {cloud: odm/model.ply, poses: colmap/sparse/0}}
 
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
 sources:

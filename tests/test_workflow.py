@@ -25,7 +25,10 @@ def make_project(root: Path, sheet: str = SHEET) -> Path:
     config = {"scenes": "config/scenes.tsv", "taxonomy": "config/taxonomy.yaml",
               "synthetic": {**TINY, "scenes": {"tiny_rgbt": {"tilt_deg": 10}}},
               "sources": {"altitude_m": 40, "cell_m": 20}, "evaluation": {"tradeoff_frames": 4},
-              "geometry": {"min_views": 1}}  # one altitude over a small world: few views per point
+              # One altitude over a small world: few views per point. Thermal frames of 160x128 px are
+              # too small to reconstruct, so the tiny build reconstructs RGB only.
+              "geometry": {"oracle": {"min_views": 1}},
+              "reconstruction": {"modalities": ["rgb"], "mvs": {"min_views": 2}}}
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
     return root
 
@@ -61,7 +64,14 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     transfer = pd.read_parquet(root / "results" / "evaluation" / "transfer.parquet")
     rgb = transfer[(transfer.modality == "rgb") & (transfer.altitude == "combined")]
     assert len(rgb) == 2 and (rgb.accuracy > 0.8).all()
-    for table in ("ablation", "tradeoff", "class_frequency", "lifting"):
+    recon = pd.read_parquet(root / "results" / "evaluation" / "reconstruction.parquet")
+    assert set(recon.scene) == {"tiny_rgb", "tiny_rgbt"} and set(recon.modality) == {"rgb"}
+    overall = recon[recon.altitude_m == "all"]
+    assert (overall.registered == overall.frames).all() and (overall.median_distance_m < 0.15).all()
+    assert (overall.refined_median_m < overall.recorded_median_m).all()
+    comparison = pd.read_parquet(root / "results" / "evaluation" / "geometry_comparison.parquet")
+    assert set(comparison.geometry) == {"reconstruction", "oracle"}
+    for table in ("ablation", "tradeoff", "class_frequency", "lifting", "geometry_comparison"):
         assert (root / "results" / "tiny_rgb" / "evaluation" / f"{table}.md").exists()
     assert (root / "results" / "tiny_rgbt" / "evaluation" / "thermal_true_poses.md").exists()
     listing = pd.read_csv(root / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
@@ -76,6 +86,7 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     plan = snakemake(root, "-n", "all").stdout
     assert re.search(r"lift_labels\s+1\n", plan) and re.search(r"render_labels\s+1\n", plan), plan
     assert re.search(r"evaluate_scene\s+1\n", plan) and "tiny_rgbt" not in plan.split("Job stats")[0]
+    assert not re.search(r"\n(sfm|mvs)\s+\d", plan)  # labels are no input of the reconstruction
     assert snakemake(root, "-j2", "all").returncode == 0
 
     # Nothing to redo; forcing one scene's ingest redoes that scene's products only.

@@ -145,7 +145,7 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
     """Fewer annotated frames: lift from a subset of the sources, render into a sample of RGB targets."""
     ids = [c.id for c in d.taxonomy.segfly_classes]
     targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
-    sample = targets.iloc[np.unique(np.linspace(0, len(targets) - 1, min(n_frames, len(targets))).astype(int))]
+    sample = _sample(targets, n_frames)
     n_rgb = int((d.frames.modality == "rgb").sum())
     rows = []
     for fraction in fractions:
@@ -156,6 +156,40 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
         m = render_and_score(d, sample, d.poses, labels, f"trade-off {len(keep)} sources")
         rows.append(_score_row(m, ids, sources=len(keep), manual_share=len(keep) / n_rgb, frames=len(sample)))
     return pd.DataFrame(rows)
+
+
+def _sample(frames: pd.DataFrame, n: int) -> pd.DataFrame:
+    return frames.iloc[np.unique(np.linspace(0, len(frames) - 1, min(n, len(frames))).astype(int))]
+
+
+def with_geometry(d: SceneData, points: np.ndarray, poses: dict, cameras: dict) -> SceneData:
+    """``d`` on another geometry: the same manual labels lifted onto ``points`` seen from ``poses``."""
+    camera_of = dict(zip(d.frames.frame_id, d.frames.camera_id))
+    sources = [(poses[f], cameras[camera_of[f]], manual) for f, (_, _, manual) in zip(d.source_ids, d.sources)]
+    labels = lift(points, sources, d.taxonomy.ids[1:], d.prior, d.lift)[0]
+    return dataclasses.replace(d, points=points, labels=labels, poses=poses, cameras=cameras, sources=sources)
+
+
+def geometry_comparison(d: SceneData, other: SceneData, n_per_altitude: int = 10,
+                        names=("reconstruction", "oracle")) -> pd.DataFrame:
+    """RGB label transfer of the same target frames with the pipeline's geometry and with ``other``."""
+    ids = [c.id for c in d.taxonomy.segfly_classes]
+    targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
+    sample = pd.concat([_sample(g, n_per_altitude) for _, g in targets.groupby("altitude_m")])
+    rows = []
+    for name, data in zip(names, (d, other)):
+        progress = Progress(f"{name} geometry", len(sample), log)
+
+        def frame_confusion(row, data=data, progress=progress):
+            progress.step()
+            return _render_confusion(data, row, data.poses[row.frame_id], data.labels, data.render["rgb"],
+                                     truth.read_label(data.survey, row.frame_id))
+
+        rows += _per_altitude(sample, frame_confusion, ids, geometry=name)
+    table = pd.DataFrame(rows)
+    first = table[table.geometry == names[0]].set_index("altitude").accuracy
+    table["accuracy_minus_" + names[1]] = table.altitude.map(first - table[table.geometry == names[1]].set_index("altitude").accuracy)
+    return table
 
 
 def class_frequency(d: SceneData) -> pd.DataFrame:
@@ -176,11 +210,15 @@ def class_frequency(d: SceneData) -> pd.DataFrame:
 
 
 def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.ndarray | None = None,
-                   tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20) -> dict[str, pd.DataFrame]:
+                   tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20,
+                   oracle: SceneData | None = None) -> dict[str, pd.DataFrame]:
+    """Every table of the scene; ``oracle`` (see :func:`with_geometry`) adds the geometry comparison."""
     out_dir = Path(out_dir)
     scene = d.frames.scene.iloc[0]
     tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d), "ablation": ablation(d),
               "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames), "class_frequency": class_frequency(d)}
+    if oracle is not None:
+        tables["geometry_comparison"] = geometry_comparison(d, oracle, max(1, tradeoff_frames // 2))
     if truth_point_labels is not None:
         tables["lifting"] = pd.DataFrame([{"points": len(d.labels),
                                            "agreement_with_true_point_labels": float(np.mean(d.labels == truth_point_labels))}])

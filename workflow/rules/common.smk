@@ -86,9 +86,66 @@ def all_targets():
     return targets + core_targets()
 
 
+# ---- reconstruction and the geometry the core uses
+GEOMETRY = config["geometry"]["source"]
+RECON_MODALITIES = config["reconstruction"]["modalities"]
+
+
+def modality_frames(frames_path, modality):
+    """Frames of one modality in a scene's manifest (sizes resources once the manifest exists)."""
+    frames = pd.read_parquet(frames_path, columns=["modality"])
+    return int((frames.modality == modality).sum())
+
+
+def mvs_mem_mb(frames_path, modality, threads):
+    """Per thread two frames and their maps (~60 B a pixel), plus fusion's consistent samples: every
+    fusion_stride-th pixel, ~60 B each while voxelised."""
+    frames = pd.read_parquet(frames_path, columns=["modality", "width", "height"])
+    pixels = (frames.width * frames.height)[frames.modality == modality]
+    stride = config["reconstruction"]["mvs"].get("fusion_stride", 2)
+    per_thread = 60 * (pixels.max() if len(pixels) else 0) / 1e6
+    return int(2000 + threads * per_thread + 60 * pixels.sum() / stride ** 2 / 1e6)
+
+
+def geometry(name):
+    """Input function: the geometry stage's ``name`` (points, visibility, poses, cameras) of a scene."""
+    def path(wildcards):
+        s = wildcards.scene
+        if GEOMETRY == "oracle":
+            return {"points": f"results/{s}/oracle/points.ply", "visibility": f"results/{s}/oracle/visibility.npz",
+                    "poses": f"results/{s}/oracle/poses.parquet", "cameras": f"results/{s}/oracle/cameras.yaml"}[name]
+        if GEOMETRY == "import":
+            ext = {"points": "ply", "visibility": "npz", "poses": "parquet", "cameras": "yaml"}[name]
+            return f"results/{s}/reconstruction/rgb/import/{name}.{ext}"
+        stage = "dense" if name in ("points", "visibility") else "sparse"
+        ext = {"points": "ply", "visibility": "npz", "poses": "parquet", "cameras": "yaml"}[name]
+        return f"results/{s}/reconstruction/rgb/{stage}/{name}.{ext}"
+    return path
+
+
+def oracle_comparison(wildcards):
+    """With geometry.compare_oracle, the oracle geometry a synthetic scene is also scored with."""
+    if GEOMETRY == "oracle" or not config["geometry"]["compare_oracle"] or wildcards.scene not in SYNTHETIC.index:
+        return {}
+    s = wildcards.scene
+    return {"oracle_points": f"results/{s}/oracle/points.ply", "oracle_poses": f"results/{s}/oracle/poses.parquet"}
+
+
+def reconstruction_targets():
+    if GEOMETRY != "reconstruction":
+        return []
+    targets = []
+    for scene in SYNTHETIC.index:
+        modalities, _ = scene_layout(scene)
+        targets += expand("results/{scene}/reconstruction/{modality}/evaluation.md", scene=scene,
+                          modality=[m for m in modalities if m in RECON_MODALITIES])
+    return targets
+
+
 # ---- the 2D-3D-2D core
-# Scenes whose geometry is available: with the oracle source, the synthetic ones (it reads truth/).
-CORE = SYNTHETIC if config["geometry"]["source"] == "oracle" else SCENES.iloc[:0]
+# Scenes the core builds: the synthetic ones, whose frame layout is known before they are generated
+# (a real scene's layout comes from its manifest; see scene_layout).
+CORE = SYNTHETIC
 
 
 def scene_layout(scene):
@@ -119,5 +176,6 @@ def labels_dir(wildcards):
 
 
 def core_targets():
-    return (expand("results/{scene}/evaluation", scene=CORE.index)
-            + (["results/evaluation/transfer.md"] if len(CORE) else []))
+    targets = [t for scene in CORE.index for t in rendered_targets(type("W", (), {"scene": scene}))]
+    targets += expand("results/{scene}/evaluation", scene=CORE.index)
+    return targets + (["results/evaluation/transfer.md"] if len(CORE) else []) + reconstruction_targets()

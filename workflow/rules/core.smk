@@ -2,19 +2,19 @@
 
 
 rule geometry_oracle:
-    """Point cloud, visibility and refined RGB poses from the synthetic truth (geometry.source: oracle)."""
+    """Point cloud, visibility and RGB poses from the synthetic truth (geometry.source: oracle, and the
+    reference the reconstruction is measured against)."""
     input:
         survey=survey_dir,
         frames="results/{scene}/frames.parquet",
     output:
-        points="results/{scene}/geometry/points.ply",
-        visibility="results/{scene}/geometry/visibility.npz",
-        poses="results/{scene}/geometry/poses.parquet",
-        truth_labels="results/{scene}/geometry/truth_labels.npy",
+        points="results/{scene}/oracle/points.ply",
+        visibility="results/{scene}/oracle/visibility.npz",
+        poses="results/{scene}/oracle/poses.parquet",
+        cameras="results/{scene}/oracle/cameras.yaml",
+        truth_labels="results/{scene}/oracle/truth_labels.npy",
     params:
-        voxel_m=config["geometry"]["voxel_m"],
-        stride=config["geometry"]["stride"],
-        min_views=config["geometry"]["min_views"],
+        **config["geometry"]["oracle"],
     wildcard_constraints:
         scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
     resources:
@@ -23,9 +23,9 @@ rule geometry_oracle:
     conda:
         CONDA_ENV
     log:
-        "logs/geometry/{scene}.log",
+        "logs/geometry_oracle/{scene}.log",
     benchmark:
-        "benchmarks/geometry/{scene}.tsv"
+        "benchmarks/geometry_oracle/{scene}.tsv"
     script:
         "../scripts/geometry_oracle.py"
 
@@ -33,8 +33,8 @@ rule geometry_oracle:
 checkpoint select_sources:
     input:
         frames="results/{scene}/frames.parquet",
-        points="results/{scene}/geometry/points.ply",
-        survey=survey_dir,
+        points=geometry("points"),
+        cameras=geometry("cameras"),
     output:
         listing="results/{scene}/sources/annotation_list.parquet",
         csv="results/{scene}/sources/annotation_list.csv",
@@ -74,8 +74,9 @@ rule annotate_synthetic:
 rule lift_labels:
     input:
         frames="results/{scene}/frames.parquet",
-        points="results/{scene}/geometry/points.ply",
-        poses="results/{scene}/geometry/poses.parquet",
+        points=geometry("points"),
+        poses=geometry("poses"),
+        cameras=geometry("cameras"),
         listing="results/{scene}/sources/annotation_list.parquet",
         labels=manual_labels,
         survey=survey_dir,
@@ -101,13 +102,34 @@ rule lift_labels:
         "../scripts/lift_labels.py"
 
 
+rule point_truth:
+    """The true class of each point of the geometry's cloud (for scoring the lifting): its nearest
+    oracle point's class within 2 oracle voxels, else 0."""
+    input:
+        points=geometry("points"),
+        oracle="results/{scene}/oracle/points.ply",
+        oracle_labels="results/{scene}/oracle/truth_labels.npy",
+    output:
+        "results/{scene}/semantic/truth_labels.npy",
+    params:
+        max_distance_m=2 * config["geometry"]["oracle"]["voxel_m"],
+    wildcard_constraints:
+        scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
+    conda:
+        CONDA_ENV
+    log:
+        "logs/point_truth/{scene}.log",
+    script:
+        "../scripts/point_truth.py"
+
+
 rule render_labels:
     """Pseudo labels of every frame of one scene, modality and altitude."""
     input:
         frames="results/{scene}/frames.parquet",
         cloud="results/{scene}/semantic/semantic.ply",
-        poses="results/{scene}/geometry/poses.parquet",
-        survey=survey_dir,
+        poses=geometry("poses"),
+        cameras=geometry("cameras"),
     output:
         directory("results/{scene}/labels/{modality}/{alt}m"),
     params:
@@ -131,10 +153,12 @@ rule render_labels:
 
 rule evaluate_scene:
     input:
+        unpack(oracle_comparison),
         frames="results/{scene}/frames.parquet",
         cloud="results/{scene}/semantic/semantic.ply",
-        poses="results/{scene}/geometry/poses.parquet",
-        truth_labels="results/{scene}/geometry/truth_labels.npy",
+        poses=geometry("poses"),
+        cameras=geometry("cameras"),
+        truth_labels="results/{scene}/semantic/truth_labels.npy",
         listing="results/{scene}/sources/annotation_list.parquet",
         labels=manual_labels,
         rendered=rendered_targets,
@@ -163,8 +187,10 @@ rule evaluate_scene:
 
 
 rule evaluation_summary:
+    """All scenes' label transfer, geometry comparison and reconstruction quality in one place."""
     input:
-        expand("results/{scene}/evaluation", scene=CORE.index),
+        evaluations=expand("results/{scene}/evaluation", scene=CORE.index),
+        reconstructions=[t.replace(".md", ".parquet") for t in reconstruction_targets()],
     output:
         "results/evaluation/transfer.md",
         "results/evaluation/transfer.parquet",

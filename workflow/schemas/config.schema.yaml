@@ -48,11 +48,62 @@ properties:
   geometry:
     type: object
     default: {}
+    description: where the point cloud and refined RGB poses that lifting and rendering use come from
     properties:
-      source: {type: string, enum: [oracle], default: oracle}
-      voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
-      stride: {type: integer, minimum: 1, default: 3}
-      min_views: {type: integer, minimum: 1, default: 5}
+      source: {type: string, enum: [reconstruction, oracle, import], default: reconstruction}
+      compare_oracle: {type: boolean, default: true, description: synthetic scenes also score oracle geometry}
+      oracle:
+        type: object
+        default: {}
+        properties:
+          voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
+          stride: {type: integer, minimum: 1, default: 3}
+          min_views: {type: integer, minimum: 1, default: 5}
+        additionalProperties: false
+    additionalProperties: false
+  reconstruction:
+    type: object
+    default: {}
+    properties:
+      dense: {type: string, enum: [cpu, colmap], default: cpu}
+      modalities: {type: array, items: {enum: [rgb, thermal]}, default: [rgb, thermal]}
+      sfm:
+        type: object
+        default: {}
+        description: per modality, fields of segfly.recon.sfm.SfmSettings
+        properties:
+          rgb: {$ref: "#/$defs/sfm", default: {}}
+          thermal: {$ref: "#/$defs/sfm", default: {prior_position_std_m: 2.0, first_octave: -1, peak_threshold: 0.001, rounds: 3}}
+        additionalProperties: false
+      mvs:
+        type: object
+        default: {}
+        description: fields of segfly.recon.mvs_cpu.MvsSettings
+        properties:
+          stereo_neighbours: {type: integer, minimum: 1}
+          consistency_neighbours: {type: integer, minimum: 1}
+          min_consistent: {type: integer, minimum: 0}
+          depth_tolerance: {type: number, exclusiveMinimum: 0}
+          min_angle_deg: {type: number, exclusiveMinimum: 0}
+          scale: {type: number, exclusiveMinimum: 0, maximum: 1}
+          block_size: {type: integer, minimum: 1}
+          max_disparities: {type: integer, minimum: 16, multipleOf: 16}
+          fusion_stride: {type: integer, minimum: 1}
+          voxel_m: {type: number, exclusiveMinimum: 0}
+          min_views: {type: integer, minimum: 1}
+        additionalProperties: false
+      import:
+        type: object
+        default: {}
+        description: per scene, an existing reconstruction (geometry.source import)
+        additionalProperties:
+          type: object
+          required: [cloud, poses]
+          properties:
+            cloud: {type: string, description: dense cloud, PLY (or LAS/LAZ with laspy installed)}
+            poses: {type: string, description: COLMAP model folder, or CSV with frame_id,qw,qx,qy,qz,tx,ty,tz}
+            voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
+          additionalProperties: false
     additionalProperties: false
   sources:
     type: object
@@ -88,6 +139,21 @@ properties:
 required: [scenes, taxonomy]
 additionalProperties: false
 $defs:
+  sfm:
+    type: object
+    properties:
+      max_features: {type: integer, minimum: 100}
+      first_octave: {type: integer, minimum: -1}
+      peak_threshold: {type: number, exclusiveMinimum: 0}
+      neighbours: {type: integer, minimum: 1}
+      min_footprint_overlap: {type: number, minimum: 0, maximum: 1}
+      prior_position_std_m: {type: number, exclusiveMinimum: 0}
+      refine_distortion: {type: boolean}
+      refine_focal: {type: boolean}
+      rounds: {type: integer, minimum: 1}
+      ba_iterations: {type: integer, minimum: 1}
+      min_observations: {type: integer, minimum: 1}
+    additionalProperties: false
   camera:
     type: object
     properties:

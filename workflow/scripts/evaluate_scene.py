@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 
 from segfly.cloud import read_ply
-from segfly.evaluate import SceneData, evaluate_scene
+from segfly.evaluate import SceneData, evaluate_scene, with_geometry
 from segfly.lift import LiftSettings, load_sources
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
@@ -20,7 +20,7 @@ p, i = snakemake.params, snakemake.input
 with logging_to(snakemake.log[0]):
     taxonomy = Taxonomy.load(p.taxonomy)
     frames = pd.read_parquet(i.frames)
-    cameras = load_cameras(Path(i.survey) / "cameras.yaml")
+    cameras = load_cameras(i.cameras)
     poses = frame_poses(frames, pd.read_parquet(i.poses))
     listing = pd.read_parquet(i.listing)
     cloud = read_ply(i.cloud)
@@ -31,4 +31,8 @@ with logging_to(snakemake.log[0]):
                      {m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
                       for m, g in frames.groupby("modality")},
                      LiftSettings(**p.lift), [taxonomy.id_of(n) for n in p.prior])
-    evaluate_scene(data, snakemake.output[0], np.load(i.truth_labels), p.tradeoff_fractions, p.tradeoff_frames)
+    oracle = None
+    if hasattr(i, "oracle_points"):
+        oracle = with_geometry(data, read_ply(i.oracle_points)["xyz"], frame_poses(frames, pd.read_parquet(i.oracle_poses)),
+                               load_cameras(Path(i.survey) / "cameras.yaml"))
+    evaluate_scene(data, snakemake.output[0], np.load(i.truth_labels), p.tradeoff_fractions, p.tradeoff_frames, oracle)

@@ -9,6 +9,18 @@ import pandas as pd
 from segfly.io import write_table
 from segfly.logs import logging_to
 
+
+def gather(paths):
+    tables = [pd.read_parquet(p) for p in paths if Path(p).exists()]
+    return pd.concat(tables, ignore_index=True) if tables else None
+
+
 with logging_to(snakemake.log[0]):
-    tables = [pd.read_parquet(Path(d) / "transfer.parquet") for d in snakemake.input]
-    write_table(Path(snakemake.output[0]).with_suffix(""), pd.concat(tables, ignore_index=True))
+    out = Path(snakemake.output[0]).parent
+    evaluations = [Path(d) for d in snakemake.input.evaluations]
+    write_table(out / "transfer", gather([d / "transfer.parquet" for d in evaluations]))
+    # Written beside transfer when the scenes have them (geometry.compare_oracle, reconstruction source).
+    for name, table in (("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
+                        ("reconstruction", gather(snakemake.input.reconstructions))):
+        if table is not None:
+            write_table(out / name, table)

@@ -19,7 +19,7 @@ with logging_to(snakemake.log[0]) as log:
     taxonomy = Taxonomy.load(p.taxonomy)
     frames = pd.read_parquet(snakemake.input.frames)
     points = read_ply(snakemake.input.points)["xyz"]
-    cameras = load_cameras(Path(snakemake.input.survey) / "cameras.yaml")
+    cameras = load_cameras(snakemake.input.cameras)
     poses = frame_poses(frames, pd.read_parquet(snakemake.input.poses))
     sources = load_sources(pd.read_parquet(snakemake.input.listing), p.labels_dir, poses, cameras,
                            dict(zip(frames.frame_id, frames.camera_id)), taxonomy)

@@ -2,8 +2,6 @@ import sys
 
 sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
 
-from pathlib import Path
-
 import pandas as pd
 
 from segfly.cloud import read_ply
@@ -19,7 +17,7 @@ with logging_to(snakemake.log[0]):
     frames = pd.read_parquet(snakemake.input.frames)
     cloud = read_ply(snakemake.input.cloud)
     batch = frames[(frames.modality == w.modality) & (frames.altitude_m == int(w.alt))]
-    cameras = load_cameras(Path(snakemake.input.survey) / "cameras.yaml")
+    cameras = load_cameras(snakemake.input.cameras)
     width = cameras[batch.camera_id.iloc[0]].width
     render_frames(cloud["xyz"], cloud["label"], batch, frame_poses(frames, pd.read_parquet(snakemake.input.poses)),
                   cameras, RenderSettings.for_modality(w.modality, width, **snakemake.params.settings),

@@ -1,0 +1,114 @@
+# Reconstruction: SfM with the recorded poses as priors, then dense MVS, per scene and modality.
+# Scratch (the feature database, cached depth maps) lives under work/, which no rule declares, so an
+# interrupted dense run resumes from the depth maps it already has; labels are no input here, so a
+# label edit never reruns reconstruction.
+
+
+rule sfm:
+    """Sparse model, refined poses and refined calibration of one modality of a scene."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        survey=survey_dir,
+    output:
+        model=directory("results/{scene}/reconstruction/{modality}/sparse/model"),
+        poses="results/{scene}/reconstruction/{modality}/sparse/poses.parquet",
+        cameras="results/{scene}/reconstruction/{modality}/sparse/cameras.yaml",
+        report="results/{scene}/reconstruction/{modality}/sparse/report.md",
+    params:
+        settings=lambda wc: config["reconstruction"]["sfm"][wc.modality],
+        work="results/{scene}/reconstruction/{modality}/work/sfm",
+    wildcard_constraints:
+        modality="rgb|thermal",
+    threads: 8
+    resources:
+        mem_mb=lambda wc, input: 1500 + 6 * modality_frames(input.frames, wc.modality),
+        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 20,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/sfm/{scene}/{modality}.log",
+    benchmark:
+        "benchmarks/sfm/{scene}/{modality}.tsv"
+    script:
+        "../scripts/sfm.py"
+
+
+rule mvs:
+    """Dense cloud (normals, per-point visibility) of one modality of a scene (reconstruction.dense)."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        model="results/{scene}/reconstruction/{modality}/sparse/model",
+        cameras="results/{scene}/reconstruction/{modality}/sparse/cameras.yaml",
+    output:
+        points="results/{scene}/reconstruction/{modality}/dense/points.ply",
+        visibility="results/{scene}/reconstruction/{modality}/dense/visibility.npz",
+        report="results/{scene}/reconstruction/{modality}/dense/report.md",
+    params:
+        method=config["reconstruction"]["dense"],
+        settings=config["reconstruction"]["mvs"],
+        work="results/{scene}/reconstruction/{modality}/work",
+    wildcard_constraints:
+        modality="rgb|thermal",
+    threads: 8
+    resources:
+        mem_mb=lambda wc, input, threads: mvs_mem_mb(input.frames, wc.modality, threads),
+        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/mvs/{scene}/{modality}.log",
+    benchmark:
+        "benchmarks/mvs/{scene}/{modality}.tsv"
+    script:
+        "../scripts/mvs.py"
+
+
+rule import_reconstruction:
+    """An existing reconstruction (reconstruction.import) in the geometry stage's form."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        survey=survey_dir,
+        cloud=lambda wc: config["reconstruction"]["import"][wc.scene]["cloud"],
+        poses=lambda wc: config["reconstruction"]["import"][wc.scene]["poses"],
+    output:
+        points="results/{scene}/reconstruction/rgb/import/points.ply",
+        visibility="results/{scene}/reconstruction/rgb/import/visibility.npz",
+        poses="results/{scene}/reconstruction/rgb/import/poses.parquet",
+        cameras="results/{scene}/reconstruction/rgb/import/cameras.yaml",
+    params:
+        voxel_m=lambda wc: config["reconstruction"]["import"][wc.scene].get("voxel_m", 0.1),
+    resources:
+        mem_mb=8000,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/import/{scene}.log",
+    script:
+        "../scripts/import_reconstruction.py"
+
+
+rule evaluate_reconstruction:
+    """Cloud accuracy and completeness against the true surface, pose errors against the true poses."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        survey=survey_dir,
+        points="results/{scene}/reconstruction/{modality}/dense/points.ply",
+        poses="results/{scene}/reconstruction/{modality}/sparse/poses.parquet",
+        cameras="results/{scene}/reconstruction/{modality}/sparse/cameras.yaml",
+        oracle="results/{scene}/oracle/points.ply",
+        sfm_benchmark="benchmarks/sfm/{scene}/{modality}.tsv",
+        mvs_benchmark="benchmarks/mvs/{scene}/{modality}.tsv",
+    output:
+        "results/{scene}/reconstruction/{modality}/evaluation.md",
+        "results/{scene}/reconstruction/{modality}/evaluation.parquet",
+    wildcard_constraints:
+        scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
+        modality="rgb|thermal",
+    resources:
+        mem_mb=6000,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/evaluate_reconstruction/{scene}/{modality}.log",
+    script:
+        "../scripts/evaluate_reconstruction.py"

@@ -1,0 +1,16 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+from pathlib import Path
+
+import pandas as pd
+
+from segfly.logs import logging_to
+from segfly.recon.imports import write_import
+from segfly.survey import load_cameras
+
+i = snakemake.input
+with logging_to(snakemake.log[0]) as log:
+    log.info("%s", write_import(pd.read_parquet(i.frames), load_cameras(Path(i.survey) / "cameras.yaml"), i.cloud,
+                                i.poses, Path(snakemake.output.points).parent, snakemake.params.voxel_m))

@@ -1,0 +1,16 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+from pathlib import Path
+
+import pandas as pd
+
+from segfly.logs import logging_to
+from segfly.recon.sfm import SfmSettings, write_sparse
+from segfly.survey import load_cameras
+
+with logging_to(snakemake.log[0]):
+    write_sparse(pd.read_parquet(snakemake.input.frames), load_cameras(Path(snakemake.input.survey) / "cameras.yaml"),
+                 snakemake.wildcards.modality, Path(snakemake.output.poses).parent, snakemake.params.work,
+                 SfmSettings(**snakemake.params.settings), snakemake.threads)
