@@ -133,15 +133,19 @@ def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
 
 
-def voxel_mean(points: np.ndarray, owners: np.ndarray, voxel: float, frame_ids, min_views: int = 1):
+def voxel_mean(points: np.ndarray, owners: np.ndarray, voxel: float, frame_ids, min_views: int = 1,
+               weights: np.ndarray | None = None):
     """Average samples per voxel, as MVS fusion does: (xyz (N, 3), Visibility, voxel of each sample).
 
-    ``owners`` names the frame (index into ``frame_ids``) each sample came from; a voxel sampled by
-    fewer than ``min_views`` frames is dropped (its samples get voxel -1).
+    ``owners`` names the frame (index into ``frame_ids``) each sample came from; ``weights`` (default
+    1) counts how many raw samples a sample stands for (a frame's own per-voxel mean); a voxel
+    sampled by fewer than ``min_views`` frames is dropped (its samples get voxel -1).
     """
+    weights = np.ones(len(points)) if weights is None else np.asarray(weights, np.float64)
     unique, voxel_of = np.unique(voxel_keys(points, voxel), return_inverse=True)
-    counts = np.bincount(voxel_of, minlength=len(unique)).astype(np.float64)
-    xyz = np.stack([np.bincount(voxel_of, points[:, a], len(unique)) for a in range(3)], axis=1) / counts[:, None]
+    counts = np.bincount(voxel_of, weights, minlength=len(unique))
+    xyz = np.stack([np.bincount(voxel_of, points[:, a] * weights, len(unique)) for a in range(3)], axis=1)
+    xyz /= counts[:, None]
     visibility = Visibility.from_pairs(voxel_of, owners, len(unique), frame_ids)
     views = np.diff(visibility.indptr)
     keep = views >= min_views

@@ -26,7 +26,7 @@ import numpy as np
 import open3d as o3d
 
 from ..camera import Camera, Pose, project, unproject
-from ..cloud import voxel_mean
+from ..cloud import voxel_keys, voxel_mean
 from ..io import read_image
 from ..progress import Progress
 from ..render.zbuffer import zbuffer
@@ -248,6 +248,14 @@ def consistent_points(frame_id: str, camera: Camera, poses: dict[str, Pose], dep
     return points[agree >= settings.min_consistent]
 
 
+def _frame_voxels(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """One frame's samples reduced to a mean and a count per voxel, so fusion's memory grows with
+    voxels x views instead of pixels."""
+    _, inverse, counts = np.unique(voxel_keys(points, voxel_m), return_inverse=True, return_counts=True)
+    means = np.stack([np.bincount(inverse, points[:, a], len(counts)) for a in range(3)], axis=1)
+    return means / np.maximum(counts, 1)[:, None], counts
+
+
 def fuse(frame_ids, camera: Camera, poses: dict[str, Pose], depth_paths: dict[str, Path],
          neighbours: dict[str, list[str]], settings: MvsSettings):
     """(xyz, normals, Visibility) of the fused cloud."""
@@ -262,17 +270,20 @@ def fuse(frame_ids, camera: Camera, poses: dict[str, Pose], depth_paths: dict[st
         return cache[f]
 
     progress = Progress("fusion", len(frame_ids), log)
-    points, owners = [], []
+    means, counts, owners = [], [], []
     for k, f in enumerate(frame_ids):
         kept = consistent_points(f, cam, poses, depth_of, neighbours[f][:settings.consistency_neighbours], settings)
-        points.append(kept)
-        owners.append(np.full(len(kept), k, np.int32))
+        mean, count = _frame_voxels(kept, settings.voxel_m)
+        means.append(mean)
+        counts.append(count)
+        owners.append(np.full(len(mean), k, np.int32))
         progress.step()
-    points, owners = np.concatenate(points), np.concatenate(owners)
-    xyz, visibility, _ = voxel_mean(points, owners, settings.voxel_m, np.asarray(frame_ids), settings.min_views)
+    means, counts, owners = np.concatenate(means), np.concatenate(counts), np.concatenate(owners)
+    xyz, visibility, _ = voxel_mean(means, owners, settings.voxel_m, np.asarray(frame_ids), settings.min_views,
+                                    weights=counts)
     normals = estimate_normals(xyz, settings.voxel_m)
     log.info("fused cloud: %d points (voxel %.2f m, from >= %d views) from %d consistent depths", len(xyz),
-             settings.voxel_m, settings.min_views, len(points))
+             settings.voxel_m, settings.min_views, int(counts.sum()))
     return xyz, normals, visibility
 
 

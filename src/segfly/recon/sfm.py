@@ -12,6 +12,7 @@ point_triangulator does. Frames left with too few 3D observations are reported b
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import os
 import shutil
@@ -230,20 +231,30 @@ def _adjust(rec: pycolmap.Reconstruction, priors, settings: SfmSettings, threads
     log.info("bundle adjustment: %s", summary.brief_report())
 
 
+def _database(workdir: Path, key: list) -> Path:
+    """The feature database, kept across runs while what it was built from is unchanged: COLMAP skips
+    images and pairs already in it, so an interrupted SfM resumes after its last extracted image."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    key_path, text = workdir / "database.key.json", json.dumps(key, default=str)
+    if not key_path.exists() or key_path.read_text() != text:
+        for stale in (workdir / "database.db", workdir / "pairs.txt"):
+            stale.unlink(missing_ok=True)
+        key_path.write_text(text)
+    return workdir / "database.db"
+
+
 def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path, settings: SfmSettings,
                        threads: int = 2) -> SparseModel:
     """SfM of ``frames`` (one camera) from their recorded poses; ``workdir`` holds the database."""
     workdir = Path(workdir)
-    if workdir.exists():
-        shutil.rmtree(workdir)  # a rerun starts clean: the database is not resumable mid-way
-    workdir.mkdir(parents=True)
     root, names = image_names(frames)
     frame_ids = list(frames.frame_id)
     name_of_frame, frame_of_name = dict(zip(frame_ids, names)), dict(zip(names, frame_ids))
     pairs = image_pairs(frames, lambda row: camera, settings.neighbours, settings.min_footprint_overlap)
     if not pairs:
         raise ValueError(f"no overlapping image pairs among {len(frames)} frames: check the poses in the survey")
-    db_path = workdir / "database.db"
+    db_path = _database(workdir, [str(root), names, camera.to_colmap_params(), pairs,
+                                  [settings.max_features, settings.first_octave, settings.peak_threshold]])
     _extract_and_match(db_path, root, names, camera, pairs, threads, settings)
     poses = {name_of_frame[row.frame_id]: pose_of(row) for row in frames.itertuples(index=False)}
     priors_at = {name: pose.center for name, pose in poses.items()}
