@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 class MvsSettings:
     stereo_neighbours: int = 2        # pairs matched per reference view
     consistency_neighbours: int = 6   # views a depth is checked against
-    min_consistent: int = 2           # ... of which this many must agree
+    min_consistent: int = 1           # ... of which this many must agree (pairs already agree in 3 views)
     depth_tolerance: float = 0.01     # relative depth agreement (between pairs and across views)
     min_angle_deg: float = 5.0        # neighbours below this triangulation angle are down-weighted
     scale: float = 1.0                # image scale for matching (0.5: 4x faster, coarser depth)
@@ -46,7 +46,7 @@ class MvsSettings:
     max_disparities: int = 320        # SGBM search range cap (pixels)
     fusion_stride: int = 2            # every n-th depth pixel enters fusion
     voxel_m: float = 0.1
-    min_views: int = 3                # a voxel needs depths from this many views
+    min_views: int = 2                # a voxel needs depths from this many views
 
 
 # --------------------------------------------------------------------------- view selection
@@ -167,13 +167,17 @@ def depth_map(camera: Camera, pose: Pose, point_sets: list[np.ndarray], toleranc
 
 
 # --------------------------------------------------------------------------- the whole scene
+STEREO_FIELDS = ("stereo_neighbours", "depth_tolerance", "min_angle_deg", "scale", "block_size", "max_disparities")
+
+
 class DepthCache:
     """Per-view depth maps on disk, keyed by what they depend on."""
 
     def __init__(self, root: Path, camera: Camera, settings: MvsSettings):
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
-        self.common = json.dumps([camera.to_dict(), asdict(settings)], sort_keys=True, default=float)
+        stereo = {k: v for k, v in asdict(settings).items() if k in STEREO_FIELDS}  # fusion settings reuse maps
+        self.common = json.dumps([camera.to_dict(), stereo], sort_keys=True, default=float)
 
     def path(self, frame_id: str, pose: Pose, neighbours: list[str], neighbour_poses: list[Pose]) -> Path:
         key = json.dumps([self.common, pose.matrix().round(9).tolist(), neighbours,
