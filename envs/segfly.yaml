@@ -18,6 +18,8 @@ dependencies:
       - opencv-python-headless==5.1.0.95
       - open3d-cpu==0.20.0
       - pycolmap==4.2.1
+      - laspy==2.7.0
+      - lazrs==0.8.2
       - pyyaml==6.0.4
       - jsonschema==4.26.0
       - matplotlib==3.11.2

@@ -122,10 +122,16 @@ def test_import_refuses_a_cloud_in_another_frame(tmp_path):
     write_ply(cloud, np.array([[500000.0 + x, 5300000.0, 10.0] for x in range(100)]))  # UTM, not local ENU
     with pytest.raises(ReconstructionError, match=r"cloud.ply: the cloud is not in the survey's world frame"):
         imports.write_import(frames, {"cam": CAM}, cloud, poses, tmp_path / "out")
-    write_ply(cloud, np.array([[x * 0.5, y * 0.5, 0.0] for x in range(-20, 40) for y in range(-20, 20)]))
-    summary = imports.write_import(frames, {"cam": CAM}, cloud, poses, tmp_path / "out", voxel_m=0.5)
+    grid = np.array([[x * 0.5, y * 0.5, 0.0] for x in range(-20, 40) for y in range(-20, 20)])
+    laz = tmp_path / "cloud.laz"  # what OpenDroneMap and Pix4D export
+    las = imports.laspy.create(point_format=0, file_version="1.2")
+    las.header.scales, las.header.offsets = [0.001] * 3, [0.0] * 3
+    las.x, las.y, las.z = grid.T
+    las.write(laz)
+    summary = imports.write_import(frames, {"cam": CAM}, laz, poses, tmp_path / "out", voxel_m=0.5)
     assert summary["frames"] == 2 and summary["points"] == 60 * 40
-    assert (tmp_path / "out" / "visibility.npz").exists()
+    seen = np.diff(imports.Visibility.load(tmp_path / "out" / "visibility.npz").indptr)
+    assert (seen > 0).mean() > 0.3  # both frames see the middle of the grid, nobody the far corners
 
 
 def test_import_pose_table_needs_its_columns(tmp_path):

@@ -100,7 +100,7 @@ properties:
           type: object
           required: [cloud, poses]
           properties:
-            cloud: {type: string, description: dense cloud, PLY (or LAS/LAZ with laspy installed)}
+            cloud: {type: string, description: 'dense cloud: PLY, LAS or LAZ'}
             poses: {type: string, description: COLMAP model folder, or CSV with frame_id,qw,qx,qy,qz,tx,ty,tz}
             voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
           additionalProperties: false

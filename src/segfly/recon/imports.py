@@ -1,4 +1,4 @@
-"""Existing reconstructions in: a dense cloud (PLY, or LAS/LAZ with laspy) with a COLMAP model or a pose
+"""Existing reconstructions in: a dense cloud (PLY, LAS or LAZ) with a COLMAP model or a pose
 table, as Metashape, Pix4D, OpenDroneMap and COLMAP users have them.
 
 The cloud must be in the survey's world frame; one that lies far from the cameras (another datum or
@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import laspy
 import numpy as np
 import pandas as pd
 
@@ -30,11 +31,6 @@ def read_cloud(path: str | Path) -> np.ndarray:
     if path.suffix.lower() == ".ply":
         return read_ply(path)["xyz"]
     if path.suffix.lower() in (".las", ".laz"):
-        try:
-            import laspy
-        except ImportError as err:
-            raise ReconstructionError(f"{path}: reading LAS/LAZ needs laspy (pip install 'laspy[lazrs]'); "
-                                      "or convert the cloud to PLY") from err
         las = laspy.read(path)
         return np.stack([las.x, las.y, las.z], axis=1).astype(np.float64)
     raise ReconstructionError(f"{path}: unsupported cloud format {path.suffix!r} (PLY, LAS or LAZ)")
