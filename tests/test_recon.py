@@ -37,6 +37,16 @@ def test_pairs_are_overlapping_footprints_only():
     assert image_pairs(frames, lambda row: CAM, neighbours=1, min_overlap=0.5) == [(0, 1), (1, 2), (3, 4)]
 
 
+def test_pairs_reach_across_flight_lines():
+    """Along-track neighbours are nearest, yet every frame also pairs with the adjacent line."""
+    frames = frame_table([(x, y) for y in (0.0, 10.0) for x in range(0, 60, 5)])
+    pairs = image_pairs(frames, lambda row: CAM, neighbours=3, min_overlap=0.3)
+    line = frames.frame_id.str[1:].astype(int).to_numpy() // 12
+    for i in range(len(frames)):
+        partners = [b if a == i else a for a, b in pairs if i in (a, b)]
+        assert any(line[p] != line[i] for p in partners), f"frame {i} pairs within its line only"
+
+
 def test_fitted_lens_reproduces_opencv_projection():
     """A lens sampled from cv2.projectPoints is recovered by the linear fit."""
     rng = np.random.default_rng(0)

@@ -63,19 +63,27 @@ def footprint_centres(frames: pd.DataFrame, camera_of) -> tuple[np.ndarray, np.n
 
 
 def image_pairs(frames: pd.DataFrame, camera_of, neighbours: int, min_overlap: float) -> list[tuple[int, int]]:
-    """Pairs (i < j) of frames whose ground footprints overlap: for each frame, its ``neighbours`` nearest
-    footprints among those closer than (1 - min_overlap) of the two footprints' widths."""
+    """Pairs (i < j) of frames whose ground footprints overlap by ``min_overlap`` of their width: for
+    each frame up to ``neighbours``, taken nearest first in turn from four directions. Along a flight
+    line the next frames are always nearest; without the turn-taking a frame would pair only within its
+    own line, and a line whose priors are off (unsynchronised triggers) would stay off as a block."""
     centres, half = footprint_centres(frames, camera_of)
     if len(frames) < 2:
         return []
-    tree = cKDTree(centres[:, :2])
-    k = min(neighbours + 1, len(frames))
-    dist, idx = tree.query(centres[:, :2], k=k)
+    xy = centres[:, :2]
+    tree = cKDTree(xy)
     pairs = set()
     for i in range(len(frames)):
-        for d, j in zip(np.atleast_1d(dist[i]), np.atleast_1d(idx[i])):
-            if j != i and d < (1.0 - min_overlap) * (half[i] + half[j]):
-                pairs.add((min(i, j), max(i, j)))
+        near = [j for j in tree.query_ball_point(xy[i], 2.0 * (1.0 - min_overlap) * half.max())
+                if j != i and np.linalg.norm(xy[j] - xy[i]) < (1.0 - min_overlap) * (half[i] + half[j])]
+        offsets = xy[near] - xy[i]
+        sector = (np.floor((np.arctan2(offsets[:, 1], offsets[:, 0]) + np.pi / 4) / (np.pi / 2)) % 4).astype(int)
+        rank = np.zeros(len(near), int)  # position within the frame's own sector, nearest first
+        order = np.lexsort((np.linalg.norm(offsets, axis=1), sector))
+        for k, pos in enumerate(order):
+            rank[pos] = k - np.searchsorted(sector[order], sector[pos])
+        for pos in np.lexsort((np.linalg.norm(offsets, axis=1), rank))[:neighbours]:
+            pairs.add((min(i, near[pos]), max(i, near[pos])))
     return sorted(pairs)
 
 
@@ -97,7 +105,11 @@ def _five_term(cam: pycolmap.Camera, camera_id: str = "camera") -> Camera:
     uv = np.stack([u.ravel(), v.ravel()], axis=1)  # COLMAP pixel coordinates
     xy = np.asarray(cam.cam_from_img(uv))[:, :2]
     xy_d = (uv - params[2:4]) / params[0:2]
-    dist, residual = Camera.fit_distortion(xy, xy_d)
+    ok = np.isfinite(xy).all(axis=1)
+    if ok.mean() < 0.9:
+        raise ReconstructionError(f"the refined lens of camera {camera_id} is implausible (it cannot undistort "
+                                  f"{100 * (1 - ok.mean()):.0f} % of the image); set refine_distortion: false")
+    dist, residual = Camera.fit_distortion(xy[ok], xy_d[ok])
     log.info("lens: rational terms fitted by k1..k3, p1, p2 (largest residual %.4f px)", residual * params[0])
     base = Camera.from_colmap_params("OPENCV", cam.width, cam.height, params[:8], camera_id)
     return dataclasses.replace(base, dist=dist)
@@ -264,19 +276,46 @@ def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path
     camera_params = None
     for round_ in range(settings.rounds):
         # Each round triangulates afresh from the latest poses (COLMAP's retriangulation step).
-        rec = _posed_reconstruction(db_path, poses, camera_params)
-        rec = pycolmap.triangulate_points(rec, db_path, root, workdir / "triangulated", clear_points=True,
-                                          options=options, refine_intrinsics=False)
+        rec = pycolmap.triangulate_points(_posed_reconstruction(db_path, poses, camera_params), db_path, root,
+                                          workdir / "triangulated", clear_points=True, options=options,
+                                          refine_intrinsics=False)
         log.info("round %d: %d points triangulated; adjusting", round_ + 1, rec.num_points3D())
+        start = _snapshot(rec)
         _adjust(rec, _pose_priors(rec, priors_at, settings.prior_position_std_m), settings, threads)
+        try:
+            # The next round starts from the five-term fit: free rational terms can wander past COLMAP's
+            # plausibility bound (|k| <= 1), and the triangulator then skips every image of the camera.
+            camera_params = _five_term_params(next(iter(rec.cameras.values())))
+        except ReconstructionError as err:
+            if not settings.refine_distortion:
+                raise
+            log.warning("round %d: %s; adjusting again with the lens fixed", round_ + 1, err)
+            settings = dataclasses.replace(settings, refine_distortion=False)
+            _restore(rec, start)
+            _adjust(rec, _pose_priors(rec, priors_at, settings.prior_position_std_m), settings, threads)
+            camera_params = _five_term_params(next(iter(rec.cameras.values())))
         poses = {img.name: _pose(img.cam_from_world()) for img in rec.images.values() if img.has_pose}
-        # The next round starts from the five-term fit: free rational terms can wander past COLMAP's
-        # plausibility bound (|k| <= 1), and the triangulator then skips every image of the camera.
-        camera_params = _five_term_params(next(iter(rec.cameras.values())))
     model = SparseModel(rec, frame_of_name)
     _drop_unregistered(model, settings.min_observations)
     shutil.rmtree(workdir / "triangulated", ignore_errors=True)
     return model
+
+
+def _snapshot(rec: pycolmap.Reconstruction) -> tuple:
+    """Camera parameters, poses and points before an adjustment, to return to if it diverges."""
+    return (np.array(next(iter(rec.cameras.values())).params, copy=True),
+            {i: img.cam_from_world() for i, img in rec.images.items()},
+            {i: np.array(p.xyz, copy=True) for i, p in rec.points3D.items()})
+
+
+def _restore(rec: pycolmap.Reconstruction, snapshot: tuple) -> None:
+    params, poses, points = snapshot
+    next(iter(rec.cameras.values())).params = params
+    for image_id, pose in poses.items():
+        image = rec.images[image_id]
+        rec.frame(image.frame_id).set_cam_from_world(image.camera_id, pose)
+    for point_id, xyz in points.items():
+        rec.points3D[point_id].xyz = xyz
 
 
 def _drop_unregistered(model: SparseModel, min_observations: int) -> None:
