@@ -173,3 +173,14 @@ def test_sfm_refines_the_poses_and_names_a_frame_that_cannot_register(survey_cop
     assert errors.refined_deg.median() < errors.recorded_deg.median()
     model = dense.pycolmap.Reconstruction(str(tmp_path / "sparse" / "model"))  # COLMAP reads it back
     assert model.num_reg_images() == len(rgb) - 1 and model.num_points3D() > 200
+
+
+def test_stereo_neighbours_prefer_a_useful_triangulation_angle():
+    """f1 (6 m away) beats f2 (0.5 m away: a tiny angle) although f2 shares more points with f0."""
+    rng = np.random.default_rng(2)
+    sparse = np.c_[rng.uniform(-5, 5, (300, 2)), np.zeros(300)]
+    centres = np.array([[0.0, 0, 30], [6.0, 0, 30], [0.5, 0, 30], [0.0, 0, 60]])
+    seen = {"f0": np.arange(300), "f1": np.arange(0, 200), "f2": np.arange(0, 300), "f3": np.arange(0, 250)}
+    neighbours = mvs_cpu.choose_neighbours(["f0", "f1", "f2", "f3"], centres, sparse, seen, 3, min_angle_deg=5.0)
+    assert neighbours["f0"][0] == "f1"
+    assert neighbours["f0"][-1] == "f3"  # twice as far: a different scale, ranked last
