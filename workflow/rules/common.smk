@@ -99,12 +99,12 @@ def modality_frames(frames_path, modality):
 
 def mvs_mem_mb(frames_path, modality, threads):
     """Per thread two frames and their maps (~60 B a pixel), plus fusion's consistent samples: every
-    fusion_stride-th pixel, ~60 B each while voxelised."""
+    fusion_stride-th pixel, ~75 B each while voxelised (376 frames of 0.75 Mpx peaked at 7.0 GB)."""
     frames = pd.read_parquet(frames_path, columns=["modality", "width", "height"])
     pixels = (frames.width * frames.height)[frames.modality == modality]
     stride = config["reconstruction"]["mvs"].get("fusion_stride", 2)
     per_thread = 60 * (pixels.max() if len(pixels) else 0) / 1e6
-    return int(2000 + threads * per_thread + 60 * pixels.sum() / stride ** 2 / 1e6)
+    return int(2000 + threads * per_thread + 75 * pixels.sum() / stride ** 2 / 1e6)
 
 
 def geometry(name):

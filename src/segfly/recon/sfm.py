@@ -38,7 +38,7 @@ class SfmSettings:
     max_features: int = 3000          # SIFT keypoints per image (matching cost grows with its square)
     first_octave: int = 0             # -1 upsamples 2x first: 3-4x slower, more features in small/blurry frames
     peak_threshold: float = 0.0067    # SIFT contrast threshold (COLMAP's); lower for flat thermal frames
-    neighbours: int = 6               # image pairs per frame, nearest ground footprints first
+    neighbours: int = 6               # image pairs per frame, nearest footprints in turn from 4 directions
     min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
     prior_position_std_m: float = 0.05  # GNSS position prior (RTK: a few cm)
     refine_distortion: bool = True    # the paper estimates the RGB distortion here
