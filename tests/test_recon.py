@@ -184,3 +184,19 @@ def test_stereo_neighbours_prefer_a_useful_triangulation_angle():
     neighbours = mvs_cpu.choose_neighbours(["f0", "f1", "f2", "f3"], centres, sparse, seen, 3, min_angle_deg=5.0)
     assert neighbours["f0"][0] == "f1"
     assert neighbours["f0"][-1] == "f3"  # twice as far: a different scale, ranked last
+
+
+def test_sfm_stops_with_the_failed_frames_named_when_most_cannot_register(survey_copy, taxonomy, tmp_path):
+    """Too few matches everywhere (here: a bar no frame clears) stops the scene instead of passing on a
+    model of a few frames."""
+    from segfly.manifest import scene_manifest
+    from segfly.recon.sfm import SfmSettings, write_sparse
+    from segfly.survey import load_cameras
+
+    frames = scene_manifest("tiny", survey_copy, taxonomy, "train")
+    first = frames[frames.modality == "rgb"].frame_id.iloc[0]
+    with pytest.raises(ReconstructionError, match=rf"rgb: only 0 of \d+ frames registered \(failed: \['{first}'.*"
+                                                  "too few matches"):
+        write_sparse(frames, load_cameras(survey_copy / "cameras.yaml"), "rgb", tmp_path / "sparse", tmp_path / "work",
+                     SfmSettings(min_observations=10 ** 6, rounds=1))
+    assert not (tmp_path / "sparse" / "poses.parquet").exists()

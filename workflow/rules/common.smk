@@ -107,19 +107,19 @@ def mvs_mem_mb(frames_path, modality, threads):
     return int(2000 + threads * per_thread + 75 * pixels.sum() / stride ** 2 / 1e6)
 
 
+GEOMETRY_FILES = {"points": "points.ply", "visibility": "visibility.npz", "poses": "poses.parquet",
+                  "cameras": "cameras.yaml"}
+
+
 def geometry(name):
     """Input function: the geometry stage's ``name`` (points, visibility, poses, cameras) of a scene."""
     def path(wildcards):
-        s = wildcards.scene
-        if GEOMETRY == "oracle":
-            return {"points": f"results/{s}/oracle/points.ply", "visibility": f"results/{s}/oracle/visibility.npz",
-                    "poses": f"results/{s}/oracle/poses.parquet", "cameras": f"results/{s}/oracle/cameras.yaml"}[name]
-        if GEOMETRY == "import":
-            ext = {"points": "ply", "visibility": "npz", "poses": "parquet", "cameras": "yaml"}[name]
-            return f"results/{s}/reconstruction/rgb/import/{name}.{ext}"
-        stage = "dense" if name in ("points", "visibility") else "sparse"
-        ext = {"points": "ply", "visibility": "npz", "poses": "parquet", "cameras": "yaml"}[name]
-        return f"results/{s}/reconstruction/rgb/{stage}/{name}.{ext}"
+        folder = {"oracle": f"results/{wildcards.scene}/oracle",
+                  "import": f"results/{wildcards.scene}/reconstruction/rgb/import"}.get(GEOMETRY)
+        if folder is None:  # reconstruction: the cloud from the dense stage, poses and cameras from SfM
+            stage = "dense" if name in ("points", "visibility") else "sparse"
+            folder = f"results/{wildcards.scene}/reconstruction/rgb/{stage}"
+        return f"{folder}/{GEOMETRY_FILES[name]}"
     return path
 
 
