@@ -1,0 +1,150 @@
+"""RGB-thermal registration: ICP of clouds, registered poses, box and depth warps, the evaluation."""
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from segfly.camera import Camera, Pose, axis_angle_to_matrix, rotation_angle_deg
+from segfly.register import warp
+from segfly.register.icp import IcpSettings, RegistrationError, Similarity, align, registered_poses
+from segfly.register.scene import pose_table, register_scene
+
+
+def terrain(seed=0, size=60.0, step=0.1) -> np.ndarray:
+    """A ground surface with relief in both directions and a few box buildings (ICP needs 3D structure)."""
+    rng = np.random.default_rng(seed)
+    x, y = np.meshgrid(np.arange(0, size, step), np.arange(0, size, step))
+    z = 0.8 * np.sin(x / 7.0) + 0.6 * np.cos(y / 5.0)
+    for cx, cy, h in rng.uniform([5, 5, 3], [size - 5, size - 5, 9], (8, 3)):
+        z = np.where((np.abs(x - cx) < 3) & (np.abs(y - cy) < 4), z + h, z)
+    return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+
+
+def nadir(x, y, z) -> Pose:
+    return Pose.from_center(np.diag([1.0, -1.0, -1.0]), [x, y, z])
+
+
+TRUE = Similarity(1.0015, axis_angle_to_matrix(np.radians([0.15, -0.1, 0.3])), np.array([0.6, -0.4, 0.25]))
+
+
+def thermal_world(points: np.ndarray, transform: Similarity, noise_m=0.03, seed=1) -> np.ndarray:
+    """The cloud as a thermal reconstruction would have it: ``T^-1`` applied, noise added."""
+    inverse = (points - transform.t) @ transform.R / transform.scale
+    return inverse + np.random.default_rng(seed).normal(0, noise_m, inverse.shape)
+
+
+def test_icp_recovers_a_known_similarity_and_the_registered_poses():
+    rgb = terrain()
+    thermal = thermal_world(rgb[::3], TRUE)
+    alignment = align(thermal, rgb, IcpSettings(voxels_m=(1.0, 0.4, 0.2)))
+    T = alignment.transform
+    assert abs(T.scale - TRUE.scale) < 2e-4
+    assert rotation_angle_deg(T.R @ TRUE.R.T) < 0.02
+    centre = np.array([30.0, 30.0, 0.0])  # compare where the data is, not at the origin
+    assert np.linalg.norm(T.apply(centre[None]) - TRUE.apply(centre[None])) < 0.02
+    assert alignment.fitness > 0.9 and not alignment.problems(IcpSettings())
+
+    # A camera 40 m up: its pose in the thermal reconstruction, registered, is the true pose again.
+    true_pose = nadir(25, 35, 40)
+    in_thermal = Pose.from_center(true_pose.R @ TRUE.R, thermal_world(true_pose.center[None], TRUE, 0.0)[0])
+    registered = registered_poses({"f": in_thermal}, T)["f"]
+    assert np.linalg.norm(registered.center - true_pose.center) < 0.03
+    assert rotation_angle_deg(registered.R @ true_pose.R.T) < 0.02
+
+
+def test_rigid_icp_keeps_unit_scale():
+    rgb = terrain()
+    alignment = align(thermal_world(rgb[::3], TRUE), rgb, IcpSettings(voxels_m=(1.0, 0.4), scale=False))
+    assert alignment.transform.scale == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("case, reason", [("scaled", "scale 0.769"), ("elsewhere", "fitness")])
+def test_a_cloud_that_does_not_fit_is_refused_with_the_scene_named(tmp_path, case, reason):
+    rgb = terrain()
+    if case == "scaled":  # what a wrong thermal focal length does: depths, so the cloud, 30 % too large
+        thermal = (rgb[::3] - rgb.mean(0)) * 1.3 + rgb.mean(0)
+    else:  # another place entirely (the thermal folder of another flight)
+        thermal = terrain(seed=7)[::3] * [1, 1, 3] + [0, 0, 5]
+    poses = pose_table({"thermal_0": nadir(30, 30, 40)})
+    with pytest.raises(RegistrationError, match=f"scene demo: the thermal cloud does not align.*{reason}") as error:
+        register_scene("demo", thermal, rgb, poses, {}, tmp_path / "registration", IcpSettings(voxels_m=(1.0, 0.4)))
+    assert "thermal calibration" in str(error.value)
+    assert not (tmp_path / "registration").exists()  # nothing half-built for the thermal stages to use
+
+
+def test_register_scene_writes_registered_poses(tmp_path):
+    rgb = terrain()
+    true_pose = nadir(25, 35, 40)
+    in_thermal = Pose.from_center(true_pose.R @ TRUE.R, thermal_world(true_pose.center[None], TRUE, 0.0)[0])
+    out = tmp_path / "registration"
+    register_scene("demo", thermal_world(rgb[::3], TRUE), rgb, pose_table({"thermal_0": in_thermal}),
+                   {"thermal": Camera(64, 48, 50, 50, 31.5, 23.5)}, out, IcpSettings(voxels_m=(1.0, 0.4, 0.2)))
+    table = pd.read_parquet(out / "poses.parquet")
+    assert list(table.frame_id) == ["thermal_0"]
+    assert np.allclose(table[["tx", "ty", "tz"]].to_numpy()[0], true_pose.t, atol=0.05)
+    report = (out / "report.md").read_text()
+    assert "fitness" in report and "scale" in report
+    assert (out / "cameras.yaml").exists() and (out / "transform.yaml").exists()
+
+
+# ---- warps
+def ground_plane(size=80.0, step=0.05) -> np.ndarray:
+    x, y = np.meshgrid(np.arange(-size / 2, size / 2, step), np.arange(-size / 2, size / 2, step))
+    return np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+
+
+THERMAL = Camera(160, 128, 180.0, 180.0, 80.3, 63.8, (-0.24, 0.14, 0.001, 0.0012, -0.04))
+RGB = Camera(320, 240, 243.0, 243.0, 160.2, 119.6, (-0.09, 0.05, 0.0008, -0.0005, -0.01))
+
+
+def plane_reference(twin: warp.Twin) -> np.ndarray:
+    """Brute force: each thermal pixel's ray cut with z = 0, the point projected by cv2.projectPoints."""
+    grid = twin.thermal_camera.pixel_grid().reshape(-1, 2)
+    xy = twin.thermal_camera.pixels_to_normalized(grid)
+    rays = np.concatenate([xy, np.ones((len(xy), 1))], axis=1) @ twin.thermal_pose.R  # world directions
+    centre = twin.thermal_pose.center
+    points = centre + rays * (-centre[2] / rays[:, 2:3])
+    rvec, _ = cv2.Rodrigues(twin.rgb_pose.R)
+    uv, _ = cv2.projectPoints(points, rvec, twin.rgb_pose.t, twin.rgb_camera.K, np.array(twin.rgb_camera.dist))
+    return uv.reshape(*twin.thermal_camera.pixel_grid().shape)
+
+
+def test_depth_warp_matches_the_exact_plane_mapping():
+    # The twins 0.8 m apart and slightly rotated against each other (an unsynchronised pair).
+    twin = warp.Twin(Pose.from_center(np.diag([1.0, -1.0, -1.0]) @ axis_angle_to_matrix(np.radians([0.4, 0.2, 1.0])),
+                                      [0.8, -0.3, 30.0]), THERMAL, nadir(0, 0, 30), RGB)
+    maps = warp.depth_maps(ground_plane(), twin)
+    reference = plane_reference(twin)
+    error = np.hypot(maps[0] - reference[..., 0], maps[1] - reference[..., 1])
+    assert np.median(error) < 0.05 and np.percentile(error, 99) < 0.3
+
+
+def test_box_warp_with_distortion_transfer_is_exact_for_aligned_twins_and_the_ablation_is_not():
+    # Same centre and attitude, a flat scene: the undistorted planes differ by scale and offset only.
+    twin = warp.Twin(nadir(0, 0, 30), THERMAL, nadir(0, 0, 30), RGB)
+    reference = plane_reference(twin)
+    box = warp.box_maps(ground_plane(), twin)
+    error = np.hypot(box[0] - reference[..., 0], box[1] - reference[..., 1])
+    assert np.percentile(error, 99) < 0.5
+    plain = warp.box_maps(ground_plane(), twin, distortion_transfer=False)
+    ablation = np.hypot(plain[0] - reference[..., 0], plain[1] - reference[..., 1])
+    assert ablation.max() > 5.0  # the thermal lens' barrel left in: pixels off at the frame edges
+
+
+def test_depth_warp_leaves_what_the_rgb_camera_cannot_see_empty():
+    ground = ground_plane(40.0, 0.05)
+    x, y = np.meshgrid(np.arange(-1, 1, 0.05), np.arange(-1, 1, 0.05))
+    pillar = np.stack([x.ravel() + 3.0, y.ravel(), np.full(x.size, 10.0)], axis=1)  # a 2 m roof, 10 m up
+    points = np.concatenate([ground, pillar])
+    twin = warp.Twin(nadir(0, 0, 30), THERMAL, nadir(6, 0, 30), RGB)  # RGB sees under the roof's other side
+    maps = warp.depth_maps(points, twin)
+    empty = maps[0] < -1
+    assert 0 < empty.mean() < 0.05
+    image = np.full((RGB.height, RGB.width, 3), 200, np.uint8)
+    assert (warp.apply(image, maps)[empty] == 0).all() and (warp.apply(image, maps)[~empty] > 0).all()
+
+
+def test_unknown_warp_is_named():
+    with pytest.raises(ValueError, match="registration.warp: 'affine'"):
+        warp.warp_maps("affine", ground_plane(), warp.Twin(nadir(0, 0, 30), THERMAL, nadir(0, 0, 30), RGB))
