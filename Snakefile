@@ -14,6 +14,7 @@ include: "workflow/rules/ingest.smk"
 include: "workflow/rules/previews.smk"
 include: "workflow/rules/reconstruction.smk"
 include: "workflow/rules/core.smk"
+include: "workflow/rules/registration.smk"
 
 
 rule all:

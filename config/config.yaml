@@ -55,6 +55,19 @@ reconstruction:
   mvs: {}
   # import: {my_scene: {cloud: odm/model.ply, poses: colmap/sparse/0}}
 
+# RGB-thermal registration (paper 3.4), for thermal scenes whose thermal frames are reconstructed:
+# the thermal cloud aligned to the RGB cloud by ICP (icp: fields of segfly.register.icp.IcpSettings;
+# a similarity at the finest level removes the thermal SfM's scale error), thermal labels rendered with
+# the registered poses, and RGB_aligned images by the paper's box warp (box) or per pixel through the
+# rendered depth (depth: follows parallax and the rotation between the cameras). On synthetic scenes
+# evaluation_frames per altitude are scored, check_frames of them drawn as check images.
+registration:
+  enabled: true
+  icp: {}
+  warp: box
+  evaluation_frames: 6
+  check_frames: 2
+
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
 sources:
   cell_m: 25

@@ -18,7 +18,7 @@ SHEET = ("scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\n"
          "tiny_rgbt\t\trgbt\t4\ttest\tsummer\trural\n")
 
 
-def make_project(root: Path, sheet: str = SHEET) -> Path:
+def make_project(root: Path, sheet: str = SHEET, **changes) -> Path:
     (root / "config").mkdir(parents=True)
     shutil.copy(REPO / "config" / "taxonomy.yaml", root / "config")
     (root / "config" / "scenes.tsv").write_text(sheet)
@@ -28,7 +28,7 @@ def make_project(root: Path, sheet: str = SHEET) -> Path:
               # One altitude over a small world: few views per point. Thermal frames of 160x128 px are
               # too small to reconstruct, so the tiny build reconstructs RGB only.
               "geometry": {"oracle": {"min_views": 1}},
-              "reconstruction": {"modalities": ["rgb"], "mvs": {"min_views": 2}}}
+              "reconstruction": {"modalities": ["rgb"], "mvs": {"min_views": 2}}, **changes}
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
     return root
 
@@ -95,6 +95,17 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     assert plan.returncode == 0, plan.stderr
     assert "tiny_rgbt" not in plan.stdout and "synth_survey" not in plan.stdout
     assert re.search(r"ingest\s+1\n", plan.stdout) and re.search(r"previews\s+1\n", plan.stdout)
+
+
+def test_thermal_labels_wait_for_registration_and_rgb_labels_do_not(tmp_path):
+    """A scene whose registration fails still builds its RGB labels (snakemake -k)."""
+    root = make_project(tmp_path / "project", reconstruction={"modalities": ["rgb", "thermal"]})
+    rgb = snakemake(root, "-n", "results/tiny_rgbt/labels/rgb/40m").stdout
+    thermal = snakemake(root, "-n", "results/tiny_rgbt/labels/thermal/40m").stdout
+    assert "register_thermal" not in rgb and re.search(r"render_labels\s+1\n", rgb), rgb
+    assert re.search(r"register_thermal\s+1\n", thermal) and re.search(r"sfm\s+2\n", thermal), thermal
+    everything = snakemake(root, "-n", "all").stdout
+    assert re.search(r"rgb_aligned\s+1\n", everything) and re.search(r"evaluate_registration\s+1\n", everything)
 
 
 def test_bad_scene_sheet_stops_with_a_message(tmp_path):

@@ -142,6 +142,30 @@ def reconstruction_targets():
     return targets
 
 
+# ---- RGB-thermal registration
+def registers(scene):
+    """A thermal scene is registered when its thermal frames are reconstructed."""
+    return (config["registration"]["enabled"] and "thermal" in RECON_MODALITIES
+            and "thermal" in scene_layout(scene)[0])
+
+
+def view_geometry(name):
+    """Input function: the poses or cameras a {modality} render uses; thermal ones registered."""
+    def path(wildcards):
+        if wildcards.modality == "thermal" and registers(wildcards.scene):
+            return f"results/{wildcards.scene}/registration/{GEOMETRY_FILES[name]}"
+        return geometry(name)(wildcards)
+    return path
+
+
+def registration_targets():
+    targets = []
+    for scene in filter(registers, CORE.index):
+        targets += expand("results/{scene}/registration/rgb_aligned/{alt}m", scene=scene, alt=scene_layout(scene)[1])
+        targets += [f"results/{scene}/registration/evaluation"] if scene in SYNTHETIC.index else []
+    return targets
+
+
 # ---- the 2D-3D-2D core
 # Scenes the core builds: the synthetic ones, whose frame layout is known before they are generated
 # (a real scene's layout comes from its manifest; see scene_layout).
@@ -178,4 +202,5 @@ def labels_dir(wildcards):
 def core_targets():
     targets = [t for scene in CORE.index for t in rendered_targets(type("W", (), {"scene": scene}))]
     targets += expand("results/{scene}/evaluation", scene=CORE.index)
-    return targets + (["results/evaluation/transfer.md"] if len(CORE) else []) + reconstruction_targets()
+    targets += ["results/evaluation/transfer.md"] if len(CORE) else []
+    return targets + reconstruction_targets() + registration_targets()

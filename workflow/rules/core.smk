@@ -128,8 +128,8 @@ rule render_labels:
     input:
         frames="results/{scene}/frames.parquet",
         cloud="results/{scene}/semantic/semantic.ply",
-        poses=geometry("poses"),
-        cameras=geometry("cameras"),
+        poses=view_geometry("poses"),
+        cameras=view_geometry("cameras"),
     output:
         directory("results/{scene}/labels/{modality}/{alt}m"),
     params:
@@ -191,6 +191,7 @@ rule evaluation_summary:
     input:
         evaluations=expand("results/{scene}/evaluation", scene=CORE.index),
         reconstructions=[t.replace(".md", ".parquet") for t in reconstruction_targets()],
+        registrations=[t for t in registration_targets() if t.endswith("evaluation")],
     output:
         "results/evaluation/transfer.md",
         "results/evaluation/transfer.parquet",

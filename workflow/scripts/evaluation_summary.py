@@ -19,8 +19,11 @@ with logging_to(snakemake.log[0]):
     out = Path(snakemake.output[0]).parent
     evaluations = [Path(d) for d in snakemake.input.evaluations]
     write_table(out / "transfer", gather([d / "transfer.parquet" for d in evaluations]))
-    # Written beside transfer when the scenes have them (geometry.compare_oracle, reconstruction source).
+    # Written beside transfer when the scenes have them (compare_oracle, reconstruction, registration).
+    registrations = [Path(d) for d in snakemake.input.registrations]
     for name, table in (("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
-                        ("reconstruction", gather(snakemake.input.reconstructions))):
+                        ("reconstruction", gather(snakemake.input.reconstructions)),
+                        ("registration_warps", gather([d / "warps.parquet" for d in registrations])),
+                        ("registration_poses", gather([d / "poses.parquet" for d in registrations]))):
         if table is not None:
             write_table(out / name, table)

@@ -1,0 +1,93 @@
+# RGB-thermal registration through 3D (paper 3.4): the thermal cloud aligned to the RGB cloud, the
+# registered thermal poses (thermal labels are rendered with them, see view_geometry), RGB_aligned
+# images per altitude, and on synthetic scenes the registration measured against the truth.
+# A scene whose thermal cloud does not align fails register_thermal with the reason; its RGB targets do
+# not depend on it (snakemake -k builds them all).
+
+
+rule register_thermal:
+    input:
+        frames="results/{scene}/frames.parquet",
+        thermal_points="results/{scene}/reconstruction/thermal/dense/points.ply",
+        thermal_poses="results/{scene}/reconstruction/thermal/sparse/poses.parquet",
+        thermal_cameras="results/{scene}/reconstruction/thermal/sparse/cameras.yaml",
+        rgb_points=geometry("points"),
+        rgb_cameras=geometry("cameras"),
+    output:
+        transform="results/{scene}/registration/transform.yaml",
+        poses="results/{scene}/registration/poses.parquet",
+        cameras="results/{scene}/registration/cameras.yaml",
+        report="results/{scene}/registration/report.md",
+    params:
+        settings=config["registration"]["icp"],
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/register/{scene}.log",
+    benchmark:
+        "benchmarks/register/{scene}.tsv"
+    script:
+        "../scripts/register_thermal.py"
+
+
+rule rgb_aligned:
+    """Each thermal frame's RGB twin resampled into the thermal image plane (registration.warp)."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        points=geometry("points"),
+        rgb_poses=geometry("poses"),
+        thermal_poses="results/{scene}/registration/poses.parquet",
+        cameras="results/{scene}/registration/cameras.yaml",
+        survey=survey_dir,
+    output:
+        directory("results/{scene}/registration/rgb_aligned/{alt}m"),
+    params:
+        warp=config["registration"]["warp"],
+    wildcard_constraints:
+        alt=r"\d+",
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/rgb_aligned/{scene}/{alt}m.log",
+    benchmark:
+        "benchmarks/rgb_aligned/{scene}/{alt}m.tsv"
+    script:
+        "../scripts/rgb_aligned.py"
+
+
+rule evaluate_registration:
+    """Thermal pose errors and warped RGB truth vs thermal truth for every warp, with check images."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        points=geometry("points"),
+        rgb_poses=geometry("poses"),
+        sfm_poses="results/{scene}/reconstruction/thermal/sparse/poses.parquet",
+        thermal_poses="results/{scene}/registration/poses.parquet",
+        cameras="results/{scene}/registration/cameras.yaml",
+        survey=survey_dir,
+    output:
+        directory("results/{scene}/registration/evaluation"),
+    params:
+        frames_per_altitude=config["registration"]["evaluation_frames"],
+        check_frames=config["registration"]["check_frames"],
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        scene="|".join(map(re.escape, SYNTHETIC.index)) or "(?!)",
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/evaluate_registration/{scene}.log",
+    benchmark:
+        "benchmarks/evaluate_registration/{scene}.tsv"
+    script:
+        "../scripts/evaluate_registration.py"

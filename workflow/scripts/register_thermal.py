@@ -1,0 +1,20 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+from pathlib import Path
+
+import pandas as pd
+
+from segfly.cloud import read_ply
+from segfly.logs import logging_to
+from segfly.register.icp import IcpSettings
+from segfly.register.scene import merged_cameras, register_scene
+from segfly.survey import load_cameras
+
+i = snakemake.input
+with logging_to(snakemake.log[0]):
+    cameras = merged_cameras(pd.read_parquet(i.frames), load_cameras(i.rgb_cameras), load_cameras(i.thermal_cameras))
+    register_scene(snakemake.wildcards.scene, read_ply(i.thermal_points)["xyz"], read_ply(i.rgb_points)["xyz"],
+                   pd.read_parquet(i.thermal_poses), cameras, Path(snakemake.output.poses).parent,
+                   IcpSettings(**snakemake.params.settings))
