@@ -53,6 +53,20 @@ def test_icp_recovers_a_known_similarity_and_the_registered_poses():
     assert rotation_angle_deg(registered.R @ true_pose.R.T) < 0.02
 
 
+def test_the_finest_level_follows_the_tie_points_not_a_biased_dense_cloud():
+    rgb = terrain()
+    truth = thermal_world(rgb[::3], TRUE)
+    dense = truth + [0.0, 0.0, 0.06]  # dense thermal depths 6 cm short of the cameras' own geometry
+    tie = truth[::20]                 # SfM points: sparse, but triangulated with the cameras
+    settings = IcpSettings(voxels_m=(1.0, 0.4, 0.2))
+    centre = np.array([[30.0, 30.0, 0.0]])
+    with_ties = align(dense, rgb, settings, tie_points=tie)
+    without = align(dense, rgb, settings)
+    assert with_ties.levels[-1]["fit"] == "similarity, tie points"
+    assert np.linalg.norm(with_ties.transform.apply(centre) - TRUE.apply(centre)) < 0.02
+    assert np.linalg.norm(without.transform.apply(centre) - TRUE.apply(centre)) > 0.04
+
+
 def test_rigid_icp_keeps_unit_scale():
     rgb = terrain()
     alignment = align(thermal_world(rgb[::3], TRUE), rgb, IcpSettings(voxels_m=(1.0, 0.4), scale=False))

@@ -103,11 +103,33 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
                          "final_k": settings.final_k}}
 
 
+def bench_warp(repeats: int = 3) -> dict:
+    """RGB_aligned maps of one 640x512 thermal frame from a 1000x750 RGB twin over a 10 cm ground cloud."""
+    from .register.warp import Twin, apply, box_maps, depth_maps
+    from .render.tiles import PointTiles
+
+    rng = np.random.default_rng(0)
+    xy = np.mgrid[-40:40:0.1, -40:40:0.1].reshape(2, -1).T
+    points = np.c_[xy, rng.normal(0, 0.05, len(xy))]
+    tiles = PointTiles(points)
+    twin = Twin(Pose.from_center(np.diag([1.0, -1.0, -1.0]), [1.5, 0.0, 40.0]), THERMAL,
+                Pose.from_center(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 40.0]), RGB)
+    image = rng.integers(0, 255, (RGB.height, RGB.width, 3), dtype=np.uint8)
+    figures = {"cloud_points": len(points), "thermal": f"{THERMAL.width}x{THERMAL.height}",
+               "rgb": f"{RGB.width}x{RGB.height}"}
+    for name, maps_of in (("box", box_maps), ("depth", depth_maps)):
+        maps_of(points, twin, tiles)  # compiled
+        figures[f"{name}_maps_s"] = round(_best_of(lambda: maps_of(points, twin, tiles), repeats), 4)
+    maps = box_maps(points, twin, tiles)
+    figures["remap_s"] = round(_best_of(lambda: apply(image, maps), repeats), 4)
+    return figures
+
+
 def main(argv=None) -> None:
     import json
 
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render"], default="all")
+    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp"], default="all")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
     parser.add_argument("--width", type=int, default=4000, help="render: image width")
@@ -119,6 +141,8 @@ def main(argv=None) -> None:
         bench_render(args.repeats)
     if args.what in ("all", "render"):
         print(json.dumps(bench_semantic_render(args.points, args.width, args.height, args.repeats), indent=2))
+    if args.what in ("all", "warp"):
+        print(json.dumps(bench_warp(args.repeats), indent=2))
 
 
 if __name__ == "__main__":

@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--out", help="frames.parquet to write (default: only validate and print counts)")
     p.set_defaults(func=_validate)
 
-    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench [all|camera|synth|render] "
+    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench [all|camera|synth|render|warp] "
                                      "[--points N --width W --height H]", add_help=False)
     p.add_argument("bench_args", nargs=argparse.REMAINDER)
     p.set_defaults(func=_bench)

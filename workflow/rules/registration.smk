@@ -9,6 +9,7 @@ rule register_thermal:
     input:
         frames="results/{scene}/frames.parquet",
         thermal_points="results/{scene}/reconstruction/thermal/dense/points.ply",
+        thermal_model="results/{scene}/reconstruction/thermal/sparse/model",
         thermal_poses="results/{scene}/reconstruction/thermal/sparse/poses.parquet",
         thermal_cameras="results/{scene}/reconstruction/thermal/sparse/cameras.yaml",
         rgb_points=geometry("points"),

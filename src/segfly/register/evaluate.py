@@ -5,7 +5,8 @@
   the thermal ground truth (the paper's registration accuracy), for the box warp, the box warp without
   the thermal distortion transfer (the paper's ablation) and the depth warp. Pixels a warp leaves
   empty count as wrong, so a warp cannot win by abstaining.
-- Check images: the thermal frame with the edges of its registered RGB image drawn over it.
+- Check images: per warp, the thermal frame and its registered RGB image as a checkerboard, with the
+  RGB image's strong edges drawn over it.
 """
 
 from __future__ import annotations
@@ -71,16 +72,22 @@ def warp_scores(points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame
     return pd.DataFrame(rows)
 
 
-def check_image(thermal: np.ndarray, aligned: dict[str, np.ndarray]) -> np.ndarray:
-    """Per warp, the thermal frame (grey) with the registered RGB image's edges in magenta."""
+def check_image(thermal: np.ndarray, aligned: dict[str, np.ndarray], tile_px: int = 64) -> np.ndarray:
+    """Per warp, a checkerboard of the thermal frame (grey) and the registered RGB image, with the RGB
+    image's strong edges in magenta: misregistration shows as broken lines at the tile borders."""
     grey = thermal if thermal.ndim == 2 else cv2.cvtColor(thermal, cv2.COLOR_RGB2GRAY)
+    grey = np.repeat(grey[..., None], 3, axis=2)
+    i, j = np.indices(grey.shape[:2]) // tile_px
+    rgb_tiles = ((i + j) % 2 == 1)[..., None]
     tiles = []
-    for image in aligned.values():
-        edges = cv2.Canny(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), 60, 150) > 0
-        out = np.repeat(grey[..., None], 3, axis=2)
+    for name, image in aligned.items():
+        smooth = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), (0, 0), 2.0)
+        edges = cv2.Canny(smooth, 40, 100) > 0
+        out = np.where(rgb_tiles, image, grey)
         out[edges] = (255, 0, 255)
+        cv2.putText(out, name, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 0), 1, cv2.LINE_AA)
         tiles.append(out)
-    return panel([tiles])
+    return panel([tiles], height=grey.shape[0])
 
 
 def write_checks(points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame, frames: pd.DataFrame,

@@ -5,12 +5,18 @@ thermal camera centre ``C`` moves to ``T_reg(C)`` and its world-to-camera rotati
 (the paper's ``T_reg o T_th,ref``, for camera-to-world poses).
 
 ICP is open3d's point-to-plane with a Tukey kernel, coarse to fine over voxel sizes, from the
-geo-referenced start (identity); then, at the finest level, the same point-to-plane fit with a scale
-(``scale: true``). The paper's ``T_reg`` is rigid, but a thermal SfM held by metre-level position
-priors carries a scale error of its own (0.12 % on the default RGB-T scene: 6 cm at 50 m) that no
-rigid motion removes. An alignment that leaves too few thermal points near the RGB surface, fits
-them badly, or moves further than the recorded poses can be off is refused with the numbers named,
-rather than passed on to the thermal labels.
+geo-referenced start (identity), on the thermal dense cloud. The finest level departs from the paper
+in two measured ways (default RGB-T scene, registered thermal pose error vs truth):
+
+- it fits a similarity (``scale: true``): a thermal SfM held by metre-level position priors carries a
+  scale error of its own (0.12 %: 6 cm at 50 m) that no rigid motion removes;
+- it fits the thermal SfM's tie points when given: they are triangulated with the thermal cameras,
+  while the dense thermal depths sit 4-5 cm off them (low-resolution, blurred stereo), and aligning
+  that bias moves the cameras by as much (median 6.9 -> 2.3 cm).
+
+An alignment that leaves too few thermal points near the RGB surface, fits them badly, or moves
+further than the recorded poses can be off is refused with the numbers named, rather than passed on
+to the thermal labels.
 """
 
 from __future__ import annotations
@@ -103,32 +109,44 @@ def _level_cloud(xyz: np.ndarray, voxel: float, normals: bool) -> o3d.geometry.P
     return cloud
 
 
-def align(thermal_xyz: np.ndarray, rgb_xyz: np.ndarray, settings: IcpSettings = IcpSettings()) -> Alignment:
-    """``T_reg`` taking the thermal cloud onto the RGB cloud (point-to-plane, coarse to fine)."""
+def align(thermal_xyz: np.ndarray, rgb_xyz: np.ndarray, settings: IcpSettings = IcpSettings(),
+          tie_points: np.ndarray | None = None) -> Alignment:
+    """``T_reg`` taking the thermal cloud onto the RGB cloud: rigid levels coarse to fine; the finest a
+    similarity when ``settings.scale``, fitted to ``tie_points`` (the thermal SfM's) when given."""
     if len(thermal_xyz) == 0 or len(rgb_xyz) == 0:
         raise RegistrationError(f"nothing to align: {len(thermal_xyz)} thermal and {len(rgb_xyz)} RGB points")
-    transform, levels = np.eye(4), []
-    for voxel in settings.voxels_m:
-        source = _level_cloud(thermal_xyz, voxel, normals=False)
+    T, levels = Similarity(1.0, np.eye(3), np.zeros(3)), []
+    for n, voxel in enumerate(settings.voxels_m):
         target = _level_cloud(rgb_xyz, voxel, normals=True)
-        loss = o3d.pipelines.registration.TukeyLoss(k=voxel)
-        result = o3d.pipelines.registration.registration_icp(
-            source, target, settings.distance_factor * voxel, transform,
-            o3d.pipelines.registration.TransformationEstimationPointToPlane(loss),
-            o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=settings.max_iterations))
-        transform = np.asarray(result.transformation)
-        levels.append(dict(voxel_m=voxel, fitness=float(result.fitness), inlier_rmse_m=float(result.inlier_rmse)))
-        log.info("ICP at %.2f m voxels: fitness %.3f, inlier RMSE %.3f m", voxel, result.fitness, result.inlier_rmse)
-    similarity = Similarity.from_matrix(transform)
-    if settings.scale:
-        voxel = settings.voxels_m[-1]
-        similarity, level = fit_similarity(np.asarray(source.points), np.asarray(target.points),
-                                           np.asarray(target.normals), similarity, settings.distance_factor * voxel,
-                                           voxel, settings.scale_samples)
-        levels.append(dict(voxel_m=voxel, **level))
-        log.info("similarity at %.2f m voxels: scale %.5f, fitness %.3f, inlier RMSE %.3f m", voxel,
-                 similarity.scale, level["fitness"], level["inlier_rmse_m"])
-    return Alignment(similarity, levels)
+        similarity = settings.scale and n == len(settings.voxels_m) - 1
+        if similarity:
+            source = tie_points if tie_points is not None and len(tie_points) else thermal_xyz
+            source = np.asarray(_level_cloud(source, voxel, normals=False).points)
+            T, level = fit_similarity(source, np.asarray(target.points), np.asarray(target.normals), T,
+                                      settings.distance_factor * voxel, voxel, settings.scale_samples)
+        else:
+            source = np.asarray(_level_cloud(thermal_xyz, voxel, normals=False).points)
+            T, level = _rigid_icp(source, target, T, voxel, settings)
+        fit = ("similarity" if similarity else "rigid") + (", tie points" if similarity and tie_points is not None else "")
+        levels.append(dict(voxel_m=voxel, fit=fit, **level))
+        log.info("%s ICP at %.2f m voxels: fitness %.3f, inlier RMSE %.3f m, scale %.5f", fit, voxel,
+                 level["fitness"], level["inlier_rmse_m"], T.scale)
+    return Alignment(T, levels)
+
+
+def _rigid_icp(source: np.ndarray, target: o3d.geometry.PointCloud, start: Similarity, voxel: float,
+               settings: IcpSettings) -> tuple[Similarity, dict]:
+    """open3d's point-to-plane ICP with a Tukey kernel (the start's scale is applied to the source first)."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(start.scale * source))
+    rigid = np.eye(4)
+    rigid[:3, :3], rigid[:3, 3] = start.R, start.t
+    result = o3d.pipelines.registration.registration_icp(
+        cloud, target, settings.distance_factor * voxel, rigid,
+        o3d.pipelines.registration.TransformationEstimationPointToPlane(o3d.pipelines.registration.TukeyLoss(k=voxel)),
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=settings.max_iterations))
+    M = np.asarray(result.transformation)
+    return (Similarity(start.scale, M[:3, :3], M[:3, 3]),
+            dict(fitness=float(result.fitness), inlier_rmse_m=float(result.inlier_rmse)))
 
 
 def fit_similarity(source: np.ndarray, target: np.ndarray, normals: np.ndarray, start: Similarity,

@@ -40,14 +40,15 @@ def merged_cameras(frames: pd.DataFrame, rgb: dict[str, Camera], thermal: dict[s
 
 
 def register_scene(scene: str, thermal_xyz: np.ndarray, rgb_xyz: np.ndarray, thermal_poses: pd.DataFrame,
-                   cameras: dict[str, Camera], out_dir: str | Path, settings: IcpSettings = IcpSettings()) -> Alignment:
+                   cameras: dict[str, Camera], out_dir: str | Path, settings: IcpSettings = IcpSettings(),
+                   tie_points: np.ndarray | None = None) -> Alignment:
     """``transform.yaml``, ``poses.parquet`` (registered thermal), ``cameras.yaml``, ``report.{md,parquet}``.
 
     Raises :class:`RegistrationError` naming the scene when the alignment fails its checks; nothing
     is written then, so the thermal labels and ``RGB_aligned`` of that scene are not built on it.
     """
     out_dir = Path(out_dir)
-    alignment = align(thermal_xyz, rgb_xyz, settings)
+    alignment = align(thermal_xyz, rgb_xyz, settings, tie_points)
     table = report(alignment, len(thermal_poses))
     log.info("registration of %s:\n%s", scene, markdown_table(table, "{:.4f}"))
     problems = alignment.problems(settings)
