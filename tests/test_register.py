@@ -162,3 +162,36 @@ def test_depth_warp_leaves_what_the_rgb_camera_cannot_see_empty():
 def test_unknown_warp_is_named():
     with pytest.raises(ValueError, match="registration.warp: 'affine'"):
         warp.warp_maps("affine", ground_plane(), warp.Twin(nadir(0, 0, 30), THERMAL, nadir(0, 0, 30), RGB))
+
+
+def test_aligned_images_and_evaluation_of_a_tiny_survey_at_true_poses(tiny_survey, taxonomy, tmp_path):
+    """With true poses the warps are limited by the cloud only: the box warp scores high, the depth
+    warp at least as high, dropping the distortion transfer costs accuracy; the images are written."""
+    from segfly.io import read_image
+    from segfly.manifest import frame_poses, scene_manifest
+    from segfly.oracle import oracle_cloud
+    from segfly.register.evaluate import evaluate_registration
+    from segfly.register.scene import write_aligned
+    from segfly.survey import load_cameras
+    from segfly.synth import truth
+
+    frames = scene_manifest("tiny", tiny_survey, taxonomy, "test")
+    points = oracle_cloud(tiny_survey, frames[frames.modality == "rgb"], voxel_m=0.1, stride=2)[0]
+    poses, cameras = truth.true_poses(tiny_survey), load_cameras(tiny_survey / "cameras.yaml")
+    thermal = frames[frames.modality == "thermal"]
+    table = write_aligned(points, frames, thermal, poses, cameras, "depth", tmp_path / "aligned")
+    assert list(table.frame_id) == list(thermal.frame_id) and (table.valid_fraction > 0.9).all()
+    image = read_image(tmp_path / "aligned" / f"{thermal.frame_id.iloc[0]}.png")
+    assert image.shape == (cameras["thermal"].height, cameras["thermal"].width, 3)
+
+    stages = {"recorded": frame_poses(thermal), "true": {f: poses[f] for f in thermal.frame_id}}
+    tables = evaluate_registration(points, frames, poses, cameras, stages, tiny_survey, taxonomy,
+                                   tmp_path / "evaluation", frames_per_altitude=4, check_frames=1)
+    warps = tables["warps"].set_index(["warp", "altitude"]).accuracy
+    assert warps["box", "combined"] > 0.9
+    assert warps["depth", "combined"] >= warps["box", "combined"] - 0.005
+    assert warps["box, no distortion transfer", "combined"] < warps["box", "combined"] - 0.01
+    errors = tables["poses"].set_index(["poses", "altitude_m"])
+    assert errors.loc[("true", "all"), "median_m"] == 0 and errors.loc[("recorded", "all"), "median_m"] > 1.0
+    assert len(list((tmp_path / "evaluation" / "checks").glob("*.png"))) == 1
+    assert (tmp_path / "evaluation" / "warps.md").exists()

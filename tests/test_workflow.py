@@ -108,6 +108,29 @@ def test_thermal_labels_wait_for_registration_and_rgb_labels_do_not(tmp_path):
     assert re.search(r"rgb_aligned\s+1\n", everything) and re.search(r"evaluate_registration\s+1\n", everything)
 
 
+@pytest.mark.slow
+def test_a_scene_that_cannot_register_fails_alone_and_keeps_its_rgb_part(tmp_path):
+    """Thermal frames reconstructed, registration refused (a bar no thermal cloud meets stands in for
+    a wrong calibration): the scene's error is named, and with -k every RGB target is still built."""
+    thermal = {"width": 320, "height": 256, "fx": 360.0, "fy": 360.0, "cx": 160.6, "cy": 127.6,
+               "k1": -0.24, "k2": 0.14, "p1": 0.001, "p2": 0.0012, "k3": -0.04}
+    root = make_project(tmp_path / "project", SHEET.splitlines()[0] + "\n" + SHEET.splitlines()[2] + "\n",
+                        reconstruction={"modalities": ["rgb", "thermal"], "mvs": {"min_views": 2}},
+                        registration={"icp": {"min_fitness": 0.999}})
+    config = yaml.safe_load((root / "config" / "config.yaml").read_text())
+    config["synthetic"]["scenes"]["tiny_rgbt"]["thermal_camera"] = thermal
+    (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
+    run = snakemake(root, "-k", "-j2", "all")
+    assert run.returncode != 0
+    assert "scene tiny_rgbt: the thermal cloud does not align to the RGB cloud: fitness" in run.stderr
+    frames = pd.read_parquet(root / "results" / "tiny_rgbt" / "frames.parquet")
+    rgb = set(frames.frame_id[frames.modality == "rgb"])
+    assert {p.stem for p in (root / "results" / "tiny_rgbt" / "labels" / "rgb" / "40m").glob("*.png")} == rgb
+    assert (root / "results" / "tiny_rgbt" / "semantic" / "semantic.ply").exists()
+    assert not (root / "results" / "tiny_rgbt" / "labels" / "thermal").exists()
+    assert not (root / "results" / "tiny_rgbt" / "registration").exists()
+
+
 def test_bad_scene_sheet_stops_with_a_message(tmp_path):
     root = make_project(tmp_path / "bad", SHEET.replace("\ttrain\t", "\ttraining\t"))
     run = snakemake(root, "-n", "all")
