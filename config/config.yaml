@@ -65,7 +65,7 @@ registration:
   enabled: true
   icp: {}
   warp: box
-  evaluation_frames: 6
+  evaluation_frames: 10
   check_frames: 2
 
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.

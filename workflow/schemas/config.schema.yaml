@@ -127,7 +127,7 @@ properties:
           scale_samples: {type: integer, minimum: 100}
         additionalProperties: false
       warp: {type: string, enum: [box, depth], default: box}
-      evaluation_frames: {type: integer, minimum: 1, default: 6}
+      evaluation_frames: {type: integer, minimum: 1, default: 10}
       check_frames: {type: integer, minimum: 0, default: 2}
     additionalProperties: false
   sources:

@@ -102,7 +102,7 @@ def write_checks(points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFram
 
 def evaluate_registration(points: np.ndarray, frames: pd.DataFrame, poses: dict[str, Pose], cameras: dict,
                           stages: dict[str, dict[str, Pose]], survey: Path, taxonomy: Taxonomy, out_dir: str | Path,
-                          frames_per_altitude: int = 6, check_frames: int = 2) -> dict[str, pd.DataFrame]:
+                          frames_per_altitude: int = 10, check_frames: int = 2) -> dict[str, pd.DataFrame]:
     """``poses`` and ``warps`` tables (Parquet + Markdown) and ``checks/<frame_id>.png``."""
     out_dir, scene = Path(out_dir), frames.scene.iloc[0]
     thermal = frames[frames.modality == "thermal"]
