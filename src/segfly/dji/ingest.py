@@ -1,0 +1,194 @@
+"""A folder of DJI images -> a survey in segfly's input format (README, "Survey input format").
+
+- Poses: the camera centre from EXIF GPS in a local ENU frame (origin: the first image's position,
+  kept in ``survey.yaml`` to map back to WGS84); the attitude from the gimbal's yaw, pitch and roll
+  (DJI: degrees, Z-Y-X Euler angles in North-East-Down, yaw from north clockwise, pitch -90 = nadir).
+- Cameras: one per camera model and image size; intrinsics from DJI's calibrated ``DewarpData``
+  where present, else from the 35 mm-equivalent focal length (``fx = f35 / 36 mm x width``) with the
+  principal point at the image centre and no distortion, which SfM then refines (focal fixed: a
+  free focal drifts on flat nadir blocks).
+- Modalities: ``_T`` frames are thermal, ``_W`` / ``_V`` (and unsuffixed) RGB; a thermal frame pairs
+  with the RGB frame of the same capture (file name without the suffix, else the nearest capture
+  time within ``pair_window_s``). Zoom (``_Z``) and other frames are skipped and named.
+- Altitude levels from DJI's RelativeAltitude: sorted, a new level where consecutive values differ by
+  more than ``level_gap_m``; a level is named by its median, rounded to whole metres.
+
+Every image that cannot be used (no GPS, no XMP, broken file, not a DJI camera, a name seen
+before) is listed in ``ingest_report.md`` with the reason; the rest of the folder is ingested.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..camera import Camera, Pose
+from ..geodesy import EnuFrame
+from ..io import write_csv, write_table, write_yaml
+from ..survey import FORMAT, IMAGE_SUFFIXES, poses_table, write_cameras
+from .metadata import ImageMetadata, MetadataError, read_metadata
+
+log = logging.getLogger(__name__)
+
+_SUFFIX = re.compile(r"^(?P<stem>.+?)_(?P<kind>[A-Z])$")
+RGB_KINDS, THERMAL_KINDS = ("W", "V"), ("T",)
+
+
+@dataclass(frozen=True)
+class IngestSettings:
+    level_gap_m: float = 5.0
+    pair_window_s: float = 1.0
+
+
+def rotation_from_gimbal(yaw_deg: float, pitch_deg: float, roll_deg: float) -> np.ndarray:
+    """World(ENU)-to-camera rotation of a camera with DJI gimbal angles (camera axes: OpenCV)."""
+    y, p, r = np.radians([yaw_deg, pitch_deg, roll_deg])
+    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+    enu_from_ned = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])
+    body_from_camera = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])  # camera x right, y down, z forward
+    return (enu_from_ned @ rz @ ry @ rx @ body_from_camera).T
+
+
+def camera_from_metadata(meta: ImageMetadata, camera_id: str) -> Camera:
+    """Intrinsics from DewarpData, else from the 35 mm-equivalent focal length (module docstring)."""
+    w, h = meta.width, meta.height
+    dewarp = meta.xmp.get("DewarpData", "")
+    if ";" in dewarp:
+        values = [float(v) for v in dewarp.split(";", 1)[1].split(",")]
+        if len(values) == 9:
+            fx, fy, dcx, dcy, k1, k2, p1, p2, k3 = values
+            return Camera(w, h, fx, fy, (w - 1) / 2 + dcx, (h - 1) / 2 + dcy, (k1, k2, p1, p2, k3), id=camera_id)
+    if not meta.focal_35mm:
+        raise MetadataError(meta.path, "no focal length: neither DewarpData nor a 35 mm-equivalent focal in EXIF")
+    f = meta.focal_35mm / 36.0 * w
+    return Camera(w, h, f, f, (w - 1) / 2, (h - 1) / 2, id=camera_id)
+
+
+def _modality(meta: ImageMetadata) -> tuple[str | None, str]:
+    """(modality or None to skip, capture key shared by the twins of one trigger)."""
+    match = _SUFFIX.match(meta.path.stem)
+    if not match:
+        return "rgb", meta.path.stem
+    kind = match.group("kind")
+    if kind in THERMAL_KINDS:
+        return "thermal", match.group("stem")
+    return ("rgb" if kind in RGB_KINDS else None), match.group("stem")
+
+
+def _usable(meta: ImageMetadata) -> str | None:
+    """Why an image with readable EXIF still cannot be used (None when it can)."""
+    if not meta.make.upper().startswith("DJI"):
+        return f"not a DJI camera (Make {meta.make!r}, Model {meta.model!r}): no gimbal attitude to pose it"
+    if not meta.xmp:
+        return "no DJI XMP metadata (gimbal attitude, relative altitude): was it stripped by an editor?"
+    missing = [n for n in ("GimbalYawDegree", "GimbalPitchDegree", "GimbalRollDegree", "RelativeAltitude")
+               if meta.xmp_float(n) is None]
+    return f"DJI XMP lacks {missing}" if missing else None
+
+
+def altitude_levels(relative_m: np.ndarray, gap_m: float) -> np.ndarray:
+    """Level name (whole metres) per frame: clusters of the sorted relative altitudes."""
+    order = np.argsort(relative_m)
+    sorted_alt = relative_m[order]
+    cluster = np.concatenate([[0], np.cumsum(np.diff(sorted_alt) > gap_m)])
+    names = np.empty(len(relative_m), np.int64)
+    for c in np.unique(cluster):
+        names[order[cluster == c]] = int(round(float(np.median(sorted_alt[cluster == c]))))
+    return names
+
+
+def scan(folder: Path) -> tuple[list[ImageMetadata], list[dict]]:
+    """Metadata of every image under ``folder`` and the list of those skipped, with reasons."""
+    metas, skipped, seen = [], [], {}
+    for path in sorted(p for p in folder.rglob("*") if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()):
+        try:
+            meta = read_metadata(path)
+        except MetadataError as err:
+            skipped.append({"file": str(path), "problem": err.problem})
+            continue
+        reason = _usable(meta)
+        if reason is None and path.stem in seen:
+            reason = f"file name seen before ({seen[path.stem]}): frame ids must be unique"
+        if reason is None and _modality(meta)[0] is None:
+            reason = "a zoom or other auxiliary camera frame (suffix not W, V or T)"
+        if reason:
+            skipped.append({"file": str(path), "problem": reason})
+            continue
+        seen[path.stem] = path
+        metas.append(meta)
+    return metas, skipped
+
+
+def _pairs(rows: list[dict], window_s: float) -> None:
+    """Set ``pair_id`` of thermal rows (and of their RGB twins) in place."""
+    rgb = [r for r in rows if r["modality"] == "rgb"]
+    by_key = {r["capture"]: r for r in rgb}
+    for r in (r for r in rows if r["modality"] == "thermal"):
+        twin = by_key.get(r["capture"])
+        if twin is None and rgb:
+            nearest = min(rgb, key=lambda t: abs(t["timestamp_s"] - r["timestamp_s"]))
+            twin = nearest if abs(nearest["timestamp_s"] - r["timestamp_s"]) <= window_s else None
+        if twin is not None:
+            r["pair_id"], twin["pair_id"] = twin["frame_id"], r["frame_id"]
+
+
+def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
+                  settings: IngestSettings = IngestSettings()) -> pd.DataFrame:
+    """Write the survey (images linked, not copied); returns the report of skipped images."""
+    folder, out_dir = Path(folder), Path(out_dir)
+    metas, skipped = scan(folder)
+    for s in skipped:
+        log.warning("%s: %s (skipped)", s["file"], s["problem"])
+    if not metas:
+        raise MetadataError(folder, f"no usable DJI image ({len(skipped)} skipped; see the messages above)")
+    frame = EnuFrame(metas[0].latitude, metas[0].longitude, metas[0].altitude_m)
+    centres = frame.from_geodetic(np.array([m.latitude for m in metas]), np.array([m.longitude for m in metas]),
+                                  np.array([m.altitude_m for m in metas]))
+    levels = altitude_levels(np.array([m.xmp_float("RelativeAltitude") for m in metas]), settings.level_gap_m)
+    start = min((m.time for m in metas if m.time), default=None)
+    cameras, rows = {}, []
+    for meta, centre, level in zip(metas, centres, levels):
+        modality, capture = _modality(meta)
+        camera_id = f"{modality}_{meta.camera_key}"
+        if camera_id not in cameras:
+            cameras[camera_id] = camera_from_metadata(meta, camera_id)
+        R = rotation_from_gimbal(meta.xmp_float("GimbalYawDegree"), meta.xmp_float("GimbalPitchDegree"),
+                                 meta.xmp_float("GimbalRollDegree"))
+        image = Path("images") / modality / f"{level}m" / meta.path.name
+        _link(meta.path, out_dir / image)
+        rows.append(dict(frame_id=meta.path.stem, modality=modality, altitude_m=int(level), image=str(image),
+                         camera_id=camera_id, capture=capture, pair_id="",
+                         timestamp_s=(meta.time - start).total_seconds() if meta.time and start else 0.0,
+                         pose=Pose.from_center(R, centre)))
+    _pairs(rows, settings.pair_window_s)
+    table = poses_table([{k: v for k, v in r.items() if k != "capture"} for r in rows])
+    write_csv(out_dir / "poses.csv", table)
+    write_cameras(out_dir / "cameras.yaml", cameras)
+    write_yaml(out_dir / "survey.yaml", {
+        "format": FORMAT, "scene": scene, "modalities": sorted(set(table.modality)),
+        "altitudes_m": sorted(int(a) for a in set(table.altitude_m)), "world_frame": frame.to_dict(),
+        "source": {"dji_folder": str(folder.resolve()), "images": len(metas), "skipped": len(skipped),
+                   "cameras": {cid: sum(r["camera_id"] == cid for r in rows) for cid in cameras}}})
+    report = pd.DataFrame(skipped, columns=["file", "problem"])
+    write_table(out_dir / "ingest_report", report)
+    log.info("%s: %d images ingested (%s), %d skipped", folder, len(metas),
+             ", ".join(f"{cid}: {n}" for cid, n in table.camera_id.value_counts().items()), len(skipped))
+    return report
+
+
+def _link(source: Path, target: Path) -> None:
+    """A symlink to the original image (inputs are never copied or changed)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.tmp-link")
+    if tmp.is_symlink() or tmp.exists():
+        tmp.unlink()
+    os.symlink(source.resolve(), tmp)
+    os.replace(tmp, target)

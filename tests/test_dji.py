@@ -1,0 +1,144 @@
+"""DJI ingest: metadata of real Brighton Beach images, poses from GPS and gimbal angles, bad files named."""
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from segfly.dji.ingest import altitude_levels, camera_from_metadata, ingest_folder, rotation_from_gimbal
+from segfly.dji.metadata import MetadataError, read_metadata
+from segfly.geodesy import A, E2, EnuFrame
+from segfly.survey import load_poses, pose_of, validate_survey
+
+BRIGHTON = Path(__file__).resolve().parents[2] / "shared" / "data" / "brighton_beach"
+needs_brighton = pytest.mark.skipif(not (BRIGHTON / "images").is_dir(), reason="Brighton Beach data not present")
+
+
+@pytest.fixture
+def brighton_copy(tmp_path) -> Path:
+    """Four real images in a temporary folder (the shared data stays read-only)."""
+    folder = tmp_path / "dji"
+    folder.mkdir()
+    for name in sorted(p.name for p in (BRIGHTON / "images").glob("*.JPG"))[:4]:
+        shutil.copy(BRIGHTON / "images" / name, folder / name)
+    return folder
+
+
+def test_enu_frame_matches_the_local_radii_of_curvature_and_round_trips():
+    frame = EnuFrame(46.84, -91.99, 198.0)
+    lat = np.radians(46.84)
+    meridian = A * (1 - E2) / (1 - E2 * np.sin(lat) ** 2) ** 1.5      # M: metres per radian north
+    normal = A / np.sqrt(1 - E2 * np.sin(lat) ** 2)                     # N: east radius
+    d = 1e-5                                                  # degrees: about a metre (at height 198 m)
+    north = frame.from_geodetic(46.84 + d, -91.99, 198.0)
+    east = frame.from_geodetic(46.84, -91.99 + d, 198.0)
+    assert north[1] == pytest.approx((meridian + 198.0) * np.radians(d), rel=1e-6) and abs(north[0]) < 1e-6
+    assert east[0] == pytest.approx((normal + 198.0) * np.cos(lat) * np.radians(d), rel=1e-6)
+    assert frame.from_geodetic(46.84, -91.99, 238.0)[2] == pytest.approx(40.0, abs=1e-6)
+    points = np.array([[120.0, -80.0, 35.0], [-2000.0, 1500.0, -3.0]])
+    lat2, lon2, h2 = frame.to_geodetic(points)
+    assert np.allclose(frame.from_geodetic(lat2, lon2, h2), points, atol=1e-4)
+
+
+def test_gimbal_angles_give_the_camera_axes():
+    # Nadir, yaw 0: the camera looks down, image right is east, image top is north.
+    R = rotation_from_gimbal(0.0, -90.0, 0.0)
+    assert np.allclose(R[2], [0, 0, -1], atol=1e-12)   # optical axis in the world
+    assert np.allclose(R[0], [1, 0, 0], atol=1e-12)    # image x
+    assert np.allclose(R[1], [0, -1, 0], atol=1e-12)   # image y (down the image) points south
+    # Yaw 90 (east), level: looking east, image right is south.
+    R = rotation_from_gimbal(90.0, 0.0, 0.0)
+    assert np.allclose(R[2], [1, 0, 0], atol=1e-12) and np.allclose(R[0], [0, -1, 0], atol=1e-12)
+    # Pitch -60: the axis is 30 degrees below the horizon.
+    axis = rotation_from_gimbal(0.0, -60.0, 0.0)[2]
+    assert np.degrees(np.arcsin(-axis[2])) == pytest.approx(60.0)
+
+
+def test_altitude_levels_cluster_relative_altitudes():
+    levels = altitude_levels(np.array([29.8, 30.4, 50.2, 39.9, 40.1, 49.6, 30.0]), gap_m=5.0)
+    assert list(levels) == [30, 30, 50, 40, 40, 50, 30]
+
+
+@needs_brighton
+def test_brighton_metadata_and_camera():
+    meta = read_metadata(BRIGHTON / "images" / "DJI_0018.JPG")
+    assert (meta.make, meta.model, meta.width, meta.height) == ("DJI", "FC300S", 4000, 2250)
+    assert meta.latitude == pytest.approx(46 + 50 / 60 + 33.3855 / 3600)
+    assert meta.longitude == pytest.approx(-(91 + 59 / 60 + 40.4156 / 3600))
+    assert meta.xmp_float("RelativeAltitude") == pytest.approx(39.8)
+    assert meta.xmp_float("GimbalPitchDegree") == pytest.approx(-89.9)
+    camera = camera_from_metadata(meta, "rgb")
+    assert camera.fx == pytest.approx(2222.2, abs=0.1) and camera.cx == pytest.approx(1999.5)
+
+
+def test_dewarp_data_gives_the_calibrated_lens():
+    from segfly.dji.metadata import ImageMetadata
+
+    meta = ImageMetadata(Path("x_T.JPG"), "DJI", "M3T", 640, 512, 0, 0, 0, None, None, None,
+                         {"DewarpData": "2022-06-08;720.5,719.8,2.1,-1.4,-0.24,0.14,0.001,0.0012,-0.04"})
+    camera = camera_from_metadata(meta, "thermal")
+    assert (camera.fx, camera.fy) == (720.5, 719.8)
+    assert (camera.cx, camera.cy) == pytest.approx((319.5 + 2.1, 255.5 - 1.4))
+    assert camera.dist == (-0.24, 0.14, 0.001, 0.0012, -0.04)
+
+
+@needs_brighton
+def test_ingest_writes_a_valid_survey_and_names_every_bad_file(brighton_copy, tmp_path, taxonomy):
+    good = sorted(brighton_copy.glob("*.JPG"))
+    # Missing GPS: re-saved without EXIF. Missing XMP: the XMP packet blanked out. Corrupt: cut short.
+    # Non-DJI: the Make tag rewritten. Duplicate: the same file name in a subfolder.
+    Image.open(good[0]).save(brighton_copy / "NOGPS.JPG", quality=80)
+    data = good[1].read_bytes()
+    start, end = data.find(b"<x:xmpmeta"), data.find(b"</x:xmpmeta>") + len(b"</x:xmpmeta>")
+    (brighton_copy / "NOXMP.JPG").write_bytes(data[:start] + b" " * (end - start) + data[end:])
+    (brighton_copy / "CUT.JPG").write_bytes(good[2].read_bytes()[: len(data) // 2])
+    image = Image.open(good[3])
+    exif = image.getexif()
+    exif[0x010F] = "Canon"
+    image.save(brighton_copy / "CANON.JPG", exif=exif, quality=80)
+    (brighton_copy / "copy").mkdir()
+    shutil.copy(good[0], brighton_copy / "copy" / good[0].name)
+    (brighton_copy / "notes.txt").write_text("not an image")
+
+    report = ingest_folder(brighton_copy, tmp_path / "survey", "brighton")
+    problems = dict(zip(report.file.map(lambda f: Path(f).relative_to(brighton_copy).as_posix()), report.problem))
+    assert set(problems) == {"NOGPS.JPG", "NOXMP.JPG", "CUT.JPG", "CANON.JPG", f"copy/{good[0].name}"}
+    assert "no GPS" in problems["NOGPS.JPG"] and "no DJI XMP" in problems["NOXMP.JPG"]
+    assert "cut short" in problems["CUT.JPG"] and "not a DJI camera" in problems["CANON.JPG"]
+    assert "seen before" in problems[f"copy/{good[0].name}"]
+    assert "NOGPS.JPG" in (tmp_path / "survey" / "ingest_report.md").read_text()
+
+    _, _, frames = validate_survey(tmp_path / "survey", taxonomy)
+    assert sorted(frames.frame_id) == [p.stem for p in good]
+    assert set(frames.altitude_m) == {40}
+    poses = load_poses(tmp_path / "survey" / "poses.csv")
+    first = pose_of(poses.iloc[0])
+    assert np.allclose(first.center, 0, atol=1e-6)        # the ENU origin is the first image
+    assert first.R[2] @ [0, 0, -1] > 0.999                  # nadir
+    assert all(p.read_bytes() == q.read_bytes() for p, q in zip(good, sorted(brighton_copy.glob("DJI_*.JPG"))))
+
+
+def test_thermal_frames_pair_with_their_rgb_twin(tmp_path):
+    from segfly.dji import ingest
+
+    rows = [dict(frame_id="A_W", modality="rgb", capture="A", timestamp_s=0.0, pair_id=""),
+            dict(frame_id="A_T", modality="thermal", capture="A", timestamp_s=0.0, pair_id=""),
+            dict(frame_id="B_W", modality="rgb", capture="B", timestamp_s=2.0, pair_id=""),
+            dict(frame_id="C_T", modality="thermal", capture="C", timestamp_s=2.4, pair_id=""),
+            dict(frame_id="D_T", modality="thermal", capture="D", timestamp_s=9.0, pair_id="")]
+    ingest._pairs(rows, window_s=1.0)
+    assert {r["frame_id"]: r["pair_id"] for r in rows} == {"A_W": "A_T", "A_T": "A_W", "B_W": "C_T", "C_T": "B_W", "D_T": ""}
+
+
+def test_an_unreadable_file_is_named():
+    with pytest.raises(MetadataError, match="not a readable image"):
+        read_metadata(Path(__file__))
+
+
+def test_empty_folder_says_so(tmp_path):
+    with pytest.raises(MetadataError, match="no usable DJI image"):
+        ingest_folder(tmp_path, tmp_path / "out", "empty")
+    assert not (tmp_path / "out" / "poses.csv").exists()
+
