@@ -46,6 +46,9 @@ class SfmSettings:
     rounds: int = 2                   # triangulate -> bundle-adjust rounds
     ba_iterations: int = 15           # per adjustment; starting from GNSS poses it converges early
     min_observations: int = 30        # a frame with fewer 3D observations failed to register
+    start: str = "recorded"           # recorded: triangulate from the recorded poses (RTK, synthetic);
+                                      # incremental: COLMAP's incremental mapping first, then fitted to
+                                      # the recorded positions (consumer GNSS, gimbal angles degrees off)
 
 
 def footprint_centres(frames: pd.DataFrame, camera_of) -> tuple[np.ndarray, np.ndarray]:
@@ -270,6 +273,8 @@ def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path
     _extract_and_match(db_path, root, names, camera, pairs, threads, settings)
     poses = {name_of_frame[row.frame_id]: pose_of(row) for row in frames.itertuples(index=False)}
     priors_at = {name: pose.center for name, pose in poses.items()}
+    if settings.start == "incremental":
+        poses = {**poses, **_incremental_poses(db_path, root, workdir, priors_at, threads)}
     # The triangulator's own point-only adjustment: one pass is enough before the full adjustment.
     options = pycolmap.IncrementalPipelineOptions(num_threads=threads, ba_global_max_refinements=1,
                                                   ba_global_function_tolerance=1e-6)
@@ -299,6 +304,40 @@ def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path
     _drop_unregistered(model, settings.min_observations)
     shutil.rmtree(workdir / "triangulated", ignore_errors=True)
     return model
+
+
+def similarity_fit(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Umeyama's least-squares (scale, R, t) with ``target ~ scale R source + t``."""
+    ms, mt = source.mean(0), target.mean(0)
+    U, S, Vt = np.linalg.svd((target - mt).T @ (source - ms) / len(source))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    scale = float(np.trace(np.diag(S) @ D) / np.mean(np.sum((source - ms) ** 2, axis=1)))
+    return scale, R, mt - scale * R @ ms
+
+
+def _incremental_poses(db_path: Path, root: Path, workdir: Path, centres: dict[str, np.ndarray],
+                       threads: int) -> dict[str, Pose]:
+    """Poses of COLMAP's incremental mapping (largest model), moved onto the recorded camera centres by a
+    similarity: the rounds that follow then adjust them with the position priors as usual."""
+    options = pycolmap.IncrementalPipelineOptions(num_threads=threads)
+    options.ba_refine_focal_length = False  # the focal stays as calibrated (a free focal drifts on nadir blocks)
+    options.ba_refine_principal_point = False
+    options.ba_refine_extra_params = False
+    models = pycolmap.incremental_mapping(db_path, root, workdir / "mapped", options)
+    shutil.rmtree(workdir / "mapped", ignore_errors=True)
+    if not models:
+        raise ReconstructionError("incremental mapping found no initial image pair: check overlap and texture")
+    rec = max(models.values(), key=lambda r: r.num_reg_images())
+    names = [img.name for img in rec.images.values() if img.has_pose]
+    if len(names) < 3:
+        raise ReconstructionError(f"incremental mapping registered {len(names)} images: too few to fit to GNSS")
+    mapped = {img.name: _pose(img.cam_from_world()) for img in rec.images.values() if img.has_pose}
+    scale, R, t = similarity_fit(np.array([mapped[n].center for n in names]), np.array([centres[n] for n in names]))
+    residual = np.linalg.norm([scale * R @ mapped[n].center + t - centres[n] for n in names], axis=1)
+    log.info("incremental mapping: %d images registered; fitted to the recorded positions (scale %.4f, "
+             "median residual %.2f m)", len(names), scale, float(np.median(residual)))
+    return {n: Pose.from_center(p.R @ R.T, scale * R @ p.center + t) for n, p in mapped.items()}
 
 
 def _snapshot(rec: pycolmap.Reconstruction) -> tuple:

@@ -1,0 +1,40 @@
+"""A real survey end to end: 18 DJI images of Brighton Beach through ingest, SfM and dense MVS, compared
+with OpenDroneMap's cloud of the same flight (images copied to a temporary folder; images at half size
+for the dense stage)."""
+
+import shutil
+
+import numpy as np
+import pytest
+from test_dji import BRIGHTON, needs_brighton
+
+from segfly.dji.ingest import ingest_folder
+from segfly.manifest import scene_manifest
+from segfly.recon import dense, mvs_cpu
+from segfly.recon.compare import camera_residuals, compare_clouds
+from segfly.recon.imports import read_cloud
+from segfly.recon.sfm import SfmSettings, write_sparse
+from segfly.survey import load_cameras
+
+BRIGHTON_SFM = SfmSettings(start="incremental", prior_position_std_m=3.0, neighbours=8, min_footprint_overlap=0.2)
+
+
+@pytest.mark.slow
+@needs_brighton
+def test_brighton_beach_reconstructs_like_opendronemap(tmp_path, taxonomy):
+    images = tmp_path / "dji"
+    shutil.copytree(BRIGHTON / "images", images)
+    ingest_folder(images, tmp_path / "survey", "brighton")
+    frames = scene_manifest("brighton", tmp_path / "survey", taxonomy, "test")
+    out = tmp_path / "results"
+    report = write_sparse(frames, load_cameras(tmp_path / "survey" / "cameras.yaml"), "rgb", out / "sparse",
+                          out / "work" / "sfm", BRIGHTON_SFM, threads=2)
+    assert report.registered.all() and len(report) == 18
+    residuals = camera_residuals(frames, out / "sparse" / "poses.parquet")
+    assert np.median(residuals) < 1.0   # camera centres vs GPS after a similarity fit
+    dense.write_dense(frames, out / "sparse", "rgb", out / "dense", out / "work", "cpu",
+                      mvs_cpu.MvsSettings(scale=0.5), threads=2)
+    from segfly.cloud import read_ply
+
+    figures = compare_clouds(read_ply(out / "dense" / "points.ply")["xyz"], read_cloud(BRIGHTON / "model.laz"))
+    assert figures["median_m"] <= 0.15 and figures["within_0.5m"] >= 0.90, figures
