@@ -1,5 +1,6 @@
 """DJI ingest: metadata of real Brighton Beach images, poses from GPS and gimbal angles, bad files named."""
 
+import os
 import shutil
 from pathlib import Path
 
@@ -12,7 +13,10 @@ from segfly.dji.metadata import MetadataError, read_metadata
 from segfly.geodesy import A, E2, EnuFrame
 from segfly.survey import load_poses, pose_of, validate_survey
 
-BRIGHTON = Path(__file__).resolve().parents[2] / "shared" / "data" / "brighton_beach"
+# The real-data fixture: $SEGFLY_BRIGHTON, else ../shared beside the checkout, else the workplace's copy.
+_CANDIDATES = [os.environ.get("SEGFLY_BRIGHTON", ""), Path(__file__).resolve().parents[2] / "shared/data/brighton_beach",
+               "/work/shared/data/brighton_beach"]
+BRIGHTON = next((Path(c) for c in _CANDIDATES if c and (Path(c) / "images").is_dir()), Path(_CANDIDATES[1]))
 needs_brighton = pytest.mark.skipif(not (BRIGHTON / "images").is_dir(), reason="Brighton Beach data not present")
 
 
@@ -142,3 +146,13 @@ def test_empty_folder_says_so(tmp_path):
         ingest_folder(tmp_path, tmp_path / "out", "empty")
     assert not (tmp_path / "out" / "poses.csv").exists()
 
+
+
+@needs_brighton
+def test_command_line_ingest(brighton_copy, tmp_path, capsys):
+    from segfly.cli import main
+
+    assert main(["ingest-dji", str(brighton_copy), str(tmp_path / "brighton")]) == 0
+    assert "0 image(s) skipped" in capsys.readouterr().out
+    assert len(load_poses(tmp_path / "brighton" / "poses.csv")) == 4
+    assert main(["ingest-dji", str(tmp_path / "nothing"), str(tmp_path / "out")]) == 1

@@ -145,6 +145,18 @@ def test_real_scene_needs_a_survey_folder(tmp_path):
     assert "scene field: give a survey folder" in run.stdout + run.stderr
 
 
+def test_a_dji_scene_is_ingested_then_reconstructed(tmp_path):
+    sheet = "scene\tdji\tsplit\nfield\tdji_images\ttest\n"
+    root = make_project(tmp_path / "project", sheet)
+    (root / "dji_images").mkdir()
+    plan = snakemake(root, "-n", "all")
+    assert plan.returncode == 0, plan.stderr
+    assert re.search(r"ingest_dji\s+1\n", plan.stdout) and re.search(r"sfm\s+1\n", plan.stdout), plan.stdout
+    both = make_project(tmp_path / "both", "scene\tdji\tsurvey\tsplit\nfield\tdji_images\tsurvey\ttest\n")
+    run = snakemake(both, "-n", "all")
+    assert run.returncode != 0 and "give one of survey, dji, synthetic" in run.stdout + run.stderr
+
+
 def test_conda_environment_pins_match_requirements():
     """envs/segfly.yaml (for --sdm conda) lists exactly the pins of envs/requirements.txt."""
     pins = {line.strip() for line in (REPO / "envs" / "requirements.txt").read_text().splitlines()

@@ -125,11 +125,31 @@ def bench_warp(repeats: int = 3) -> dict:
     return figures
 
 
+def bench_ingest(n_images: int = 1000) -> dict:
+    """DJI metadata of ``n_images`` images (links to the Brighton Beach images, if present)."""
+    import os
+    import tempfile
+
+    from .dji.ingest import scan
+
+    source = Path(__file__).resolve().parents[3] / "shared" / "data" / "brighton_beach" / "images"
+    originals = sorted(source.glob("*.JPG"))
+    if not originals:
+        return {"skipped": f"no DJI images under {source}"}
+    with tempfile.TemporaryDirectory() as folder:
+        for k in range(n_images):
+            os.symlink(originals[k % len(originals)], Path(folder) / f"IMG_{k:05d}.JPG")
+        start = time.perf_counter()
+        metas, skipped = scan(Path(folder))
+        seconds = time.perf_counter() - start
+    return {"images": n_images, "read": len(metas), "skipped": len(skipped), "seconds": round(seconds, 2)}
+
+
 def main(argv=None) -> None:
     import json
 
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp"], default="all")
+    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp", "ingest"], default="all")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
     parser.add_argument("--width", type=int, default=4000, help="render: image width")
@@ -143,6 +163,8 @@ def main(argv=None) -> None:
         print(json.dumps(bench_semantic_render(args.points, args.width, args.height, args.repeats), indent=2))
     if args.what in ("all", "warp"):
         print(json.dumps(bench_warp(args.repeats), indent=2))
+    if args.what in ("all", "ingest"):
+        print(json.dumps(bench_ingest(), indent=2))
 
 
 if __name__ == "__main__":

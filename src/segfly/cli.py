@@ -41,6 +41,13 @@ def _validate(args) -> None:
         write_parquet(args.out, frames)
 
 
+def _ingest_dji(args) -> None:
+    from .dji.ingest import ingest_folder
+
+    report = ingest_folder(args.folder, args.out, args.scene or Path(args.out).name)
+    print(f"{len(report)} image(s) skipped" + (f"; see {Path(args.out) / 'ingest_report.md'}" if len(report) else ""))
+
+
 def _bench(args) -> None:
     from . import bench
     bench.main(args.bench_args)
@@ -70,7 +77,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--out", help="frames.parquet to write (default: only validate and print counts)")
     p.set_defaults(func=_validate)
 
-    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench [all|camera|synth|render|warp] "
+    p = sub.add_parser("ingest-dji", help="turn a folder of DJI images (EXIF GPS, DJI XMP) into a survey folder")
+    p.add_argument("folder", help="DJI images (searched recursively; never modified)")
+    p.add_argument("out", help="survey folder to write (images are linked, not copied)")
+    p.add_argument("--scene", help="scene name (default: the output folder's name)")
+    p.set_defaults(func=_ingest_dji)
+
+    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench [all|camera|synth|render|warp|ingest] "
                                      "[--points N --width W --height H]", add_help=False)
     p.add_argument("bench_args", nargs=argparse.REMAINDER)
     p.set_defaults(func=_bench)

@@ -1,5 +1,6 @@
 # Configuration, the scene sheet, and the input functions every rule file uses.
 import glob
+import os
 import re
 
 import pandas as pd
@@ -17,14 +18,18 @@ SYNTHETIC_ROOT = "resources/surveys"
 def _load_scene_sheet(path):
     sheet = pd.read_csv(path, sep="\t", dtype=str, comment="#", keep_default_na=False)
     validate(sheet, "../schemas/scenes.schema.yaml")
+    if "dji" not in sheet:
+        sheet["dji"] = ""
     problems = []
     if sheet.scene.duplicated().any():
         problems.append(f"duplicated scene names: {sorted(set(sheet.scene[sheet.scene.duplicated()]))}")
     for row in sheet.itertuples():
-        if not row.synthetic and not row.survey:
-            problems.append(f"scene {row.scene}: give a survey folder, or synthetic: rgb|rgbt")
-        if row.synthetic and row.survey:
-            problems.append(f"scene {row.scene}: a synthetic scene is generated into {SYNTHETIC_ROOT}/{row.scene}; leave survey empty")
+        sources = [name for name in ("survey", "synthetic", "dji") if getattr(row, name)]
+        if not sources:
+            problems.append(f"scene {row.scene}: give a survey folder, a dji image folder, or synthetic: rgb|rgbt")
+        if len(sources) > 1:
+            problems.append(f"scene {row.scene}: give one of survey, dji, synthetic (got {sources}); synthetic and "
+                            f"dji scenes are written into {SYNTHETIC_ROOT}/{row.scene}")
     if problems:
         raise ValueError(f"{path}: " + "; ".join(problems))
     sheet["survey"] = [r.survey or f"{SYNTHETIC_ROOT}/{r.scene}" for r in sheet.itertuples()]
@@ -33,6 +38,7 @@ def _load_scene_sheet(path):
 
 SCENES = _load_scene_sheet(config["scenes"])
 SYNTHETIC = SCENES[SCENES.synthetic != ""]
+DJI = SCENES[SCENES.dji != ""]
 
 
 wildcard_constraints:
@@ -44,9 +50,9 @@ def survey_dir(wildcards):
 
 
 def survey_inputs(wildcards):
-    """A synthetic survey is one directory target; a real one is tracked by its tables and labels."""
+    """A generated (synthetic, DJI) survey is one directory target; a real one is tracked by its tables and labels."""
     root = survey_dir(wildcards)
-    if wildcards.scene in SYNTHETIC.index:
+    if wildcards.scene in SYNTHETIC.index or wildcards.scene in DJI.index:
         return {"survey": root}
     labels = sorted(glob.glob(f"{root}/labels/*.png"))
     return {"tables": [f"{root}/{name}" for name in ("survey.yaml", "cameras.yaml", "poses.csv")], "labels": labels}
@@ -91,16 +97,24 @@ GEOMETRY = config["geometry"]["source"]
 RECON_MODALITIES = config["reconstruction"]["modalities"]
 
 
+def _manifest(frames_path, columns):
+    """A scene's manifest columns; empty while the manifest is still to be built (a dry run plans jobs
+    before it exists; resources are evaluated again when the job starts)."""
+    if not os.path.exists(frames_path):
+        return pd.DataFrame({c: pd.Series(dtype="int64" if c != "modality" else "object") for c in columns})
+    return pd.read_parquet(frames_path, columns=columns)
+
+
 def modality_frames(frames_path, modality):
     """Frames of one modality in a scene's manifest (sizes resources once the manifest exists)."""
-    frames = pd.read_parquet(frames_path, columns=["modality"])
+    frames = _manifest(frames_path, ["modality"])
     return int((frames.modality == modality).sum())
 
 
 def mvs_mem_mb(frames_path, modality, threads):
     """Per thread two frames and their maps (~60 B a pixel), plus fusion's consistent samples: every
     fusion_stride-th pixel, ~75 B each while voxelised (376 frames of 0.75 Mpx peaked at 7.0 GB)."""
-    frames = pd.read_parquet(frames_path, columns=["modality", "width", "height"])
+    frames = _manifest(frames_path, ["modality", "width", "height"])
     pixels = (frames.width * frames.height)[frames.modality == modality]
     stride = config["reconstruction"]["mvs"].get("fusion_stride", 2)
     per_thread = 60 * (pixels.max() if len(pixels) else 0) / 1e6
@@ -134,7 +148,11 @@ def oracle_comparison(wildcards):
 def reconstruction_targets():
     if GEOMETRY != "reconstruction":
         return []
-    targets = []
+    # Real scenes: the RGB reconstruction, and its comparison where a reference cloud is configured.
+    real = [s for s in SCENES.index if s not in SYNTHETIC.index]
+    targets = expand("results/{scene}/reconstruction/rgb/dense/points.ply", scene=real)
+    targets += expand("results/{scene}/reconstruction/rgb/reference.md", scene=[
+        s for s in real if s in config["reconstruction"]["reference"]])
     for scene in SYNTHETIC.index:
         modalities, _ = scene_layout(scene)
         targets += expand("results/{scene}/reconstruction/{modality}/evaluation.md", scene=scene,

@@ -39,3 +39,24 @@ rule manifest:
         "logs/manifest.log",
     script:
         "../scripts/manifest.py"
+
+
+rule ingest_dji:
+    """A folder of DJI images (the scene sheet's dji column) as a survey in segfly's format."""
+    input:
+        lambda wc: DJI.loc[wc.scene, "dji"],
+    output:
+        directory(f"{SYNTHETIC_ROOT}/{{scene}}"),
+    wildcard_constraints:
+        scene="|".join(map(re.escape, DJI.index)) or "(?!)",
+    resources:
+        mem_mb=1000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/ingest_dji/{scene}.log",
+    benchmark:
+        "benchmarks/ingest_dji/{scene}.tsv"
+    script:
+        "../scripts/ingest_dji.py"

@@ -112,3 +112,24 @@ rule evaluate_reconstruction:
         "logs/evaluate_reconstruction/{scene}/{modality}.log",
     script:
         "../scripts/evaluate_reconstruction.py"
+
+
+rule compare_reference:
+    """Our RGB dense cloud against another tool's of the same flight (reconstruction.reference), and the
+    refined camera centres against the recorded GNSS positions."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        points="results/{scene}/reconstruction/rgb/dense/points.ply",
+        poses="results/{scene}/reconstruction/rgb/sparse/poses.parquet",
+        reference=lambda wc: config["reconstruction"]["reference"][wc.scene]["cloud"],
+    output:
+        "results/{scene}/reconstruction/rgb/reference.md",
+        "results/{scene}/reconstruction/rgb/reference.parquet",
+    resources:
+        mem_mb=6000,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/compare_reference/{scene}.log",
+    script:
+        "../scripts/compare_reference.py"

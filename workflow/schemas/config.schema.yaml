@@ -92,6 +92,16 @@ properties:
           voxel_m: {type: number, exclusiveMinimum: 0}
           min_views: {type: integer, minimum: 1}
         additionalProperties: false
+      reference:
+        type: object
+        default: {}
+        description: per scene, another tool's dense cloud of the same flight to compare ours with
+        additionalProperties:
+          type: object
+          required: [cloud]
+          properties:
+            cloud: {type: string, description: 'PLY, LAS or LAZ, in any metric frame (moved onto ours by ICP)'}
+          additionalProperties: false
       import:
         type: object
         default: {}
@@ -178,6 +188,7 @@ $defs:
       rounds: {type: integer, minimum: 1}
       ba_iterations: {type: integer, minimum: 1}
       min_observations: {type: integer, minimum: 1}
+      start: {type: string, enum: [recorded, incremental]}
     additionalProperties: false
   camera:
     type: object

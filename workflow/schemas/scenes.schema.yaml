@@ -12,6 +12,12 @@ properties:
       folder of the survey in segfly's input format; empty for synthetic scenes, which are
       generated into resources/surveys/<scene>
     default: ""
+  dji:
+    type: string
+    description: >-
+      folder of DJI images (EXIF GPS, DJI XMP) turned into a survey in resources/surveys/<scene>
+      by the ingest_dji rule; leave survey empty
+    default: ""
   synthetic:
     type: string
     enum: ["", rgb, rgbt]

@@ -169,6 +169,11 @@ def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
                          timestamp_s=(meta.time - start).total_seconds() if meta.time and start else 0.0,
                          pose=Pose.from_center(R, centre)))
     _pairs(rows, settings.pair_window_s)
+    for modality in {r["modality"] for r in rows}:
+        used = sorted({r["camera_id"] for r in rows if r["modality"] == modality})
+        if len(used) > 1:  # kept apart, never merged into one calibration
+            log.warning("%s: %s frames come from %d cameras %s; each keeps its own calibration, and the "
+                        "reconstruction needs them in separate scenes", folder, modality, len(used), used)
     table = poses_table([{k: v for k, v in r.items() if k != "capture"} for r in rows])
     write_csv(out_dir / "poses.csv", table)
     write_cameras(out_dir / "cameras.yaml", cameras)

@@ -1,0 +1,9 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+from segfly.dji.ingest import ingest_folder
+from segfly.logs import logging_to
+
+with logging_to(snakemake.log[0]):
+    ingest_folder(snakemake.input[0], snakemake.output[0], snakemake.wildcards.scene)
