@@ -8,7 +8,8 @@ import pytest
 from segfly.camera import Camera, Pose, axis_angle_to_matrix, rotation_angle_deg
 from segfly.register import warp
 from segfly.register.icp import IcpSettings, RegistrationError, Similarity, align, registered_poses
-from segfly.register.scene import pose_table, register_scene
+from segfly.manifest import pose_table
+from segfly.register.scene import register_scene
 
 
 def terrain(seed=0, size=60.0, step=0.1) -> np.ndarray:
@@ -195,3 +196,17 @@ def test_aligned_images_and_evaluation_of_a_tiny_survey_at_true_poses(tiny_surve
     assert errors.loc[("true", "all"), "median_m"] == 0 and errors.loc[("recorded", "all"), "median_m"] > 1.0
     assert len(list((tmp_path / "evaluation" / "checks").glob("*.png"))) == 1
     assert (tmp_path / "evaluation" / "warps.md").exists()
+
+
+def test_a_thermal_view_without_cloud_gets_a_black_aligned_image(tmp_path):
+    from segfly.io import read_image, write_image
+    from segfly.register.scene import write_aligned
+
+    write_image(tmp_path / "rgb.png", np.full((RGB.height, RGB.width, 3), 90, np.uint8))
+    frames = pd.DataFrame({"frame_id": ["r", "t"], "modality": ["rgb", "thermal"], "camera_id": ["rgb", "thermal"],
+                           "pair_id": ["t", "r"], "image_path": [str(tmp_path / "rgb.png"), ""]})
+    poses = {"r": nadir(500, 500, 30), "t": nadir(500, 500, 30)}  # far from the cloud
+    table = write_aligned(ground_plane(20.0, 0.1), frames, frames.iloc[1:], poses, {"rgb": RGB, "thermal": THERMAL},
+                          "box", tmp_path / "aligned")
+    assert table.valid_fraction.tolist() == [0.0]
+    assert read_image(tmp_path / "aligned" / "t.png").max() == 0

@@ -57,6 +57,12 @@ def summary(frames: pd.DataFrame) -> pd.DataFrame:
             .agg(frames=("frame_id", "size"), manual=("is_manual", "sum")))
 
 
+def pose_table(poses: dict) -> pd.DataFrame:
+    """frame_id -> Pose as a geometry stage's pose table (POSE_TABLE_COLUMNS), sorted by frame."""
+    rows = [(frame_id, *pose.quaternion, *pose.t) for frame_id, pose in sorted(poses.items())]
+    return pd.DataFrame(rows, columns=POSE_TABLE_COLUMNS)
+
+
 def frame_poses(frames: pd.DataFrame, refined: pd.DataFrame | None = None) -> dict:
     """frame_id -> Pose: a geometry stage's refined pose where it has one, else the recorded pose."""
     poses = {row.frame_id: pose_of(row) for row in frames.itertuples(index=False)}

@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 
 from ..camera import Camera, Pose
 from ..io import write_parquet, write_table
-from ..manifest import POSE_TABLE_COLUMNS
+from ..manifest import pose_table
 from ..survey import pose_of, write_cameras
 
 log = logging.getLogger(__name__)
@@ -143,12 +143,7 @@ class SparseModel:
                 for img in self.reconstruction.images.values() if img.has_pose}
 
     def pose_table(self) -> pd.DataFrame:
-        rows = []
-        for frame_id, pose in sorted(self.poses().items()):
-            q = pose.quaternion
-            rows.append(dict(frame_id=frame_id, qw=q[0], qx=q[1], qy=q[2], qz=q[3],
-                             tx=pose.t[0], ty=pose.t[1], tz=pose.t[2]))
-        return pd.DataFrame(rows, columns=POSE_TABLE_COLUMNS)
+        return pose_table(self.poses())
 
     def observations(self) -> pd.DataFrame:
         """Per frame: 3D points observed and their mean reprojection error (pixels)."""

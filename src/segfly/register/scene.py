@@ -11,7 +11,7 @@ import pandas as pd
 
 from ..camera import Camera, Pose, rotation_angle_deg
 from ..io import markdown_table, read_image, write_image, write_parquet, write_table, write_yaml
-from ..manifest import POSE_TABLE_COLUMNS
+from ..manifest import pose_table
 from ..progress import Progress
 from ..render.tiles import PointTiles
 from ..survey import pose_of, write_cameras
@@ -19,11 +19,6 @@ from .icp import Alignment, IcpSettings, RegistrationError, align, registered_po
 from .warp import Twin, apply, warp_maps
 
 log = logging.getLogger(__name__)
-
-
-def pose_table(poses: dict[str, Pose]) -> pd.DataFrame:
-    rows = [(f, *p.quaternion, *p.t) for f, p in sorted(poses.items())]
-    return pd.DataFrame(rows, columns=POSE_TABLE_COLUMNS)
 
 
 def report(alignment: Alignment, frames: int) -> pd.DataFrame:
@@ -89,8 +84,13 @@ def write_aligned(points: np.ndarray, frames: pd.DataFrame, batch: pd.DataFrame,
         if frame_id not in pairs:
             log.warning("%s: no RGB twin in the scene; no RGB_aligned image", frame_id)
             continue
-        maps = warp_maps(method, points, pairs[frame_id], tiles)
-        aligned = apply(read_image(image_of[pair_of[frame_id]]), maps)
+        rgb = read_image(image_of[pair_of[frame_id]])
+        try:
+            aligned = apply(rgb, warp_maps(method, points, pairs[frame_id], tiles))
+        except ValueError as err:  # no cloud in the thermal view (beyond the reconstructed scene)
+            log.warning("%s: %s; its RGB_aligned image is black", frame_id, err)
+            camera = pairs[frame_id].thermal_camera
+            aligned = np.zeros((camera.height, camera.width, 3), np.uint8)
         write_image(out_dir / f"{frame_id}.png", aligned)
         rows.append({"frame_id": frame_id, "rgb_frame_id": pair_of[frame_id],
                      "valid_fraction": float((aligned.max(axis=-1) > 0).mean())})
