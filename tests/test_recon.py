@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from segfly.camera import Camera, Pose, axis_angle_to_matrix
-from segfly.cloud import write_ply
+from segfly.cloud import read_ply, write_ply
 from segfly.recon import dense, imports, mvs_cpu
 from segfly.recon.sfm import ReconstructionError, image_pairs
 
@@ -173,6 +173,20 @@ def test_sfm_refines_the_poses_and_names_a_frame_that_cannot_register(survey_cop
     assert errors.refined_deg.median() < errors.recorded_deg.median()
     model = dense.pycolmap.Reconstruction(str(tmp_path / "sparse" / "model"))  # COLMAP reads it back
     assert model.num_reg_images() == len(rgb) - 1 and model.num_points3D() > 200
+
+    # The model imported without a dense cloud (a COLMAP user's sparse/0): densified by our MVS.
+    from segfly.recon.evaluate import surface_distance
+
+    (tmp_path / "as_text").mkdir()
+    model.write_text(str(tmp_path / "as_text"))  # COLMAP's text format reads the same
+    summary = imports.write_import(frames, load_cameras(survey_copy / "cameras.yaml"), None, tmp_path / "as_text",
+                                   tmp_path / "import", mvs=mvs_cpu.MvsSettings(min_views=2))
+    assert summary["densified"] and summary["frames"] == len(rgb) - 1
+    points = read_ply(tmp_path / "import" / "points.ply")["xyz"]
+    assert len(points) > 1000 and np.median(surface_distance(points, survey_copy)) < 0.15
+    pd.read_parquet(tmp_path / "import" / "poses.parquet").to_csv(tmp_path / "poses.csv", index=False)
+    with pytest.raises(ReconstructionError, match="a pose table needs a dense cloud"):
+        imports.write_import(frames, {}, None, tmp_path / "poses.csv", tmp_path / "x")
 
 
 def test_stereo_neighbours_prefer_a_useful_triangulation_angle():

@@ -64,11 +64,12 @@ rule mvs:
 
 
 rule import_reconstruction:
-    """An existing reconstruction (reconstruction.import) in the geometry stage's form."""
+    """An existing reconstruction (reconstruction.import) in the geometry stage's form; a COLMAP model
+    given without a cloud is densified by our CPU MVS."""
     input:
         frames="results/{scene}/frames.parquet",
         survey=survey_dir,
-        cloud=lambda wc: config["reconstruction"]["import"][wc.scene]["cloud"],
+        cloud=lambda wc: config["reconstruction"]["import"][wc.scene].get("cloud", []),
         poses=lambda wc: config["reconstruction"]["import"][wc.scene]["poses"],
     output:
         points="results/{scene}/reconstruction/rgb/import/points.ply",
@@ -77,6 +78,9 @@ rule import_reconstruction:
         cameras="results/{scene}/reconstruction/rgb/import/cameras.yaml",
     params:
         voxel_m=lambda wc: config["reconstruction"]["import"][wc.scene].get("voxel_m", 0.1),
+        mvs=config["reconstruction"]["mvs"],
+        work="results/{scene}/reconstruction/rgb/import_work",
+    threads: 8
     resources:
         mem_mb=8000,
     conda:

@@ -108,9 +108,9 @@ properties:
         description: per scene, an existing reconstruction (geometry.source import)
         additionalProperties:
           type: object
-          required: [cloud, poses]
+          required: [poses]
           properties:
-            cloud: {type: string, description: 'dense cloud: PLY, LAS or LAZ'}
+            cloud: {type: string, description: 'dense cloud: PLY, LAS or LAZ; left out, a COLMAP model is densified'}
             poses: {type: string, description: COLMAP model folder, or CSV with frame_id,qw,qx,qy,qz,tx,ty,tz}
             voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
           additionalProperties: false

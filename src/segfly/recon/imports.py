@@ -1,5 +1,6 @@
 """Existing reconstructions in: a dense cloud (PLY, LAS or LAZ) with a COLMAP model or a pose
-table, as Metashape, Pix4D, OpenDroneMap and COLMAP users have them.
+table, as Metashape, Pix4D, OpenDroneMap and COLMAP users have them; a COLMAP model without a dense
+cloud is densified by our CPU MVS.
 
 The cloud must be in the survey's world frame; one that lies far from the cameras (another datum or
 a local frame) is refused with the offset named. Visibility is recomputed by z-buffer per frame.
@@ -21,6 +22,8 @@ from ..manifest import POSE_TABLE_COLUMNS
 from ..progress import Progress
 from ..render.zbuffer import visible_points
 from ..survey import pose_of, write_cameras
+from .dense import cpu_mvs
+from .mvs_cpu import MvsSettings
 from .sfm import ReconstructionError, SparseModel
 
 log = logging.getLogger(__name__)
@@ -36,9 +39,9 @@ def read_cloud(path: str | Path) -> np.ndarray:
     raise ReconstructionError(f"{path}: unsupported cloud format {path.suffix!r} (PLY, LAS or LAZ)")
 
 
-def read_poses(path: str | Path, frames: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, Camera]]:
-    """A pose table by frame id (from a COLMAP model folder, matched by image file name, or from a CSV
-    with columns frame_id,qw,qx,qy,qz,tx,ty,tz), and the model's calibration if it has one."""
+def read_poses(path: str | Path, frames: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, Camera], SparseModel | None]:
+    """A pose table by frame id (from a COLMAP model folder, text or binary, matched by image file name,
+    or from a CSV with columns frame_id,qw,qx,qy,qz,tx,ty,tz), the model's calibration and the model."""
     path = Path(path)
     if path.is_dir():
         by_name = {Path(p).name: f for p, f in zip(frames.image_path, frames.frame_id)}
@@ -52,7 +55,7 @@ def read_poses(path: str | Path, frames: pd.DataFrame) -> tuple[pd.DataFrame, di
                 rec.deregister_frame(rec.find_image_with_name(name).frame_id)
         table = model.pose_table()
         camera_id = frames.set_index("frame_id").camera_id[table.frame_id.iloc[0]] if len(table) else None
-        return table, ({camera_id: model.camera(camera_id)} if camera_id else {})
+        return table, ({camera_id: model.camera(camera_id)} if camera_id else {}), model
     table = pd.read_csv(path)
     missing = [c for c in POSE_TABLE_COLUMNS if c not in table]
     if missing:
@@ -60,7 +63,7 @@ def read_poses(path: str | Path, frames: pd.DataFrame) -> tuple[pd.DataFrame, di
     unknown = sorted(set(table.frame_id) - set(frames.frame_id))
     if unknown:
         raise ReconstructionError(f"{path}: frame ids not in the survey: {unknown[:10]}")
-    return table[POSE_TABLE_COLUMNS], {}
+    return table[POSE_TABLE_COLUMNS], {}, None
 
 
 def check_frame(xyz: np.ndarray, centres: np.ndarray, cloud_path: Path) -> None:
@@ -75,15 +78,27 @@ def check_frame(xyz: np.ndarray, centres: np.ndarray, cloud_path: Path) -> None:
             "survey's frame (see the survey's metadata) or transform it first")
 
 
-def write_import(frames: pd.DataFrame, cameras: dict[str, Camera], cloud_path: str | Path, poses_path: str | Path,
-                 out_dir: str | Path, voxel_m: float = 0.1) -> dict:
-    """points.ply, visibility.npz (by z-buffer), poses.parquet and cameras.yaml of an imported reconstruction."""
-    out_dir, cloud_path = Path(out_dir), Path(cloud_path)
+def write_import(frames: pd.DataFrame, cameras: dict[str, Camera], cloud_path: str | Path | None,
+                 poses_path: str | Path, out_dir: str | Path, voxel_m: float = 0.1,
+                 mvs: MvsSettings | None = None, work_dir: str | Path | None = None, threads: int = 2) -> dict:
+    """points.ply, visibility.npz (by z-buffer), poses.parquet and cameras.yaml of an imported reconstruction.
+
+    Without ``cloud_path`` the COLMAP model at ``poses_path`` is densified (``mvs`` settings, depth maps
+    cached under ``work_dir``).
+    """
+    out_dir = Path(out_dir)
     rgb = frames[frames.modality == "rgb"]
-    table, model_cameras = read_poses(poses_path, rgb)
+    table, model_cameras, model = read_poses(poses_path, rgb)
     if table.empty:
         raise ReconstructionError(f"{poses_path}: no pose matches an RGB frame of the survey")
     poses = {row.frame_id: pose_of(row) for row in table.itertuples(index=False)}
+    if cloud_path is None:
+        if model is None:
+            raise ReconstructionError(f"{poses_path}: a pose table needs a dense cloud (cloud:); only a COLMAP "
+                                      "model, whose tie points choose the stereo pairs, can be densified here")
+        return _densify(rgb[rgb.frame_id.isin(poses)], table, model, model_cameras, cameras, out_dir,
+                        mvs or MvsSettings(), Path(work_dir or out_dir / "work"), threads)
+    cloud_path = Path(cloud_path)
     raw = read_cloud(cloud_path)
     check_frame(raw, np.array([p.center for p in poses.values()]), cloud_path)
     xyz, _, _ = voxel_mean(raw, np.zeros(len(raw), np.int32), voxel_m, ["cloud"])
@@ -103,3 +118,16 @@ def write_import(frames: pd.DataFrame, cameras: dict[str, Camera], cloud_path: s
     write_parquet(out_dir / "poses.parquet", table)
     write_cameras(out_dir / "cameras.yaml", cameras)
     return {"points": len(xyz), "frames": len(ids), "raw_points": len(raw)}
+
+
+def _densify(frames: pd.DataFrame, table: pd.DataFrame, model: SparseModel, model_cameras: dict, cameras: dict,
+             out_dir: Path, settings: MvsSettings, work_dir: Path, threads: int) -> dict:
+    camera_id = frames.camera_id.iloc[0]
+    camera = model_cameras.get(camera_id, cameras[camera_id])
+    poses = {row.frame_id: pose_of(row) for row in table.itertuples(index=False)}
+    xyz, normals, visibility = cpu_mvs(frames.reset_index(drop=True), camera, poses, model, work_dir, settings, threads)
+    write_ply(out_dir / "points.ply", xyz, normals=normals)
+    visibility.save(out_dir / "visibility.npz")
+    write_parquet(out_dir / "poses.parquet", table)
+    write_cameras(out_dir / "cameras.yaml", {**cameras, **model_cameras})
+    return {"points": len(xyz), "frames": len(frames), "densified": True}
