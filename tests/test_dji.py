@@ -11,7 +11,7 @@ from PIL import Image
 from segfly.dji.ingest import altitude_levels, camera_from_metadata, ingest_folder, rotation_from_gimbal
 from segfly.dji.metadata import MetadataError, read_metadata
 from segfly.geodesy import A, E2, EnuFrame
-from segfly.survey import load_poses, pose_of, validate_survey
+from segfly.survey import load_cameras, load_poses, pose_of, validate_survey
 
 # The real-data fixture: $SEGFLY_BRIGHTON, else ../shared beside the checkout, else the workplace's copy.
 _CANDIDATES = [os.environ.get("SEGFLY_BRIGHTON", ""), Path(__file__).resolve().parents[2] / "shared/data/brighton_beach",
@@ -156,3 +156,19 @@ def test_command_line_ingest(brighton_copy, tmp_path, capsys):
     assert "0 image(s) skipped" in capsys.readouterr().out
     assert len(load_poses(tmp_path / "brighton" / "poses.csv")) == 4
     assert main(["ingest-dji", str(tmp_path / "nothing"), str(tmp_path / "out")]) == 1
+
+
+@needs_brighton
+def test_mixed_cameras_in_one_folder_are_kept_apart_and_named(brighton_copy, tmp_path, caplog):
+    source = sorted(brighton_copy.glob("*.JPG"))[0]
+    data = source.read_bytes()
+    xmp = data[data.find(b"<x:xmpmeta"):data.find(b"</x:xmpmeta>") + len(b"</x:xmpmeta>")]
+    image = Image.open(source)
+    exif = image.getexif()
+    exif[0x0110] = "FC6310"  # another drone's camera, flown into the same folder
+    image.resize((2000, 1125)).save(brighton_copy / "OTHER_0001.JPG", exif=exif, xmp=xmp, quality=80)
+    ingest_folder(brighton_copy, tmp_path / "survey", "mixed")
+    cameras = load_cameras(tmp_path / "survey" / "cameras.yaml")
+    assert sorted(cameras) == ["rgb_FC300S_4000x2250", "rgb_FC6310_2000x1125"]
+    assert cameras["rgb_FC6310_2000x1125"].fx == pytest.approx(1111.1, abs=0.1)
+    assert "rgb frames come from 2 cameras" in caplog.text
