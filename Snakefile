@@ -15,6 +15,7 @@ include: "workflow/rules/previews.smk"
 include: "workflow/rules/reconstruction.smk"
 include: "workflow/rules/core.smk"
 include: "workflow/rules/registration.smk"
+include: "workflow/rules/export.smk"
 
 
 rule all:

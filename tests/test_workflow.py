@@ -74,6 +74,11 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     for table in ("ablation", "tradeoff", "class_frequency", "lifting", "geometry_comparison"):
         assert (root / "results" / "tiny_rgb" / "evaluation" / f"{table}.md").exists()
     assert (root / "results" / "tiny_rgbt" / "evaluation" / "thermal_true_poses.md").exists()
+    dataset = root / "results" / "dataset"
+    metadata = pd.read_csv(dataset / "RGB" / "metadata.csv")
+    assert len(metadata) == (frames.modality == "rgb").sum() and (dataset / "RGB" / metadata.label[0]).exists()
+    assert len(pd.read_csv(dataset / "thermal" / "metadata.csv")) == (frames.modality == "thermal").sum()
+    assert (dataset / "pointclouds" / "tiny_rgb.ply").exists() and (dataset / "statistics" / "sample_counts.md").exists()
     listing = pd.read_csv(root / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
     assert len(list((root / "resources" / "annotations" / "tiny_rgb").glob("*.png"))) == len(listing)
 
@@ -87,6 +92,7 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     assert re.search(r"lift_labels\s+1\n", plan) and re.search(r"render_labels\s+1\n", plan), plan
     assert re.search(r"evaluate_scene\s+1\n", plan) and "tiny_rgbt" not in plan.split("Job stats")[0]
     assert not re.search(r"\n(sfm|mvs)\s+\d", plan)  # labels are no input of the reconstruction
+    assert re.search(r"export_frames\s+1\n", plan) and re.search(r"dataset_statistics\s+1\n", plan), plan
     assert snakemake(root, "-j2", "all").returncode == 0
 
     # Nothing to redo; forcing one scene's ingest redoes that scene's products only.

@@ -2,6 +2,7 @@
 import glob
 import os
 import re
+from pathlib import Path
 
 import pandas as pd
 from snakemake.utils import validate
@@ -89,7 +90,7 @@ def all_targets():
     targets = ["results/frames.parquet", "results/frames_summary.md"]
     targets += expand("results/{scene}/previews", scene=SCENES.index)
     targets += expand("results/{scene}/synth_check", scene=SYNTHETIC.index)
-    return targets + core_targets()
+    return targets + core_targets() + export_targets()
 
 
 # ---- reconstruction and the geometry the core uses
@@ -222,3 +223,30 @@ def core_targets():
     targets += expand("results/{scene}/evaluation", scene=CORE.index)
     targets += ["results/evaluation/transfer.md"] if len(CORE) else []
     return targets + reconstruction_targets() + registration_targets()
+
+
+# ---- the dataset export
+EXPORT_DIRS = {"RGB": "rgb", "thermal": "thermal"}
+
+
+def export_inputs(wildcards):
+    """Rendered labels (and, for registered thermal scenes, RGB_aligned) of one scene and modality."""
+    modality = EXPORT_DIRS[wildcards.mdir]
+    _, altitudes = scene_layout(wildcards.scene)
+    inputs = {"rendered": expand("results/{scene}/labels/{modality}/{alt}m", scene=wildcards.scene,
+                                 modality=modality, alt=altitudes)}
+    if modality == "thermal" and registers(wildcards.scene):
+        inputs["aligned"] = expand("results/{scene}/registration/rgb_aligned/{alt}m", scene=wildcards.scene,
+                                   alt=altitudes)
+    return inputs
+
+
+def export_dirs():
+    """results/dataset/<RGB|thermal>/<scene> of every core scene and modality it has."""
+    return [f"results/dataset/{mdir}/{scene}" for scene in CORE.index for mdir, modality in EXPORT_DIRS.items()
+            if modality in scene_layout(scene)[0]]
+
+
+def export_targets():
+    clouds = expand("results/dataset/pointclouds/{scene}.ply", scene=CORE.index)
+    return export_dirs() + clouds + (["results/dataset/statistics"] if len(CORE) else [])

@@ -1,0 +1,68 @@
+# The dataset in SegFly's published layout (results/dataset/), its manifests and statistics.
+# Per scene and modality, so a label edit re-exports that scene only; the dataset-wide tables follow.
+
+rule export_frames:
+    """Images, SegFly labels (manual where given) and RGB_aligned of one scene and modality."""
+    input:
+        unpack(export_inputs),
+        frames="results/{scene}/frames.parquet",
+        listing="results/{scene}/sources/annotation_list.parquet",
+        labels=manual_labels,
+    output:
+        directory("results/dataset/{mdir}/{scene}"),
+    params:
+        modality=lambda wc: EXPORT_DIRS[wc.mdir],
+        labels_dir=labels_dir,
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        mdir="RGB|thermal",
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/export/{scene}_{mdir}.log",
+    benchmark:
+        "benchmarks/export/{scene}_{mdir}.tsv"
+    script:
+        "../scripts/export_frames.py"
+
+
+rule export_cloud:
+    """The semantic point cloud with SegFly class ids."""
+    input:
+        "results/{scene}/semantic/semantic.ply",
+    output:
+        "results/dataset/pointclouds/{scene}.ply",
+    params:
+        taxonomy=config["taxonomy"],
+    conda:
+        CONDA_ENV
+    log:
+        "logs/export/{scene}_cloud.log",
+    script:
+        "../scripts/export_cloud.py"
+
+
+rule dataset_statistics:
+    """metadata.csv per modality, frames.parquet, split lists, class frequencies, sample counts, thermal mean/std."""
+    input:
+        frames=expand("results/{scene}/frames.parquet", scene=CORE.index),
+        exports=export_dirs(),
+    output:
+        statistics=directory("results/dataset/statistics"),
+        metadata=expand("results/dataset/{mdir}/metadata.csv", mdir=sorted({Path(d).parent.name for d in export_dirs()})),
+    params:
+        taxonomy=config["taxonomy"],
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/export/statistics.log",
+    benchmark:
+        "benchmarks/export/statistics.tsv"
+    script:
+        "../scripts/dataset_statistics.py"

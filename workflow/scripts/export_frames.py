@@ -1,0 +1,19 @@
+import sys
+
+sys.path.insert(0, f"{snakemake.scriptdir}/../../src")  # this checkout's segfly (see common.smk)
+
+from pathlib import Path
+
+import pandas as pd
+
+from segfly.export import export_frames
+from segfly.logs import logging_to
+from segfly.taxonomy import Taxonomy
+
+i, p = snakemake.input, snakemake.params
+with logging_to(snakemake.log[0]):
+    listing = pd.read_parquet(i.listing)
+    manual = {f: Path(p.labels_dir) / f"{f}.png" for f in listing.frame_id}
+    aligned = Path(i.aligned[0]).parent if hasattr(i, "aligned") else None
+    export_frames(pd.read_parquet(i.frames), p.modality, manual, Path(i.rendered[0]).parent, aligned,
+                  Taxonomy.load(p.taxonomy), snakemake.output[0])
