@@ -163,6 +163,13 @@ def test_a_dji_scene_is_ingested_then_reconstructed(tmp_path):
     assert run.returncode != 0 and "give one of survey, dji, synthetic" in run.stdout + run.stderr
 
 
+def test_the_default_profile_plans_the_build(tmp_path):
+    root = make_project(tmp_path / "project")
+    plan = snakemake(root, "--profile", str(REPO / "profiles" / "default"), "-n", "all")
+    assert plan.returncode == 0, plan.stderr
+    assert re.search(r"synth_survey\s+2\n", plan.stdout), plan.stdout
+
+
 def test_conda_environment_pins_match_requirements():
     """envs/segfly.yaml (for --sdm conda) lists exactly the pins of envs/requirements.txt."""
     pins = {line.strip() for line in (REPO / "envs" / "requirements.txt").read_text().splitlines()
