@@ -137,6 +137,49 @@ def test_a_scene_that_cannot_register_fails_alone_and_keeps_its_rgb_part(tmp_pat
     assert not (root / "results" / "tiny_rgbt" / "registration").exists()
 
 
+def _run_until(root: Path, ready, timeout_s: float = 300.0) -> None:
+    """Start `snakemake -j2 all` and kill it hard (SIGKILL to its process group) once ``ready()`` holds."""
+    import os
+    import signal
+    import time
+
+    run = subprocess.Popen(SNAKEMAKE + ["--directory", str(root), "-j2", "all"], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + timeout_s
+    while not ready() and run.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    assert run.poll() is None, "the run ended before the point it was to be killed at"
+    os.killpg(run.pid, signal.SIGKILL)
+    run.wait()
+
+
+def _outputs(root: Path) -> dict:
+    """Every label, dataset file and survey image of a finished tiny run, by relative path."""
+    files = [*(root / "results" / "tiny_rgb" / "labels").rglob("*.png"), *(root / "results" / "dataset").rglob("*.png"),
+             *(root / "resources" / "surveys" / "tiny_rgb" / "images").rglob("*.jpg")]
+    return {str(p.relative_to(root)): p.read_bytes() for p in files}
+
+
+@pytest.mark.slow
+def test_a_killed_run_resumes_to_the_same_outputs(tmp_path):
+    """Killed mid-synthesis and again mid-rendering, a rerun completes with what an uninterrupted run makes."""
+    sheet = SHEET.splitlines()[0] + "\n" + SHEET.splitlines()[1] + "\n"
+    oracle = {"source": "oracle", "oracle": {"min_views": 1}}
+    reference, killed = (make_project(tmp_path / name, sheet, geometry=oracle) for name in ("reference", "killed"))
+    assert snakemake(reference, "-j2", "all").returncode == 0
+    partial = killed / "resources" / "surveys" / ".tiny_rgb.partial" / "images"
+    _run_until(killed, lambda: len(list(partial.rglob("*.jpg"))) >= 5)
+    assert not (killed / "resources" / "surveys" / "tiny_rgb").exists()
+    assert snakemake(killed, "--unlock").returncode == 0
+    _run_until(killed, lambda: (killed / "results" / "tiny_rgb" / "semantic" / "semantic.ply").exists())
+    assert snakemake(killed, "--unlock").returncode == 0
+    rerun = snakemake(killed, "-j2", "all", "--rerun-incomplete")
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    expected, got = _outputs(reference), _outputs(killed)
+    assert len(expected) > 20 and got.keys() == expected.keys()
+    assert [k for k in expected if got[k] != expected[k]] == []
+
+
 def test_bad_scene_sheet_stops_with_a_message(tmp_path):
     root = make_project(tmp_path / "bad", SHEET.replace("\ttrain\t", "\ttraining\t"))
     run = snakemake(root, "-n", "all")
