@@ -206,3 +206,19 @@ def test_points_beyond_the_lens_fold_do_not_wrap_into_the_image():
     assert np.isnan(uv).all()
     uv, _ = cam.project_camera_points(point)
     assert np.isnan(uv).all()
+
+
+def test_similarity_fit_recovers_a_known_similarity_and_moves_poses():
+    from segfly.camera import Pose, Similarity, pose_error
+
+    rng = np.random.default_rng(3)
+    truth = Similarity(8.7, Rotation.from_euler("zyx", [40, 3, -2], degrees=True).as_matrix(), np.array([5.0, -2, 30]))
+    source = rng.uniform(-10, 10, (12, 3))
+    fit = Similarity.fit(source, truth.apply(source))
+    assert fit.scale == pytest.approx(8.7) and np.allclose(fit.R, truth.R) and np.allclose(fit.t, truth.t)
+    # A camera carried along keeps seeing the carried points at the same pixels (depth scales).
+    pose = Pose.from_center(np.diag([1.0, -1.0, -1.0]), [1.0, 2.0, 15.0])
+    point = np.array([[0.5, 1.0, 0.0]])
+    before, moved = pose.transform(point), fit.move(pose).transform(fit.apply(point))
+    assert np.allclose(moved[:, :2] / moved[:, 2:], before[:, :2] / before[:, 2:])
+    assert pose_error(fit.move(pose), pose)[0] == pytest.approx(np.linalg.norm(fit.apply(pose.center[None])[0] - pose.center))

@@ -5,9 +5,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from segfly.camera import Camera, Pose, axis_angle_to_matrix, rotation_angle_deg
+from segfly.camera import Camera, Pose, Similarity, axis_angle_to_matrix, rotation_angle_deg
 from segfly.register import warp
-from segfly.register.icp import IcpSettings, RegistrationError, Similarity, align, registered_poses
+from segfly.register.icp import IcpSettings, RegistrationError, align, registered_poses
 from segfly.manifest import pose_table
 from segfly.register.scene import register_scene
 

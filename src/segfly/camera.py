@@ -242,6 +242,50 @@ class Pose:
         return T
 
 
+def pose_error(pose: Pose, reference: Pose) -> tuple[float, float]:
+    """(camera-centre distance in metres, rotation angle in degrees) of ``pose`` from ``reference``."""
+    return float(np.linalg.norm(pose.center - reference.center)), rotation_angle_deg(pose.R @ reference.R.T)
+
+
+@dataclass(frozen=True)
+class Similarity:
+    """A similarity of the world, ``X -> scale R X + t`` (one reconstruction's frame into another's)."""
+
+    scale: float
+    R: np.ndarray
+    t: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "scale", float(self.scale))
+
+    @classmethod
+    def from_matrix(cls, T: np.ndarray) -> Similarity:
+        scale = float(np.cbrt(np.linalg.det(T[:3, :3])))
+        return cls(scale, T[:3, :3] / scale, T[:3, 3].copy())
+
+    @classmethod
+    def fit(cls, source: np.ndarray, target: np.ndarray) -> Similarity:
+        """Umeyama's least-squares similarity with ``target ~ scale R source + t``."""
+        ms, mt = source.mean(0), target.mean(0)
+        U, S, Vt = np.linalg.svd((target - mt).T @ (source - ms) / len(source))
+        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+        R = U @ D @ Vt
+        scale = float(np.trace(np.diag(S) @ D) / np.mean(np.sum((source - ms) ** 2, axis=1)))
+        return cls(scale, R, mt - scale * R @ ms)
+
+    def matrix(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.scale * self.R, self.t
+        return T
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        return self.scale * np.asarray(points, np.float64) @ self.R.T + self.t
+
+    def move(self, pose: Pose) -> Pose:
+        """A world-to-camera pose carried along: its centre through the similarity, rotation by R."""
+        return Pose.from_center(pose.R @ self.R.T, self.apply(pose.center[None])[0])
+
+
 # --------------------------------------------------------------------------- camera
 @dataclass(frozen=True)
 class Camera:

@@ -15,18 +15,19 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from ..camera import Similarity
+from ..cloud import voxel_keys
 from ..register.icp import IcpSettings, align
 from ..survey import pose_of
-from .sfm import similarity_fit
 
 ICP = IcpSettings(voxels_m=(2.0, 0.8, 0.3), scale=False, max_translation_m=50.0)
 
 
 def footprint_mask(points: np.ndarray, reference: np.ndarray, cell_m: float = 1.0) -> np.ndarray:
     """Reference points in ground cells that ``points`` occupy."""
-    cells = {tuple(c) for c in np.floor(points[:, :2] / cell_m).astype(np.int64)}
-    keys = np.floor(reference[:, :2] / cell_m).astype(np.int64)
-    return np.fromiter((tuple(k) in cells for k in keys), bool, len(keys))
+    def cells(xyz):
+        return voxel_keys(np.c_[xyz[:, :2], np.zeros(len(xyz))], cell_m)
+    return np.isin(cells(reference), cells(points))
 
 
 def compare_clouds(ours: np.ndarray, reference: np.ndarray, within_m: float = 0.5, cell_m: float = 1.0,
@@ -49,5 +50,4 @@ def camera_residuals(frames: pd.DataFrame, refined_poses: str | Path) -> np.ndar
     refined = {row.frame_id: pose_of(row).center for row in pd.read_parquet(refined_poses).itertuples(index=False)}
     ids = sorted(set(recorded) & set(refined))
     source, target = np.array([refined[f] for f in ids]), np.array([recorded[f] for f in ids])
-    scale, R, t = similarity_fit(source, target)
-    return np.linalg.norm(scale * source @ R.T + t - target, axis=1)
+    return np.linalg.norm(Similarity.fit(source, target).apply(source) - target, axis=1)

@@ -24,7 +24,7 @@ import pandas as pd
 import pycolmap
 from scipy.spatial import cKDTree
 
-from ..camera import Camera, Pose
+from ..camera import Camera, Pose, Similarity
 from ..io import write_parquet, write_table
 from ..manifest import pose_table
 from ..survey import pose_of, write_cameras
@@ -301,16 +301,6 @@ def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path
     return model
 
 
-def similarity_fit(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Umeyama's least-squares (scale, R, t) with ``target ~ scale R source + t``."""
-    ms, mt = source.mean(0), target.mean(0)
-    U, S, Vt = np.linalg.svd((target - mt).T @ (source - ms) / len(source))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    scale = float(np.trace(np.diag(S) @ D) / np.mean(np.sum((source - ms) ** 2, axis=1)))
-    return scale, R, mt - scale * R @ ms
-
-
 def _incremental_poses(db_path: Path, root: Path, workdir: Path, centres: dict[str, np.ndarray],
                        threads: int) -> dict[str, Pose]:
     """Poses of COLMAP's incremental mapping (largest model), moved onto the recorded camera centres by a
@@ -328,11 +318,12 @@ def _incremental_poses(db_path: Path, root: Path, workdir: Path, centres: dict[s
     if len(names) < 3:
         raise ReconstructionError(f"incremental mapping registered {len(names)} images: too few to fit to GNSS")
     mapped = {img.name: _pose(img.cam_from_world()) for img in rec.images.values() if img.has_pose}
-    scale, R, t = similarity_fit(np.array([mapped[n].center for n in names]), np.array([centres[n] for n in names]))
-    residual = np.linalg.norm([scale * R @ mapped[n].center + t - centres[n] for n in names], axis=1)
+    source, target = np.array([mapped[n].center for n in names]), np.array([centres[n] for n in names])
+    to_gnss = Similarity.fit(source, target)
+    residual = np.linalg.norm(to_gnss.apply(source) - target, axis=1)
     log.info("incremental mapping: %d images registered; fitted to the recorded positions (scale %.4f, "
-             "median residual %.2f m)", len(names), scale, float(np.median(residual)))
-    return {n: Pose.from_center(p.R @ R.T, scale * R @ p.center + t) for n, p in mapped.items()}
+             "median residual %.2f m)", len(names), to_gnss.scale, float(np.median(residual)))
+    return {n: to_gnss.move(p) for n, p in mapped.items()}
 
 
 def _snapshot(rec: pycolmap.Reconstruction) -> tuple:

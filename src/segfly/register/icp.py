@@ -28,7 +28,7 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
-from ..camera import Pose, axis_angle_to_matrix, rotation_angle_deg
+from ..camera import Pose, Similarity, axis_angle_to_matrix, rotation_angle_deg
 
 log = logging.getLogger(__name__)
 
@@ -49,31 +49,6 @@ class IcpSettings:
     max_scale_change: float = 0.02
     scale: bool = True                   # a similarity at the finest level (see module docstring)
     scale_samples: int = 200_000         # thermal points the similarity fit uses
-
-
-@dataclass(frozen=True)
-class Similarity:
-    """``X -> scale R X + t``."""
-
-    scale: float
-    R: np.ndarray
-    t: np.ndarray
-
-    @classmethod
-    def from_matrix(cls, T: np.ndarray) -> Similarity:
-        scale = float(np.cbrt(np.linalg.det(T[:3, :3])))
-        return cls(scale, T[:3, :3] / scale, T[:3, 3].copy())
-
-    def __post_init__(self):
-        object.__setattr__(self, "scale", float(self.scale))
-
-    def matrix(self) -> np.ndarray:
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = self.scale * self.R, self.t
-        return T
-
-    def apply(self, points: np.ndarray) -> np.ndarray:
-        return self.scale * np.asarray(points, np.float64) @ self.R.T + self.t
 
 
 @dataclass
@@ -187,5 +162,4 @@ def fit_similarity(source: np.ndarray, target: np.ndarray, normals: np.ndarray, 
 
 def registered_poses(poses: dict[str, Pose], transform: Similarity) -> dict[str, Pose]:
     """Thermal world-to-camera poses moved into the RGB world (centres through ``T_reg``, rotations by R)."""
-    return {frame_id: Pose.from_center(pose.R @ transform.R.T, transform.apply(pose.center[None])[0])
-            for frame_id, pose in poses.items()}
+    return {frame_id: transform.move(pose) for frame_id, pose in poses.items()}
