@@ -15,7 +15,7 @@ import open3d as o3d
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from ..camera import Camera, rotation_angle_deg
+from ..camera import Camera, pose_error
 from ..survey import pose_of
 from ..synth import truth
 
@@ -43,12 +43,10 @@ def pose_errors(frames: pd.DataFrame, refined: pd.DataFrame, survey: Path) -> pd
     rows = []
     for row in frames.itertuples(index=False):
         t, recorded = true[row.frame_id], pose_of(row)
-        entry = dict(frame_id=row.frame_id, altitude_m=row.altitude_m,
-                     recorded_m=float(np.linalg.norm(recorded.center - t.center)),
-                     recorded_deg=rotation_angle_deg(recorded.R @ t.R.T), refined_m=np.nan, refined_deg=np.nan)
+        entry = dict(frame_id=row.frame_id, altitude_m=row.altitude_m, refined_m=np.nan, refined_deg=np.nan)
+        entry["recorded_m"], entry["recorded_deg"] = pose_error(recorded, t)
         if row.frame_id in refined_of:
-            p = refined_of[row.frame_id]
-            entry.update(refined_m=float(np.linalg.norm(p.center - t.center)), refined_deg=rotation_angle_deg(p.R @ t.R.T))
+            entry["refined_m"], entry["refined_deg"] = pose_error(refined_of[row.frame_id], t)
         rows.append(entry)
     return pd.DataFrame(rows)
 

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from ..camera import Pose, rotation_angle_deg
+from ..camera import Pose, pose_error
 from ..io import read_image, write_image, write_table
 from ..metrics import confusion, scores
 from ..preview import panel, sample_frames
@@ -39,8 +39,7 @@ def pose_errors(thermal: pd.DataFrame, stages: dict[str, dict[str, Pose]], surve
     for stage, poses in stages.items():
         for altitude, group in [*thermal.groupby("altitude_m"), ("all", thermal)]:
             ids = [f for f in group.frame_id if f in poses]
-            m = np.array([np.linalg.norm(poses[f].center - true[f].center) for f in ids])
-            d = np.array([rotation_angle_deg(poses[f].R @ true[f].R.T) for f in ids])
+            m, d = np.array([pose_error(poses[f], true[f]) for f in ids]).reshape(-1, 2).T
             rows.append(dict(poses=stage, altitude_m=str(altitude), frames=len(ids),
                              median_m=np.median(m), p90_m=np.percentile(m, 90),
                              median_deg=np.median(d), p90_deg=np.percentile(d, 90)))

@@ -15,7 +15,7 @@ from matplotlib.collections import PolyCollection
 import numpy as np
 import pandas as pd
 
-from ..camera import Camera, Pose, project, rotation_angle_deg, unproject
+from ..camera import Camera, Pose, pose_error, project, unproject
 from ..io import read_image, write_image, write_table
 from ..preview import depth_preview, overlay, panel, sample_frames, save_figure
 from ..survey import load_cameras, pose_of
@@ -63,9 +63,9 @@ def pose_errors(recorded: pd.DataFrame, poses_true: dict) -> pd.DataFrame:
     rows = []
     for r in recorded.itertuples(index=False):
         rec, tru = pose_of(r), poses_true[r.frame_id]
+        metres, degrees = pose_error(rec, tru)
         rows.append({"modality": r.modality, "altitude_m": r.altitude_m,
-                     "position_error_m": float(np.linalg.norm(rec.center - tru.center)),
-                     "rotation_error_deg": rotation_angle_deg(rec.R @ tru.R.T)})
+                     "position_error_m": metres, "rotation_error_deg": degrees})
     errors = pd.DataFrame(rows)
     return (errors.groupby(["modality", "altitude_m"], as_index=False)
             .agg(frames=("position_error_m", "size"),
