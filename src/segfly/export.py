@@ -13,15 +13,13 @@ pseudo labels fill the rest. The OccuFly ids of the pipeline become SegFly's at 
 from __future__ import annotations
 
 import logging
-import os
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from .cloud import read_ply, write_ply
-from .io import read_image, write_csv, write_label, write_parquet
+from .io import link, read_image, write_csv, write_label, write_parquet
 from .progress import Progress
 from .taxonomy import Taxonomy
 
@@ -29,21 +27,6 @@ log = logging.getLogger(__name__)
 
 MODALITY_DIRS = {"rgb": "RGB", "thermal": "thermal"}
 METADATA_COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "modality"]
-
-
-def place(source: Path, target: Path) -> None:
-    """``target`` as a hard link to ``source`` (a copy across file systems), replaced atomically.
-
-    Not through ``atomic_output``: its chmod would change the linked source's mode too.
-    """
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.tmp-link")
-    tmp.unlink(missing_ok=True)
-    try:
-        os.link(source, tmp)
-    except OSError:
-        shutil.copyfile(source, tmp)
-    os.replace(tmp, target)
 
 
 def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], rendered_dir: Path,
@@ -62,7 +45,7 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
         image = Path(alt) / "images" / f"{row.frame_id}{Path(row.image_path).suffix.lower()}"
         label = Path(alt) / "labels" / f"{row.frame_id}.png"
         source = manual.get(row.frame_id, rendered_dir / alt / f"{row.frame_id}.png")
-        place(Path(row.image_path), out_dir / image)
+        link(Path(row.image_path), out_dir / image)
         ids = taxonomy.to_segfly(read_image(source, grayscale=True))
         write_label(out_dir / label, ids)
         aligned = ""
@@ -70,7 +53,7 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
             aligned_source = aligned_dir / alt / f"{row.frame_id}.png"
             if aligned_source.exists():
                 aligned = Path(alt) / "RGB_aligned" / f"{row.frame_id}.png"
-                place(aligned_source, out_dir / aligned)
+                link(aligned_source, out_dir / aligned)
                 aligned = f"{scene}/{aligned}"
         rows.append({"file_name": f"{scene}/{image}", "label": f"{scene}/{label}", "RGB_aligned": aligned,
                      "scene": scene, "altitude": alt, "modality": modality, "frame_id": row.frame_id,

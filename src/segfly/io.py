@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -46,6 +47,24 @@ def atomic_output(path: str | Path):
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def link(source: str | Path, target: str | Path, symbolic: bool = False) -> None:
+    """``target`` as a link to ``source`` (hard, falling back to a copy across file systems; or
+    symbolic), replaced atomically. Not through :func:`atomic_output`: its chmod would change a hard-
+    linked source's mode too, and inputs are never modified."""
+    source, target = Path(source), Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.tmp-link")
+    tmp.unlink(missing_ok=True)
+    if symbolic:
+        os.symlink(source.resolve(), tmp)
+    else:
+        try:
+            os.link(source, tmp)
+        except OSError:
+            shutil.copyfile(source, tmp)
+    os.replace(tmp, target)
 
 
 def write_image(path: str | Path, image: np.ndarray, params: list[int] | None = None) -> None:

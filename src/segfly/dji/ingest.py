@@ -20,7 +20,6 @@ before) is listed in ``ingest_report.md`` with the reason; the rest of the folde
 from __future__ import annotations
 
 import logging
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +29,7 @@ import pandas as pd
 
 from ..camera import Camera, Pose
 from ..geodesy import EnuFrame
-from ..io import write_csv, write_table, write_yaml
+from ..io import link, write_csv, write_table, write_yaml
 from ..survey import FORMAT, IMAGE_SUFFIXES, poses_table, write_cameras
 from .metadata import ImageMetadata, MetadataError, read_metadata
 
@@ -163,7 +162,7 @@ def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
         R = rotation_from_gimbal(meta.xmp_float("GimbalYawDegree"), meta.xmp_float("GimbalPitchDegree"),
                                  meta.xmp_float("GimbalRollDegree"))
         image = Path("images") / modality / f"{level}m" / meta.path.name
-        _link(meta.path, out_dir / image)
+        link(meta.path, out_dir / image, symbolic=True)  # inputs are never copied or changed
         rows.append(dict(frame_id=meta.path.stem, modality=modality, altitude_m=int(level), image=str(image),
                          camera_id=camera_id, capture=capture, pair_id="",
                          timestamp_s=(meta.time - start).total_seconds() if meta.time and start else 0.0,
@@ -188,12 +187,3 @@ def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
              ", ".join(f"{cid}: {n}" for cid, n in table.camera_id.value_counts().items()), len(skipped))
     return report
 
-
-def _link(source: Path, target: Path) -> None:
-    """A symlink to the original image (inputs are never copied or changed)."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.tmp-link")
-    if tmp.is_symlink() or tmp.exists():
-        tmp.unlink()
-    os.symlink(source.resolve(), tmp)
-    os.replace(tmp, target)
