@@ -1,0 +1,48 @@
+# SLURM cluster runs: snakemake --profile profiles/slurm all
+# Needs the executor plugin (pip install snakemake-executor-plugin-slurm==2.8.0, pinned in
+# envs/requirements.txt). Each job is one sbatch submission; its threads become --cpus-per-task,
+# mem_mb --mem and runtime (minutes) -t. Rules size mem_mb/runtime from the scene (frames per
+# modality) where it matters; the per-rule values below override them on a cluster whose nodes are
+# bigger or whose queue limits are tighter. Set your partition (and account, unless the cluster
+# needs none) in default-resources.
+executor: slurm
+jobs: 100                      # jobs in the queue at once
+latency-wait: 60               # shared file systems show outputs late
+keep-going: true
+rerun-incomplete: true
+retries: 1                     # one resubmission, e.g. for a node that died
+printshellcmds: true
+show-failed-logs: true
+slurm-no-account: true         # remove and set slurm_account below where the cluster demands one
+slurm-logdir: logs/slurm       # sbatch's own output; the rules' log: files stay under logs/
+slurm-keep-successful-logs: false
+# Without slurmdbd, sacct (the default) has no job records: use `slurm-status-command: squeue`.
+
+default-resources:
+  slurm_partition: "batch"     # <- your partition
+  mem_mb: 2000
+  runtime: 30
+
+set-threads:
+  synth_survey: 8
+  sfm: 16
+  mvs: 16
+  import_reconstruction: 8
+  ingest: 4
+  lift_labels: 4
+  register_thermal: 4
+
+set-resources:
+  sfm:
+    runtime: 240
+  mvs:
+    runtime: 480
+  lift_labels:
+    mem_mb: 16000
+  register_thermal:
+    mem_mb: 16000
+  # Firefly training (issue 8) asks for a GPU: uncomment and name the GPU partition.
+  # train_firefly_rgb:
+  #   slurm_partition: "gpu"
+  #   gres: "gpu:1"
+  #   runtime: 720
