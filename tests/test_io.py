@@ -66,3 +66,13 @@ def test_tables_in_parquet_and_markdown(tmp_path):
     pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "t.parquet"), frame)
     assert (tmp_path / "t.md").read_text() == "| scene | accuracy |\n|---|---|\n| a | 0.912 |\n| b | 0.500 |\n"
     assert markdown_table(frame.iloc[:0]).startswith("| scene | accuracy |")
+
+
+def test_html_tables_page_heads_each_table_and_skips_empty_ones(tmp_path):
+    from segfly.io import write_html_tables
+    page = tmp_path / "tables.html"
+    write_html_tables(page, "scene <1>", {"ablation": pd.DataFrame({"setting": ["D"], "accuracy": [0.98765]}),
+                                          "empty": pd.DataFrame()})
+    text = page.read_text()
+    assert "<h1>scene &lt;1&gt;</h1>" in text and "<h2>ablation</h2>" in text and "0.988" in text
+    assert "empty" not in text

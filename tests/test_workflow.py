@@ -80,6 +80,14 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     assert len(pd.read_csv(dataset / "thermal" / "metadata.csv")) == (frames.modality == "thermal").sum()
     assert (dataset / "pointclouds" / "tiny_rgb.ply").exists() and (dataset / "statistics" / "sample_counts.md").exists()
     listing = pd.read_csv(root / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
+    panel = read_image(root / "results" / "tiny_rgb" / "evaluation" / "manual_vs_pseudo.jpg")
+    assert panel.shape[0] >= min(3, len(listing)) * 240 and panel.shape[1] > 4 * 300  # 4 tiles per source frame
+    assert "<h2>ablation</h2>" in (root / "results" / "tiny_rgb" / "evaluation" / "tables.html").read_text()
+    report = snakemake(root, "--report", "report.html")
+    assert report.returncode == 0, report.stderr[-2000:]
+    html = (root / "report.html").read_text()
+    for item in ("manual_vs_pseudo.jpg", "class_frequencies.png", "summary.html", "flight_plan.png", "tables.html"):
+        assert item in html, item
     assert len(list((root / "resources" / "annotations" / "tiny_rgb").glob("*.png"))) == len(listing)
 
     # Editing one scene's manual labels reruns that scene's lifting, rendering and evaluation only.
@@ -219,5 +227,5 @@ def test_conda_environment_pins_match_requirements():
             if line.strip() and not line.startswith("#")}
     env = yaml.safe_load((REPO / "envs" / "segfly.yaml").read_text())
     pip = next(d["pip"] for d in env["dependencies"] if isinstance(d, dict))
-    tools = {p for p in pins if p.split("==")[0] in ("snakemake", "pytest")}  # the driver's, not the jobs'
+    tools = {p for p in pins if p.split("==")[0] in ("snakemake", "snakemake-executor-plugin-slurm", "pytest")}  # the driver's, not the jobs'
     assert set(pip) == pins - tools

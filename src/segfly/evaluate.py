@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .io import read_image, write_table
+from .io import read_image, write_html_tables, write_image, write_table
 from .lift import LiftSettings, lift
 from .metrics import confusion, scores
+from .preview import panel
 from .progress import Progress
 from .render.semantic import RenderSettings, render_labels
 from .render.tiles import PointTiles
@@ -209,6 +210,33 @@ def class_frequency(d: SceneData) -> pd.DataFrame:
     return pd.concat([table, pd.DataFrame([mean])], ignore_index=True)
 
 
+def disagreement(manual: np.ndarray, pseudo: np.ndarray, unlabeled: int = 0) -> np.ndarray:
+    """Green where the two agree, red where both are labelled and differ, black where either is unlabeled."""
+    out = np.zeros(manual.shape + (3,), np.uint8)
+    both = (manual != unlabeled) & (pseudo != unlabeled)
+    out[both & (manual == pseudo)] = (40, 170, 60)
+    out[both & (manual != pseudo)] = (220, 30, 30)
+    return out
+
+
+def manual_vs_pseudo_panel(d: SceneData, path: Path, n: int = 3) -> None:
+    """One row per source frame (up to ``n``, spread over the list): image, manual label, the pseudo
+    label rendered into that view, and where they disagree."""
+    by_id = d.frames.set_index("frame_id")
+    picks = [d.source_ids[i] for i in np.linspace(0, len(d.source_ids) - 1, min(n, len(d.source_ids))).round().astype(int)]
+    rows = []
+    for frame_id, (_, _, manual) in zip(d.source_ids, d.sources):
+        if frame_id not in picks:
+            continue
+        row = by_id.loc[frame_id]
+        pseudo = read_image(d.rendered_dir / row.modality / f"{row.altitude_m}m" / f"{frame_id}.png", True)
+        manual_s, pseudo_s = d.taxonomy.to_segfly(manual), d.taxonomy.to_segfly(pseudo)
+        rows.append([read_image(row.image_path), d.taxonomy.colorize(manual), d.taxonomy.colorize(pseudo),
+                     disagreement(manual_s, pseudo_s)])
+    if rows:
+        write_image(path, panel(rows))
+
+
 def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.ndarray | None = None,
                    tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20,
                    oracle: SceneData | None = None) -> dict[str, pd.DataFrame]:
@@ -225,4 +253,6 @@ def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.nda
     for name, table in tables.items():
         if not table.empty:
             write_table(out_dir / name, table.assign(scene=scene)[["scene", *table.columns]])
+    write_html_tables(out_dir / "tables.html", f"{scene}: evaluation", tables)
+    manual_vs_pseudo_panel(d, out_dir / "manual_vs_pseudo.jpg")
     return tables

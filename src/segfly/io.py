@@ -9,6 +9,7 @@ Images are RGB in memory; OpenCV's BGR order stays inside this module.
 from __future__ import annotations
 
 import contextlib
+import html
 import os
 import shutil
 import tempfile
@@ -136,6 +137,15 @@ def markdown_table(frame: pd.DataFrame, floatfmt: str = "{:.3f}") -> str:
     rule = "|" + "|".join("---" for _ in frame.columns) + "|"
     rows = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
     return "\n".join([header, rule, *rows]) + "\n"
+
+
+def write_html_tables(path: str | Path, title: str, tables: dict[str, pd.DataFrame]) -> None:
+    """One HTML page of headed tables (what ``snakemake --report`` shows of the Markdown tables)."""
+    parts = [f"<h2>{html.escape(name)}</h2>\n" + table.to_html(index=False, float_format="{:.3f}".format, border=0)
+             for name, table in tables.items() if table is not None and not table.empty]
+    style = "table{border-collapse:collapse;font:13px sans-serif}td,th{padding:2px 8px;border-bottom:1px solid #ddd}"
+    write_text(path, f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+                     f"<style>{style}</style></head><body><h1>{html.escape(title)}</h1>\n" + "\n".join(parts) + "</body></html>\n")
 
 
 def write_table(path_stem: str | Path, frame: pd.DataFrame) -> None:

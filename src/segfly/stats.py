@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from .export import MODALITY_DIRS
-from .io import read_image, write_parquet, write_table, write_text, write_yaml
+from .io import read_image, write_html_tables, write_parquet, write_table, write_text, write_yaml
 from .preview import save_figure
 from .taxonomy import Taxonomy
 
@@ -109,7 +109,10 @@ def write_statistics(exported: pd.DataFrame, manifests: pd.DataFrame, root: str 
     frequencies = class_frequencies(frames, root, taxonomy)
     write_table(out_dir / "class_frequencies", frequencies)
     frequency_chart(frequencies, out_dir / "class_frequencies.png")
-    write_table(out_dir / "sample_counts", sample_counts(frames))
+    counts = sample_counts(frames)
+    write_table(out_dir / "sample_counts", counts)
+    write_html_tables(out_dir / "tables.html", "Dataset statistics",
+                      {"sample counts": counts, "class frequencies (%)": frequencies})
     normalisation = thermal_normalisation(frames, root)
     write_yaml(out_dir / "thermal_normalisation.yaml", normalisation)
     log.info("dataset: %d frames; thermal normalisation %s", len(frames), normalisation)

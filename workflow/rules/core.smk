@@ -164,7 +164,8 @@ rule evaluate_scene:
         rendered=rendered_targets,
         survey=survey_dir,
     output:
-        directory("results/{scene}/evaluation"),
+        report(directory("results/{scene}/evaluation"), patterns=["{name}.html", "{name}.jpg"],
+               caption="../report/evaluation.rst", category="Evaluation", subcategory="{scene}"),
     params:
         labels_dir=labels_dir,
         lift={k: v for k, v in config["lift"].items() if k != "class_prior"},
@@ -195,6 +196,7 @@ rule evaluation_summary:
     output:
         "results/evaluation/transfer.md",
         "results/evaluation/transfer.parquet",
+        html=report("results/evaluation/summary.html", caption="../report/summary.rst", category="Evaluation"),
     conda:
         CONDA_ENV
     log:

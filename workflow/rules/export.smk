@@ -51,7 +51,8 @@ rule dataset_statistics:
         frames=expand("results/{scene}/frames.parquet", scene=CORE.index),
         exports=export_dirs(),
     output:
-        statistics=directory("results/dataset/statistics"),
+        statistics=report(directory("results/dataset/statistics"), patterns=["{name}.html", "{name}.png"],
+                          caption="../report/statistics.rst", category="Dataset"),
         metadata=expand("results/dataset/{mdir}/metadata.csv", mdir=sorted({Path(d).parent.name for d in export_dirs()})),
     params:
         taxonomy=config["taxonomy"],

@@ -5,7 +5,8 @@ rule previews:
     input:
         frames="results/{scene}/frames.parquet",
     output:
-        directory("results/{scene}/previews"),
+        report(directory("results/{scene}/previews"), patterns=["{name}.png", "{name}.jpg"],
+               caption="../report/previews.rst", category="Scenes", subcategory="{scene}"),
     params:
         taxonomy=config["taxonomy"],
         frames_per_altitude=config["previews"]["frames_per_altitude"],

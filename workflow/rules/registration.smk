@@ -74,7 +74,8 @@ rule evaluate_registration:
         cameras="results/{scene}/registration/cameras.yaml",
         survey=survey_dir,
     output:
-        directory("results/{scene}/registration/evaluation"),
+        report(directory("results/{scene}/registration/evaluation"), patterns=["checks/{name}.png"],
+               caption="../report/registration.rst", category="Registration", subcategory="{scene}"),
     params:
         frames_per_altitude=config["registration"]["evaluation_frames"],
         check_frames=config["registration"]["check_frames"],

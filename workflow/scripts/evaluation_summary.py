@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.io import write_table
+from segfly.io import write_html_tables, write_table
 from segfly.logs import logging_to
 
 
@@ -18,7 +18,8 @@ def gather(paths):
 with logging_to(snakemake.log[0]):
     out = Path(snakemake.output[0]).parent
     evaluations = [Path(d) for d in snakemake.input.evaluations]
-    write_table(out / "transfer", gather([d / "transfer.parquet" for d in evaluations]))
+    tables = {"transfer": gather([d / "transfer.parquet" for d in evaluations])}
+    write_table(out / "transfer", tables["transfer"])
     # Written beside transfer when the scenes have them (compare_oracle, reconstruction, registration).
     registrations = [Path(d) for d in snakemake.input.registrations]
     for name, table in (("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
@@ -27,3 +28,5 @@ with logging_to(snakemake.log[0]):
                         ("registration_poses", gather([d / "poses.parquet" for d in registrations]))):
         if table is not None:
             write_table(out / name, table)
+            tables[name] = table
+    write_html_tables(snakemake.output.html, "Evaluation: all scenes", tables)
