@@ -145,15 +145,66 @@ def bench_ingest(n_images: int = 1000) -> dict:
     return {"images": n_images, "read": len(metas), "skipped": len(skipped), "seconds": round(seconds, 2)}
 
 
+def _dry_run(project: Path) -> dict:
+    import re
+    import subprocess
+    import sys
+
+    snakefile = Path(__file__).resolve().parents[2] / "Snakefile"
+    start = time.perf_counter()
+    run = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--snakefile", str(snakefile), "--directory",
+                          str(project), "all"], capture_output=True, text=True)
+    seconds = time.perf_counter() - start
+    if run.returncode != 0:
+        raise RuntimeError(f"dry run of {project} failed:\n{run.stderr[-2000:]}")
+    total = re.search(r"^total\s+(\d+)", run.stdout, re.M)
+    return {"seconds": round(seconds, 2), "jobs": int(total.group(1)) if total else 0}
+
+
+def bench_dag(frames: int = 5000) -> dict:
+    """Dry runs (a fresh project, nothing built): the default config, and one synthetic RGB-T scene whose
+    world is scaled until its survey has about ``frames`` frames."""
+    import shutil
+    import tempfile
+
+    import yaml
+
+    repo = Path(__file__).resolve().parents[2]
+    defaults = yaml.safe_load((repo / "config" / "config.yaml").read_text())
+    size = 100.0
+    while SynthConfig(**{**_synth_keys(defaults), "size_m": size, "thermal": True}).frame_count() < frames:
+        size *= 1.05
+    scaled = SynthConfig(**{**_synth_keys(defaults), "size_m": round(size), "thermal": True})
+    figures = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, config, sheet in (
+                ("default", defaults, (repo / "config" / "scenes.tsv").read_text()),
+                (f"one_scene_{scaled.frame_count()}_frames",
+                 {**defaults, "synthetic": {**defaults["synthetic"], "size_m": round(size), "scenes": {}}},
+                 "scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\nbig\t\trgbt\t1\ttrain\tsummer\trural\n")):
+            project = Path(tmp) / name
+            (project / "config").mkdir(parents=True)
+            shutil.copy(repo / "config" / "taxonomy.yaml", project / "config")
+            (project / "config" / "scenes.tsv").write_text(sheet)
+            (project / "config" / "config.yaml").write_text(yaml.safe_dump(config))
+            figures[name] = _dry_run(project)
+    return figures
+
+
+def _synth_keys(config: dict) -> dict:
+    return {k: v for k, v in config["synthetic"].items() if k != "scenes"}
+
+
 def main(argv=None) -> None:
     import json
 
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp", "ingest"], default="all")
+    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp", "ingest", "dag"], default="all")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
     parser.add_argument("--width", type=int, default=4000, help="render: image width")
     parser.add_argument("--height", type=int, default=3000, help="render: image height")
+    parser.add_argument("--frames", type=int, default=5000, help="dag: frames of the scaled scene")
     args = parser.parse_args(argv)
     if args.what in ("all", "camera"):
         bench_projection(args.repeats)
@@ -165,6 +216,8 @@ def main(argv=None) -> None:
         print(json.dumps(bench_warp(args.repeats), indent=2))
     if args.what in ("all", "ingest"):
         print(json.dumps(bench_ingest(), indent=2))
+    if args.what in ("all", "dag"):
+        print(json.dumps(bench_dag(args.frames), indent=2))
 
 
 if __name__ == "__main__":

@@ -87,6 +87,13 @@ class SynthConfig:
             reach = max(reach, np.tan(half_angle + np.radians(self.tilt_deg + 3 * self.attitude_jitter_deg)))
         return float(np.ceil(1.1 * max(self.altitudes_m) * reach + 5.0))
 
+    def frame_count(self) -> int:
+        """Frames the survey will have (RGB, and as many thermal twins), without rendering any."""
+        rgb = self.cameras()["rgb"]
+        n = sum(len(lawnmower(self.size_m, a, rgb, self.forward_overlap, self.side_overlap, self.speed_mps))
+                for a in self.altitudes_m)
+        return n * (2 if self.thermal else 1)
+
     def cameras(self) -> dict[str, Camera]:
         cams = {"rgb": Camera.from_dict(self.rgb_camera, "rgb")}
         if self.thermal:
