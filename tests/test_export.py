@@ -8,6 +8,7 @@ import yaml
 from segfly.cloud import read_ply, write_ply
 from segfly.export import METADATA_COLUMNS, export_cloud, export_frames, write_metadata
 from segfly.io import read_image, write_image, write_label
+from segfly.logs import FrameError
 from segfly.stats import split_lists, write_statistics
 
 ROCK, GROUND_OBSTACLE, GRASS = 5, 9, 6  # OccuFly ids; SegFly merges rock into ground obstacle
@@ -63,6 +64,13 @@ def test_export_keeps_manual_labels_maps_to_segfly_and_links_images(scene, taxon
     assert counts[["modality", "manual", "pseudo"]].values.tolist() == [["rgb", 1, 0], ["thermal", 0, 1]]
     assert (stats / "splits" / "thermal_val.txt").read_text() == "demo/40m/images/th_0.png\n"  # val = test
     assert (stats / "class_frequencies.png").stat().st_size > 0
+
+
+def test_a_frame_whose_label_is_missing_names_itself(scene, taxonomy):
+    root, frames = scene
+    (root / "labels" / "thermal" / "40m" / "th_0.png").unlink()
+    with pytest.raises(FrameError, match=r"^frame th_0: export failed: .*th_0\.png"):
+        export_frames(frames, "thermal", {}, root / "labels" / "thermal", None, taxonomy, root / "dataset" / "thermal" / "demo")
 
 
 def test_split_lists_follow_the_scene_sheet():

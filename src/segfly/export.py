@@ -20,6 +20,7 @@ import pandas as pd
 
 from .cloud import read_ply, write_ply
 from .io import link, read_image, write_csv, write_label, write_parquet
+from .logs import naming_frame
 from .progress import Progress
 from .taxonomy import Taxonomy
 
@@ -41,24 +42,25 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
     batch = frames[frames.modality == modality]
     rows, progress = [], Progress(f"export {scene} {modality}", len(batch), log)
     for row in batch.itertuples(index=False):
-        alt = f"{row.altitude_m}m"
-        image = Path(alt) / "images" / f"{row.frame_id}{Path(row.image_path).suffix.lower()}"
-        label = Path(alt) / "labels" / f"{row.frame_id}.png"
-        source = manual.get(row.frame_id, rendered_dir / alt / f"{row.frame_id}.png")
-        link(Path(row.image_path), out_dir / image)
-        ids = taxonomy.to_segfly(read_image(source, grayscale=True))
-        write_label(out_dir / label, ids)
-        aligned = ""
-        if aligned_dir is not None:
-            aligned_source = aligned_dir / alt / f"{row.frame_id}.png"
-            if aligned_source.exists():
-                aligned = Path(alt) / "RGB_aligned" / f"{row.frame_id}.png"
-                link(aligned_source, out_dir / aligned)
-                aligned = f"{scene}/{aligned}"
-        rows.append({"file_name": f"{scene}/{image}", "label": f"{scene}/{label}", "RGB_aligned": aligned,
-                     "scene": scene, "altitude": alt, "modality": modality, "frame_id": row.frame_id,
-                     "label_source": "manual" if row.frame_id in manual else "pseudo",
-                     "unlabeled_fraction": float((ids == 0).mean())})
+        with naming_frame(row.frame_id, "export"):
+            alt = f"{row.altitude_m}m"
+            image = Path(alt) / "images" / f"{row.frame_id}{Path(row.image_path).suffix.lower()}"
+            label = Path(alt) / "labels" / f"{row.frame_id}.png"
+            source = manual.get(row.frame_id, rendered_dir / alt / f"{row.frame_id}.png")
+            link(Path(row.image_path), out_dir / image)
+            ids = taxonomy.to_segfly(read_image(source, grayscale=True))
+            write_label(out_dir / label, ids)
+            aligned = ""
+            if aligned_dir is not None:
+                aligned_source = aligned_dir / alt / f"{row.frame_id}.png"
+                if aligned_source.exists():
+                    aligned = Path(alt) / "RGB_aligned" / f"{row.frame_id}.png"
+                    link(aligned_source, out_dir / aligned)
+                    aligned = f"{scene}/{aligned}"
+            rows.append({"file_name": f"{scene}/{image}", "label": f"{scene}/{label}", "RGB_aligned": aligned,
+                         "scene": scene, "altitude": alt, "modality": modality, "frame_id": row.frame_id,
+                         "label_source": "manual" if row.frame_id in manual else "pseudo",
+                         "unlabeled_fraction": float((ids == 0).mean())})
         progress.step()
     table = pd.DataFrame(rows)
     write_parquet(out_dir / "frames.parquet", table)

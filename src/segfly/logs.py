@@ -10,6 +10,21 @@ from pathlib import Path
 FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
+class FrameError(RuntimeError):
+    """A per-frame step failed; the message starts with the frame."""
+
+
+@contextlib.contextmanager
+def naming_frame(frame_id: str, step: str):
+    """Re-raise any error of one frame's ``step`` as a FrameError that names the frame."""
+    try:
+        yield
+    except FrameError:
+        raise
+    except Exception as err:
+        raise FrameError(f"frame {frame_id}: {step} failed: {type(err).__name__}: {err}") from err
+
+
 @contextlib.contextmanager
 def logging_to(path: str | Path | None = None, level: int = logging.INFO):
     """Send log records to stderr and, if given, to ``path``; log any exception before it propagates."""
@@ -21,7 +36,7 @@ def logging_to(path: str | Path | None = None, level: int = logging.INFO):
     try:
         yield logging.getLogger("segfly")
     except Exception as err:
-        logging.getLogger("segfly").error("%s", err)
+        logging.getLogger("segfly").error("%s%s", err, f" (log: {path})" if path else "")
         raise
     finally:
         for h in handlers:

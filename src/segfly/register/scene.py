@@ -11,6 +11,7 @@ import pandas as pd
 
 from ..camera import Camera, Pose, rotation_angle_deg
 from ..io import markdown_table, read_image, write_image, write_parquet, write_table, write_yaml
+from ..logs import naming_frame
 from ..manifest import pose_table
 from ..progress import Progress
 from ..render.tiles import PointTiles
@@ -84,16 +85,17 @@ def write_aligned(points: np.ndarray, frames: pd.DataFrame, batch: pd.DataFrame,
         if frame_id not in pairs:
             log.warning("%s: no RGB twin in the scene; no RGB_aligned image", frame_id)
             continue
-        rgb = read_image(image_of[pair_of[frame_id]])
-        try:
-            aligned = apply(rgb, warp_maps(method, points, pairs[frame_id], tiles))
-        except ValueError as err:  # no cloud in the thermal view (beyond the reconstructed scene)
-            log.warning("%s: %s; its RGB_aligned image is black", frame_id, err)
-            camera = pairs[frame_id].thermal_camera
-            aligned = np.zeros((camera.height, camera.width, 3), np.uint8)
-        write_image(out_dir / f"{frame_id}.png", aligned)
-        rows.append({"frame_id": frame_id, "rgb_frame_id": pair_of[frame_id],
-                     "valid_fraction": float((aligned.max(axis=-1) > 0).mean())})
+        with naming_frame(frame_id, "RGB_aligned"):
+            rgb = read_image(image_of[pair_of[frame_id]])
+            try:
+                aligned = apply(rgb, warp_maps(method, points, pairs[frame_id], tiles))
+            except ValueError as err:  # no cloud in the thermal view (beyond the reconstructed scene)
+                log.warning("%s: %s; its RGB_aligned image is black", frame_id, err)
+                camera = pairs[frame_id].thermal_camera
+                aligned = np.zeros((camera.height, camera.width, 3), np.uint8)
+            write_image(out_dir / f"{frame_id}.png", aligned)
+            rows.append({"frame_id": frame_id, "rgb_frame_id": pair_of[frame_id],
+                         "valid_fraction": float((aligned.max(axis=-1) > 0).mean())})
         progress.step()
     table = pd.DataFrame(rows, columns=["frame_id", "rgb_frame_id", "valid_fraction"])
     write_parquet(out_dir / "aligned.parquet", table)

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from ..io import write_image, write_label, write_parquet
+from ..logs import naming_frame
 from ..progress import Progress
 from ..taxonomy import Taxonomy
 from .semantic import RenderSettings, render_labels
@@ -25,9 +26,10 @@ def render_frames(points: np.ndarray, labels: np.ndarray, frames: pd.DataFrame, 
     rows = []
     progress = Progress(f"render {len(frames)} frames", len(frames), log)
     for row in frames.itertuples(index=False):
-        rendered, _ = render_labels(points, labels, poses[row.frame_id], cameras[row.camera_id], settings, tiles)
-        write_label(out_dir / f"{row.frame_id}.png", rendered)
-        write_image(out_dir / "previews" / f"{row.frame_id}.png", taxonomy.colorize(rendered))
+        with naming_frame(row.frame_id, "rendering"):
+            rendered, _ = render_labels(points, labels, poses[row.frame_id], cameras[row.camera_id], settings, tiles)
+            write_label(out_dir / f"{row.frame_id}.png", rendered)
+            write_image(out_dir / "previews" / f"{row.frame_id}.png", taxonomy.colorize(rendered))
         rows.append({"frame_id": row.frame_id, "labelled_fraction": float((rendered != 0).mean())})
         if rows[-1]["labelled_fraction"] == 0.0:
             log.warning("%s: no point of the cloud in view; its label map is all unlabeled (0)", row.frame_id)
