@@ -1,5 +1,6 @@
 # Two commands do all set-up on a fresh Debian machine with Python 3.11:
 #   make test   create .venv if missing (system library included), install, run the test suite
+#               (the environment includes the Firefly extra, envs/firefly.txt: PyTorch's CPU build)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
 PYTHON ?= python3.11
 VENV   := .venv
@@ -32,10 +33,10 @@ system-deps:
 	  $$SUDO apt-get update -q && $$SUDO apt-get install -y -q $$missing; \
 	fi
 
-$(STAMP): envs/requirements.txt pyproject.toml | system-deps
+$(STAMP): envs/requirements.txt envs/firefly.txt pyproject.toml | system-deps
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q --upgrade pip
-	$(VENV)/bin/python -m pip install -q -r envs/requirements.txt
+	$(VENV)/bin/python -m pip install -q -r envs/firefly.txt
 	$(VENV)/bin/python -m pip install -q --no-deps -e .
 	touch $@
 

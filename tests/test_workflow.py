@@ -221,11 +221,23 @@ def test_the_default_profile_plans_the_build(tmp_path):
     assert re.search(r"synth_survey\s+2\n", plan.stdout), plan.stdout
 
 
-def test_conda_environment_pins_match_requirements():
-    """envs/segfly.yaml (for --sdm conda) lists exactly the pins of envs/requirements.txt."""
-    pins = {line.strip() for line in (REPO / "envs" / "requirements.txt").read_text().splitlines()
-            if line.strip() and not line.startswith("#")}
-    env = yaml.safe_load((REPO / "envs" / "segfly.yaml").read_text())
-    pip = next(d["pip"] for d in env["dependencies"] if isinstance(d, dict))
-    tools = {p for p in pins if p.split("==")[0] in ("snakemake", "snakemake-executor-plugin-slurm", "pytest")}  # the driver's, not the jobs'
-    assert set(pip) == pins - tools
+def _pins(name: str) -> set[str]:
+    """Pins of envs/<name>, following ``-r`` includes."""
+    pins = set()
+    for line in (REPO / "envs" / name).read_text().splitlines():
+        line = line.strip()
+        if line.startswith("-r "):
+            pins |= _pins(line[3:])
+        elif line and not line.startswith("#"):
+            pins.add(line)
+    return pins
+
+
+@pytest.mark.parametrize("conda, pip", [("segfly.yaml", "requirements.txt"), ("firefly.yaml", "firefly.txt")])
+def test_conda_environment_pins_match_requirements(conda, pip):
+    """envs/*.yaml (for --sdm conda) list exactly the pins of the pip files, less the driver's tools."""
+    pins = _pins(pip)
+    env = yaml.safe_load((REPO / "envs" / conda).read_text())
+    listed = next(d["pip"] for d in env["dependencies"] if isinstance(d, dict))
+    tools = {p for p in pins if p.split("==")[0] in ("snakemake", "snakemake-executor-plugin-slurm", "pytest")}
+    assert set(listed) == pins - tools

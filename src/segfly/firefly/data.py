@@ -1,0 +1,118 @@
+"""Frames of a dataset in SegFly's published layout, as training samples.
+
+Reads ``<root>/<RGB|thermal>/metadata.csv`` (``file_name, label, RGB_aligned, scene, altitude,
+modality``; paths relative to that folder), the split lists ``<root>/statistics/splits/<DIR>_<split>.txt``
+(or a ``split`` column of metadata.csv), and, for the manual-labels regime, ``label_source`` from
+``<root>/statistics/frames.parquet``: the same files our export writes and SegFly's download has.
+Images are resized to the training size (a multiple of the patch); labels stay at full size for
+evaluation and are resized (nearest) for training. Targets are the index of the SegFly class id in
+``class_ids`` (the taxonomy's SegFly classes, in order); unlabeled and unknown ids are IGNORE.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import torch
+import yaml
+from torch.utils.data import Dataset
+
+from ..io import read_image
+
+IGNORE = 255
+MODALITY_DIRS = {"rgb": "RGB", "thermal": "thermal"}
+IMAGENET_MEAN, IMAGENET_STD = np.array([0.485, 0.456, 0.406]), np.array([0.229, 0.224, 0.225])
+
+
+def _split_files(root: Path, modality: str, split: str, metadata: pd.DataFrame) -> set[str]:
+    listing = root / "statistics" / "splits" / f"{MODALITY_DIRS[modality]}_{split}.txt"
+    if listing.exists():
+        return set(listing.read_text().split())
+    if "split" in metadata:
+        return set(metadata.file_name[metadata.split == split])
+    raise FileNotFoundError(f"{listing}: no split list (and {root / MODALITY_DIRS[modality] / 'metadata.csv'} "
+                            f"has no split column); the dataset_statistics rule writes these lists")
+
+
+def dataset_frames(root: str | Path, modality: str, split: str, labels: str = "pseudo") -> pd.DataFrame:
+    """Rows of metadata.csv in ``split``; ``labels='manual'`` keeps the manually labelled frames only."""
+    root = Path(root)
+    path = root / MODALITY_DIRS[modality] / "metadata.csv"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no metadata.csv; is {root} a dataset in SegFly's layout?")
+    metadata = pd.read_csv(path, keep_default_na=False)
+    missing = {"file_name", "label", "RGB_aligned"} - set(metadata.columns)
+    if missing:
+        raise ValueError(f"{path}: columns {sorted(missing)} missing")
+    frames = metadata[metadata.file_name.isin(_split_files(root, modality, split, metadata))]
+    if labels == "manual":
+        manifest = root / "statistics" / "frames.parquet"
+        if not manifest.exists():
+            raise FileNotFoundError(f"{manifest}: the manual-labels regime needs label_source per frame")
+        manual = pd.read_parquet(manifest, columns=["file_name", "label_source"])
+        frames = frames[frames.file_name.isin(manual.file_name[manual.label_source == "manual"])]
+    elif labels != "pseudo":
+        raise ValueError(f"labels must be 'manual' or 'pseudo', not {labels!r}")
+    return frames.reset_index(drop=True)
+
+
+def thermal_normalisation(root: str | Path) -> tuple[float, float]:
+    """Mean and std (of pixel / 255) from the statistics stage."""
+    path = Path(root) / "statistics" / "thermal_normalisation.yaml"
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: thermal inputs are normalised by the dataset's mean/std; run dataset_statistics")
+    values = yaml.safe_load(path.read_text())
+    return float(values["mean"]), max(float(values["std"]), 1e-6)
+
+
+def to_tensor(image: np.ndarray, size: tuple[int, int], mean, std) -> torch.Tensor:
+    """(H, W[, 3]) uint8 -> (3, h, w) float, resized to ``size`` (h, w) and normalised."""
+    resized = cv2.resize(image, (size[1], size[0]), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+    if resized.ndim == 2:
+        resized = np.repeat(resized[..., None], 3, axis=2)
+    return torch.from_numpy(((resized - mean) / std).astype(np.float32).transpose(2, 0, 1))
+
+
+def class_lut(class_ids) -> np.ndarray:
+    """256-entry table: SegFly class id -> its index in ``class_ids``; every other id -> IGNORE."""
+    lut = np.full(256, IGNORE, np.int64)
+    lut[np.asarray(class_ids)] = np.arange(len(class_ids))
+    return lut
+
+
+class SegFlyFrames(Dataset):
+    """``{"image", "target", "full_target", "aligned"?, "name"}`` per frame of one modality and split."""
+
+    def __init__(self, root: str | Path, modality: str, split: str, size: tuple[int, int], class_ids,
+                 labels: str = "pseudo", with_aligned: bool = False):
+        self.root, self.modality, self.size = Path(root), modality, tuple(size)
+        self.lut = class_lut(class_ids)
+        self.frames = dataset_frames(root, modality, split, labels)
+        self.folder = self.root / MODALITY_DIRS[modality]
+        self.with_aligned = with_aligned
+        if with_aligned and (self.frames.RGB_aligned == "").any():
+            names = self.frames.file_name[self.frames.RGB_aligned == ""].tolist()
+            raise ValueError(f"{self.folder / 'metadata.csv'}: {len(names)} thermal frames have no RGB_aligned "
+                             f"image (e.g. {names[:3]}); registration did not run for their scene")
+        self.mean, self.std = (thermal_normalisation(root) if modality == "thermal" else (IMAGENET_MEAN, IMAGENET_STD))
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def __getitem__(self, index: int) -> dict:
+        row = self.frames.iloc[index]
+        image = read_image(self.folder / row.file_name, grayscale=self.modality == "thermal")
+        label = read_image(self.folder / row.label, grayscale=True)
+        if label.shape[:2] != image.shape[:2]:
+            raise ValueError(f"{self.folder / row.label}: label {label.shape[1]}x{label.shape[0]} px but its image "
+                             f"{row.file_name} is {image.shape[1]}x{image.shape[0]} px")
+        small = cv2.resize(label, (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)
+        sample = {"image": to_tensor(image, self.size, self.mean, self.std), "target": torch.from_numpy(self.lut[small]),
+                  "full_target": torch.from_numpy(self.lut[label]), "name": row.file_name}
+        if self.with_aligned:
+            aligned = read_image(self.folder / row.RGB_aligned)
+            sample["aligned"] = to_tensor(aligned, self.size, IMAGENET_MEAN, IMAGENET_STD)
+        return sample

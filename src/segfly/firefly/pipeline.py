@@ -1,0 +1,152 @@
+"""The Firefly stages as the workflow runs them: each reads the dataset (SegFly layout) and the
+previous stage's ``model.pt``, trains, and writes ``model.pt``, ``metrics.csv``, ``report.md``.
+
+Thermal regimes (the paper's Table 6): ``scratch`` (fresh thermal head, no Rein), ``pretrained``
+(thermal head copied from the RGB head, no Rein), ``adapted`` (stage (ii)'s Rein, then the copied
+head with Rein: Firefly-RGB-T). RGB regimes (Table 5): ``manual`` (the manually labelled frames
+only) and ``pseudo`` (every frame of the split).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from ..io import markdown_table, write_table, write_text
+from ..metrics import scores
+from ..taxonomy import Taxonomy
+from .data import SegFlyFrames
+from .model import Firefly, load_model, parameter_counts, save_model
+from .train import TrainSettings, _loader, evaluate, run_stage
+from .vit import VitConfig, find_checkpoint, load_encoder
+
+log = logging.getLogger(__name__)
+THERMAL_REGIMES = ("scratch", "pretrained", "adapted")  # "fusion" (train_fusion) is evaluated beside them
+
+
+@dataclasses.dataclass
+class FireflyConfig:
+    class_ids: tuple[int, ...]               # the SegFly class ids, in order (taxonomy.segfly_classes)
+    encoder: str = "dinov3_vitb16"          # or "tiny" (random weights; tests and the smoke target)
+    encoder_checkpoint: str | None = None   # None: torch.hub's cache (see vit.find_checkpoint)
+    image_size: tuple[int, int] = (448, 592)  # (h, w) of training inputs, multiples of 16
+    thermal_train_split: str = "train"
+    fusion: bool = False
+    train: TrainSettings = dataclasses.field(default_factory=TrainSettings)
+
+    @classmethod
+    def from_dict(cls, values: dict, taxonomy: Taxonomy) -> FireflyConfig:
+        values = dict(values)
+        train = TrainSettings(**values.pop("train", {}))
+        if "image_size" in values:
+            values["image_size"] = tuple(values["image_size"])
+        return cls(class_ids=tuple(c.id for c in taxonomy.segfly_classes), train=train, **values)
+
+    def new_model(self) -> Firefly:
+        if self.encoder == "tiny":
+            torch.manual_seed(self.train.seed)
+            return Firefly(load_encoder(VitConfig.tiny(), pretrained=False), fusion=self.fusion)
+        if self.encoder != "dinov3_vitb16":
+            raise ValueError(f"firefly.encoder must be dinov3_vitb16 or tiny, not {self.encoder!r}")
+        return Firefly(load_encoder(VitConfig.vitb16(), self.encoder_checkpoint), fusion=self.fusion)
+
+    @property
+    def saved_checkpoint(self) -> str | None:
+        """What save_model records for the encoder (None: its weights go into model.pt)."""
+        return None if self.encoder == "tiny" else str(self.encoder_checkpoint or find_checkpoint(None))
+
+
+def _frames(root, modality, split, cfg: FireflyConfig, labels="pseudo", aligned=False) -> SegFlyFrames:
+    return SegFlyFrames(root, modality, split, cfg.image_size, cfg.class_ids, labels, with_aligned=aligned)
+
+
+def _finish(model: Firefly, stage: str, best: dict, cfg: FireflyConfig, out_dir: Path) -> dict:
+    save_model(model, out_dir / "model.pt", cfg.saved_checkpoint)
+    counts = parameter_counts(model)
+    table = pd.DataFrame([{"stage": stage, **best, **{f"params_{k}": v for k, v in counts.items()}}])
+    write_text(out_dir / "report.md", f"# Firefly: {stage}\n\n" + markdown_table(table))
+    return best
+
+
+def train_rgb(root, out_dir, cfg: FireflyConfig, labels: str = "pseudo") -> dict:
+    """Stage (i): the RGB head on RGB labels (``labels``: pseudo | manual)."""
+    out_dir = Path(out_dir)
+    model = cfg.new_model()
+    best = run_stage(model, "rgb", _frames(root, "rgb", "train", cfg, labels), _frames(root, "rgb", "val", cfg),
+                     cfg.train, out_dir, cfg.class_ids)
+    return _finish(model, f"rgb ({labels} labels)", best, cfg, out_dir)
+
+
+def adapt_rgbt(root, rgb_dir, out_dir, cfg: FireflyConfig) -> dict:
+    """Stage (ii): Rein aligns thermal features to the RGB ones on registered pairs (no labels)."""
+    out_dir = Path(out_dir)
+    model = load_model(Path(rgb_dir) / "model.pt", thermal_rein=True, fusion=cfg.fusion)
+    pairs = _frames(root, "thermal", cfg.thermal_train_split, cfg, aligned=True)
+    best = run_stage(model, "adapt", pairs, _frames(root, "thermal", "val", cfg), cfg.train, out_dir, cfg.class_ids)
+    return _finish(model, "RGB-T adaptation", best, cfg, out_dir)
+
+
+def finetune_thermal(root, init_dir, out_dir, cfg: FireflyConfig, regime: str = "adapted") -> dict:
+    """Stage (iii) in one of THERMAL_REGIMES; ``init_dir`` is stage (ii)'s folder for ``adapted``,
+    stage (i)'s otherwise."""
+    if regime not in THERMAL_REGIMES:
+        raise ValueError(f"thermal regime must be one of {THERMAL_REGIMES}, not {regime!r}")
+    out_dir = Path(out_dir)
+    model = load_model(Path(init_dir) / "model.pt", thermal_rein=regime == "adapted")
+    if regime != "scratch":
+        model.init_thermal_head()
+    stage = "thermal"
+    train = _frames(root, "thermal", cfg.thermal_train_split, cfg)
+    best = run_stage(model, stage, train, _frames(root, "thermal", "val", cfg), cfg.train, out_dir, cfg.class_ids)
+    return _finish(model, f"thermal ({regime})", best, cfg, out_dir)
+
+
+def train_fusion(root, adapt_dir, out_dir, cfg: FireflyConfig) -> dict:
+    """The fusion variant: RGB_aligned (plain encoder) and thermal (encoder + stage (ii)'s Rein)
+    features concatenated before a new head; the head and Rein train on thermal labels."""
+    out_dir = Path(out_dir)
+    model = load_model(Path(adapt_dir) / "model.pt", thermal_rein=True, fusion=True)
+    train = _frames(root, "thermal", cfg.thermal_train_split, cfg, aligned=True)
+    best = run_stage(model, "fusion", train, _frames(root, "thermal", "val", cfg, aligned=True), cfg.train, out_dir,
+                     cfg.class_ids)
+    return _finish(model, "thermal (fusion)", best, cfg, out_dir)
+
+
+def _score_rows(model, how, dataset, cfg: FireflyConfig, taxonomy: Taxonomy, **keys) -> dict:
+    device = cfg.train.torch_device()
+    model.to(device)
+    loader = _loader(dataset, dataclasses.replace(cfg.train, batch_size=1), False)
+    matrix, n = evaluate(model, loader, how, device, cfg.class_ids)
+    s = scores(matrix, cfg.class_ids)
+    iou = {f"iou_{taxonomy.name_of(i)}": s.iou[i] for i in cfg.class_ids}
+    return {**keys, "frames": n, "accuracy": s.accuracy, "fwmiou": s.fwmiou, **iou}
+
+
+def evaluate_firefly(root, rgb_dirs: dict, thermal_dirs: dict, out_dir, cfg: FireflyConfig,
+                     taxonomy: Taxonomy) -> dict[str, pd.DataFrame]:
+    """``rgb.{parquet,md}`` (Table 5: train regime x evaluation labels) and ``thermal.{parquet,md}``
+    (Table 6: thermal regimes) on the test split."""
+    out_dir = Path(out_dir)
+    rows = []
+    for regime, folder in rgb_dirs.items():
+        model = load_model(Path(folder) / "model.pt")
+        for labels, name in (("manual", "manual GT"), ("pseudo", "SegFly-RGB")):
+            test = _frames(root, "rgb", "test", cfg, labels)
+            if len(test):
+                rows.append(_score_rows(model, "rgb", test, cfg, taxonomy, train_labels=regime, evaluated_on=name))
+    rgb = pd.DataFrame(rows)
+    rows = []
+    test = _frames(root, "thermal", "test", cfg, aligned="fusion" in thermal_dirs)
+    for regime, folder in thermal_dirs.items():
+        model = load_model(Path(folder) / "model.pt")
+        how = "fused" if regime == "fusion" else "thermal"
+        rows.append(_score_rows(model, how, test, cfg, taxonomy, regime=regime))
+    thermal = pd.DataFrame(rows)
+    for name, table in (("rgb", rgb), ("thermal", thermal)):
+        if not table.empty:
+            write_table(out_dir / name, table)
+    return {"rgb": rgb, "thermal": thermal}

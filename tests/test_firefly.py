@@ -1,0 +1,191 @@
+"""Firefly on the CPU with a tiny ViT: stages, frozen parts, checkpoints, the real ViT-B/16's size.
+
+The dataset is the tiny synthetic survey written in SegFly's layout (true labels; RGB_aligned is the
+RGB twin resized to the thermal frame, enough for the adaptation loss to have a target).
+"""
+
+import dataclasses
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from segfly.firefly.data import SegFlyFrames, class_lut  # noqa: E402
+from segfly.firefly.losses import dice_loss  # noqa: E402
+from segfly.firefly.model import Firefly, load_model, parameter_counts, save_model  # noqa: E402
+from segfly.firefly.pipeline import (FireflyConfig, adapt_rgbt, evaluate_firefly, finetune_thermal,  # noqa: E402
+                                     train_fusion, train_rgb)
+from segfly.firefly.train import TrainSettings  # noqa: E402
+from segfly.firefly.vit import DinoV3, VitConfig, find_checkpoint  # noqa: E402
+from segfly.io import read_image, write_image, write_label, write_yaml  # noqa: E402
+from segfly.manifest import scene_manifest  # noqa: E402
+from segfly.synth import truth  # noqa: E402
+
+SIZE = (64, 80)
+IDS = (1, 2, 3, 4, 6, 7, 8, 9, 13, 14, 16, 17, 33, 34, 36)  # config/taxonomy.yaml's SegFly classes
+
+
+@pytest.fixture(scope="module")
+def dataset(tiny_survey, taxonomy, tmp_path_factory):
+    """<root>/{RGB,thermal}/tiny/40m/{images,labels,RGB_aligned}, metadata.csv, statistics/."""
+    root = tmp_path_factory.mktemp("segfly_dataset")
+    frames = scene_manifest("tiny", tiny_survey, taxonomy, "train")
+    rows = []
+    for row in frames.itertuples(index=False):
+        folder = "RGB" if row.modality == "rgb" else "thermal"
+        image = f"tiny/40m/images/{row.frame_id}.png"
+        label = f"tiny/40m/labels/{row.frame_id}.png"
+        write_image(root / folder / image, read_image(row.image_path, grayscale=row.modality == "thermal"))
+        write_label(root / folder / label, taxonomy.to_segfly(truth.read_label(tiny_survey, row.frame_id)))
+        aligned = ""
+        if row.modality == "thermal":
+            twin = read_image(frames.set_index("frame_id").image_path[row.pair_id])
+            aligned = f"tiny/40m/RGB_aligned/{row.frame_id}.png"
+            write_image(root / folder / aligned, np.ascontiguousarray(twin[::2, ::2][:row.height, :row.width]))
+        rows.append({"file_name": image, "label": label, "RGB_aligned": aligned, "scene": "tiny", "altitude": "40m",
+                     "modality": row.modality, "frame_id": row.frame_id})
+    table = pd.DataFrame(rows)
+    splits = root / "statistics" / "splits"
+    splits.mkdir(parents=True)
+    for modality, folder in (("rgb", "RGB"), ("thermal", "thermal")):
+        part = table[table.modality == modality]
+        part.drop(columns="frame_id").to_csv(root / folder / "metadata.csv", index=False)
+        names = part.file_name.tolist()
+        cut = 2 * len(names) // 3
+        (splits / f"{folder}_train.txt").write_text("\n".join(names[:cut]) + "\n")
+        for split in ("val", "test"):
+            (splits / f"{folder}_{split}.txt").write_text("\n".join(names[cut:]) + "\n")
+    table["label_source"] = ["manual" if i % 4 == 0 else "pseudo" for i in range(len(table))]
+    table.to_parquet(root / "statistics" / "frames.parquet")
+    write_yaml(root / "statistics" / "thermal_normalisation.yaml", {"mean": 0.5, "std": 0.15})
+    return root
+
+
+def tiny_config(**train) -> FireflyConfig:
+    settings = {"epochs": 1, "batch_size": 4, "lr": 3e-3, "workers": 0, "amp": False, "device": "cpu", **train}
+    return FireflyConfig(IDS, encoder="tiny", image_size=SIZE, train=TrainSettings(**settings))
+
+
+def snapshot(module):
+    return {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+
+def unchanged(before, module):
+    return all(torch.equal(before[k], v) for k, v in module.state_dict().items())
+
+
+def test_the_dinov3_vitb16_architecture_has_the_papers_parameter_counts():
+    model = Firefly(DinoV3(VitConfig.vitb16()))
+    counts = parameter_counts(model)
+    assert counts["encoder"] == pytest.approx(85.6e6, rel=0.01)   # 85.67 M
+    assert counts["head"] == pytest.approx(2.36e6, rel=0.01)      # 2.37 M
+    assert counts["rein"] == pytest.approx(2.50e6, rel=0.01)      # 2.50 M
+    with torch.no_grad():
+        logits = model.rgb(torch.zeros(1, 3, 32, 48))
+    assert logits.shape == (1, 15, 32, 48)
+
+
+def test_the_class_ids_are_the_taxonomys(taxonomy):
+    assert IDS == tuple(c.id for c in taxonomy.segfly_classes)
+
+
+def test_dice_loss_is_zero_for_a_perfect_prediction_and_ignores_unlabeled():
+    target = torch.tensor([[[0, 1], [2, 255]]])
+    perfect = torch.nn.functional.one_hot(target.clamp(max=2), 3).permute(0, 3, 1, 2).float() * 50
+    perfect[:, :, 1, 1] = torch.tensor([0.0, 0.0, 50.0])  # wrong at the ignored pixel: must not count
+    assert float(dice_loss(perfect, target)) == pytest.approx(0.0, abs=1e-6)
+    assert float(dice_loss(-perfect, target)) > 0.5
+    assert class_lut(IDS)[np.array([0, 1, 5, 6, 36, 37])].tolist() == [255, 0, 255, 4, 14, 255]
+
+
+def test_the_dataset_reads_the_segfly_layout_and_names_a_label_of_the_wrong_size(dataset):
+    frames = SegFlyFrames(dataset, "thermal", "train", SIZE, IDS, with_aligned=True)
+    sample = frames[0]
+    assert sample["image"].shape == (3, *SIZE) and sample["aligned"].shape == (3, *SIZE)
+    assert sample["full_target"].shape == (128, 160) and sample["target"].shape == SIZE
+    manual = SegFlyFrames(dataset, "rgb", "train", SIZE, IDS, labels="manual")
+    assert 0 < len(manual) < len(SegFlyFrames(dataset, "rgb", "train", SIZE, IDS))
+    broken = dataset.parent / "broken"
+    shutil.copytree(dataset, broken)
+    label = broken / "RGB" / manual.frames.label.iloc[0]
+    write_label(label, np.zeros((5, 5), np.uint8))
+    with pytest.raises(ValueError, match=r"labels/rgb_40m_\d+\.png: label 5x5 px but its image .* is 320x240 px"):
+        SegFlyFrames(broken, "rgb", "train", SIZE, IDS, labels="manual")[0]
+    with pytest.raises(FileNotFoundError, match="no metadata.csv"):
+        SegFlyFrames(broken / "nowhere", "rgb", "train", SIZE, IDS)
+
+
+def test_a_missing_dinov3_checkpoint_says_what_to_put_where(tmp_path):
+    with pytest.raises(FileNotFoundError, match=r"weights not found at .*nothing\.pth\. Download dinov3_vitb16"):
+        find_checkpoint(tmp_path / "nothing.pth")
+
+
+def _losses(folder):
+    return pd.read_csv(folder / "metrics.csv").train_loss.tolist()
+
+
+def test_three_stages_train_what_they_should_and_leave_the_rgb_model_bit_identical(dataset, tmp_path, taxonomy):
+    cfg = tiny_config(epochs=4)
+    best = train_rgb(dataset, tmp_path / "rgb", cfg)
+    assert best["epoch"] >= 1 and (tmp_path / "rgb" / "best.pt").exists()
+    rgb_loss = _losses(tmp_path / "rgb")
+    assert rgb_loss[-1] < rgb_loss[0]
+
+    model = load_model(tmp_path / "rgb" / "model.pt")
+    probe = SegFlyFrames(dataset, "rgb", "test", SIZE, IDS)[0]["image"][None]
+    model.eval()
+    with torch.no_grad():
+        rgb_before = model.rgb(probe)
+    encoder, rgb_head = snapshot(model.encoder), snapshot(model.rgb_head)
+
+    adapt_rgbt(dataset, tmp_path / "rgb", tmp_path / "adapt", cfg)
+    adapt_loss = _losses(tmp_path / "adapt")
+    assert adapt_loss[-1] < adapt_loss[0]
+    adapted = load_model(tmp_path / "adapt" / "model.pt")
+    assert unchanged(encoder, adapted.encoder) and unchanged(rgb_head, adapted.rgb_head)
+    assert not unchanged(snapshot(model.rein), adapted.rein)  # only Rein trained
+
+    finetune_thermal(dataset, tmp_path / "adapt", tmp_path / "thermal", cfg, "adapted")
+    thermal_loss = _losses(tmp_path / "thermal")
+    assert thermal_loss[-1] < thermal_loss[0]
+    final = load_model(tmp_path / "thermal" / "model.pt")
+    assert unchanged(encoder, final.encoder) and unchanged(rgb_head, final.rgb_head)
+    assert not unchanged(snapshot(adapted.rein), final.rein)
+    final.eval()
+    with torch.no_grad():
+        assert torch.equal(final.rgb(probe), rgb_before)  # bit-identical RGB outputs
+
+    finetune_thermal(dataset, tmp_path / "rgb", tmp_path / "pretrained", tiny_config(), "pretrained")
+    tables = evaluate_firefly(dataset, {"pseudo": tmp_path / "rgb"},
+                              {"pretrained": tmp_path / "pretrained", "adapted": tmp_path / "thermal"},
+                              tmp_path / "evaluation", cfg, taxonomy)
+    assert tables["rgb"].evaluated_on.tolist() == ["manual GT", "SegFly-RGB"]
+    assert tables["thermal"].regime.tolist() == ["pretrained", "adapted"]
+    assert ((tables["thermal"].accuracy > 0) & (tables["thermal"].accuracy <= 1)).all()
+    assert "| adapted |" in (tmp_path / "evaluation" / "thermal.md").read_text()
+
+
+def test_a_checkpoint_reloads_to_identical_predictions_and_training_resumes(dataset, tmp_path):
+    cfg = tiny_config(epochs=1, max_steps_per_epoch=2)
+    train_rgb(dataset, tmp_path / "rgb", cfg)
+    model = load_model(tmp_path / "rgb" / "model.pt")
+    save_model(model, tmp_path / "copy.pt", None)
+    again = load_model(tmp_path / "copy.pt")
+    x = torch.randn(2, 3, *SIZE)
+    model.eval(), again.eval()
+    with torch.no_grad():
+        assert torch.equal(model.rgb(x), again.rgb(x)) and torch.equal(model.thermal(x), again.thermal(x))
+
+    adapt_rgbt(dataset, tmp_path / "rgb", tmp_path / "adapt", cfg)
+    train_fusion(dataset, tmp_path / "adapt", tmp_path / "fusion", cfg)
+    fused = load_model(tmp_path / "fusion" / "model.pt")
+    assert fused.fusion_head is not None and fused.thermal_rein
+    with torch.no_grad():
+        assert fused.eval().fused(x, x).shape == (2, 15, *SIZE)
+
+    longer = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=2))
+    train_rgb(dataset, tmp_path / "rgb", longer)  # resumes after epoch 1: one more line, not two
+    assert pd.read_csv(tmp_path / "rgb" / "metrics.csv").epoch.tolist() == [1, 2]
