@@ -19,6 +19,7 @@ include: "workflow/rules/reconstruction.smk"
 include: "workflow/rules/core.smk"
 include: "workflow/rules/registration.smk"
 include: "workflow/rules/export.smk"
+include: "workflow/rules/firefly.smk"
 
 
 rule all:

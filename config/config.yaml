@@ -68,6 +68,27 @@ registration:
   evaluation_frames: 10
   check_frames: 2
 
+# Firefly, the paper's segmentation baseline (needs the PyTorch extra, envs/firefly.txt; a GPU for
+# real training). Off in `all` unless enabled; `snakemake -j2 firefly_smoke` trains a tiny random ViT
+# for a few CPU steps on the built dataset. encoder_checkpoint: the DINOv3 ViT-B/16 weights file
+# (null: torch.hub's cache, ~/.cache/torch/hub/checkpoints/); never downloaded at run time.
+firefly:
+  enabled: false
+  encoder: dinov3_vitb16
+  encoder_checkpoint: null
+  image_size: [448, 592]          # training input (h, w), multiples of 16
+  thermal_train_split: train
+  fusion: false
+  rgb_regimes: [manual, pseudo]   # the paper's Table 5
+  thermal_regimes: [scratch, pretrained, adapted]   # Table 6
+  train: {epochs: 40, batch_size: 16, lr: 1.0e-4, betas: [0.9, 0.99], amp: true, workers: 4}
+  smoke:
+    encoder: tiny
+    image_size: [96, 128]
+    thermal_train_split: test     # the demo's only RGB-T scene is a test scene
+    evaluation_frames: 8
+    train: {epochs: 2, batch_size: 4, max_steps_per_epoch: 3, workers: 0, amp: false, device: cpu}
+
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
 sources:
   cell_m: 25

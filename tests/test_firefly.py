@@ -13,6 +13,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from conftest import REPO  # noqa: E402
 from segfly.firefly.data import SegFlyFrames, class_lut  # noqa: E402
 from segfly.firefly.losses import dice_loss  # noqa: E402
 from segfly.firefly.model import Firefly, load_model, parameter_counts, save_model  # noqa: E402
@@ -189,3 +190,13 @@ def test_a_checkpoint_reloads_to_identical_predictions_and_training_resumes(data
     longer = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=2))
     train_rgb(dataset, tmp_path / "rgb", longer)  # resumes after epoch 1: one more line, not two
     assert pd.read_csv(tmp_path / "rgb" / "metrics.csv").epoch.tolist() == [1, 2]
+
+
+def test_the_command_line_trains_a_smoke_rgb_model_and_names_a_missing_start(dataset, tmp_path, capsys):
+    from segfly.cli import main
+    config = str(REPO / "config" / "config.yaml")
+    assert main(["firefly", "rgb", "--dataset", str(dataset), "--out", str(tmp_path / "rgb"), "--smoke",
+                 "--config", config]) == 0
+    assert (tmp_path / "rgb" / "model.pt").exists() and len(pd.read_csv(tmp_path / "rgb" / "metrics.csv")) == 2
+    assert main(["firefly", "adapt", "--dataset", str(dataset), "--out", str(tmp_path / "adapt"), "--config", config]) == 1
+    assert "--from the previous stage's folder is needed" in capsys.readouterr().err

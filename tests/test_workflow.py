@@ -241,3 +241,16 @@ def test_conda_environment_pins_match_requirements(conda, pip):
     listed = next(d["pip"] for d in env["dependencies"] if isinstance(d, dict))
     tools = {p for p in pins if p.split("==")[0] in ("snakemake", "snakemake-executor-plugin-slurm", "pytest")}
     assert set(listed) == pins - tools
+
+
+def test_firefly_is_off_in_all_and_its_smoke_target_plans_every_stage_on_the_cpu(tmp_path):
+    root = make_project(tmp_path / "project")
+    assert "rule train_firefly_rgb" not in snakemake(root, "-n", "all").stdout
+    smoke = snakemake(root, "-n", "firefly_smoke").stdout
+    for rule, jobs in (("train_firefly_rgb", 2), ("adapt_firefly_rgbt", 1), ("finetune_firefly_thermal", 3),
+                       ("evaluate_firefly", 1)):
+        assert re.search(rf"{rule}\s+{jobs}\n", smoke), smoke
+    assert "rule train_firefly_rgb" in smoke and "gpu=0" in smoke and "gpu=1" not in smoke
+    enabled = make_project(tmp_path / "enabled", firefly={"enabled": True, "fusion": True})
+    full = snakemake(enabled, "-n", "all").stdout
+    assert re.search(r"finetune_firefly_thermal\s+4\n", full) and "gpu=1" in full, full  # 3 regimes + fusion

@@ -41,8 +41,14 @@ set-resources:
     mem_mb: 16000
   register_thermal:
     mem_mb: 16000
-  # Firefly training (issue 8) asks for a GPU: uncomment and name the GPU partition.
-  # train_firefly_rgb:
-  #   slurm_partition: "gpu"
-  #   gres: "gpu:1"
-  #   runtime: 720
+  # Firefly (firefly.enabled): full runs ask for one GPU (gpu=1 -> --gpus=1), 64 GB and 24 h per
+  # stage (the paper: 23 h for 40 RGB epochs on one H100); smoke runs ask for none. Name your GPU
+  # partition here:
+  train_firefly_rgb:
+    slurm_partition: "gpu"     # <- your GPU partition
+  adapt_firefly_rgbt:
+    slurm_partition: "gpu"
+  finetune_firefly_thermal:
+    slurm_partition: "gpu"
+  evaluate_firefly:
+    slurm_partition: "gpu"

@@ -48,6 +48,31 @@ def _ingest_dji(args) -> None:
     print(f"{len(report)} image(s) skipped" + (f"; see {Path(args.out) / 'ingest_report.md'}" if len(report) else ""))
 
 
+def _firefly(args) -> None:
+    from .firefly import pipeline
+
+    taxonomy = Taxonomy.load(args.taxonomy)
+    if not Path(args.config).exists():
+        raise FileNotFoundError(f"{args.config}: no workflow config to read the firefly section from (--config)")
+    section = yaml.safe_load(Path(args.config).read_text()).get("firefly") or {}
+    cfg = pipeline.FireflyConfig.from_workflow(section, "smoke" if args.smoke else "full", taxonomy)
+    if args.stage == "evaluate":
+        folders = [Path(f) for f in args.start or []]
+        rgb = {f.name.removeprefix("rgb_"): f for f in folders if f.name.startswith("rgb_")}
+        thermal = {f.name.removeprefix("thermal_"): f for f in folders if f.name.startswith("thermal_")}
+        pipeline.evaluate_firefly(args.dataset, rgb, thermal, args.out, cfg, taxonomy)
+    elif args.stage == "rgb":
+        pipeline.train_rgb(args.dataset, args.out, cfg, args.labels)
+    elif not args.start:
+        raise ValueError(f"firefly {args.stage}: --from the previous stage's folder is needed")
+    elif args.stage == "adapt":
+        pipeline.adapt_rgbt(args.dataset, args.start[0], args.out, cfg)
+    elif args.stage == "fusion":
+        pipeline.train_fusion(args.dataset, args.start[0], args.out, cfg)
+    else:
+        pipeline.finetune_thermal(args.dataset, args.start[0], args.out, cfg, args.regime)
+
+
 def _bench(args) -> None:
     from . import bench
     bench.main(args.bench_args)
@@ -83,8 +108,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", help="scene name (default: the output folder's name)")
     p.set_defaults(func=_ingest_dji)
 
-    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench [all|camera|synth|render|warp|ingest] "
-                                     "[--points N --width W --height H]", add_help=False)
+    p = sub.add_parser("firefly", help="train or evaluate Firefly on a dataset in SegFly's layout (ours or the download)")
+    p.add_argument("stage", choices=["rgb", "adapt", "thermal", "fusion", "evaluate"])
+    p.add_argument("--dataset", required=True, help="dataset root (RGB/, thermal/, statistics/)")
+    p.add_argument("--out", required=True, help="folder of this stage (resumes from its last.pt)")
+    p.add_argument("--from", dest="start", nargs="+", help="previous stage's folder (evaluate: every model folder)")
+    p.add_argument("--labels", default="pseudo", choices=["pseudo", "manual"], help="rgb: supervision regime")
+    p.add_argument("--regime", default="adapted", choices=["scratch", "pretrained", "adapted"], help="thermal regime")
+    p.add_argument("--config", default="config/config.yaml", help="workflow config whose `firefly:` section to use "
+                                                                 "(default: %(default)s)")
+    p.add_argument("--smoke", action="store_true", help="the smoke settings: tiny random ViT, a few CPU steps")
+    p.set_defaults(func=_firefly)
+
+    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench "
+                                     "[all|camera|synth|render|warp|ingest|dag] [--points N --width W --height H]",
+                                     add_help=False)
     p.add_argument("bench_args", nargs=argparse.REMAINDER)
     p.set_defaults(func=_bench)
     return parser

@@ -90,7 +90,7 @@ def all_targets():
     targets = ["results/frames.parquet", "results/frames_summary.md"]
     targets += expand("results/{scene}/previews", scene=SCENES.index)
     targets += expand("results/{scene}/synth_check", scene=SYNTHETIC.index)
-    return targets + core_targets() + export_targets()
+    return targets + core_targets() + export_targets() + firefly_targets()
 
 
 # ---- reconstruction and the geometry the core uses
@@ -250,3 +250,34 @@ def export_dirs():
 def export_targets():
     clouds = expand("results/dataset/pointclouds/{scene}.ply", scene=CORE.index)
     return export_dirs() + clouds + (["results/dataset/statistics"] if len(CORE) else [])
+
+
+# ---- Firefly (the segmentation baseline, workflow/rules/firefly.smk)
+FIREFLY_ENV = "../../envs/firefly.yaml"
+FIREFLY_DATASET = {"statistics": "results/dataset/statistics", "metadata": expand("results/dataset/{mdir}/metadata.csv",
+                   mdir=sorted({Path(d).parent.name for d in export_dirs()}))}
+# A GPU for full runs (the SLURM profile names the partition); smoke runs are CPU-only.
+FIREFLY_RESOURCES = {"gpu": lambda wc: 0 if wc.run == "smoke" else 1,
+                     "mem_mb": lambda wc: 4000 if wc.run == "smoke" else 64000,
+                     "runtime": lambda wc: 30 if wc.run == "smoke" else 1440}
+
+
+def firefly_settings(wildcards):
+    """The firefly section as the stage reads it, with the smoke overrides for run=smoke."""
+    return {"section": config["firefly"], "run": wildcards.run}
+
+
+def firefly_thermal_start(wildcards):
+    """Stage (iii) starts from stage (ii) (adapted, fusion) or from the RGB model (scratch, pretrained)."""
+    if wildcards.regime in ("adapted", "fusion"):
+        return f"results/firefly/{wildcards.run}/adapt"
+    return f"results/firefly/{wildcards.run}/rgb_pseudo"
+
+
+def firefly_thermal_models(wildcards):
+    regimes = list(config["firefly"]["thermal_regimes"]) + (["fusion"] if config["firefly"]["fusion"] else [])
+    return expand("results/firefly/{run}/thermal_{regime}", run=wildcards.run, regime=regimes)
+
+
+def firefly_targets():
+    return ["results/firefly/full/evaluation"] if config["firefly"]["enabled"] else []

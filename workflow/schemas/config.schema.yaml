@@ -140,6 +140,50 @@ properties:
       evaluation_frames: {type: integer, minimum: 1, default: 10}
       check_frames: {type: integer, minimum: 0, default: 2}
     additionalProperties: false
+  firefly:
+    type: object
+    default: {}
+    description: the Firefly baseline (segfly.firefly); off unless enabled. Fields of FireflyConfig.
+    properties:
+      enabled: {type: boolean, default: false}
+      encoder: {type: string, enum: [dinov3_vitb16, tiny], default: dinov3_vitb16}
+      encoder_checkpoint: {type: [string, "null"], default: null}
+      image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, minItems: 2, maxItems: 2,
+                   default: [448, 592]}
+      thermal_train_split: {type: string, enum: [train, val, test], default: train}
+      fusion: {type: boolean, default: false}
+      evaluation_frames: {type: [integer, "null"], minimum: 1, default: null}
+      rgb_regimes: {type: array, items: {enum: [manual, pseudo]}, default: [manual, pseudo]}
+      thermal_regimes: {type: array, items: {enum: [scratch, pretrained, adapted]},
+                        default: [scratch, pretrained, adapted]}
+      train: &firefly_train
+        type: object
+        default: {}
+        description: fields of segfly.firefly.train.TrainSettings
+        properties:
+          epochs: {type: integer, minimum: 1}
+          batch_size: {type: integer, minimum: 1}
+          lr: {type: number, exclusiveMinimum: 0}
+          betas: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+          weight_decay: {type: number, minimum: 0}
+          amp: {type: boolean}
+          max_steps_per_epoch: {type: [integer, "null"], minimum: 1}
+          workers: {type: integer, minimum: 0}
+          seed: {type: integer}
+          device: {type: string}
+        additionalProperties: false
+      smoke:
+        type: object
+        default: {}
+        description: what `snakemake firefly_smoke` changes (a tiny random ViT, a few CPU steps)
+        properties:
+          encoder: {type: string, enum: [dinov3_vitb16, tiny], default: tiny}
+          image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, default: [96, 128]}
+          thermal_train_split: {type: string, enum: [train, val, test], default: test}
+          evaluation_frames: {type: [integer, "null"], minimum: 1, default: 8}
+          train: *firefly_train
+        additionalProperties: false
+    additionalProperties: false
   sources:
     type: object
     default: {}

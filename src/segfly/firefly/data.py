@@ -87,10 +87,13 @@ class SegFlyFrames(Dataset):
     """``{"image", "target", "full_target", "aligned"?, "name"}`` per frame of one modality and split."""
 
     def __init__(self, root: str | Path, modality: str, split: str, size: tuple[int, int], class_ids,
-                 labels: str = "pseudo", with_aligned: bool = False):
+                 labels: str = "pseudo", with_aligned: bool = False, limit: int | None = None):
         self.root, self.modality, self.size = Path(root), modality, tuple(size)
         self.lut = class_lut(class_ids)
         self.frames = dataset_frames(root, modality, split, labels)
+        if limit is not None and len(self.frames) > limit:  # evenly spread, e.g. over altitudes
+            keep = np.linspace(0, len(self.frames) - 1, limit).round().astype(int)
+            self.frames = self.frames.iloc[keep].reset_index(drop=True)
         self.folder = self.root / MODALITY_DIRS[modality]
         self.with_aligned = with_aligned
         if with_aligned and (self.frames.RGB_aligned == "").any():

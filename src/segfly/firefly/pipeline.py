@@ -36,6 +36,7 @@ class FireflyConfig:
     image_size: tuple[int, int] = (448, 592)  # (h, w) of training inputs, multiples of 16
     thermal_train_split: str = "train"
     fusion: bool = False
+    evaluation_frames: int | None = None    # test frames per table row (None: all; smoke runs use a few)
     train: TrainSettings = dataclasses.field(default_factory=TrainSettings)
 
     @classmethod
@@ -45,6 +46,20 @@ class FireflyConfig:
         if "image_size" in values:
             values["image_size"] = tuple(values["image_size"])
         return cls(class_ids=tuple(c.id for c in taxonomy.segfly_classes), train=train, **values)
+
+    @classmethod
+    def from_workflow(cls, section: dict, run: str, taxonomy: Taxonomy) -> FireflyConfig:
+        """The config's ``firefly`` section for ``run`` (``full``, or ``smoke`` with its overrides)."""
+        fields = ("encoder", "encoder_checkpoint", "image_size", "thermal_train_split", "fusion", "evaluation_frames")
+        values = {k: section[k] for k in fields if k in section}
+        train = dict(section.get("train", {}))
+        if run == "smoke":
+            smoke = dict(section.get("smoke", {}))
+            train.update(smoke.pop("train", {}))
+            values.update(smoke)
+        if "betas" in train:
+            train["betas"] = tuple(train["betas"])
+        return cls.from_dict({**values, "train": train}, taxonomy)
 
     def new_model(self) -> Firefly:
         if self.encoder == "tiny":
@@ -60,8 +75,8 @@ class FireflyConfig:
         return None if self.encoder == "tiny" else str(self.encoder_checkpoint or find_checkpoint(None))
 
 
-def _frames(root, modality, split, cfg: FireflyConfig, labels="pseudo", aligned=False) -> SegFlyFrames:
-    return SegFlyFrames(root, modality, split, cfg.image_size, cfg.class_ids, labels, with_aligned=aligned)
+def _frames(root, modality, split, cfg: FireflyConfig, labels="pseudo", aligned=False, limit=None) -> SegFlyFrames:
+    return SegFlyFrames(root, modality, split, cfg.image_size, cfg.class_ids, labels, with_aligned=aligned, limit=limit)
 
 
 def _finish(model: Firefly, stage: str, best: dict, cfg: FireflyConfig, out_dir: Path) -> dict:
@@ -135,12 +150,12 @@ def evaluate_firefly(root, rgb_dirs: dict, thermal_dirs: dict, out_dir, cfg: Fir
     for regime, folder in rgb_dirs.items():
         model = load_model(Path(folder) / "model.pt")
         for labels, name in (("manual", "manual GT"), ("pseudo", "SegFly-RGB")):
-            test = _frames(root, "rgb", "test", cfg, labels)
+            test = _frames(root, "rgb", "test", cfg, labels, limit=cfg.evaluation_frames)
             if len(test):
                 rows.append(_score_rows(model, "rgb", test, cfg, taxonomy, train_labels=regime, evaluated_on=name))
     rgb = pd.DataFrame(rows)
     rows = []
-    test = _frames(root, "thermal", "test", cfg, aligned="fusion" in thermal_dirs)
+    test = _frames(root, "thermal", "test", cfg, aligned="fusion" in thermal_dirs, limit=cfg.evaluation_frames)
     for regime, folder in thermal_dirs.items():
         model = load_model(Path(folder) / "model.pt")
         how = "fused" if regime == "fusion" else "thermal"

@@ -1,0 +1,108 @@
+# Firefly, the paper's segmentation baseline, trained on the dataset this workflow exports.
+# {run}: "full" (the config's firefly settings; in `all` when firefly.enabled) or "smoke" (a tiny
+# random ViT for a few CPU steps: `snakemake -j2 firefly_smoke`). Stages read the previous stage's
+# folder (model.pt); each folder holds last.pt / best.pt, metrics.csv and report.md.
+
+
+wildcard_constraints:
+    run="full|smoke",
+
+
+rule train_firefly_rgb:
+    """Stage (i): the RGB head on manual or pseudo labels (the paper's two supervision regimes)."""
+    input:
+        **FIREFLY_DATASET,
+    output:
+        directory("results/firefly/{run}/rgb_{labels}"),
+    params:
+        settings=firefly_settings,
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        labels="manual|pseudo",
+    threads: 4
+    resources:
+        **FIREFLY_RESOURCES,
+    conda:
+        FIREFLY_ENV
+    log:
+        "logs/firefly/{run}/rgb_{labels}.log",
+    benchmark:
+        "benchmarks/firefly/{run}/rgb_{labels}.tsv"
+    script:
+        "../scripts/firefly.py"
+
+
+rule adapt_firefly_rgbt:
+    """Stage (ii): Rein aligns thermal to RGB features on registered pairs (no labels)."""
+    input:
+        **FIREFLY_DATASET,
+        previous="results/firefly/{run}/rgb_pseudo",
+    output:
+        directory("results/firefly/{run}/adapt"),
+    params:
+        settings=firefly_settings,
+        taxonomy=config["taxonomy"],
+    threads: 4
+    resources:
+        **FIREFLY_RESOURCES,
+    conda:
+        FIREFLY_ENV
+    log:
+        "logs/firefly/{run}/adapt.log",
+    benchmark:
+        "benchmarks/firefly/{run}/adapt.tsv"
+    script:
+        "../scripts/firefly.py"
+
+
+rule finetune_firefly_thermal:
+    """Stage (iii) in one of the paper's thermal regimes (scratch, pretrained, adapted), or the fusion variant."""
+    input:
+        **FIREFLY_DATASET,
+        previous=firefly_thermal_start,
+    output:
+        directory("results/firefly/{run}/thermal_{regime}"),
+    params:
+        settings=firefly_settings,
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        regime="scratch|pretrained|adapted|fusion",
+    threads: 4
+    resources:
+        **FIREFLY_RESOURCES,
+    conda:
+        FIREFLY_ENV
+    log:
+        "logs/firefly/{run}/thermal_{regime}.log",
+    benchmark:
+        "benchmarks/firefly/{run}/thermal_{regime}.tsv"
+    script:
+        "../scripts/firefly.py"
+
+
+rule evaluate_firefly:
+    """Tables 5 and 6 on the test split: rgb.{parquet,md}, thermal.{parquet,md}."""
+    input:
+        **FIREFLY_DATASET,
+        rgb=expand("results/firefly/{{run}}/rgb_{labels}", labels=config["firefly"]["rgb_regimes"]),
+        thermal=firefly_thermal_models,
+    output:
+        report(directory("results/firefly/{run}/evaluation"), patterns=["{name}.md"], category="Firefly"),
+    params:
+        settings=firefly_settings,
+        taxonomy=config["taxonomy"],
+    threads: 4
+    resources:
+        **FIREFLY_RESOURCES,
+    conda:
+        FIREFLY_ENV
+    log:
+        "logs/firefly/{run}/evaluation.log",
+    script:
+        "../scripts/firefly.py"
+
+
+rule firefly_smoke:
+    """Every Firefly stage for a few CPU steps with a tiny random ViT on the built dataset."""
+    input:
+        "results/firefly/smoke/evaluation",
