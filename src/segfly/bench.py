@@ -145,6 +145,42 @@ def bench_ingest(n_images: int = 1000) -> dict:
     return {"images": n_images, "read": len(metas), "skipped": len(skipped), "seconds": round(seconds, 2)}
 
 
+def bench_firefly(steps: int = 2, batch: int = 2, height: int = 448, width: int = 592) -> dict:
+    """Training steps of Firefly's ViT-B/16 (random weights): the RGB head stage (encoder frozen, no
+    backward through it) and a Rein stage (backward through every block); fp16 autocast on CUDA."""
+    import torch
+
+    from .firefly.losses import dice_loss
+    from .firefly.model import Firefly
+    from .firefly.train import set_trainable
+    from .firefly.vit import DinoV3, VitConfig
+
+    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    model = Firefly(DinoV3(VitConfig.vitb16())).to(device)
+    images = torch.randn(batch, 3, height, width, device=device)
+    target = torch.randint(0, 15, (batch, height, width), device=device)
+    figures = {"device": str(device), "batch": batch, "size": [height, width]}
+    for stage, trainable, forward in (("rgb_head", ("rgb_head",), model.rgb),
+                                      ("rein_thermal", ("rein", "thermal_head"), model.thermal)):
+        optimizer = torch.optim.AdamW(set_trainable(model, trainable), lr=1e-4)
+        scaler = torch.amp.GradScaler("cuda", enabled=device.type == "cuda")
+
+        def step():
+            with torch.autocast("cuda", dtype=torch.float16, enabled=device.type == "cuda"):
+                loss = dice_loss(forward(images), target)
+            optimizer.zero_grad()
+            scaler.scale(loss).backward()
+            scaler.step(optimizer)
+            scaler.update()
+            if device.type == "cuda":
+                torch.cuda.synchronize()
+
+        step()  # warm-up
+        seconds = _best_of(step, steps)
+        figures[f"{stage}_images_per_s"] = round(batch / seconds, 2)
+    return figures
+
+
 def _dry_run(project: Path) -> dict:
     import re
     import subprocess
@@ -199,7 +235,7 @@ def main(argv=None) -> None:
     import json
 
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp", "ingest", "dag"], default="all")
+    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp", "ingest", "dag", "firefly"], default="all")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
     parser.add_argument("--width", type=int, default=4000, help="render: image width")
@@ -218,6 +254,8 @@ def main(argv=None) -> None:
         print(json.dumps(bench_ingest(), indent=2))
     if args.what in ("all", "dag"):
         print(json.dumps(bench_dag(args.frames), indent=2))
+    if args.what == "firefly":  # not in "all": needs the PyTorch extra
+        print(json.dumps(bench_firefly(args.repeats), indent=2))
 
 
 if __name__ == "__main__":
