@@ -140,7 +140,7 @@ def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSet
     params = set_trainable(model, names)
     optimizer = torch.optim.AdamW(params, lr=settings.lr, betas=settings.betas, weight_decay=settings.weight_decay)
     scaler = torch.amp.GradScaler("cuda", enabled=settings.amp and device.type == "cuda")
-    history, best, start_epoch = [], {"fwmiou": -1.0}, 0
+    history, best, start_epoch = [], {"fwmiou": -1.0, "epoch": 0}, 0
     last = out_dir / "last.pt"
     if last.exists():
         state = torch.load(last, map_location=device, weights_only=False)
@@ -179,12 +179,12 @@ def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSet
             matrix, _ = evaluate(model, _loader(val_set, settings, shuffle=False), check, device, class_ids)
             s = scores(matrix, class_ids)
             row.update(val_accuracy=s.accuracy, val_fwmiou=s.fwmiou)
-        else:  # no validation frames: the last epoch counts as best
-            row.update(val_accuracy=float("nan"), val_fwmiou=float(epoch))
+        else:
+            row.update(val_accuracy=float("nan"), val_fwmiou=float("nan"))
         history.append(row)
         log.info("%s epoch %d: loss %.4f, val accuracy %.4f, val FWmIoU %.4f, %.1f images/s", stage, epoch + 1,
                  row["train_loss"], row["val_accuracy"], row["val_fwmiou"], row["images_per_s"])
-        if row["val_fwmiou"] > best["fwmiou"]:
+        if not (row["val_fwmiou"] <= best["fwmiou"]):  # better, or no validation frames: the last epoch is kept
             best = {"fwmiou": row["val_fwmiou"], "accuracy": row["val_accuracy"], "epoch": epoch + 1}
             _save(out_dir / "best.pt", {"trainable": trainable_state(model, names), "best": best, "stage": stage})
         _save(last, {"trainable": trainable_state(model, names), "optimizer": optimizer.state_dict(),
