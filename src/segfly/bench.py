@@ -235,7 +235,8 @@ def main(argv=None) -> None:
     import json
 
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("what", nargs="?", choices=["all", "camera", "synth", "render", "warp", "ingest", "dag", "firefly"], default="all")
+    parser.add_argument("what", nargs="?", default="all",
+                        choices=["all", "camera", "synth", "render", "warp", "ingest", "dag", "firefly"])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
     parser.add_argument("--width", type=int, default=4000, help="render: image width")

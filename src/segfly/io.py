@@ -144,8 +144,8 @@ def write_html_tables(path: str | Path, title: str, tables: dict[str, pd.DataFra
     parts = [f"<h2>{html.escape(name)}</h2>\n" + table.to_html(index=False, float_format="{:.3f}".format, border=0)
              for name, table in tables.items() if table is not None and not table.empty]
     style = "table{border-collapse:collapse;font:13px sans-serif}td,th{padding:2px 8px;border-bottom:1px solid #ddd}"
-    write_text(path, f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-                     f"<style>{style}</style></head><body><h1>{html.escape(title)}</h1>\n" + "\n".join(parts) + "</body></html>\n")
+    head = f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{style}</style>"
+    write_text(path, f"{head}</head><body><h1>{html.escape(title)}</h1>\n" + "\n".join(parts) + "</body></html>\n")
 
 
 def write_table(path_stem: str | Path, frame: pd.DataFrame) -> None:
