@@ -99,7 +99,11 @@ def load_model(path: str | Path, **changes) -> Firefly:
     encoder = load_encoder(cfg, saved["encoder_checkpoint"], pretrained=saved["encoder_checkpoint"] is not None)
     options = {"thermal_rein": saved["thermal_rein"], "fusion": saved["fusion"], **changes}
     model = Firefly(encoder, **options)
-    model.load_state_dict(saved["state"], strict=False)
+    missing, unexpected = model.load_state_dict(saved["state"], strict=False)
+    # a pretrained encoder comes from its own file; a fusion head added by ``changes`` starts fresh
+    missing = [k for k in missing if not k.startswith(("encoder.", "fusion_head."))]
+    if missing or unexpected:
+        raise ValueError(f"{path}: does not match a Firefly (missing {missing[:5]}, unexpected {unexpected[:5]})")
     return model
 
 

@@ -10,7 +10,6 @@ only) and ``pseudo`` (every frame of the split).
 from __future__ import annotations
 
 import dataclasses
-import logging
 from pathlib import Path
 
 import pandas as pd
@@ -24,7 +23,6 @@ from .model import Firefly, load_model, parameter_counts, save_model
 from .train import TrainSettings, _loader, evaluate, run_stage
 from .vit import VitConfig, find_checkpoint, load_encoder
 
-log = logging.getLogger(__name__)
 THERMAL_REGIMES = ("scratch", "pretrained", "adapted")  # "fusion" (train_fusion) is evaluated beside them
 
 
@@ -99,7 +97,7 @@ def train_rgb(root, out_dir, cfg: FireflyConfig, labels: str = "pseudo") -> dict
 def adapt_rgbt(root, rgb_dir, out_dir, cfg: FireflyConfig) -> dict:
     """Stage (ii): Rein aligns thermal features to the RGB ones on registered pairs (no labels)."""
     out_dir = Path(out_dir)
-    model = load_model(Path(rgb_dir) / "model.pt", thermal_rein=True, fusion=cfg.fusion)
+    model = load_model(Path(rgb_dir) / "model.pt", thermal_rein=True)
     pairs = _frames(root, "thermal", cfg.thermal_train_split, cfg, aligned=True)
     best = run_stage(model, "adapt", pairs, _frames(root, "thermal", "val", cfg), cfg.train, out_dir, cfg.class_ids)
     return _finish(model, "RGB-T adaptation", best, cfg, out_dir)
@@ -114,9 +112,8 @@ def finetune_thermal(root, init_dir, out_dir, cfg: FireflyConfig, regime: str = 
     model = load_model(Path(init_dir) / "model.pt", thermal_rein=regime == "adapted")
     if regime != "scratch":
         model.init_thermal_head()
-    stage = "thermal"
     train = _frames(root, "thermal", cfg.thermal_train_split, cfg)
-    best = run_stage(model, stage, train, _frames(root, "thermal", "val", cfg), cfg.train, out_dir, cfg.class_ids)
+    best = run_stage(model, "thermal", train, _frames(root, "thermal", "val", cfg), cfg.train, out_dir, cfg.class_ids)
     return _finish(model, f"thermal ({regime})", best, cfg, out_dir)
 
 
