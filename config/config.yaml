@@ -90,9 +90,13 @@ firefly:
     train: {epochs: 2, batch_size: 4, max_steps_per_epoch: 3, workers: 0, amp: false, device: cpu}
 
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
+# cells_over: cloud tiles the ground footprint of the cloud (the outer flight lines are chosen too,
+# so every point is in view of a labelled frame); flown tiles only the area between the outer
+# camera centres (fewer frames to label; the rim beyond them is labelled by kNN from inside).
 sources:
   cell_m: 25
   altitude_m: 50
+  cells_over: cloud
 
 # 2D -> 3D lifting. class_prior breaks vote ties: earlier classes win.
 lift:

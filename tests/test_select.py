@@ -27,6 +27,31 @@ def test_one_frame_per_cell_nearest_the_centre():
     assert chosen.frame_id.is_unique
 
 
+def ground_grid(lo, hi, step=2.0):
+    xs = np.arange(lo, hi + 1e-9, step)
+    X, Y = np.meshgrid(xs, xs)
+    return np.c_[X.ravel(), Y.ravel()]
+
+
+def test_cells_over_the_cloud_choose_the_outer_lines():
+    frames = grid_frames()  # cameras 0..100 m; the cloud reaches 30 m beyond them
+    flown = select_sources(frames, cell_m=25.0)
+    over_cloud = select_sources(frames, cell_m=25.0, ground_xy=ground_grid(-30, 130))
+    # 160 m in 25 m cells: 7 per axis, centres from -17.4 to 132.6 m; nearest cameras 0, 10, 30, 60, 80, 100, 100
+    assert len(over_cloud) == 36
+    assert set(over_cloud.cx_w) == set(over_cloud.cy_w) == {0.0, 10.0, 30.0, 60.0, 80.0, 100.0}
+    assert flown.cx_w.min() == 10.0 and flown.cx_w.max() == 90.0  # inset: the outer lines' rim unseen
+
+
+def test_cells_without_cloud_points_choose_nothing():
+    ground = ground_grid(-30, 130)
+    west = ground[ground[:, 0] < 45.0]  # the cloud only over the western part
+    chosen = select_sources(grid_frames(), cell_m=25.0, ground_xy=west)
+    assert chosen.cx_w.max() <= 60.0 and len(chosen) < 36
+    with pytest.raises(ValueError, match="no points"):
+        select_sources(grid_frames(), ground_xy=np.zeros((0, 2)))
+
+
 def test_no_source_altitude_is_an_error():
     with pytest.raises(ValueError, match="no RGB frames at 50 m"):
         select_sources(grid_frames(altitude=30))
@@ -61,6 +86,9 @@ def test_coverage_grows_with_the_sources(tiny_survey, tiny_oracle):
     one = coverage(xyz, rgb.iloc[[len(rgb) // 2]], cameras)
     everything = coverage(xyz, rgb, cameras)
     assert 0 < one < everything and everything > 0.95
+    # in view counts what the image holds, occluded or not: never less than what the z-buffer passes
+    in_view = coverage(xyz, rgb.iloc[[len(rgb) // 2]], cameras, occlusion=False)
+    assert one <= in_view < 1.0
 
 
 def test_min_views_drops_weakly_seen_points(tiny_survey, tiny_oracle):

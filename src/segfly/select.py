@@ -1,8 +1,15 @@
 """Source-view selection: which RGB frames a person should label (paper, section 3.3).
 
-The ground plane under the flight is cut into square cells (25 m); per cell, the frame at the
-source altitude (50 m) whose camera centre is nearest the cell centre is chosen. Coverage is
-the share of cloud points that at least one chosen frame sees (the paper's target: > 99 %).
+The ground plane is cut into square cells (25 m); per cell, the frame at the source altitude
+(50 m) whose camera centre is nearest the cell centre is chosen. The cells tile the ground
+footprint of the cloud (default) or only the flown extent (the source altitude's camera centres).
+The cloud reaches half an image footprint beyond the outer flight lines, and only cells over it
+choose the outer-line frames that see that rim: more frames to label, but every point gets votes
+instead of a kNN guess from 20 m away.
+
+Coverage is the paper's: the share of cloud points that project into at least one chosen frame
+(its correspondences A_n; target > 99 %). ``coverage_zbuffer`` counts only the points that pass
+the z-buffer test lifting votes with (not hidden by nearer points in their pixel).
 """
 
 from __future__ import annotations
@@ -11,54 +18,87 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.spatial import cKDTree
 
 from .io import write_csv, write_parquet, write_table
-from .render.zbuffer import visible_points
+from .render.zbuffer import in_frustum, visible_points
 from .survey import pose_of
 
+CELL_EXTENTS = ("flown", "cloud")
 
-def select_sources(frames: pd.DataFrame, cell_m: float = 25.0, altitude_m: int = 50) -> pd.DataFrame:
-    """One frame per cell: columns cell_x, cell_y (cell centre), frame_id, distance_m, cx_w, cy_w."""
+
+def _cell_centres(lo: np.ndarray, hi: np.ndarray, cell_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centres of the cells tiling [lo, hi] (row-major) and the grid's shape."""
+    # recorded-pose noise must not add a sliver row of cells
+    n = np.maximum(1, np.ceil((hi - lo) / cell_m - 0.05)).astype(int)
+    i, j = np.meshgrid(np.arange(n[0]), np.arange(n[1]), indexing="ij")
+    return lo + (np.c_[i.ravel(), j.ravel()] + 0.5) * cell_m, n
+
+
+def _occupied(ground_xy: np.ndarray, lo: np.ndarray, n: np.ndarray, cell_m: float) -> np.ndarray:
+    """Per cell of the grid from ``lo`` (row-major), whether it holds cloud points."""
+    ij = np.floor((ground_xy - lo) / cell_m).astype(int)
+    inside = ((ij >= 0) & (ij < n)).all(axis=1)
+    return np.bincount(ij[inside, 0] * n[1] + ij[inside, 1], minlength=n[0] * n[1]) > 0
+
+
+def select_sources(frames: pd.DataFrame, cell_m: float = 25.0, altitude_m: int = 50,
+                   ground_xy: np.ndarray | None = None) -> pd.DataFrame:
+    """One frame per cell: columns cell_x, cell_y (cell centre), frame_id, distance_m, cx_w, cy_w, ...
+
+    ``ground_xy`` (the cloud's x, y): cells tile the cloud's footprint (0.1 to 99.9 percentile, so a
+    stray point adds no cells) and only cells holding points choose a frame; None: the flown extent.
+    """
     candidates = frames[(frames.modality == "rgb") & (frames.altitude_m == altitude_m)]
     if candidates.empty:
         raise ValueError(f"no RGB frames at {altitude_m} m to choose sources from "
                          f"(altitudes present: {sorted(frames.altitude_m.unique())})")
     xy = candidates[["cx_w", "cy_w"]].to_numpy()
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    # cells tile the flown extent; recorded-pose noise must not add a sliver row of cells
-    n = np.maximum(1, np.ceil((hi - lo) / cell_m - 0.05)).astype(int)
-    rows = []
-    for i in range(n[0]):
-        for j in range(n[1]):
-            centre = lo + (np.array([i, j]) + 0.5) * cell_m
-            d = np.linalg.norm(xy - centre, axis=1)
-            best = int(np.argmin(d))
-            rows.append({"cell_x": centre[0], "cell_y": centre[1], "frame_id": candidates.frame_id.iloc[best],
-                         "distance_m": float(d[best])})
-    chosen = pd.DataFrame(rows).drop_duplicates("frame_id", ignore_index=True)
+    if ground_xy is None:
+        centres, _ = _cell_centres(xy.min(axis=0), xy.max(axis=0), cell_m)
+    else:
+        if len(ground_xy) == 0:
+            raise ValueError("the cloud has no points to choose sources over")
+        lo, hi = np.percentile(ground_xy, [0.1, 99.9], axis=0)
+        centres, n = _cell_centres(lo, hi, cell_m)
+        centres = centres[_occupied(ground_xy, lo, n, cell_m)]
+    distance, best = cKDTree(xy).query(centres)
+    chosen = pd.DataFrame({"cell_x": centres[:, 0], "cell_y": centres[:, 1],
+                           "frame_id": candidates.frame_id.to_numpy()[best], "distance_m": distance})
+    chosen = chosen.drop_duplicates("frame_id", ignore_index=True)
     keep = ["frame_id", "altitude_m", "camera_id", "image_path", "cx_w", "cy_w", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]
     return chosen.merge(candidates[keep], on="frame_id")
 
 
-def coverage(points: np.ndarray, sources: pd.DataFrame, cameras: dict, tolerance_m: float = 0.2) -> float:
-    """Share of ``points`` that at least one source frame sees (z-buffer visibility)."""
+def coverage(points: np.ndarray, sources: pd.DataFrame, cameras: dict, tolerance_m: float = 0.2,
+             occlusion: bool = True) -> float:
+    """Share of ``points`` that at least one source frame sees: z-buffer visibility, or (``occlusion``
+    False) projection into the image, the paper's definition."""
     seen = np.zeros(len(points), bool)
     for row in sources.itertuples(index=False):
-        seen[visible_points(points, pose_of(row), cameras[row.camera_id], tolerance_m)] = True
+        pose, camera = pose_of(row), cameras[row.camera_id]
+        if occlusion:
+            seen[visible_points(points, pose, camera, tolerance_m)] = True
+        else:
+            seen[in_frustum(points, pose, camera, margin_px=0.0)[0]] = True
     return float(seen.mean()) if len(points) else 0.0
 
 
 def write_selection(frames: pd.DataFrame, points: np.ndarray, cameras: dict, out_dir, cell_m: float = 25.0,
-                    altitude_m: int = 50) -> pd.DataFrame:
+                    altitude_m: int = 50, cells_over: str = "cloud") -> pd.DataFrame:
     """``annotation_list.{parquet,csv}`` (frames to label) and ``coverage.{parquet,md}``."""
+    if cells_over not in CELL_EXTENTS:
+        raise ValueError(f"sources.cells_over is {cells_over!r}; expected one of {CELL_EXTENTS}")
     out_dir = Path(out_dir)
-    chosen = select_sources(frames, cell_m, altitude_m)
+    chosen = select_sources(frames, cell_m, altitude_m, points[:, :2] if cells_over == "cloud" else None)
     listing = chosen[["frame_id", "altitude_m", "image_path", "cell_x", "cell_y", "distance_m"]]
     write_parquet(out_dir / "annotation_list.parquet", listing)
     write_csv(out_dir / "annotation_list.csv", listing)
     n_rgb = int((frames.modality == "rgb").sum())
     summary = pd.DataFrame([{"scene": frames.scene.iloc[0], "sources": len(chosen), "rgb_frames": n_rgb,
                              "manual_share": len(chosen) / n_rgb, "cell_m": cell_m, "altitude_m": altitude_m,
-                             "coverage": coverage(points, chosen, cameras)}])
+                             "cells_over": cells_over, "points": len(points),
+                             "coverage": coverage(points, chosen, cameras, occlusion=False),
+                             "coverage_zbuffer": coverage(points, chosen, cameras)}])
     write_table(out_dir / "coverage", summary)
     return summary

@@ -42,6 +42,7 @@ checkpoint select_sources:
     params:
         cell_m=config["sources"]["cell_m"],
         altitude_m=config["sources"]["altitude_m"],
+        cells_over=config["sources"]["cells_over"],
     resources:
         mem_mb=3000,
     conda:

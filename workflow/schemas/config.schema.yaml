@@ -190,6 +190,7 @@ properties:
     properties:
       cell_m: {type: number, exclusiveMinimum: 0, default: 25}
       altitude_m: {type: integer, default: 50}
+      cells_over: {type: string, enum: [flown, cloud], default: cloud}
     additionalProperties: false
   lift:
     type: object
@@ -214,6 +215,7 @@ properties:
     properties:
       tradeoff_fractions: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.333, 0.667, 1.0]}
       tradeoff_frames: {type: integer, minimum: 1, default: 20}
+      ablation_scales: {type: array, items: {type: number, minimum: 1}, minItems: 1, default: [1, 4]}
     additionalProperties: false
 required: [scenes, taxonomy]
 additionalProperties: false
