@@ -96,3 +96,13 @@ def test_paper_defaults_scale_with_the_image_width():
     thermal = RenderSettings.for_modality("thermal", 640)
     assert (thermal.occlusion_window, thermal.splat_radius, thermal.final_k) == (5, 1, 13)
     assert RenderSettings.for_modality("rgb", 1000, splat_radius=4).splat_radius == 4
+
+
+def test_rescaled_settings_follow_the_paper_and_keep_what_was_set():
+    small = RenderSettings.for_modality("rgb", 1000)
+    assert small.rescaled("rgb", 1000, 1) == small
+    assert small.rescaled("rgb", 1000, 4) == RenderSettings.for_modality("rgb", 4000)
+    big = small.rescaled("rgb", 1000, 4)
+    assert (big.occlusion_window, big.splat_radius) == (7, 2)  # 9 x 4000 / 5472 = 6.6; 3 x 0.73 = 2.2
+    custom = RenderSettings.for_modality("rgb", 1000, tau_m=0.5, final_k=15)
+    assert custom.rescaled("rgb", 1000, 4) == RenderSettings.for_modality("rgb", 4000, tau_m=0.5, final_k=15)

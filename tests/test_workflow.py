@@ -24,7 +24,7 @@ def make_project(root: Path, sheet: str = SHEET, **changes) -> Path:
     (root / "config" / "scenes.tsv").write_text(sheet)
     config = {"scenes": "config/scenes.tsv", "taxonomy": "config/taxonomy.yaml",
               "synthetic": {**TINY, "scenes": {"tiny_rgbt": {"tilt_deg": 10}}},
-              "sources": {"altitude_m": 40, "cell_m": 20}, "evaluation": {"tradeoff_frames": 4},
+              "sources": {"altitude_m": 40, "cell_m": 20}, "evaluation": {"tradeoff_frames": 4, "ablation_scales": [1, 2]},
               # One altitude over a small world: few views per point. Thermal frames of 160x128 px are
               # too small to reconstruct, so the tiny build reconstructs RGB only.
               "geometry": {"oracle": {"min_views": 1}},
@@ -73,6 +73,12 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     assert set(comparison.geometry) == {"reconstruction", "oracle"}
     for table in ("ablation", "tradeoff", "class_frequency", "lifting", "geometry_comparison"):
         assert (root / "results" / "tiny_rgb" / "evaluation" / f"{table}.md").exists()
+    ablation = pd.read_parquet(root / "results" / "tiny_rgb" / "evaluation" / "ablation.parquet")
+    assert len(ablation) == 8 and set(ablation.scale) == {1, 2}  # four variants at each scale
+    assert (ablation[ablation.scale == 2].width == 2 * ablation[ablation.scale == 1].width.iloc[0]).all()
+    coverage = pd.read_parquet(root / "results" / "tiny_rgb" / "sources" / "coverage.parquet")
+    assert coverage.cells_over[0] == "cloud" and coverage.coverage[0] > 0.99  # in view of a source
+    assert 0 < coverage.coverage_zbuffer[0] <= coverage.coverage[0]
     assert (root / "results" / "tiny_rgbt" / "evaluation" / "thermal_true_poses.md").exists()
     dataset = root / "results" / "dataset"
     metadata = pd.read_csv(dataset / "RGB" / "metadata.csv")

@@ -13,6 +13,7 @@ import functools
 import logging
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 
@@ -128,17 +129,27 @@ ABLATION = {"A (no occlusion filtering)": dict(occlusion=False), "B (no splattin
             "C (no depth-guided distribution)": dict(fill=False), "D (all stages)": {}}
 
 
-def ablation(d: SceneData) -> pd.DataFrame:
-    """Render into the source views and compare with their manual labels (the paper's Table 4)."""
+def ablation(d: SceneData, scales=(1,)) -> pd.DataFrame:
+    """Render into the source views and compare with their manual labels (the paper's Table 4).
+
+    At ``scale`` s > 1 the source cameras have s times the pixels (the manual labels resized by
+    nearest neighbour): the paper's 5472 px frames see the cloud sparser than their pixels, which
+    is where occlusion filtering and splatting matter; at the demo's 1000 px they barely do.
+    """
     ids = [c.id for c in d.taxonomy.segfly_classes]
     rows = []
-    for name, change in ABLATION.items():
-        m = 0
-        for pose, camera, manual in d.sources:
-            settings = dataclasses.replace(d.render["rgb"], **change)
-            rendered, _ = render_labels(d.points, d.labels, pose, camera, settings, d.tiles)
-            m = m + confusion(d.taxonomy.to_segfly(manual), d.taxonomy.to_segfly(rendered), ids)
-        rows.append(_score_row(m, ids, variant=name, frames=len(d.sources)))
+    for scale in scales:
+        progress = Progress(f"ablation at {scale}x", len(ABLATION) * len(d.sources), log)
+        for name, change in ABLATION.items():
+            m = 0
+            for pose, camera, manual in d.sources:
+                view = camera.scaled(scale) if scale != 1 else camera
+                settings = dataclasses.replace(d.render["rgb"].rescaled("rgb", camera.width, scale), **change)
+                rendered, _ = render_labels(d.points, d.labels, pose, view, settings, d.tiles)
+                reference = cv2.resize(manual, (view.width, view.height), interpolation=cv2.INTER_NEAREST)
+                m = m + confusion(d.taxonomy.to_segfly(reference), d.taxonomy.to_segfly(rendered), ids)
+                progress.step()
+            rows.append(_score_row(m, ids, scale=scale, width=view.width, variant=name, frames=len(d.sources)))
     return pd.DataFrame(rows)
 
 
@@ -239,11 +250,11 @@ def manual_vs_pseudo_panel(d: SceneData, path: Path, n: int = 3) -> None:
 
 def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.ndarray | None = None,
                    tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20,
-                   oracle: SceneData | None = None) -> dict[str, pd.DataFrame]:
+                   oracle: SceneData | None = None, ablation_scales=(1,)) -> dict[str, pd.DataFrame]:
     """Every table of the scene; ``oracle`` (see :func:`with_geometry`) adds the geometry comparison."""
     out_dir = Path(out_dir)
     scene = d.frames.scene.iloc[0]
-    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d), "ablation": ablation(d),
+    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d), "ablation": ablation(d, ablation_scales),
               "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames), "class_frequency": class_frequency(d)}
     if oracle is not None:
         tables["geometry_comparison"] = geometry_comparison(d, oracle, max(1, tradeoff_frames // 2))

@@ -174,6 +174,7 @@ rule evaluate_scene:
         render=config["render"],
         tradeoff_fractions=config["evaluation"]["tradeoff_fractions"],
         tradeoff_frames=config["evaluation"]["tradeoff_frames"],
+        ablation_scales=config["evaluation"]["ablation_scales"],
         taxonomy=config["taxonomy"],
     resources:
         mem_mb=6000,

@@ -14,6 +14,7 @@ Each stage can be switched off (the rendering ablation).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
@@ -49,6 +50,14 @@ class RenderSettings:
         base = dict(occlusion_window=max(3, 2 * round((window * f - 1) / 2) + 1),
                     splat_radius=max(1, round(radius * f)), final_k=k)
         return cls(**{**base, **overrides})
+
+    def rescaled(self, modality: str, width: int, factor: float) -> RenderSettings:
+        """These settings (for frames ``width`` pixels wide) for frames ``factor`` times larger: the
+        paper's pixel sizes scaled anew, whatever differs from them kept as set."""
+        native = RenderSettings.for_modality(modality, width)
+        explicit = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                    if getattr(self, f.name) != getattr(native, f.name)}
+        return RenderSettings.for_modality(modality, round(width * factor), **explicit)
 
 
 @njit(cache=True)
