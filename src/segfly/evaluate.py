@@ -129,27 +129,29 @@ ABLATION = {"A (no occlusion filtering)": dict(occlusion=False), "B (no splattin
             "C (no depth-guided distribution)": dict(fill=False), "D (all stages)": {}}
 
 
-def ablation(d: SceneData, scales=(1,)) -> pd.DataFrame:
-    """Render into the source views and compare with their manual labels (the paper's Table 4).
+def ablation(d: SceneData, scales=(1,), n_frames: int | None = None) -> pd.DataFrame:
+    """Render into the source views (``n_frames`` of them, spread over the list; None: all) and
+    compare with their manual labels (the paper's Table 4).
 
     At ``scale`` s > 1 the source cameras have s times the pixels (the manual labels resized by
     nearest neighbour): the paper's 5472 px frames see the cloud sparser than their pixels, which
     is where occlusion filtering and splatting matter; at the demo's 1000 px they barely do.
     """
     ids = [c.id for c in d.taxonomy.segfly_classes]
+    views = [d.sources[i] for i in _spread(len(d.sources), n_frames or len(d.sources))]
     rows = []
     for scale in scales:
-        progress = Progress(f"ablation at {scale}x", len(ABLATION) * len(d.sources), log)
+        progress = Progress(f"ablation at {scale}x", len(ABLATION) * len(views), log)
         for name, change in ABLATION.items():
             m = 0
-            for pose, camera, manual in d.sources:
+            for pose, camera, manual in views:
                 view = camera.scaled(scale) if scale != 1 else camera
                 settings = dataclasses.replace(d.render["rgb"].rescaled("rgb", camera.width, scale), **change)
                 rendered, _ = render_labels(d.points, d.labels, pose, view, settings, d.tiles)
                 reference = cv2.resize(manual, (view.width, view.height), interpolation=cv2.INTER_NEAREST)
                 m = m + confusion(d.taxonomy.to_segfly(reference), d.taxonomy.to_segfly(rendered), ids)
                 progress.step()
-            rows.append(_score_row(m, ids, scale=scale, width=view.width, variant=name, frames=len(d.sources)))
+            rows.append(_score_row(m, ids, scale=scale, width=view.width, variant=name, frames=len(views)))
     return pd.DataFrame(rows)
 
 
@@ -162,7 +164,7 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
     rows = []
     for fraction in fractions:
         k = max(1, round(fraction * len(d.sources)))
-        keep = np.unique(np.linspace(0, len(d.sources) - 1, k).round().astype(int))
+        keep = _spread(len(d.sources), k)
         labels = d.labels if k == len(d.sources) else lift(
             d.points, [d.sources[i] for i in keep], d.taxonomy.ids[1:], d.prior, d.lift)[0]
         m = render_and_score(d, sample, d.poses, labels, f"trade-off {len(keep)} sources")
@@ -170,8 +172,13 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
     return pd.DataFrame(rows)
 
 
+def _spread(n_items: int, k: int) -> np.ndarray:
+    """Indices of ``k`` of ``n_items`` items, evenly spread (all of them when k >= n_items)."""
+    return np.unique(np.linspace(0, n_items - 1, min(k, n_items)).round().astype(int))
+
+
 def _sample(frames: pd.DataFrame, n: int) -> pd.DataFrame:
-    return frames.iloc[np.unique(np.linspace(0, len(frames) - 1, min(n, len(frames))).astype(int))]
+    return frames.iloc[_spread(len(frames), n)]
 
 
 def with_geometry(d: SceneData, points: np.ndarray, poses: dict, cameras: dict) -> SceneData:
@@ -250,11 +257,11 @@ def manual_vs_pseudo_panel(d: SceneData, path: Path, n: int = 3) -> None:
 
 def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.ndarray | None = None,
                    tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20,
-                   oracle: SceneData | None = None, ablation_scales=(1,)) -> dict[str, pd.DataFrame]:
+                   oracle: SceneData | None = None, ablation_scales=(1,), ablation_frames: int | None = None) -> dict[str, pd.DataFrame]:
     """Every table of the scene; ``oracle`` (see :func:`with_geometry`) adds the geometry comparison."""
     out_dir = Path(out_dir)
     scene = d.frames.scene.iloc[0]
-    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d), "ablation": ablation(d, ablation_scales),
+    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d), "ablation": ablation(d, ablation_scales, ablation_frames),
               "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames), "class_frequency": class_frequency(d)}
     if oracle is not None:
         tables["geometry_comparison"] = geometry_comparison(d, oracle, max(1, tradeoff_frames // 2))

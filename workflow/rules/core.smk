@@ -175,6 +175,7 @@ rule evaluate_scene:
         tradeoff_fractions=config["evaluation"]["tradeoff_fractions"],
         tradeoff_frames=config["evaluation"]["tradeoff_frames"],
         ablation_scales=config["evaluation"]["ablation_scales"],
+        ablation_frames=config["evaluation"]["ablation_frames"],
         taxonomy=config["taxonomy"],
     resources:
         mem_mb=6000,

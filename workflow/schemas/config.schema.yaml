@@ -216,6 +216,7 @@ properties:
       tradeoff_fractions: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.333, 0.667, 1.0]}
       tradeoff_frames: {type: integer, minimum: 1, default: 20}
       ablation_scales: {type: array, items: {type: number, minimum: 1}, minItems: 1, default: [1, 4]}
+      ablation_frames: {type: [integer, "null"], minimum: 1, default: 12}
     additionalProperties: false
 required: [scenes, taxonomy]
 additionalProperties: false

@@ -36,4 +36,4 @@ with logging_to(snakemake.log[0]):
         oracle = with_geometry(data, read_ply(i.oracle_points)["xyz"], frame_poses(frames, pd.read_parquet(i.oracle_poses)),
                                load_cameras(Path(i.survey) / "cameras.yaml"))
     evaluate_scene(data, snakemake.output[0], np.load(i.truth_labels), p.tradeoff_fractions, p.tradeoff_frames, oracle,
-                   p.ablation_scales)
+                   p.ablation_scales, p.ablation_frames)
