@@ -257,11 +257,13 @@ def manual_vs_pseudo_panel(d: SceneData, path: Path, n: int = 3) -> None:
 
 def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.ndarray | None = None,
                    tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20,
-                   oracle: SceneData | None = None, ablation_scales=(1,), ablation_frames: int | None = None) -> dict[str, pd.DataFrame]:
+                   oracle: SceneData | None = None, ablation_scales=(1,),
+                   ablation_frames: int | None = None) -> dict[str, pd.DataFrame]:
     """Every table of the scene; ``oracle`` (see :func:`with_geometry`) adds the geometry comparison."""
     out_dir = Path(out_dir)
     scene = d.frames.scene.iloc[0]
-    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d), "ablation": ablation(d, ablation_scales, ablation_frames),
+    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d),
+              "ablation": ablation(d, ablation_scales, ablation_frames),
               "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames), "class_frequency": class_frequency(d)}
     if oracle is not None:
         tables["geometry_comparison"] = geometry_comparison(d, oracle, max(1, tradeoff_frames // 2))
