@@ -152,7 +152,7 @@ def bench_firefly(steps: int = 2, batch: int = 2, height: int = 448, width: int 
 
     from .firefly.losses import dice_loss
     from .firefly.model import Firefly
-    from .firefly.train import set_trainable
+    from .firefly.train import _autocast, set_trainable
     from .firefly.vit import DinoV3, VitConfig
 
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -166,7 +166,7 @@ def bench_firefly(steps: int = 2, batch: int = 2, height: int = 448, width: int 
         scaler = torch.amp.GradScaler("cuda", enabled=device.type == "cuda")
 
         def step():
-            with torch.autocast("cuda", dtype=torch.float16, enabled=device.type == "cuda"):
+            with _autocast(device, True):
                 loss = dice_loss(forward(images), target)
             optimizer.zero_grad()
             scaler.scale(loss).backward()

@@ -56,21 +56,9 @@ def _firefly(args) -> None:
         raise FileNotFoundError(f"{args.config}: no workflow config to read the firefly section from (--config)")
     section = yaml.safe_load(Path(args.config).read_text()).get("firefly") or {}
     cfg = pipeline.FireflyConfig.from_workflow(section, "smoke" if args.smoke else "full", taxonomy)
-    if args.stage == "evaluate":
-        folders = [Path(f) for f in args.start or []]
-        rgb = {f.name.removeprefix("rgb_"): f for f in folders if f.name.startswith("rgb_")}
-        thermal = {f.name.removeprefix("thermal_"): f for f in folders if f.name.startswith("thermal_")}
-        pipeline.evaluate_firefly(args.dataset, rgb, thermal, args.out, cfg, taxonomy)
-    elif args.stage == "rgb":
-        pipeline.train_rgb(args.dataset, args.out, cfg, args.labels)
-    elif not args.start:
+    if args.stage not in ("rgb", "evaluate") and not args.start:
         raise ValueError(f"firefly {args.stage}: --from the previous stage's folder is needed")
-    elif args.stage == "adapt":
-        pipeline.adapt_rgbt(args.dataset, args.start[0], args.out, cfg)
-    elif args.stage == "fusion":
-        pipeline.train_fusion(args.dataset, args.start[0], args.out, cfg)
-    else:
-        pipeline.finetune_thermal(args.dataset, args.start[0], args.out, cfg, args.regime)
+    pipeline.run_named(args.stage, args.dataset, args.out, cfg, taxonomy, args.start or (), args.labels, args.regime)
 
 
 def _bench(args) -> None:

@@ -16,16 +16,10 @@ with logging_to(snakemake.log[0]):
     taxonomy = Taxonomy.load(snakemake.params.taxonomy)
     cfg = pipeline.FireflyConfig.from_workflow(snakemake.params.settings["section"], snakemake.params.settings["run"],
                                                taxonomy)
-    root, out, w = Path(snakemake.input.statistics).parent, snakemake.output[0], snakemake.wildcards
-    if snakemake.rule == "train_firefly_rgb":
-        pipeline.train_rgb(root, out, cfg, w.labels)
-    elif snakemake.rule == "adapt_firefly_rgbt":
-        pipeline.adapt_rgbt(root, snakemake.input.previous, out, cfg)
-    elif snakemake.rule == "finetune_firefly_thermal" and w.regime == "fusion":
-        pipeline.train_fusion(root, snakemake.input.previous, out, cfg)
-    elif snakemake.rule == "finetune_firefly_thermal":
-        pipeline.finetune_thermal(root, snakemake.input.previous, out, cfg, w.regime)
-    else:
-        rgb = {Path(d).name.removeprefix("rgb_"): d for d in snakemake.input.rgb}
-        thermal = {Path(d).name.removeprefix("thermal_"): d for d in snakemake.input.thermal}
-        pipeline.evaluate_firefly(root, rgb, thermal, out, cfg, taxonomy)
+    root, w = Path(snakemake.input.statistics).parent, snakemake.wildcards
+    stage = {"train_firefly_rgb": "rgb", "adapt_firefly_rgbt": "adapt", "evaluate_firefly": "evaluate"}.get(
+        snakemake.rule, "fusion" if w.get("regime") == "fusion" else "thermal")
+    start = snakemake.input.get("previous")
+    previous = [*snakemake.input.rgb, *snakemake.input.thermal] if stage == "evaluate" else [start] if start else []
+    pipeline.run_named(stage, root, snakemake.output[0], cfg, taxonomy, previous, w.get("labels", "pseudo"),
+                       w.get("regime", "adapted"))

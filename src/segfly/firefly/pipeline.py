@@ -162,3 +162,29 @@ def evaluate_firefly(root, rgb_dirs: dict, thermal_dirs: dict, out_dir, cfg: Fir
         if not table.empty:
             write_table(out_dir / name, table)
     return {"rgb": rgb, "thermal": thermal}
+
+
+STAGE_NAMES = ("rgb", "adapt", "thermal", "fusion", "evaluate")
+
+
+def run_named(stage: str, root, out_dir, cfg: FireflyConfig, taxonomy: Taxonomy, previous=(),
+              labels: str = "pseudo", regime: str = "adapted"):
+    """One stage by name, as the CLI and the workflow call it. ``previous``: the folder the stage
+    starts from, or for ``evaluate`` every model folder (``rgb_<labels>``, ``thermal_<regime>``)."""
+    if stage == "rgb":
+        return train_rgb(root, out_dir, cfg, labels)
+    if stage == "evaluate":
+        folders = [Path(f) for f in previous]
+        rgb = {f.name.removeprefix("rgb_"): f for f in folders if f.name.startswith("rgb_")}
+        thermal = {f.name.removeprefix("thermal_"): f for f in folders if f.name.startswith("thermal_")}
+        return evaluate_firefly(root, rgb, thermal, out_dir, cfg, taxonomy)
+    if stage not in STAGE_NAMES:
+        raise ValueError(f"firefly stage must be one of {STAGE_NAMES}, not {stage!r}")
+    if not previous:
+        raise ValueError(f"firefly {stage}: the previous stage's folder is needed")
+    start = previous[0]
+    if stage == "adapt":
+        return adapt_rgbt(root, start, out_dir, cfg)
+    if stage == "fusion":
+        return train_fusion(root, start, out_dir, cfg)
+    return finetune_thermal(root, start, out_dir, cfg, regime)

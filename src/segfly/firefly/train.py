@@ -143,9 +143,7 @@ def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSet
     history, best, start_epoch = [], {"fwmiou": -1.0, "epoch": 0}, 0
     last = out_dir / "last.pt"
     if last.exists():
-        state = torch.load(last, map_location=device, weights_only=False)
-        for name, sub in state["trainable"].items():
-            getattr(model, name).load_state_dict(sub)
+        state = _load_trainable(model, last)
         optimizer.load_state_dict(state["optimizer"])
         scaler.load_state_dict(state["scaler"])
         history, best, start_epoch = state["history"], state["best"], state["epoch"] + 1
@@ -199,12 +197,17 @@ def _save(path: Path, state: dict) -> None:
         torch.save(state, tmp)
 
 
-def load_trainable(model: Firefly, path: str | Path) -> dict:
-    """Load the weights a stage trained (its ``best.pt``) into ``model``."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no checkpoint; run that stage first")
+def _load_trainable(model: Firefly, path: Path) -> dict:
+    """The checkpoint at ``path``, its trained modules loaded into ``model``."""
     state = torch.load(path, map_location=next(model.parameters()).device, weights_only=False)
     for name, sub in state["trainable"].items():
         getattr(model, name).load_state_dict(sub)
-    return state.get("best", {})
+    return state
+
+
+def load_trainable(model: Firefly, path: str | Path) -> dict:
+    """Load the weights a stage trained (its ``best.pt``) into ``model``; returns its best scores."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no checkpoint; run that stage first")
+    return _load_trainable(model, path).get("best", {})
