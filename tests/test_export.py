@@ -8,7 +8,7 @@ import yaml
 from segfly.cloud import read_ply, write_ply
 from segfly.export import METADATA_COLUMNS, export_cloud, export_frames, write_metadata
 from segfly.io import read_image, write_image, write_label
-from segfly.logs import FrameError
+from segfly.logs import FrameError, logging_to, naming_frame
 from segfly.stats import split_lists, write_statistics
 
 ROCK, GROUND_OBSTACLE, GRASS = 5, 9, 6  # OccuFly ids; SegFly merges rock into ground obstacle
@@ -71,6 +71,13 @@ def test_a_frame_whose_label_is_missing_names_itself(scene, taxonomy):
     (root / "labels" / "thermal" / "40m" / "th_0.png").unlink()
     with pytest.raises(FrameError, match=r"^frame th_0: export failed: .*th_0\.png"):
         export_frames(frames, "thermal", {}, root / "labels" / "thermal", None, taxonomy, root / "dataset" / "thermal" / "demo")
+
+
+def test_a_failing_job_logs_the_frame_and_the_log_to_read(tmp_path):
+    log = tmp_path / "logs" / "render.log"
+    with pytest.raises(FrameError), logging_to(log), naming_frame("f7", "render"):
+        raise ValueError("bad pixels")
+    assert f"frame f7: render failed: ValueError: bad pixels (log: {log})" in log.read_text()
 
 
 def test_split_lists_follow_the_scene_sheet():
