@@ -13,8 +13,16 @@ import yaml
 from test_dji import BRIGHTON, needs_brighton
 
 from segfly.camera import Similarity, axis_angle_to_matrix
-from segfly.classified import (ClassifiedCloudError, CloudSource, build_semantic_cloud, map_classes, place_classified,
-                               read_classified, survey_frame, to_world)
+from segfly.classified import (
+    ClassifiedCloudError,
+    CloudSource,
+    build_semantic_cloud,
+    map_classes,
+    place_classified,
+    read_classified,
+    survey_frame,
+    to_world,
+)
 from segfly.cloud import read_ply, write_ply
 from segfly.geodesy import EnuFrame
 
@@ -165,7 +173,6 @@ def test_brighton_classified_cloud_renders_reference_labels_into_all_18_views(tm
     """Brighton's classified cloud (no CRS in its header: UTM 15N less a local offset) placed by ICP on
     OpenDroneMap's cloud of the flight (UTM 15N in its header) in the survey's ENU frame, and rendered into
     every frame with the recorded GPS/gimbal poses (at a quarter of the 4000x2250 frames, for time)."""
-    import pandas as pd
 
     from segfly.dji.ingest import ingest_folder
     from segfly.io import read_image

@@ -11,9 +11,10 @@ import typing
 import pytest
 import yaml
 from conftest import REPO
+from test_workflow import SHEET, make_project, snakemake
+
 from segfly.config import ConfigError, check_config, config_problems, load_schema
 from segfly.scenes import read_scene_sheet
-from test_workflow import SHEET, make_project, snakemake
 
 SCHEMA_PATH = REPO / "workflow" / "schemas" / "config.schema.yaml"
 SHEET_SCHEMA = REPO / "workflow" / "schemas" / "scenes.schema.yaml"

@@ -11,7 +11,7 @@ from PIL import Image
 
 from segfly.dji.ingest import altitude_levels, camera_from_metadata, ingest_folder, rotation_from_gimbal
 from segfly.dji.metadata import MetadataError, read_metadata
-from segfly.geodesy import A, E2, EnuFrame
+from segfly.geodesy import E2, A, EnuFrame
 from segfly.survey import load_cameras, load_poses, pose_of, validate_survey
 
 # The real-data fixture: $SEGFLY_BRIGHTON, else ../shared beside the checkout, else the workplace's copy.
@@ -258,6 +258,7 @@ def test_a_rerun_replaces_its_own_output_even_inside_the_dji_folder(brighton_cop
 @needs_brighton
 def test_an_interrupted_ingest_leaves_the_old_survey_intact(brighton_copy, tmp_path, monkeypatch, capsys):
     import errno
+
     from segfly.cli import main
     from segfly.dji import ingest
     out = tmp_path / "survey"

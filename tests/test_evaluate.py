@@ -1,6 +1,7 @@
 """Evaluation pictures: the manual-vs-pseudo disagreement map on a hand-made case."""
 
 import numpy as np
+
 from segfly.transfer_scores import disagreement
 
 

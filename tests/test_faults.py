@@ -18,9 +18,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from test_workflow import SNAKEMAKE, snakemake
+
 from segfly.export import export_frames
 from segfly.io import DiskFullError, InputChangedError, unchanged_during, write_image, write_label, write_text
-from test_workflow import SNAKEMAKE, snakemake
 
 
 def checksums(*folders: Path) -> dict[str, str]:

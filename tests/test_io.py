@@ -107,6 +107,7 @@ def test_link_refuses_to_write_onto_its_own_source(tmp_path, symbolic):
 
 def test_link_leaves_a_target_that_already_links_the_same_file(tmp_path):
     import os
+
     from segfly.io import link
     source = tmp_path / "a.jpg"
     source.write_bytes(b"photo")

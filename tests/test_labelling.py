@@ -5,8 +5,15 @@ import pandas as pd
 import pytest
 
 from segfly.io import read_image, write_image, write_label
-from segfly.labelling import (LabelsMissing, accept_labels, manual_label_files, scene_summary, score_held_out,
-                              write_held_out, write_pack)
+from segfly.labelling import (
+    LabelsMissing,
+    accept_labels,
+    manual_label_files,
+    scene_summary,
+    score_held_out,
+    write_held_out,
+    write_pack,
+)
 from segfly.labels_io import LabelFileError
 
 W, H = 8, 6

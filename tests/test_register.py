@@ -6,9 +6,9 @@ import pandas as pd
 import pytest
 
 from segfly.camera import Camera, Pose, Similarity, axis_angle_to_matrix, rotation_angle_deg
+from segfly.manifest import pose_table
 from segfly.register import warp
 from segfly.register.icp import IcpSettings, RegistrationError, align, registered_poses
-from segfly.manifest import pose_table
 from segfly.register.scene import register_scene
 
 

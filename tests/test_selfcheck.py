@@ -5,13 +5,21 @@ import re
 import numpy as np
 import pandas as pd
 import pytest
+from test_lift import CAM, down_at
 
 from segfly.lift import LiftSettings, lift
 from segfly.metrics import scores
 from segfly.render.semantic import RenderSettings
-from segfly.selfcheck import (METHOD, SelfcheckSettings, bootstrap_interval, held_out_scores, leave_one_out,
-                              selfcheck_summary, spread, with_truth)
-from test_lift import CAM, down_at
+from segfly.selfcheck import (
+    METHOD,
+    SelfcheckSettings,
+    bootstrap_interval,
+    held_out_scores,
+    leave_one_out,
+    selfcheck_summary,
+    spread,
+    with_truth,
+)
 
 SETTINGS = LiftSettings(fill_k=4, denoise_k=5)
 

@@ -10,12 +10,12 @@ import re
 import signal
 import subprocess
 
-
 import pandas as pd
 import pytest
 from conftest import REPO
-from segfly.io import read_image
 from test_workflow import SNAKEMAKE, make_project
+
+from segfly.io import read_image
 
 SHEET = "scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\ntiny_rgb\t\trgb\t3\ttrain\tspring\turban\n"
 TIMEOUT_S = 240

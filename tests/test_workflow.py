@@ -12,6 +12,7 @@ import pytest
 import yaml
 from conftest import REPO, TEST_CONFIG
 from segfly_release import check_loads, check_tree
+
 from segfly.io import read_image, write_label
 
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile")]

@@ -23,8 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .io import (link, read_image, unchanged_during, write_csv, write_label, write_parquet, write_table,
-                 write_text)
+from .io import link, read_image, unchanged_during, write_csv, write_label, write_parquet, write_table, write_text
 from .labels_io import read_label_file
 from .metrics import confusion, scores
 from .preview import legend

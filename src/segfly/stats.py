@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .layout import MODALITY_DIRS
 from .io import read_image, write_html_tables, write_parquet, write_table, write_text, write_yaml
+from .layout import MODALITY_DIRS
 from .preview import save_figure
 from .taxonomy import Taxonomy
 

@@ -4,13 +4,13 @@ import numpy as np
 import pandas as pd
 
 from segfly.cloud import read_ply
-from segfly.transfer_scores import SceneData, evaluate_scene, with_geometry
 from segfly.lift import LiftSettings, load_sources
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.render.semantic import RenderSettings
 from segfly.survey import load_cameras
 from segfly.taxonomy import Taxonomy
+from segfly.transfer_scores import SceneData, evaluate_scene, with_geometry
 
 p, i = snakemake.params, snakemake.input
 with logging_to(snakemake.log[0]):

@@ -12,8 +12,8 @@ import pandas as pd
 from ..camera import Camera, Pose, rotation_angle_deg
 from ..io import markdown_table, read_image, write_image, write_parquet, write_table, write_yaml
 from ..logs import naming_frame
-from ..parallel import map_frames
 from ..manifest import pose_table
+from ..parallel import map_frames
 from ..progress import Progress
 from ..render.tiles import PointTiles
 from ..survey import pose_of, write_cameras

@@ -11,9 +11,9 @@ import logging
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-from matplotlib.collections import PolyCollection
 import numpy as np
 import pandas as pd
+from matplotlib.collections import PolyCollection
 
 from ..camera import Camera, Pose, pose_error, project, unproject
 from ..io import read_image, write_image, write_table
