@@ -6,10 +6,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-pytest.register_assert_rewrite("segfly_release")  # its checks report values, as a test module's do
-
 from segfly.synth import SynthConfig, generate_survey
 from segfly.taxonomy import Taxonomy
+
+pytest.register_assert_rewrite("segfly_release")  # its checks report values, as a test module's do (before import)
 
 REPO = Path(__file__).resolve().parents[1]
 

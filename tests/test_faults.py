@@ -186,8 +186,11 @@ def test_a_real_scenes_label_edited_while_it_is_accepted_fails_naming_it_and_a_r
         return read(path, *args)
 
     monkeypatch.setattr(labelling, "read_label_file", read_while_a_person_saves_a)
-    accept = (lambda: labelling.accept_labels("field", frames, frames[["frame_id"]], given, taxonomy,
-                                              tmp_path / "manual", "list.csv", "pack"))
+
+    def accept():
+        return labelling.accept_labels("field", frames, frames[["frame_id"]], given, taxonomy, tmp_path / "manual",
+                                       "list.csv", "pack")
+
     with pytest.raises(InputChangedError, match=rf"^{given / 'a.png'}: changed while this job was reading it"):
         accept()
     assert not (tmp_path / "manual").exists()           # nothing written from the labels it read

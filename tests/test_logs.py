@@ -9,7 +9,7 @@ from segfly.logs import FrameError, logging_to, naming_frame
 
 def _fail_rendering(frame_id: str) -> None:
     with naming_frame(frame_id, "render"):
-        warnings.warn("depth buffer saturated", RuntimeWarning)
+        warnings.warn("depth buffer saturated", RuntimeWarning, stacklevel=1)
         raise ValueError("bad pixels")
 
 
@@ -46,7 +46,7 @@ def test_warnings_go_back_to_python_after_the_job(tmp_path):
     with logging_to(log) as job:
         job.info("lifted 4 frames")
     with pytest.warns(UserWarning, match="after the job"):  # seen by the warnings machinery, not by logging
-        warnings.warn("after the job", UserWarning)
+        warnings.warn("after the job", UserWarning, stacklevel=1)
     assert "lifted 4 frames" in log.read_text() and "after the job" not in log.read_text()
 
 

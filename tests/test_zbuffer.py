@@ -15,7 +15,7 @@ def test_zbuffer_matches_brute_force():
     uv, depth = project(points, LOOK_DOWN, CAM)
     zmap, imap = zbuffer(uv, depth, CAM)
     expected = np.full((CAM.height, CAM.width), np.inf)
-    for k, ((u, v), z) in enumerate(zip(uv, depth)):
+    for (u, v), z in zip(uv, depth):
         j, i = int(np.floor(u + 0.5)), int(np.floor(v + 0.5))
         if 0 <= i < CAM.height and 0 <= j < CAM.width and z > 0:
             expected[i, j] = min(expected[i, j], z)

@@ -50,7 +50,7 @@ def write_folder_metadata(table: pd.DataFrame, modality_dir: str | Path) -> list
         prefix = f"{scene}/{altitude}/"
         rows = rows.copy()
         for column in PATH_COLUMNS:
-            rows[column] = rows[column].map(lambda p: p.removeprefix(prefix) if p else "")
+            rows[column] = rows[column].map(lambda p: p.removeprefix(prefix) if p else "")  # noqa: B023 (mapped here)
         path = Path(modality_dir) / scene / altitude / "metadata.csv"
         write_csv(path, rows)
         written.append(path)
@@ -72,7 +72,7 @@ def read_metadata(modality_dir: str | Path) -> pd.DataFrame:
             raise ValueError(f"{path}: columns {missing} missing (SegFly's are {', '.join(METADATA_COLUMNS)})")
         folder = path.parent.relative_to(modality_dir).as_posix()
         for column in PATH_COLUMNS:
-            table[column] = table[column].map(lambda p: f"{folder}/{p}" if p else "")
+            table[column] = table[column].map(lambda p: f"{folder}/{p}" if p else "")  # noqa: B023 (mapped here)
         tables.append(table)
     return pd.concat(tables, ignore_index=True)
 

@@ -173,7 +173,7 @@ def _paint_ground(lay: _Layout, rng) -> dict:
     x_road = rng.uniform(0.55, 0.75) * s
     d_ns = X - x_road
     half = 3.5
-    for d, along in ((d_ew, X), (d_ns, Y)):
+    for d in (d_ew, d_ns):
         lay.paint((np.abs(d) >= half) & (np.abs(d) < half + 2.0), "walkway")
     for d, along in ((d_ew, X), (d_ns, Y)):
         lay.paint(np.abs(d) < half, "road")
