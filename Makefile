@@ -4,6 +4,7 @@
 #               and the test-only pins, envs/test.txt: Hugging Face datasets)
 #   make test-fast  the same less the @pytest.mark.slow end-to-end builds (CI runs `make test`)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
+#   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint (pyproject.toml configures them)
 PYTHON ?= python3.11
 VENV   := .venv
 STAMP  := $(VENV)/.installed
@@ -21,7 +22,11 @@ test-fast: $(TEST_STAMP)
 run: $(STAMP)
 	. $(VENV)/bin/activate && snakemake -j$(JOBS) all
 
-lint: $(STAMP)
+# ruff (lint, then the format check), snakefmt's check of the rules, Snakemake's own lint; CI runs it after the tests.
+lint: $(TEST_STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/snakefmt --check .
 	. $(VENV)/bin/activate && snakemake --lint
 
 bench: $(STAMP)
