@@ -11,10 +11,12 @@ properties:
     description: path of the class taxonomy (YAML)
     default: config/taxonomy.yaml
   ingest:
+    description: survey validation (segfly.survey) before the frame manifest
     type: object
     default: {}
     properties:
       decode_images:
+        description: 'false: check each image''s header (size, format); true: decode every image fully (slow at scale)'
         type: boolean
         default: false
     additionalProperties: false
@@ -34,36 +36,46 @@ properties:
           properties: &synth_fields  # the fields, stated once: merged (<<) into synthetic below
             size_m: {type: number, exclusiveMinimum: 0, description: side of the square world}
             margin_m: {type: [number, "null"], minimum: 0, description: 'ground beyond the flown area (null: enough)'}
-            altitudes_m: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1}
-            forward_overlap: {type: number, minimum: 0, exclusiveMaximum: 1}
-            side_overlap: {type: number, minimum: 0, exclusiveMaximum: 1}
-            speed_mps: {type: number, exclusiveMinimum: 0}
-            tilt_deg: {type: number, minimum: 0, maximum: 45}
-            attitude_jitter_deg: {type: number, minimum: 0}
+            altitudes_m: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
+                          description: 'flight altitudes above the ground (m), one flight each'}
+            forward_overlap: {type: number, minimum: 0, exclusiveMaximum: 1,
+                              description: image overlap along a flight line (share of the footprint)}
+            side_overlap: {type: number, minimum: 0, exclusiveMaximum: 1,
+                           description: image overlap between neighbouring flight lines}
+            speed_mps: {type: number, exclusiveMinimum: 0, description: ground speed (sets the time between frames)}
+            tilt_deg: {type: number, minimum: 0, maximum: 45,
+                       description: forward tilt of the cameras from nadir (degrees)}
+            attitude_jitter_deg: {type: number, minimum: 0,
+                                  description: 'true attitude wobble per frame (std, degrees)'}
             rgb_camera: {$ref: "#/$defs/camera"}
             thermal_camera: {$ref: "#/$defs/camera"}
             rgb_pose_noise_m: {type: number, minimum: 0, description: recorded RGB position noise (std)}
-            rgb_pose_noise_deg: {type: number, minimum: 0}
+            rgb_pose_noise_deg: {type: number, minimum: 0, description: 'recorded RGB attitude noise (std, degrees)'}
             gnss: {type: string, enum: [rtk, consumer], description: 'recorded poses of an RTK drone, or of one without'}
             gnss_bias_m: {type: number, minimum: 0, description: 'consumer: drifting position bias (std per axis)'}
             gnss_drift_s: {type: number, exclusiveMinimum: 0, description: 'consumer: the bias changes over this time'}
             gnss_jitter_m: {type: number, minimum: 0, description: 'consumer: per-frame position noise (std)'}
             heading_error_deg: {type: number, minimum: 0, description: 'consumer: drifting heading error (std)'}
             thermal_time_offset_s: {type: number, description: the thermal camera fires this much after the RGB one}
-            thermal_lever_arm_m: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
-            thermal_boresight_deg: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
-            thermal_pose_noise_m: {type: number, minimum: 0}
-            thermal_pose_noise_deg: {type: number, minimum: 0}
-            jpeg_quality: {type: integer, minimum: 1, maximum: 100}
+            thermal_lever_arm_m: {type: array, items: {type: number}, minItems: 3, maxItems: 3,
+                                  description: 'thermal camera offset from the RGB one (m, camera axes)'}
+            thermal_boresight_deg: {type: array, items: {type: number}, minItems: 3, maxItems: 3,
+                                    description: 'thermal camera rotation from the RGB one (degrees, three axes)'}
+            thermal_pose_noise_m: {type: number, minimum: 0, description: recorded thermal position noise (std)}
+            thermal_pose_noise_deg: {type: number, minimum: 0,
+                                     description: 'recorded thermal attitude noise (std, degrees)'}
+            jpeg_quality: {type: integer, minimum: 1, maximum: 100, description: JPEG quality of the RGB images}
             origin_wgs84: {type: array, items: {type: number}, minItems: 3, maxItems: 3, description: lat lon height}
           additionalProperties: false
       <<: *synth_fields
     additionalProperties: false
   previews:
+    description: the preview panels of each scene (results/<scene>/previews/)
     type: object
     default: {}
     properties:
       frames_per_altitude:
+        description: sample frames per modality and altitude in the preview panels
         type: integer
         minimum: 1
         default: 2
@@ -73,23 +85,30 @@ properties:
     default: {}
     description: where the point cloud and refined RGB poses that lifting and rendering use come from
     properties:
-      source: {type: string, enum: [reconstruction, oracle, import], default: reconstruction}
+      source: {type: string, enum: [reconstruction, oracle, import], default: reconstruction,
+               description: 'reconstruction: SfM and dense MVS; oracle: the synthetic truth; import: its section'}
       compare_oracle: {type: boolean, default: true, description: synthetic scenes also score oracle geometry}
       oracle:
+        description: synthetic scenes' oracle cloud (segfly.oracle), fused from the true depth as MVS fusion does
         type: object
         default: {}
         properties:
-          voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
-          stride: {type: integer, minimum: 1, default: 3}
-          min_views: {type: integer, minimum: 1, default: 5}
+          voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1,
+                    description: voxel size the back-projected true depth is averaged into (m)}
+          stride: {type: integer, minimum: 1, default: 3,
+                   description: every stride-th pixel (both axes) of every RGB frame is back-projected}
+          min_views: {type: integer, minimum: 1, default: 5, description: a voxel seen by fewer frames is dropped}
         additionalProperties: false
     additionalProperties: false
   reconstruction:
+    description: 'SfM with the recorded poses as priors (pycolmap), then dense MVS'
     type: object
     default: {}
     properties:
-      dense: {type: string, enum: [cpu, colmap], default: cpu}
-      modalities: {type: array, items: {enum: [rgb, thermal]}, default: [rgb, thermal]}
+      dense: {type: string, enum: [cpu, colmap], default: cpu,
+              description: 'cpu: our rectified-SGBM multi-view stereo; colmap: patch-match stereo (pycolmap with CUDA)'}
+      modalities: {type: array, items: {enum: [rgb, thermal]}, default: [rgb, thermal],
+                   description: the modalities reconstructed (thermal is needed for registration)}
       sfm:
         type: object
         default: {}
@@ -133,17 +152,21 @@ properties:
         default: {}
         description: fields of segfly.recon.mvs_cpu.MvsSettings
         properties:
-          stereo_neighbours: {type: integer, minimum: 1}
-          consistency_neighbours: {type: integer, minimum: 1}
-          min_consistent: {type: integer, minimum: 0}
-          depth_tolerance: {type: number, exclusiveMinimum: 0}
-          min_angle_deg: {type: number, exclusiveMinimum: 0}
-          scale: {type: number, exclusiveMinimum: 0, maximum: 1}
-          block_size: {type: integer, minimum: 1}
-          max_disparities: {type: integer, minimum: 16, multipleOf: 16}
-          fusion_stride: {type: integer, minimum: 1}
-          voxel_m: {type: number, exclusiveMinimum: 0}
-          min_views: {type: integer, minimum: 1}
+          stereo_neighbours: {type: integer, minimum: 1, description: pairs matched per reference view}
+          consistency_neighbours: {type: integer, minimum: 1, description: views a depth is checked against}
+          min_consistent: {type: integer, minimum: 0, description: of which this many must agree}
+          depth_tolerance: {type: number, exclusiveMinimum: 0,
+                            description: relative depth agreement (between pairs and across views)}
+          min_angle_deg: {type: number, exclusiveMinimum: 0,
+                          description: neighbours below this triangulation angle are down-weighted (degrees)}
+          scale: {type: number, exclusiveMinimum: 0, maximum: 1,
+                  description: 'image scale for matching (0.5: 4x faster, coarser depth)'}
+          block_size: {type: integer, minimum: 1, description: SGBM matching window (pixels)}
+          max_disparities: {type: integer, minimum: 16, multipleOf: 16,
+                            description: 'SGBM search range cap (pixels, a multiple of 16)'}
+          fusion_stride: {type: integer, minimum: 1, description: every n-th depth pixel enters fusion}
+          voxel_m: {type: number, exclusiveMinimum: 0, description: voxel size of the fused cloud (m)}
+          min_views: {type: integer, minimum: 1, description: a voxel needs depths from this many views}
         additionalProperties: false
       reference:
         type: object
@@ -165,70 +188,88 @@ properties:
           properties:
             cloud: {type: string, description: 'dense cloud: PLY, LAS or LAZ; left out, a COLMAP model is densified'}
             poses: {type: string, description: COLMAP model folder, or CSV with frame_id,qw,qx,qy,qz,tx,ty,tz}
-            voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1}
+            voxel_m: {type: number, exclusiveMinimum: 0, default: 0.1,
+                      description: voxel size a densified COLMAP model is fused into (m)}
           additionalProperties: false
     additionalProperties: false
   registration:
+    description: RGB-thermal registration (paper 3.4) of thermal scenes whose thermal frames are reconstructed
     type: object
     default: {}
     properties:
-      enabled: {type: boolean, default: true}
+      enabled: {type: boolean, default: true, description: 'false: no registration, no thermal labels'}
       icp: {$ref: "#/$defs/icp", default: {}}
-      warp: {type: string, enum: [box, depth], default: box}
-      evaluation_frames: {type: integer, minimum: 1, default: 10}
-      check_frames: {type: integer, minimum: 0, default: 2}
+      warp: {type: string, enum: [box, depth], default: box,
+             description: 'RGB_aligned: the paper''s box warp, or per pixel through the rendered depth'}
+      evaluation_frames: {type: integer, minimum: 1, default: 10,
+                          description: 'synthetic scenes, thermal frames per altitude scored against the truth'}
+      check_frames: {type: integer, minimum: 0, default: 2, description: of which this many are drawn as check images}
     additionalProperties: false
   firefly:
     type: object
     default: {}
     description: the Firefly baseline (segfly.firefly); off unless enabled. Fields of FireflyConfig.
     properties:
-      enabled: {type: boolean, default: false}
-      encoder: {type: string, enum: [dinov3_vitb16, tiny], default: dinov3_vitb16}
-      encoder_checkpoint: {type: [string, "null"], default: null}
+      enabled: {type: boolean, default: false,
+                description: 'build Firefly''s tables in `all` (needs the PyTorch extra; a GPU for real training)'}
+      encoder: {type: string, enum: [dinov3_vitb16, tiny], default: dinov3_vitb16,
+                description: 'dinov3_vitb16: the paper''s DINOv3 ViT-B/16; tiny: a small random ViT (tests)'}
+      encoder_checkpoint: {type: [string, "null"], default: null,
+                           description: 'DINOv3 weights file (null: torch.hub''s cache); never downloaded'}
       image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, minItems: 2, maxItems: 2,
-                   default: [448, 592]}
-      thermal_train_split: {type: string, enum: [train, val, test], default: train}
-      fusion: {type: boolean, default: false}
-      evaluation_frames: {type: [integer, "null"], minimum: 1, default: null}
-      rgb_regimes: {type: array, items: {enum: [manual, pseudo]}, default: [manual, pseudo]}
+                   default: [448, 592], description: 'training input (height, width), multiples of 16'}
+      thermal_train_split: {type: string, enum: [train, val, test], default: train,
+                            description: the split whose RGB-T scenes train the thermal stages}
+      fusion: {type: boolean, default: false, description: also train and evaluate the RGB-thermal fusion head}
+      evaluation_frames: {type: [integer, "null"], minimum: 1, default: null,
+                          description: 'test frames per table row (null: all)'}
+      rgb_regimes: {type: array, items: {enum: [manual, pseudo]}, default: [manual, pseudo],
+                    description: 'RGB training labels compared (the paper''s Table 5): manual, pseudo'}
       thermal_regimes: {type: array, items: {enum: [scratch, pretrained, adapted]},
-                        default: [scratch, pretrained, adapted]}
+                        default: [scratch, pretrained, adapted],
+                        description: 'thermal training regimes compared (the paper''s Table 6)'}
       train: &firefly_train
         type: object
         default: {}
         description: fields of segfly.firefly.train.TrainSettings
         properties:
-          epochs: {type: integer, minimum: 1}
-          batch_size: {type: integer, minimum: 1}
-          lr: {type: number, exclusiveMinimum: 0}
-          betas: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
-          weight_decay: {type: number, minimum: 0}
-          amp: {type: boolean}
-          max_steps_per_epoch: {type: [integer, "null"], minimum: 1}
-          workers: {type: integer, minimum: 0}
-          seed: {type: integer}
-          device: {type: string}
+          epochs: {type: integer, minimum: 1, description: training epochs}
+          batch_size: {type: integer, minimum: 1, description: frames per step}
+          lr: {type: number, exclusiveMinimum: 0, description: AdamW learning rate}
+          betas: {type: array, items: {type: number}, minItems: 2, maxItems: 2, description: AdamW betas}
+          weight_decay: {type: number, minimum: 0, description: AdamW weight decay}
+          amp: {type: boolean, description: fp16 mixed precision where a CUDA device is used}
+          max_steps_per_epoch: {type: [integer, "null"], minimum: 1,
+                                description: 'stop an epoch after this many steps (smoke runs; null: the whole epoch)'}
+          workers: {type: integer, minimum: 0, description: data loader worker processes}
+          seed: {type: integer, description: seed of the initialisation and the batch order}
+          device: {type: string, description: 'auto (CUDA when available), cpu, cuda, cuda:N'}
         additionalProperties: false
       smoke:
         type: object
         default: {}
         description: what `snakemake firefly_smoke` changes (a tiny random ViT, a few CPU steps)
         properties:
-          encoder: {type: string, enum: [dinov3_vitb16, tiny], default: tiny}
-          image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, default: [96, 128]}
-          thermal_train_split: {type: string, enum: [train, val, test], default: test}
-          evaluation_frames: {type: [integer, "null"], minimum: 1, default: 8}
+          encoder: {type: string, enum: [dinov3_vitb16, tiny], default: tiny, description: 'the smoke run''s encoder'}
+          image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, default: [96, 128],
+                       description: 'the smoke run''s input (height, width)'}
+          thermal_train_split: {type: string, enum: [train, val, test], default: test,
+                                description: 'the smoke run''s thermal training split'}
+          evaluation_frames: {type: [integer, "null"], minimum: 1, default: 8,
+                              description: 'the smoke run''s test frames per table row'}
           train: *firefly_train
         additionalProperties: false
     additionalProperties: false
   sources:
+    description: 'source selection (paper 3.3), the frames a person labels'
     type: object
     default: {}
     properties:
-      cell_m: {type: number, exclusiveMinimum: 0, default: 25}
-      altitude_m: {type: integer, default: 50}
-      cells_over: {type: string, enum: [flown, cloud], default: cloud}
+      cell_m: {type: number, exclusiveMinimum: 0, default: 25,
+               description: side of the ground cells; per cell the frame nearest its centre (m)}
+      altitude_m: {type: integer, default: 50, description: the altitude the sources are chosen from (m)}
+      cells_over: {type: string, enum: [flown, cloud], default: cloud,
+                   description: 'cloud: cells over the cloud''s footprint; flown: between the outer camera centres'}
     additionalProperties: false
   lift:
     type: object
@@ -245,7 +286,8 @@ properties:
     default: {}
     description: where a scene's semantic cloud comes from (lifting, or a classified cloud; segfly.classified)
     properties:
-      source: {type: string, enum: [lifting, cloud], default: lifting}
+      source: {type: string, enum: [lifting, cloud], default: lifting,
+               description: 'lifting: the manual labels lifted; cloud: the scene''s classified cloud (clouds)'}
       classes:
         type: object
         description: class code of the cloud -> taxonomy class name (codes left out -> unlabeled)
@@ -265,26 +307,42 @@ properties:
             offset: {type: array, items: {type: number}, minItems: 3, maxItems: 3, description: added before the CRS}
             classes: {type: object, additionalProperties: {type: string}, description: this cloud's code table}
             min_overlap: {type: number, minimum: 0, maximum: 1, description: footprint overlap with the survey cloud}
-            footprint_cell_m: {type: number, exclusiveMinimum: 0}
+            footprint_cell_m: {type: number, exclusiveMinimum: 0,
+                               description: cell of the footprints min_overlap compares (m)}
             icp: {$ref: "#/$defs/icp"}
             manual_labels: {type: boolean, description: its renders into the RGB frames are the manual labels}
           additionalProperties: false
     additionalProperties: false
   render:
+    description: 3D -> 2D rendering per modality (segfly.render.semantic.RenderSettings)
     type: object
     default: {}
     properties:
       rgb: {$ref: "#/$defs/render", default: {}}
       thermal: {$ref: "#/$defs/render", default: {}}
     additionalProperties: false
-  evaluation:
+  confidence:
+    description: per-pixel confidence maps of the pseudo labels (segfly.confidence)
     type: object
     default: {}
     properties:
-      tradeoff_fractions: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.333, 0.667, 1.0]}
-      tradeoff_frames: {type: integer, minimum: 1, default: 20}
-      ablation_scales: {type: array, items: {type: number, minimum: 1}, minItems: 1, default: [1, 4]}
-      ablation_frames: {type: [integer, "null"], minimum: 1, default: 12}
+      table: {type: string, default: config/confidence.yaml, description: the fitted model per modality}
+      fit_frames: {type: integer, minimum: 1, default: 24, description: frames per scene and modality for a refit}
+      fit_pixels: {type: integer, minimum: 100, default: 4000, description: labelled pixels sampled per frame}
+    additionalProperties: false
+  evaluation:
+    description: the evaluation tables of each scene against held-out truth
+    type: object
+    default: {}
+    properties:
+      tradeoff_fractions: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.333, 0.667, 1.0],
+                           description: shares of the source frames kept (the annotation trade-off)}
+      tradeoff_frames: {type: integer, minimum: 1, default: 20,
+                        description: RGB target frames rendered per trade-off point}
+      ablation_scales: {type: array, items: {type: number, minimum: 1}, minItems: 1, default: [1, 4],
+                        description: 'multiples of the frames'' pixels the rendering ablation (Table 4) runs at'}
+      ablation_frames: {type: [integer, "null"], minimum: 1, default: 12,
+                        description: 'source views of the rendering ablation (null: all)'}
     additionalProperties: false
   selfcheck:
     type: object
@@ -309,16 +367,19 @@ $defs:
     type: object
     description: fields of segfly.register.icp.IcpSettings
     properties:
-      voxels_m: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1}
-      distance_factor: {type: number, exclusiveMinimum: 0}
-      max_iterations: {type: integer, minimum: 1}
-      min_fitness: {type: number, minimum: 0, maximum: 1}
-      max_rmse_m: {type: number, exclusiveMinimum: 0}
-      max_translation_m: {type: number, exclusiveMinimum: 0}
-      max_rotation_deg: {type: number, exclusiveMinimum: 0}
-      max_scale_change: {type: number, minimum: 0}
-      scale: {type: boolean}
-      scale_samples: {type: integer, minimum: 100}
+      voxels_m: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
+                 description: 'voxel sizes, coarse to fine; each level starts from the last (m)'}
+      distance_factor: {type: number, exclusiveMinimum: 0,
+                        description: correspondences within this factor times the voxel}
+      max_iterations: {type: integer, minimum: 1, description: ICP iterations per level}
+      min_fitness: {type: number, minimum: 0, maximum: 1,
+                    description: share of thermal points with an RGB partner at the finest level}
+      max_rmse_m: {type: number, exclusiveMinimum: 0, description: inlier RMSE at the finest level (m)}
+      max_translation_m: {type: number, exclusiveMinimum: 0, description: a larger shift is divergence (m)}
+      max_rotation_deg: {type: number, exclusiveMinimum: 0, description: a larger rotation is divergence (degrees)}
+      max_scale_change: {type: number, minimum: 0, description: a larger scale change is divergence (share)}
+      scale: {type: boolean, description: 'a similarity at the finest level (removes the thermal SfM''s scale error)'}
+      scale_samples: {type: integer, minimum: 100, description: thermal points the similarity fit uses}
     additionalProperties: false
   render:
     type: object
@@ -326,34 +387,42 @@ $defs:
       fields of segfly.render.semantic.RenderSettings, in pixels; left out, window, splat radius and final k
       are the paper's scaled to the frame's width (RenderSettings.for_modality)
     properties:
-      occlusion: {type: boolean}
-      occlusion_window: {type: integer, minimum: 1}
-      tau_m: {type: number, exclusiveMinimum: 0}
-      splat: {type: boolean}
-      splat_radius: {type: integer, minimum: 0}
-      fill: {type: boolean}
-      fill_k: {type: integer, minimum: 1}
-      final_k: {type: integer, minimum: 1}
-      max_fill_px: {type: integer, minimum: 1}
+      occlusion: {type: boolean,
+                  description: 'stage 2: drop a pixel when another class within the window is nearer by more than tau'}
+      occlusion_window: {type: integer, minimum: 1, description: occlusion window side (pixels)}
+      tau_m: {type: number, exclusiveMinimum: 0, description: occlusion depth margin (m)}
+      splat: {type: boolean, description: 'stage 3: draw each pixel as a disk, back to front'}
+      splat_radius: {type: integer, minimum: 0, description: splat disk radius (pixels)}
+      fill: {type: boolean, description: 'stage 4: depth-guided kNN fill, then a kNN majority'}
+      fill_k: {type: integer, minimum: 1, description: labelled neighbours of the depth-guided fill}
+      final_k: {type: integer, minimum: 1, description: neighbours of the final kNN majority}
+      max_fill_px: {type: integer, minimum: 1,
+                    description: pixels farther than this from a labelled one stay unlabelled}
     additionalProperties: false
   sfm:
     type: object
+    description: fields of segfly.recon.sfm.SfmSettings (one modality's structure from motion)
     properties:
-      max_features: {type: integer, minimum: 100}
-      first_octave: {type: integer, minimum: -1}
-      peak_threshold: {type: number, exclusiveMinimum: 0}
-      neighbours: {type: integer, minimum: 1}
-      min_footprint_overlap: {type: number, minimum: 0, maximum: 1}
+      max_features: {type: integer, minimum: 100,
+                     description: SIFT keypoints per image (matching cost grows with its square)}
+      first_octave: {type: integer, minimum: -1,
+                     description: '-1 upsamples 2x first: slower, more features in small or blurred frames'}
+      peak_threshold: {type: number, exclusiveMinimum: 0,
+                       description: SIFT contrast threshold (lower for flat thermal frames)}
+      neighbours: {type: integer, minimum: 1, description: 'image pairs per frame, its nearest footprints'}
+      min_footprint_overlap: {type: number, minimum: 0, maximum: 1,
+                              description: pair only footprints overlapping by this share of their width}
       prior_position_std_m:
         type: [number, "null"]
         exclusiveMinimum: 0
         default: null
         description: position prior std (m); null follows survey.yaml pose_accuracy (RTK cm, GNSS m; none stated 3 m)
-      refine_distortion: {type: boolean}
-      refine_focal: {type: boolean}
-      rounds: {type: integer, minimum: 1}
-      ba_iterations: {type: integer, minimum: 1}
-      min_observations: {type: integer, minimum: 1}
+      refine_distortion: {type: boolean, description: bundle adjustment refines the distortion}
+      refine_focal: {type: boolean,
+                     description: bundle adjustment refines the focal length (drifts on flat nadir blocks)}
+      rounds: {type: integer, minimum: 1, description: triangulate -> bundle-adjust rounds}
+      ba_iterations: {type: integer, minimum: 1, description: solver iterations per bundle adjustment}
+      min_observations: {type: integer, minimum: 1, description: a frame with fewer 3D observations failed to register}
       start:
         type: string
         enum: [auto, recorded, incremental]
@@ -385,17 +454,18 @@ $defs:
     additionalProperties: false
   camera:
     type: object
+    description: pinhole intrinsics and OpenCV's five distortion terms (the camera model of src/segfly/camera.py)
     properties:
-      width: {type: integer, minimum: 1}
-      height: {type: integer, minimum: 1}
-      fx: {type: number, exclusiveMinimum: 0}
-      fy: {type: number, exclusiveMinimum: 0}
-      cx: {type: number}
-      cy: {type: number}
-      k1: {type: number}
-      k2: {type: number}
-      p1: {type: number}
-      p2: {type: number}
-      k3: {type: number}
+      width: {type: integer, minimum: 1, description: image width (pixels)}
+      height: {type: integer, minimum: 1, description: image height (pixels)}
+      fx: {type: number, exclusiveMinimum: 0, description: focal length along x (pixels)}
+      fy: {type: number, exclusiveMinimum: 0, description: focal length along y (pixels)}
+      cx: {type: number, description: principal point x (pixels)}
+      cy: {type: number, description: principal point y (pixels)}
+      k1: {type: number, description: 'radial distortion (OpenCV''s k1)'}
+      k2: {type: number, description: 'radial distortion (OpenCV''s k2)'}
+      p1: {type: number, description: 'tangential distortion (OpenCV''s p1)'}
+      p2: {type: number, description: 'tangential distortion (OpenCV''s p2)'}
+      k3: {type: number, description: 'radial distortion (OpenCV''s k3)'}
     required: [width, height, fx, fy, cx, cy]
     additionalProperties: false
