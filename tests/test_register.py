@@ -142,9 +142,12 @@ def test_box_warp_with_distortion_transfer_is_exact_for_aligned_twins_and_the_ab
     box = warp.box_maps(ground_plane(), twin)
     error = np.hypot(box[0] - reference[..., 0], box[1] - reference[..., 1])
     assert np.percentile(error, 99) < 0.5
+    # The paper's ablation: the RGB box resized to the thermal frame. The barrel's undistorted frame
+    # reaches the box at its corners, so they land right; the lens left in bends the edges between.
     plain = warp.box_maps(ground_plane(), twin, distortion_transfer=False)
     ablation = np.hypot(plain[0] - reference[..., 0], plain[1] - reference[..., 1])
-    assert ablation.max() > 5.0  # the thermal lens' barrel left in: pixels off at the frame edges
+    assert max(ablation[0, 0], ablation[0, -1], ablation[-1, 0], ablation[-1, -1]) < 0.6
+    assert min(ablation[64, 0], ablation[0, 80], ablation[64, -1], ablation[-1, 80]) > 2.5
 
 
 def test_depth_warp_leaves_what_the_rgb_camera_cannot_see_empty():

@@ -7,8 +7,8 @@ of resamplings), which the RGB image and, with nearest-neighbour sampling, its l
   undistorted (pinhole) thermal and RGB images; their extremal coordinates give one box in each, and
   the box-to-box map (scale and offset per axis) takes the undistorted thermal plane to the
   undistorted RGB plane. A thermal pixel is undistorted through the thermal lens, mapped, and
-  distorted through the RGB lens: the lens-distortion transfer. ``distortion_transfer=False`` treats
-  the thermal image as pinhole (the paper's ablation).
+  distorted through the RGB lens: the lens-distortion transfer. ``distortion_transfer=False`` is the
+  paper's ablation: the RGB box cropped and resized to the thermal frame, the thermal lens ignored.
 - ``depth`` (ours): every thermal pixel is back-projected at the depth rendered from the cloud and
   projected into the RGB camera, so parallax and the rotation between the two cameras are followed per
   pixel; a pixel whose point the RGB camera does not see (nearer RGB depth by more than tau) samples
@@ -62,11 +62,17 @@ def support_boxes(points: np.ndarray, twin: Twin, tiles: PointTiles | None = Non
 
 
 def box_maps(points: np.ndarray, twin: Twin, tiles: PointTiles | None = None, distortion_transfer: bool = True):
-    """remap grids (x, y in the distorted RGB image) for every thermal pixel, the paper's box warp."""
+    """remap grids (x, y in the distorted RGB image) for every thermal pixel, the paper's box warp.
+
+    Without the distortion transfer the RGB box is stretched over the thermal frame's pixel edges
+    (the paper's crop and resize), and thermal pixels are taken as they are, lens and all."""
     (th_lo, th_hi), (rgb_lo, rgb_hi) = support_boxes(points, twin, tiles)
+    camera, grid = twin.thermal_camera, twin.thermal_camera.pixel_grid()
+    if distortion_transfer:
+        th = _pinhole(camera.pixels_to_normalized(grid), camera)
+    else:
+        th, th_lo, th_hi = grid, np.array([-0.5, -0.5]), np.array([camera.width - 0.5, camera.height - 0.5])
     scale = (rgb_hi - rgb_lo) / np.maximum(th_hi - th_lo, 1e-9)
-    grid = twin.thermal_camera.pixel_grid()
-    th = _pinhole(twin.thermal_camera.pixels_to_normalized(grid), twin.thermal_camera) if distortion_transfer else grid
     rgb_pinhole = rgb_lo + (th - th_lo) * scale
     xy = (rgb_pinhole - [twin.rgb_camera.cx, twin.rgb_camera.cy]) / [twin.rgb_camera.fx, twin.rgb_camera.fy]
     uv = twin.rgb_camera.normalized_to_pixels(xy)
