@@ -217,6 +217,13 @@ def read_image(path: str | Path, grayscale: bool = False) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
+def read_thermal(path: str | Path) -> np.ndarray:
+    """A thermal image as one channel (H, W) uint8: as stored, or the grey of a three-channel visual (a DJI
+    ``_T.JPG`` holds its thermal picture as a colour JPEG)."""
+    image = read_image(path)
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
 class InputChangedError(OSError):
     """An input file changed while a job was reading it."""
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .io import read_image, write_html_tables, write_parquet, write_table, write_text, write_yaml
+from .io import read_image, read_thermal, write_html_tables, write_parquet, write_table, write_text, write_yaml
 from .layout import MODALITY_DIRS
 from .preview import save_figure
 from .taxonomy import Taxonomy
@@ -74,7 +74,7 @@ def thermal_normalisation(frames: pd.DataFrame, root: Path) -> dict:
         used, source = thermal, "all thermal frames (no training scene has thermal frames)"
     total = total2 = count = 0.0
     for name in used.file_name:
-        pixels = read_image(root / "thermal" / name, grayscale=True).astype(np.float64) / 255.0
+        pixels = read_thermal(root / "thermal" / name).astype(np.float64) / 255.0
         total, total2, count = total + pixels.sum(), total2 + (pixels ** 2).sum(), count + pixels.size
     if not count:
         return {"frames": 0, "source": "no thermal frames"}

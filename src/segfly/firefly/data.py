@@ -8,6 +8,8 @@ metadata.csv files are SegFly's download's, the statistics our export's.
 Images are resized to the training size (a multiple of the patch); labels stay at full size for
 evaluation and are resized (nearest) for training. Targets are the index of the SegFly class id in
 ``class_ids`` (the taxonomy's SegFly classes, in order); unlabeled and unknown ids are IGNORE.
+With ``confidence``, a sample also holds its label's per-pixel confidence (0..1, resized as the target) from
+the ``confidence`` column of our export (segfly.confidence), for a loss that weights or drops pixels by it.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import torch
 import yaml
 from torch.utils.data import Dataset
 
-from ..io import read_image
+from ..io import read_image, read_thermal
 from ..layout import MODALITY_DIRS, read_metadata
 
 IGNORE = 255
@@ -83,7 +85,8 @@ class SegFlyFrames(Dataset):
     """``{"image", "target", "full_target", "aligned"?, "name"}`` per frame of one modality and split."""
 
     def __init__(self, root: str | Path, modality: str, split: str, size: tuple[int, int], class_ids,
-                 labels: str = "pseudo", with_aligned: bool = False, limit: int | None = None):
+                 labels: str = "pseudo", with_aligned: bool = False, limit: int | None = None,
+                 confidence: bool = False):
         self.root, self.modality, self.size = Path(root), modality, tuple(size)
         self.lut = class_lut(class_ids)
         self.frames = dataset_frames(root, modality, split, labels)
@@ -96,6 +99,11 @@ class SegFlyFrames(Dataset):
             names = self.frames.file_name[self.frames.RGB_aligned == ""].tolist()
             raise ValueError(f"{self.folder}: {len(names)} thermal frames have no RGB_aligned "
                              f"image (e.g. {names[:3]}); registration did not run for their scene")
+        self.confidence = confidence
+        if confidence and ("confidence" not in self.frames or (self.frames.confidence == "").any()):
+            names = self.frames.file_name[self.frames.get("confidence", pd.Series("", self.frames.index)) == ""]
+            raise ValueError(f"{self.folder}: {len(names)} frames have no confidence map (e.g. {names.tolist()[:3]}); "
+                             "label_confidence needs a dataset exported by segfly with confidence/ maps")
         self.mean, self.std = (thermal_normalisation(root) if modality == "thermal" else (IMAGENET_MEAN, IMAGENET_STD))
 
     def __len__(self) -> int:
@@ -103,7 +111,7 @@ class SegFlyFrames(Dataset):
 
     def __getitem__(self, index: int) -> dict:
         row = self.frames.iloc[index]
-        image = read_image(self.folder / row.file_name, grayscale=self.modality == "thermal")
+        image = (read_thermal if self.modality == "thermal" else read_image)(self.folder / row.file_name)
         label = read_image(self.folder / row.label, grayscale=True)
         if label.shape[:2] != image.shape[:2]:
             raise ValueError(f"{self.folder / row.label}: label {label.shape[1]}x{label.shape[0]} px but its image "
@@ -111,6 +119,13 @@ class SegFlyFrames(Dataset):
         small = cv2.resize(label, (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)
         sample = {"image": to_tensor(image, self.size, self.mean, self.std), "target": torch.from_numpy(self.lut[small]),
                   "full_target": torch.from_numpy(self.lut[label]), "name": row.file_name}
+        if self.confidence:
+            stored = read_image(self.folder / row.confidence, grayscale=True)
+            if stored.shape != label.shape:
+                raise ValueError(f"{self.folder / row.confidence}: confidence map {stored.shape[1]}x{stored.shape[0]} px "
+                                 f"but its label is {label.shape[1]}x{label.shape[0]} px")
+            small = cv2.resize(stored, (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)
+            sample["confidence"] = torch.from_numpy(small.astype(np.float32) / 255)
         if self.with_aligned:
             aligned = read_image(self.folder / row.RGB_aligned)
             sample["aligned"] = to_tensor(aligned, self.size, IMAGENET_MEAN, IMAGENET_STD)
