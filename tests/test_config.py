@@ -147,7 +147,9 @@ def test_the_shipped_configs_and_sheets_are_valid():
     assert config_problems(config, SCHEMA) == []
     brighton = _merged(config, yaml.safe_load((REPO / "config" / "brighton.yaml").read_text()))
     assert config_problems(brighton, SCHEMA) == []
-    for sheet in ("scenes.tsv", "brighton_scenes.tsv"):
+    dji = _merged(config, yaml.safe_load((REPO / "config" / "synth_dji.yaml").read_text()))
+    assert config_problems(dji, SCHEMA) == []
+    for sheet in ("scenes.tsv", "brighton_scenes.tsv", "synth_dji_scenes.tsv"):
         assert len(read_scene_sheet(REPO / "config" / sheet, SHEET_SCHEMA, "resources/surveys"))
 
 
@@ -233,7 +235,7 @@ def _sheet(tmp_path, text: str):
 SHEETS = [  # (sheet text, message)
     (SHEET.replace("environment", "enviroment"),
      "scenes.tsv: unknown column 'enviroment' (did you mean environment?); the columns are: scene, survey, dji, "
-     "synthetic, seed, split, season, environment (required: scene, split)"),
+     "synthetic, format, seed, split, season, environment (required: scene, split)"),
     (SHEET.replace("\t", " "),
      "scenes.tsv: the scene sheet must be tab-separated; its header was read as 1 column(s): "
      "['scene survey synthetic seed split season environment'] (separate the columns with tabs, not spaces)"),
@@ -246,13 +248,16 @@ SHEETS = [  # (sheet text, message)
      "scenes.tsv: row 2 (scene 'tiny rgbt'): scene: 'tiny rgbt' does not match"),
     (SHEET + "tiny_rgb\t\trgb\t5\tval\t\t\n", "scenes.tsv: duplicated scene names: ['tiny_rgb']"),
     ("", "scenes.tsv: the scene sheet is empty"),
+    ("scene\tdji\tformat\tsplit\nfield\tdji_images\tdji\ttest\n",
+     "scenes.tsv: scene field: format dji is how a synthetic scene is written; leave it empty for a survey or dji "
+     "folder"),
     (SHEET + "extra\t\trgb\t5\tval\t\t\t\tmore\n", "scenes.tsv: not a tab-separated sheet: Error tokenizing data"),
 ]
 
 
 @pytest.mark.parametrize("text, message", SHEETS, ids=["misspelt column", "spaces", "spaces in one cell of the header",
                                                        "missing column", "bad value", "bad name", "duplicate",
-                                                       "empty", "too many cells"])
+                                                       "empty", "format of a real scene", "too many cells"])
 def test_a_bad_scene_sheet_is_named_with_its_problem(tmp_path, text, message):
     with pytest.raises(ConfigError, match=re.escape(message)):
         _sheet(tmp_path, text)
@@ -270,6 +275,12 @@ def test_the_sheet_fills_in_left_out_columns_and_where_each_survey_lies(tmp_path
     assert sheet.survey.tolist() == ["data/field", "resources/surveys/sim"]
     assert sheet.dji.tolist() == ["", ""] and sheet.seed.tolist() == ["0", "0"]
     assert sheet.environment.tolist() == ["", ""]
+
+
+def test_a_synthetic_scene_of_format_dji_is_a_dji_folder_to_the_workflow(tmp_path):
+    sheet = _sheet(tmp_path, "scene\tsynthetic\tformat\tsplit\nmavic\trgbt\tdji\ttest\nsim\trgb\tsurvey\ttest\n")
+    assert sheet.dji.tolist() == ["resources/dji/mavic", ""] and sheet.synthetic.tolist() == ["rgbt", "rgb"]
+    assert sheet.survey.tolist() == ["resources/surveys/mavic", "resources/surveys/sim"]   # ingest_dji's output
 
 
 # ---- the same at start-up: Snakemake stops before any job, with the message

@@ -215,6 +215,21 @@ def test_a_dji_scene_is_ingested_then_reconstructed(tmp_path):
     assert run.returncode != 0 and "give one of survey, dji, synthetic" in run.stdout + run.stderr
 
 
+def test_a_synthetic_scene_written_as_a_dji_folder_plans_ingest_dji_and_the_real_scene_chain(tmp_path):
+    sheet = "scene\tsynthetic\tformat\tseed\tsplit\nmavic\trgbt\tdji\t4\ttest\n"
+    root = make_project(tmp_path / "project", sheet)
+    plan = snakemake(root, "-n", "all")
+    assert plan.returncode == 0, plan.stderr
+    for rule in ("synth_dji", "ingest_dji", "ingest", "sfm", "select_sources", "accept_labels", "lift_labels",
+                 "evaluate_held_out", "scene_summary"):
+        assert re.search(rf"\n{rule}\s+1\n", plan.stdout), (rule, plan.stdout)
+    assert "synth_survey" not in plan.stdout and "evaluate_scene" not in plan.stdout  # no truth/ in its survey
+    jobs = {j.split(":")[0]: j for j in plan.stdout.split("\nrule ")[1:]}
+    assert "output: resources/dji/mavic, resources/dji/mavic_truth" in jobs["synth_dji"]
+    assert "input: resources/dji/mavic\n" in jobs["ingest_dji"] + "\n"
+    assert "resources/dji/mavic_truth" in jobs["accept_labels"].split("output:")[0]  # truth stands in for labels
+
+
 def test_the_default_profile_plans_the_build(tmp_path):
     root = make_project(tmp_path / "project")
     plan = snakemake(root, "--profile", str(REPO / "profiles" / "default"), "-n", "all")

@@ -70,12 +70,18 @@ def _source_problems(sheet: pd.DataFrame, generated_root: str) -> list[str]:
         if len(sources) > 1:
             problems.append(f"scene {row.scene}: give one of survey, dji, synthetic (got {sources}); synthetic and "
                             f"dji scenes are written into {generated_root}/{row.scene}")
+        if row.format and not row.synthetic:
+            problems.append(f"scene {row.scene}: format {row.format} is how a synthetic scene is written; leave it "
+                            "empty for a survey or dji folder")
     return problems
 
 
-def read_scene_sheet(path: str, schema_path: str | Path, generated_root: str) -> pd.DataFrame:
+def read_scene_sheet(path: str, schema_path: str | Path, generated_root: str,
+                     dji_root: str = "resources/dji") -> pd.DataFrame:
     """The sheet indexed by scene, missing columns at the schema's defaults; ``survey`` is where each scene's
-    survey lies (``generated_root``/<scene> for synthetic and DJI scenes). Raises ConfigError naming the sheet."""
+    survey lies (``generated_root``/<scene> for synthetic and DJI scenes). A synthetic scene of format dji gets
+    ``dji`` = ``dji_root``/<scene>, the folder it is written as (it keeps ``synthetic``, which says what to
+    generate). Raises ConfigError naming the sheet."""
     schema = load_schema(schema_path)
     sheet = _read(str(path))
     _check_columns(sheet, schema, path)
@@ -86,4 +92,5 @@ def read_scene_sheet(path: str, schema_path: str | Path, generated_root: str) ->
     if problems:
         raise ConfigError(f"{path}: " + "; ".join(problems))
     sheet["survey"] = [r.survey or f"{generated_root}/{r.scene}" for r in sheet.itertuples()]
+    sheet["dji"] = [f"{dji_root}/{r.scene}" if r.format == "dji" else r.dji for r in sheet.itertuples()]
     return sheet.set_index("scene", drop=False)

@@ -26,12 +26,17 @@ if isinstance(workflow.current_basedir, os.PathLike):  # a local checkout: the f
 CONDA_ENV = "../../envs/segfly.yaml"
 
 SYNTHETIC_ROOT = "resources/surveys"
+SYNTHETIC_DJI_ROOT = "resources/dji"  # synthetic scenes written as DJI folders (sheet format: dji), truth beside
 
 try:  # the sheet's columns and rows checked, named by column and row
-    SCENES = read_scene_sheet(config["scenes"], workflow.source_path("../schemas/scenes.schema.yaml"), SYNTHETIC_ROOT)
+    SCENES = read_scene_sheet(config["scenes"], workflow.source_path("../schemas/scenes.schema.yaml"), SYNTHETIC_ROOT,
+                              SYNTHETIC_DJI_ROOT)
 except ConfigError as err:
     raise WorkflowError(str(err)) from None
-SYNTHETIC = SCENES[SCENES.synthetic != ""]
+# Synthetic scenes in survey format (their truth inside the survey); those of format dji are DJI folders to the
+# workflow (ingest_dji, the labelling loop), their truth beside the folder standing in for the annotator.
+SYNTHETIC = SCENES[(SCENES.synthetic != "") & (SCENES.format != "dji")]
+SYNTHETIC_DJI = SCENES[SCENES.format == "dji"]
 DJI = SCENES[SCENES.dji != ""]
 
 
@@ -53,6 +58,7 @@ wildcard_constraints:
 
 
 SYNTHETIC_SCENES = one_of(SYNTHETIC.index)  # wildcard constraint of the rules for synthetic scenes only
+SYNTHETIC_DJI_SCENES = one_of(SYNTHETIC_DJI.index)
 DJI_SCENES = one_of(DJI.index)
 
 
@@ -241,7 +247,7 @@ LIFT_SETTINGS = {k: v for k, v in config["lift"].items() if k != "class_prior"}
 # Every scene goes the whole way. Synthetic scenes have held-out truth (evaluate_scene); real scenes have
 # manual labels (workflow/rules/labelling.smk) and are scored on the labelled frames beyond the list.
 CORE = SCENES
-REAL = SCENES[SCENES.synthetic == ""]
+REAL = SCENES[~SCENES.index.isin(SYNTHETIC.index)]
 REAL_SCENES = one_of(REAL.index)  # wildcard constraint of their rules
 MODALITY_ORDER = ["rgb", "thermal"]
 
@@ -305,12 +311,20 @@ def rendered_root(wildcards):
     return f"results/{wildcards.scene}/labels"
 
 
+def synthetic_dji_truth(scene):
+    """The truth beside a synthetic DJI folder (rule synth_dji): labels/ and depth/ of every frame."""
+    return f"{SYNTHETIC_DJI_ROOT}/{scene}_truth"
+
+
 def given_labels_dir(scene):
     """Where a person puts a scene's manual labels: a survey folder's labels/; a DJI scene's (whose survey is
     generated) and a synthetic scene's (the truth stands in for the annotator) resources/annotations/<scene>/;
-    with semantic.clouds.<scene>.manual_labels, the renders of its classified cloud (classified.smk)."""
+    with semantic.clouds.<scene>.manual_labels, the renders of its classified cloud (classified.smk); a
+    synthetic DJI folder's truth labels, every frame's (those off the annotation list are held out and scored)."""
     if scene in CLOUD_MANUAL:
         return f"results/{scene}/classified/labels"
+    if scene in SYNTHETIC_DJI.index:
+        return f"{synthetic_dji_truth(scene)}/labels"
     if scene in SYNTHETIC.index or scene in DJI.index:
         return f"resources/annotations/{scene}"
     return f"{SCENES.loc[scene, 'survey']}/labels"
@@ -340,6 +354,8 @@ def given_labels(wildcards):
     """A real scene's label files as they are now: adding, removing or editing one reruns accept_labels."""
     if wildcards.scene in CLOUD_MANUAL:  # made by a rule, not by a person
         return given_labels_dir(wildcards.scene)
+    if wildcards.scene in SYNTHETIC_DJI.index:  # the truth folder, written with the DJI folder
+        return synthetic_dji_truth(wildcards.scene)
     return sorted(glob.glob(f"{given_labels_dir(wildcards.scene)}/*.png"))
 
 

@@ -39,3 +39,28 @@ rule synth_check:
         "logs/synth_check/{scene}.log",
     script:
         "../scripts/synth_check.py"
+
+
+rule synth_dji:
+    """A synthetic scene of format dji: written as a DJI Mavic 3 Thermal folder (_W/_T JPEG pairs with EXIF GPS
+    and DJI XMP) for ingest_dji, its truth (labels, depth, true poses, world) beside the folder."""
+    output:
+        images=directory(f"{SYNTHETIC_DJI_ROOT}/{{scene}}"),
+        truth=directory(f"{SYNTHETIC_DJI_ROOT}/{{scene}}_truth"),
+    params:
+        settings=synth_settings,
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        scene=SYNTHETIC_DJI_SCENES,
+    threads: 8
+    resources:
+        mem_mb=synth_mem_mb,
+        runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/synth_dji/{scene}.log",
+    benchmark:
+        "benchmarks/synth_dji/{scene}.tsv"
+    script:
+        "../scripts/synth_dji.py"

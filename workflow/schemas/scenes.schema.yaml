@@ -23,6 +23,14 @@ properties:
     enum: ["", rgb, rgbt]
     description: generate this scene (rgb, or rgbt with a thermal camera); empty for real data
     default: ""
+  format:
+    type: string
+    enum: ["", survey, dji]
+    description: >-
+      how a synthetic scene is written: survey (segfly's format, the default) or dji (a DJI Mavic 3 Thermal
+      folder of _W/_T JPEG pairs in resources/dji/<scene>, its truth beside it in resources/dji/<scene>_truth,
+      ingested by ingest_dji as a real DJI folder is)
+    default: ""
   seed:
     type: string
     pattern: "^[0-9]*$"
