@@ -213,3 +213,59 @@ def test_a_thermal_view_without_cloud_gets_a_black_aligned_image(tmp_path):
                           "box", tmp_path / "aligned")
     assert table.valid_fraction.tolist() == [0.0]
     assert read_image(tmp_path / "aligned" / "t.png").max() == 0
+
+
+# ---- the warp sweep (the warp default by measurement)
+def test_a_sweep_case_is_the_workflows_synthetic_scene_with_the_lens_and_tilt_replaced():
+    from segfly.register.warp_sweep import SweepSettings, case_config, case_name
+
+    settings = SweepSettings(k1=(-0.05, -0.3), tilt_deg=(0, 20), size_m=30, altitude_m=35, seed=9)
+    assert list(settings.cases()) == ["k1_-0.05_tilt_0", "k1_-0.05_tilt_20", "k1_-0.30_tilt_0", "k1_-0.30_tilt_20"]
+    assert SweepSettings.from_dict({"k1": [-0.1], "frames": 3}) == SweepSettings(k1=(-0.1,), frames=3)
+    synthetic = {"size_m": 100, "speed_mps": 4.0, "thermal_camera": {"width": 320, "height": 256, "fx": 360.0,
+                 "fy": 360.0, "cx": 160.0, "cy": 128.0, "k1": -0.24, "k2": 0.14, "p1": 0.0, "p2": 0.0, "k3": -0.04},
+                 "scenes": {"synth_rgbt": {"tilt_deg": 10}}}
+    cfg = case_config(synthetic, -0.3, 20, settings)
+    assert (cfg.thermal, cfg.seed, cfg.size_m, cfg.altitudes_m, cfg.tilt_deg) == (True, 9, 30, [35], 20.0)
+    assert cfg.speed_mps == 4.0 and cfg.thermal_camera == {**synthetic["thermal_camera"], "k1": -0.3}
+    assert case_name(-0.15, 10.0) == "k1_-0.15_tilt_10"
+
+
+def _sweep_rows(box, depth):
+    return pd.DataFrame([dict(thermal_k1=k, tilt_deg=0.0, warp=w, frames=8, accuracy=a, fwmiou=a - 0.05,
+                              filled_fraction=0.99)
+                         for k, (b, d) in zip((-0.05, -0.3), zip(box, depth)) for w, a in (("box", b), ("depth", d))])
+
+
+def test_the_sweep_keeps_the_papers_warp_unless_the_other_leads_by_more_than_half_a_point():
+    from segfly.register.warp_sweep import verdict
+
+    summary, preferred = verdict(_sweep_rows(box=(0.97, 0.95), depth=(0.97, 0.959)))  # mean lead 0.45 points
+    assert preferred == "box"
+    row = summary.set_index("warp").loc["box"]
+    assert row.cases == 2 and abs(row.mean_accuracy - 0.96) < 1e-12 and row.min_accuracy == 0.95
+    assert verdict(_sweep_rows(box=(0.97, 0.95), depth=(0.97, 0.962)))[1] == "depth"  # lead 0.6 points
+    assert verdict(_sweep_rows(box=(0.99, 0.99), depth=(0.90, 0.90)))[1] == "box"
+    with pytest.raises(ValueError, match="no scores of the 'depth' warp"):
+        verdict(_sweep_rows(box=(0.97, 0.95), depth=(0.97, 0.96)).query("warp == 'box'"))
+
+
+def test_the_sweep_table_lists_every_case_and_names_the_verdict():
+    from segfly.register.warp_sweep import gather, sweep_markdown
+
+    cases, summary, preferred = gather([_sweep_rows(box=(0.97, 0.95), depth=(0.98, 0.99))])
+    text = sweep_markdown(cases, summary, preferred)
+    assert "| -0.30 | 0.00 | 95.00 | 99.00 |" in text and "| box | 2 | 0.9600 | 0.9500 |" in text
+    assert "**depth**" in text and len(cases) == 4
+
+
+def test_the_warp_sweep_target_plans_a_job_per_case(tmp_path):
+    import re
+
+    from test_workflow import make_project, snakemake
+
+    root = make_project(tmp_path / "project", registration={"warp_sweep": {"k1": [-0.1, -0.3], "tilt_deg": [5]}})
+    plan = snakemake(root, "-n", "warp_sweep")
+    assert plan.returncode == 0, plan.stderr
+    assert re.search(r"\nwarp_sweep_case\s+2\n", plan.stdout) and re.search(r"\nwarp_sweep\s+1\n", plan.stdout)
+    assert "results/evaluation/warp_sweep/k1_-0.30_tilt_5.parquet" in plan.stdout

@@ -93,3 +93,49 @@ rule evaluate_registration:
         "benchmarks/evaluate_registration/{scene}.tsv"
     script:
         "../scripts/evaluate_registration.py"
+
+
+# ---- the warp default by measurement (segfly.register.warp_sweep): both warps over small synthetic scenes with
+# other thermal lenses and tilts than the demo's; its own target (`snakemake -j2 warp_sweep`, ~6 CPU-minutes).
+from segfly.register.warp_sweep import SweepSettings
+
+WARP_SWEEP_CASES = SweepSettings.from_dict(config["registration"]["warp_sweep"]).cases()
+
+
+rule warp_sweep_case:
+    """One lens and tilt: a small synthetic RGB-T survey generated in a temporary folder, both warps scored."""
+    output:
+        "results/evaluation/warp_sweep/{case}.parquet",
+    params:
+        case=lambda wc: WARP_SWEEP_CASES[wc.case],
+        settings=config["registration"]["warp_sweep"],
+        synthetic=config["synthetic"],
+        taxonomy=config["taxonomy"],
+    wildcard_constraints:
+        case="|".join(map(re.escape, WARP_SWEEP_CASES)),
+    resources:
+        mem_mb=3000,
+        runtime=20,
+    conda:
+        CONDA_ENV
+    log:
+        "logs/warp_sweep/{case}.log",
+    benchmark:
+        "benchmarks/warp_sweep/{case}.tsv"
+    script:
+        "../scripts/warp_sweep_case.py"
+
+
+rule warp_sweep:
+    """The cases in one table, each warp's mean and worst accuracy, and the warp the measurement prefers."""
+    input:
+        expand("results/evaluation/warp_sweep/{case}.parquet", case=WARP_SWEEP_CASES),
+    output:
+        table="results/evaluation/warp_sweep.parquet",
+        markdown="results/evaluation/warp_sweep.md",
+    conda:
+        CONDA_ENV
+    log:
+        "logs/warp_sweep.log",
+    script:
+        "../scripts/warp_sweep.py"

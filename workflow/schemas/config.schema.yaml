@@ -204,6 +204,20 @@ properties:
       evaluation_frames: {type: integer, minimum: 1, default: 10,
                           description: 'synthetic scenes, thermal frames per altitude scored against the truth'}
       check_frames: {type: integer, minimum: 0, default: 2, description: of which this many are drawn as check images}
+      warp_sweep:
+        description: the warps over thermal lenses and tilts (segfly.register.warp_sweep.SweepSettings)
+        type: object
+        default: {}
+        properties:
+          k1: {type: array, items: {type: number}, minItems: 1, default: [-0.05, -0.15, -0.30],
+               description: the thermal lens' k1 of each case (its other coefficients the synthetic camera's)}
+          tilt_deg: {type: array, items: {type: number, minimum: 0, maximum: 45}, minItems: 1, default: [0, 10, 20],
+                     description: the flight's tilt off nadir of each case}
+          size_m: {type: number, exclusiveMinimum: 0, default: 40, description: each case's synthetic scene}
+          altitude_m: {type: integer, minimum: 5, default: 30, description: its one flight altitude}
+          frames: {type: integer, minimum: 1, default: 8, description: thermal frames scored per case}
+          seed: {type: integer, default: 5, description: the synthetic world of every case}
+        additionalProperties: false
     additionalProperties: false
   firefly:
     type: object
