@@ -82,6 +82,15 @@ def test_labels_are_accepted_as_ids_or_palette_colours_and_beyond_the_list_held_
     assert sorted(manual_label_files(labels, listing)) == ["a", "c"]  # synthetic: the listed ones
 
 
+def test_a_scene_labelled_by_a_classified_cloud_needs_no_label_and_holds_out_the_given_ones(scene, taxonomy):
+    frames, listing, labels, root = scene
+    table = accept_labels("field", frames, listing, labels, taxonomy, root / "manual", "list.csv", "pack", lifted=False)
+    assert table.empty and pd.read_parquet(root / "manual" / "labels.parquet").empty   # no stop for labels
+    write_label(labels / "a.png", np.full((H, W), 6, np.uint8))   # on the list, but nothing is lifted
+    table = accept_labels("field", frames, listing, labels, taxonomy, root / "out", "list.csv", "pack", lifted=False)
+    assert dict(zip(table.frame_id, table.role)) == {"a": "held_out"}
+
+
 @pytest.mark.parametrize("make, problem", [
     (lambda p: write_label(p, np.zeros((H + 1, W), np.uint8)), "label is 8x7 but its image is 8x6"),
     (lambda p: write_image(p, np.full((H, W, 3), (1, 2, 3), np.uint8)), "not in the taxonomy's palette"),

@@ -87,14 +87,19 @@ def given_labels(labels_dir: str | Path) -> dict[str, Path]:
 
 def accept_labels(scene: str, frames: pd.DataFrame, listing: pd.DataFrame, labels_dir: str | Path,
                   taxonomy: Taxonomy, out_dir: str | Path, listing_csv: str | Path,
-                  pack_dir: str | Path) -> pd.DataFrame:
+                  pack_dir: str | Path, lifted: bool = True) -> pd.DataFrame:
     """Every given label as an id PNG in ``out_dir`` and ``labels.parquet`` (frame, modality, altitude, role).
 
     Raises :class:`LabelsMissing` (nothing written) while a listed frame has no label; ValueError naming the
     file for a label of an unknown frame, of the wrong size, or with classes or colours not in the taxonomy.
+    A scene whose labels are not ``lifted`` (semantic.source: cloud) needs none: every given label is held out.
     """
     given = given_labels(labels_dir)
     missing = [f for f in listing.frame_id if f not in given]
+    if not lifted:
+        listing, missing = listing.iloc[:0], []
+        log.info("scene %s: its labels come from a classified cloud, not from lifting: none is needed, the %d given "
+                 "are held out and scored", scene, len(given))
     if missing:
         raise LabelsMissing(missing_message(scene, missing, len(listing), listing_csv, pack_dir, labels_dir))
     by_id = frames.set_index("frame_id")
@@ -109,8 +114,9 @@ def accept_labels(scene: str, frames: pd.DataFrame, listing: pd.DataFrame, label
     listed = set(listing.frame_id)
     for frame_id, ids in labels.items():
         write_label(out_dir / f"{frame_id}.png", ids)
-    table = pd.DataFrame({"frame_id": list(labels), "modality": [by_id.loc[f, "modality"] for f in labels],
-                          "altitude_m": [int(by_id.loc[f, "altitude_m"]) for f in labels],
+    table = pd.DataFrame({"frame_id": pd.Series(list(labels), dtype=object),
+                          "modality": pd.Series([by_id.loc[f, "modality"] for f in labels], dtype=object),
+                          "altitude_m": pd.Series([int(by_id.loc[f, "altitude_m"]) for f in labels], dtype="int64"),
                           "role": ["source" if f in listed else "held_out" for f in labels],
                           "given": [str(given[f]) for f in labels]})
     write_parquet(out_dir / "labels.parquet", table)

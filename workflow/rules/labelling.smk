@@ -28,7 +28,8 @@ rule labelling_pack:
 
 rule accept_labels:
     """Every given manual label, checked and as class ids at the image's full size (results/<scene>/manual/,
-    labels.parquet: source or held out); stops the scene while a listed frame has none."""
+    labels.parquet: source or held out); stops the scene while a listed frame has none, unless its labels come
+    from a classified cloud (semantic.source: cloud): then none is needed and every given one is held out."""
     input:
         frames="results/{scene}/frames.parquet",
         listing="results/{scene}/sources/annotation_list.parquet",
@@ -40,6 +41,7 @@ rule accept_labels:
         labels_dir=given_labels_param,
         listing_csv="results/{scene}/sources/annotation_list.csv",
         taxonomy=config["taxonomy"],
+        lifted=lambda wc: wc.scene not in CLOUD_LABELLED,
     wildcard_constraints:
         scene=REAL_SCENES,
     resources:
