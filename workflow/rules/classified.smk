@@ -10,12 +10,12 @@ rule classified_cloud:
     input:
         survey=survey_folder,
         points=geometry("points"),
-        cloud=lambda wc: classified_source(wc.scene)["path"],
+        cloud=classified_path,
     output:
         cloud="results/{scene}/classified/semantic.ply",
         report="results/{scene}/classified/cloud_source.md",
     params:
-        source=lambda wc: classified_source(wc.scene),
+        source=classified_settings,
         taxonomy=config["taxonomy"],
     wildcard_constraints:
         scene=CLASSIFIED_SCENES,

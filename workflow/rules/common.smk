@@ -82,6 +82,20 @@ def survey_inputs(wildcards):
     return {"tables": [f"{root}/{name}" for name in ("survey.yaml", "cameras.yaml", "poses.csv")]}
 
 
+def sheet_column(column):
+    """Param function of the job's scene's ``column`` in the scene sheet (split, season, environment)."""
+
+    def of_scene(wildcards):
+        return SCENES.loc[wildcards.scene, column]
+
+    return of_scene
+
+
+def dji_folder(wildcards):
+    """Input function: the scene's folder of DJI images (the sheet's dji column)."""
+    return DJI.loc[wildcards.scene, "dji"]
+
+
 def synth_settings(wildcards):
     """The generator's settings for one scene: config defaults, per-scene overrides, sheet seed."""
     settings = {k: v for k, v in config.get("synthetic", {}).items() if k != "scenes"}
@@ -157,6 +171,22 @@ def render_mem_mb(frames_path, modality, cloud_path, threads=1):
 
 GEOMETRY_FILES = {"points": "points.ply", "visibility": "visibility.npz", "poses": "poses.parquet",
                   "cameras": "cameras.yaml"}
+
+
+def imported(key, default=None):
+    """Input/param function: ``key`` of the job's scene's reconstruction.import entry (``default`` when left out;
+    a required key without one)."""
+
+    def of_scene(wildcards):
+        entry = config["reconstruction"]["import"][wildcards.scene]
+        return entry[key] if default is None else entry.get(key, default)
+
+    return of_scene
+
+
+def reference_cloud(wildcards):
+    """Input function: the other tool's cloud the scene's is compared with (reconstruction.reference)."""
+    return config["reconstruction"]["reference"][wildcards.scene]["cloud"]
 
 
 def geometry(name):
@@ -291,6 +321,16 @@ def classified_source(scene):
     """The fields of segfly.classified.CloudSource for a scene's cloud (semantic.classes unless it has its own)."""
     entry = {k: v for k, v in SEMANTIC["clouds"][scene].items() if k != "manual_labels"}
     return {"classes": SEMANTIC["classes"], **entry}
+
+
+def classified_settings(wildcards):
+    """Param function: the job's scene's classified-cloud settings (classified_source)."""
+    return classified_source(wildcards.scene)
+
+
+def classified_path(wildcards):
+    """Input function: the job's scene's classified cloud file."""
+    return classified_source(wildcards.scene)["path"]
 
 
 def semantic_cloud(wildcards):

@@ -10,9 +10,9 @@ checkpoint ingest:
     params:
         survey=survey_dir,
         taxonomy=config["taxonomy"],
-        split=lambda wc: SCENES.loc[wc.scene, "split"],
-        season=lambda wc: SCENES.loc[wc.scene, "season"],
-        environment=lambda wc: SCENES.loc[wc.scene, "environment"],
+        split=sheet_column("split"),
+        season=sheet_column("season"),
+        environment=sheet_column("environment"),
         decode_images=config["ingest"]["decode_images"],
     threads: 4
     resources:
@@ -45,7 +45,7 @@ rule manifest:
 rule ingest_dji:
     """A folder of DJI images (the scene sheet's dji column) as a survey in segfly's format."""
     input:
-        lambda wc: DJI.loc[wc.scene, "dji"],
+        dji_folder,
     output:
         directory(f"{SYNTHETIC_ROOT}/{{scene}}"),
     wildcard_constraints:

@@ -66,15 +66,15 @@ rule import_reconstruction:
     input:
         frames="results/{scene}/frames.parquet",
         survey=survey_folder,
-        cloud=lambda wc: config["reconstruction"]["import"][wc.scene].get("cloud", []),
-        poses=lambda wc: config["reconstruction"]["import"][wc.scene]["poses"],
+        cloud=imported("cloud", default=[]),
+        poses=imported("poses"),
     output:
         points="results/{scene}/reconstruction/rgb/import/points.ply",
         visibility="results/{scene}/reconstruction/rgb/import/visibility.npz",
         poses="results/{scene}/reconstruction/rgb/import/poses.parquet",
         cameras="results/{scene}/reconstruction/rgb/import/cameras.yaml",
     params:
-        voxel_m=lambda wc: config["reconstruction"]["import"][wc.scene].get("voxel_m", 0.1),
+        voxel_m=imported("voxel_m", default=0.1),
         mvs=config["reconstruction"]["mvs"],
         work="results/{scene}/reconstruction/rgb/import_work",
     threads: 8
@@ -121,7 +121,7 @@ rule compare_reference:
         frames="results/{scene}/frames.parquet",
         points="results/{scene}/reconstruction/rgb/dense/points.ply",
         poses="results/{scene}/reconstruction/rgb/sparse/poses.parquet",
-        reference=lambda wc: config["reconstruction"]["reference"][wc.scene]["cloud"],
+        reference=reference_cloud,
     output:
         "results/{scene}/reconstruction/rgb/reference.md",
         "results/{scene}/reconstruction/rgb/reference.parquet",
