@@ -258,6 +258,10 @@ properties:
           workers: {type: integer, minimum: 0, description: data loader worker processes}
           seed: {type: integer, description: seed of the initialisation and the batch order}
           device: {type: string, description: 'auto (CUDA when available), cpu, cuda, cuda:N'}
+          label_confidence: {type: string, enum: ["off", weight, threshold],
+                             description: 'use the labels'' confidence maps: weight the Dice by it, or drop pixels
+                               below min_confidence (off: as they are)'}
+          min_confidence: {type: number, minimum: 0, maximum: 1, description: the threshold of label_confidence}
         additionalProperties: false
       smoke:
         type: object
@@ -293,7 +297,13 @@ properties:
       window: {type: integer, minimum: 1, default: 3}
       fill_k: {type: integer, minimum: 1, default: 8}
       denoise_k: {type: integer, minimum: 1, default: 8}
-      class_prior: {type: array, items: {type: string}, default: []}
+      visibility: {type: string, enum: [auto, correspondences, zbuffer], default: auto}
+      class_prior:
+        description: occufly, scene or a non-empty list of class names (the vote tie-break, segfly.lift.class_prior)
+        oneOf:
+          - {type: string, enum: [occufly, scene]}
+          - {type: array, items: {type: string}, minItems: 1}
+        default: occufly
     additionalProperties: false
   semantic:
     type: object
@@ -353,8 +363,11 @@ properties:
                            description: shares of the source frames kept (the annotation trade-off)}
       tradeoff_frames: {type: integer, minimum: 1, default: 20,
                         description: RGB target frames rendered per trade-off point}
-      ablation_scales: {type: array, items: {type: number, minimum: 1}, minItems: 1, default: [1, 4],
-                        description: 'multiples of the frames'' pixels the rendering ablation (Table 4) runs at'}
+      ablation_scales: {type: array, items: {type: number, minimum: 1}, minItems: 1, default: [1],
+                        description: 'multiples of the frames'' pixels the rendering ablation (Table 4) runs at in
+                          the evaluation (all)'}
+      ablation_target_scales: {type: array, items: {type: number, minimum: 1}, minItems: 1, default: [1, 4],
+                               description: 'the same for the rendering_ablation target (outside all)'}
       ablation_frames: {type: [integer, "null"], minimum: 1, default: 12,
                         description: 'source views of the rendering ablation (null: all)'}
     additionalProperties: false

@@ -102,8 +102,9 @@ class SegFlyFrames(Dataset):
         self.confidence = confidence
         if confidence and ("confidence" not in self.frames or (self.frames.confidence == "").any()):
             names = self.frames.file_name[self.frames.get("confidence", pd.Series("", self.frames.index)) == ""]
-            raise ValueError(f"{self.folder}: {len(names)} frames have no confidence map (e.g. {names.tolist()[:3]}); "
-                             "label_confidence needs a dataset exported by segfly with confidence/ maps")
+            raise ValueError(f"{self.folder}: {len(names)} frames have no confidence map (e.g. "
+                             f"{names.tolist()[:3]}); label_confidence needs a dataset exported by segfly with "
+                             "confidence/ maps")
         self.mean, self.std = (thermal_normalisation(root) if modality == "thermal" else (IMAGENET_MEAN, IMAGENET_STD))
 
     def __len__(self) -> int:
@@ -122,8 +123,8 @@ class SegFlyFrames(Dataset):
         if self.confidence:
             stored = read_image(self.folder / row.confidence, grayscale=True)
             if stored.shape != label.shape:
-                raise ValueError(f"{self.folder / row.confidence}: confidence map {stored.shape[1]}x{stored.shape[0]} px "
-                                 f"but its label is {label.shape[1]}x{label.shape[0]} px")
+                raise ValueError(f"{self.folder / row.confidence}: confidence map {stored.shape[1]}x{stored.shape[0]} "
+                                 f"px but its label is {label.shape[1]}x{label.shape[0]} px")
             small = cv2.resize(stored, (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)
             sample["confidence"] = torch.from_numpy(small.astype(np.float32) / 255)
         if self.with_aligned:

@@ -9,10 +9,13 @@ from torch import Tensor
 from .data import IGNORE
 
 
-def dice_loss(logits: Tensor, target: Tensor, smooth: float = 1.0) -> Tensor:
-    """Multi-class soft Dice (Milletari et al. 2016), mean over classes; IGNORE pixels left out."""
+def dice_loss(logits: Tensor, target: Tensor, smooth: float = 1.0, weight: Tensor | None = None) -> Tensor:
+    """Multi-class soft Dice (Milletari et al. 2016), mean over classes; IGNORE pixels left out, each other
+    pixel counted ``weight`` times (B, H, W) where given (0: as if IGNORE)."""
     classes = logits.shape[1]
     valid = (target != IGNORE).unsqueeze(1)
+    if weight is not None:
+        valid = valid * weight.unsqueeze(1).float()
     probs = torch.softmax(logits.float(), dim=1) * valid
     onehot = F.one_hot(target.clamp(max=classes - 1), classes).permute(0, 3, 1, 2).float() * valid
     dims = (0, 2, 3)

@@ -85,8 +85,11 @@ class FireflyConfig:
         return None if self.encoder == "tiny" else str(self.encoder_checkpoint or find_checkpoint(None))
 
 
-def _frames(root, modality, split, cfg: FireflyConfig, labels="pseudo", aligned=False, limit=None) -> SegFlyFrames:
-    return SegFlyFrames(root, modality, split, cfg.image_size, cfg.class_ids, labels, with_aligned=aligned, limit=limit)
+def _frames(root, modality, split, cfg: FireflyConfig, labels="pseudo", aligned=False, limit=None,
+            training=False) -> SegFlyFrames:
+    """A split's frames; a ``training`` split with the labels' confidence where train.label_confidence uses it."""
+    return SegFlyFrames(root, modality, split, cfg.image_size, cfg.class_ids, labels, with_aligned=aligned, limit=limit,
+                        confidence=training and cfg.train.label_confidence != "off")
 
 
 def _finish(model: Firefly, stage: str, best: dict, cfg: FireflyConfig, out_dir: Path) -> dict:
@@ -101,8 +104,8 @@ def train_rgb(root, out_dir, cfg: FireflyConfig, labels: str = "pseudo") -> dict
     """Stage (i): the RGB head on RGB labels (``labels``: pseudo | manual)."""
     out_dir = Path(out_dir)
     model = cfg.new_model()
-    best = run_stage(model, "rgb", _frames(root, "rgb", "train", cfg, labels), _frames(root, "rgb", "val", cfg),
-                     cfg.train, out_dir, cfg.class_ids)
+    best = run_stage(model, "rgb", _frames(root, "rgb", "train", cfg, labels, training=True),
+                     _frames(root, "rgb", "val", cfg), cfg.train, out_dir, cfg.class_ids)
     return _finish(model, f"rgb ({labels} labels)", best, cfg, out_dir)
 
 
@@ -124,7 +127,7 @@ def finetune_thermal(root, init_dir, out_dir, cfg: FireflyConfig, regime: str = 
     model = load_model(Path(init_dir) / "model.pt", thermal_rein=regime == "adapted")
     if regime != "scratch":
         model.init_thermal_head()
-    train = _frames(root, "thermal", cfg.thermal_train_split, cfg)
+    train = _frames(root, "thermal", cfg.thermal_train_split, cfg, training=True)
     best = run_stage(model, "thermal", train, _frames(root, "thermal", "val", cfg), cfg.train, out_dir, cfg.class_ids)
     return _finish(model, f"thermal ({regime})", best, cfg, out_dir)
 
@@ -134,7 +137,7 @@ def train_fusion(root, adapt_dir, out_dir, cfg: FireflyConfig) -> dict:
     features concatenated before a new head; the head and Rein train on thermal labels."""
     out_dir = Path(out_dir)
     model = load_model(Path(adapt_dir) / "model.pt", thermal_rein=True, fusion=True)
-    train = _frames(root, "thermal", cfg.thermal_train_split, cfg, aligned=True)
+    train = _frames(root, "thermal", cfg.thermal_train_split, cfg, aligned=True, training=True)
     best = run_stage(model, "fusion", train, _frames(root, "thermal", "val", cfg, aligned=True), cfg.train, out_dir,
                      cfg.class_ids)
     return _finish(model, "thermal (fusion)", best, cfg, out_dir)

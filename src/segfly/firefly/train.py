@@ -48,6 +48,13 @@ class TrainSettings:
     workers: int = 2
     seed: int = 0
     device: str = "auto"
+    label_confidence: str = "off"        # weight: Dice counts each pixel by its confidence; threshold: drops
+    min_confidence: float = 0.5          # pixels of confidence below min_confidence; off: the labels as they are
+
+    def __post_init__(self):
+        if self.label_confidence not in ("off", "weight", "threshold"):
+            raise ValueError(f"firefly train.label_confidence must be off, weight or threshold, "
+                             f"not {self.label_confidence!r}")
 
     def torch_device(self) -> torch.device:
         if self.device == "auto":
@@ -116,7 +123,19 @@ def _loader(dataset, settings: TrainSettings, shuffle: bool, seed: int = 0) -> D
                       generator=generator, drop_last=False, pin_memory=torch.cuda.is_available())
 
 
-def _loss(model: Firefly, stage: str, batch: dict, device) -> torch.Tensor:
+def _labels_by_confidence(batch: dict, settings: TrainSettings | None, device):
+    """The target, and the per-pixel weight of the Dice (None: every pixel once) that ``settings`` ask for."""
+    target = batch["target"].to(device, non_blocking=True)
+    mode = settings.label_confidence if settings is not None else "off"
+    if mode == "off":
+        return target, None
+    confidence = batch["confidence"].to(device, non_blocking=True)
+    if mode == "threshold":
+        return target.masked_fill(confidence < settings.min_confidence, IGNORE), None
+    return target, confidence
+
+
+def _loss(model: Firefly, stage: str, batch: dict, device, settings: TrainSettings | None = None) -> torch.Tensor:
     if stage == "adapt":
         thermal = batch["image"].to(device, non_blocking=True)
         with torch.no_grad():
@@ -124,7 +143,8 @@ def _loss(model: Firefly, stage: str, batch: dict, device) -> torch.Tensor:
         _, thermal_layers = model.encoder(thermal, model.rein)
         return feature_alignment_loss(thermal_layers, rgb_layers)
     logits = _forward(model, STAGES[stage][1], batch, device)
-    return dice_loss(logits, batch["target"].to(device, non_blocking=True))
+    target, weight = _labels_by_confidence(batch, settings, device)
+    return dice_loss(logits, target, weight=weight)
 
 
 def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSettings, out_dir: str | Path,
@@ -162,7 +182,7 @@ def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSet
             if step >= steps:
                 break
             with _autocast(device, settings.amp):
-                loss = _loss(model, stage, batch, device)
+                loss = _loss(model, stage, batch, device, settings)
             optimizer.zero_grad(set_to_none=True)
             scaler.scale(loss).backward()
             scaler.step(optimizer)
