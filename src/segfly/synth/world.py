@@ -145,9 +145,16 @@ class _Layout:
         return mask.astype(bool)
 
     def is_free(self, mask, clearance_m=2.0):
+        """Whether ``mask`` grown by ``clearance_m`` touches nothing blocked. Dilated within the mask's bounding
+        box plus the clearance only (the same pixels as dilating the whole raster, without its cost)."""
         k = max(1, int(clearance_m / self.res))
-        grown = cv2.dilate(mask.astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
-        return not np.any(grown & self.blocked)
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        if not len(rows):
+            return True
+        r0, r1 = max(rows[0] - k, 0), min(rows[-1] + k + 1, mask.shape[0])
+        c0, c1 = max(cols[0] - k, 0), min(cols[-1] + k + 1, mask.shape[1])
+        grown = cv2.dilate(mask[r0:r1, c0:c1].astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
+        return not np.any(grown & self.blocked[r0:r1, c0:c1])
 
     def disk(self, cx, cy, r):
         return (self.X - cx) ** 2 + (self.Y - cy) ** 2 < r * r
