@@ -172,6 +172,25 @@ def test_three_stages_train_what_they_should_and_leave_the_rgb_model_bit_identic
     assert "| adapted |" in (tmp_path / "evaluation" / "thermal.md").read_text()
 
 
+def test_the_manual_regime_picks_its_epoch_on_manual_validation_labels(dataset, tmp_path, monkeypatch):
+    from segfly.firefly import pipeline
+    from segfly.firefly.data import dataset_frames
+
+    validated_on = {}
+
+    def run_stage(model, stage, train_set, val_set, *args):
+        validated_on[stage] = list(val_set.frames.file_name)
+        return {"fwmiou": 0.5, "accuracy": 0.5, "epoch": 1}
+
+    monkeypatch.setattr(pipeline, "run_stage", run_stage)
+    sizes = {}
+    for labels in ("manual", "pseudo"):
+        train_rgb(dataset, tmp_path / labels, tiny_config(), labels)
+        assert validated_on["rgb"] == list(dataset_frames(dataset, "rgb", "val", labels).file_name)
+        sizes[labels] = len(validated_on["rgb"])
+    assert 0 < sizes["manual"] < sizes["pseudo"]
+
+
 def test_a_checkpoint_reloads_to_identical_predictions_and_training_resumes(dataset, tmp_path):
     cfg = tiny_config(epochs=1, max_steps_per_epoch=2)
     train_rgb(dataset, tmp_path / "rgb", cfg)

@@ -101,11 +101,12 @@ def _finish(model: Firefly, stage: str, best: dict, cfg: FireflyConfig, out_dir:
 
 
 def train_rgb(root, out_dir, cfg: FireflyConfig, labels: str = "pseudo") -> dict:
-    """Stage (i): the RGB head on RGB labels (``labels``: pseudo | manual)."""
+    """Stage (i): the RGB head on RGB labels (``labels``: pseudo | manual), its best epoch chosen on the
+    validation frames with the same labels (the manual regime never sees a pseudo label, as in Table 5)."""
     out_dir = Path(out_dir)
     model = cfg.new_model()
     best = run_stage(model, "rgb", _frames(root, "rgb", "train", cfg, labels, training=True),
-                     _frames(root, "rgb", "val", cfg), cfg.train, out_dir, cfg.class_ids)
+                     _frames(root, "rgb", "val", cfg, labels), cfg.train, out_dir, cfg.class_ids)
     return _finish(model, f"rgb ({labels} labels)", best, cfg, out_dir)
 
 
