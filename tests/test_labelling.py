@@ -8,6 +8,7 @@ from segfly.io import read_image, write_image, write_label
 from segfly.labelling import (
     LabelsMissing,
     accept_labels,
+    gather_held_out,
     manual_label_files,
     scene_summary,
     score_held_out,
@@ -138,6 +139,12 @@ def test_held_out_frames_are_scored_against_their_pseudo_labels(tmp_path, taxono
                             manual, pd.DataFrame({"frame_id": ["a", "b"], "labelled_fraction": [1.0, 0.5]}), table)
     assert summary[["frames", "manual_sources", "held_out"]].values.tolist() == [[2, 1, 1]]
     assert summary.pseudo_labelled_share[0] == 0.75 and summary.held_out_accuracy[0] == pytest.approx(34 / 40)
+    # every real scene's table in one: a scene without held-out frames adds no row
+    write_held_out("field", manual, manual_dir, rendered, taxonomy, tmp_path / "field")
+    write_held_out("other", manual.assign(role="source"), manual_dir, rendered, taxonomy, tmp_path / "other")
+    gathered = gather_held_out([tmp_path / "field", tmp_path / "other"])
+    assert list(gathered.scene) == ["field", "field"] and gathered.accuracy.tolist() == table.accuracy.tolist()
+    assert gather_held_out([tmp_path / "other"]).empty
 
 
 def test_without_held_out_frames_the_table_is_empty_and_the_log_says_why(tmp_path, taxonomy, caplog):

@@ -297,11 +297,16 @@ def test_a_mixed_sheet_plans_every_scene_the_whole_way(tmp_path, tiny_survey):
     root = make_project(tmp_path / "project", sheet,
                         reconstruction={"modalities": ["rgb"], "reference": {"field": {"cloud": "reference.ply"}}})
     shutil.copytree(tiny_survey, root / "field_survey", ignore=shutil.ignore_patterns("truth"))
+    (root / "field_survey" / "labels").mkdir()
+    label = next((tiny_survey / "truth" / "labels").iterdir())
+    shutil.copy(label, root / "field_survey" / "labels" / label.name)
     (root / "dji_images").mkdir()
     (root / "reference.ply").write_text("")
     plan = snakemake(root, "-n", "all")
     assert plan.returncode == 0, plan.stderr
     jobs = plan.stdout.split("\nrule ")
+    previews = next(j for j in jobs if j.startswith("previews:") and "output: results/field/previews" in j)
+    assert f"field_survey/labels/{label.name}" in previews.split("output:")[0]  # an edit rebuilds the previews
     summary = next(j for j in jobs if j.startswith("evaluation_summary:"))
     inputs = summary.split("input: ")[1].split("\n")[0].split(", ")
     assert "results/field/reconstruction/rgb/reference.parquet" in inputs  # the real scene's table, not its cloud
@@ -356,7 +361,8 @@ def test_a_real_scene_stops_for_labels_then_builds_and_a_label_edit_reruns_no_re
     edited[:20, :20] = 4
     write_label(labels / f"{listing.frame_id[0]}.png", edited)
     plan = snakemake(root, "-n", "all").stdout
-    for rule in ("accept_labels", "lift_labels", "evaluate_held_out", "scene_summary", "dataset_statistics"):
+    for rule in ("accept_labels", "lift_labels", "evaluate_held_out", "scene_summary", "dataset_statistics",
+                 "previews"):
         assert re.search(rf"\n{rule}\s+1\n", plan), (rule, plan)
     assert re.search(r"\nrender_labels\s+4\n", plan) and re.search(r"\nexport_frames\s+2\n", plan), plan
     assert not re.search(r"\n(ingest|sfm|mvs|select_sources|labelling_pack)\s+\d", plan), plan

@@ -85,6 +85,14 @@ def given_labels(labels_dir: str | Path) -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.glob("*.png")) if not p.name.startswith(".")} if folder.is_dir() else {}
 
 
+def with_given_labels(frames: pd.DataFrame, labels_dir: str | Path) -> pd.DataFrame:
+    """The manifest's frames with ``label_path`` / ``is_manual`` of the labels in ``labels_dir`` as they are now
+    (the manifest holds those of ingest time; previews show the present ones)."""
+    given = given_labels(labels_dir)
+    paths = [str(given[f]) if f in given else None for f in frames.frame_id]
+    return frames.assign(label_path=paths, is_manual=[p is not None for p in paths])
+
+
 def accept_labels(scene: str, frames: pd.DataFrame, listing: pd.DataFrame, labels_dir: str | Path,
                   taxonomy: Taxonomy, out_dir: str | Path, listing_csv: str | Path,
                   pack_dir: str | Path, lifted: bool = True) -> pd.DataFrame:
@@ -172,6 +180,16 @@ def write_held_out(scene: str, manual: pd.DataFrame, manual_dir: str | Path, ren
     table.insert(0, "scene", scene)
     write_table(Path(out_dir) / "held_out", table)
     return table
+
+
+def gather_held_out(folders) -> pd.DataFrame:
+    """The held-out scores of every real scene (``held_out.parquet`` in each of ``folders``) in one table; the
+    columns of a scene without held-out frames only when no scene has any."""
+    tables = [pd.read_parquet(Path(f) / "held_out.parquet") for f in folders]
+    scored = [t for t in tables if len(t)]
+    if scored:
+        return pd.concat(scored, ignore_index=True)
+    return tables[0].iloc[:0] if tables else pd.DataFrame(columns=["scene", "modality", "altitude", "accuracy"])
 
 
 def manual_label_files(labels_dir: str | Path, listing: pd.DataFrame) -> dict[str, Path]:

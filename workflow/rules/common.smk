@@ -399,10 +399,20 @@ def given_labels(wildcards):
     return sorted(glob.glob(f"{given_labels_dir(wildcards.scene)}/*.png"))
 
 
+def preview_labels(wildcards):
+    """The label files a person gave a real scene, as previews' input: adding or editing one rebuilds the
+    previews (not the manifest). Labels made by a rule (classified cloud renders, synthetic truth): none."""
+    scene = wildcards.scene
+    if scene in SYNTHETIC.index or scene in SYNTHETIC_DJI.index or scene in CLOUD_MANUAL:
+        return {}
+    return {"labels": given_labels(wildcards)}
+
+
 def evaluation_targets():
     """Against truth: a synthetic scene's full evaluation; a real scene's held-out manual labels."""
     return (expand("results/{scene}/evaluation", scene=SYNTHETIC.index)
             + expand("results/{scene}/held_out", scene=REAL.index)
+            + (["results/evaluation/held_out.parquet"] if len(REAL) else [])
             + (["results/evaluation/transfer.md"] if len(SYNTHETIC) else []))
 
 

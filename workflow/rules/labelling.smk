@@ -76,6 +76,21 @@ rule evaluate_held_out:
         "../scripts/evaluate_held_out.py"
 
 
+rule held_out_summary:
+    """Every real scene's held-out scores in one table (results/evaluation/held_out.{parquet,md})."""
+    input:
+        expand("results/{scene}/held_out", scene=REAL.index),
+    output:
+        "results/evaluation/held_out.parquet",
+        "results/evaluation/held_out.md",
+    conda:
+        CONDA_ENV
+    log:
+        "logs/held_out_summary.log",
+    script:
+        "../scripts/held_out_summary.py"
+
+
 rule scene_summary:
     """A real scene's products gathered (its layout is known once its manifest is): per modality and altitude
     the frames, manual labels, pseudo labels' labelled share and held-out accuracy (summary.md, .parquet)."""

@@ -1,9 +1,13 @@
 import pandas as pd
 
+from segfly.labelling import with_given_labels
 from segfly.logs import logging_to
 from segfly.preview import scene_previews
 from segfly.taxonomy import Taxonomy
 
+p = snakemake.params
 with logging_to(snakemake.log[0]):
-    scene_previews(pd.read_parquet(snakemake.input.frames), Taxonomy.load(snakemake.params.taxonomy),
-                   snakemake.output[0], snakemake.params.frames_per_altitude)
+    frames = pd.read_parquet(snakemake.input.frames)
+    if p.labels_dir:  # a real scene: the labels as they are now, not as ingest found them
+        frames = with_given_labels(frames, p.labels_dir)
+    scene_previews(frames, Taxonomy.load(p.taxonomy), snakemake.output[0], p.frames_per_altitude)
