@@ -138,23 +138,32 @@ class _Layout:
         if block:
             self.blocked[mask] = 1
 
-    def polygon_mask(self, corners_xy):
+    def polygon_mask(self, corners_xy, pad=0):
+        """The polygon's cells as (mask, row0, col0): a window of the raster around it, ``pad`` cells wider on
+        each side (clipped to the raster). The same cells as filling the whole raster, at the window's cost."""
         col, row = self.raster.cell_coords(corners_xy[:, 0], corners_xy[:, 1])
-        mask = np.zeros_like(self.blocked)
-        cv2.fillPoly(mask, [np.round(np.c_[col, row]).astype(np.int32)], 1)
-        return mask.astype(bool)
+        points = np.round(np.c_[col, row]).astype(np.int32)
+        (c0, r0), (c1, r1) = points.min(axis=0) - pad, points.max(axis=0) + pad + 1
+        r0, c0 = max(r0, 0), max(c0, 0)
+        r1, c1 = max(min(r1, self.blocked.shape[0]), r0), max(min(c1, self.blocked.shape[1]), c0)
+        mask = np.zeros((r1 - r0, c1 - c0), np.uint8)
+        cv2.fillPoly(mask, [points - [c0, r0]], 1)
+        return mask.astype(bool), r0, c0
 
-    def is_free(self, mask, clearance_m=2.0):
-        """Whether ``mask`` grown by ``clearance_m`` touches nothing blocked. Dilated within the mask's bounding
-        box plus the clearance only (the same pixels as dilating the whole raster, without its cost)."""
-        k = max(1, int(clearance_m / self.res))
-        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-        if not len(rows):
-            return True
-        r0, r1 = max(rows[0] - k, 0), min(rows[-1] + k + 1, mask.shape[0])
-        c0, c1 = max(cols[0] - k, 0), min(cols[-1] + k + 1, mask.shape[1])
-        grown = cv2.dilate(mask[r0:r1, c0:c1].astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
-        return not np.any(grown & self.blocked[r0:r1, c0:c1])
+    def clearance_cells(self, clearance_m):
+        return max(1, int(clearance_m / self.res))
+
+    def is_free(self, window, clearance_m=2.0):
+        """Whether a polygon_mask ``window`` (padded by the clearance) grown by ``clearance_m`` touches nothing
+        blocked: dilating within the padded window gives the same cells as dilating the whole raster."""
+        mask, r0, c0 = window
+        k = self.clearance_cells(clearance_m)
+        grown = cv2.dilate(mask.astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
+        return not np.any(grown & self.blocked[r0:r0 + mask.shape[0], c0:c0 + mask.shape[1]])
+
+    def block(self, window):
+        mask, r0, c0 = window
+        self.blocked[r0:r0 + mask.shape[0], c0:c0 + mask.shape[1]][mask] = 1
 
     def disk(self, cx, cy, r):
         return (self.X - cx) ** 2 + (self.Y - cy) ** 2 < r * r
@@ -242,9 +251,10 @@ class _Objects:
             return None  # the world is too small for this footprint
         for _ in range(tries):
             cx, cy, yaw = self.rng.uniform(lo, hi), self.rng.uniform(lo, hi), self.rng.uniform(0, np.pi)
-            mask = self.lay.polygon_mask(_rect_corners(cx, cy, length, width, yaw))
-            if self.lay.is_free(mask, clearance):
-                self.lay.blocked[mask] = 1
+            window = self.lay.polygon_mask(_rect_corners(cx, cy, length, width, yaw),
+                                           pad=self.lay.clearance_cells(clearance))
+            if self.lay.is_free(window, clearance):
+                self.lay.block(window)
                 return cx, cy, yaw
         return None
 
