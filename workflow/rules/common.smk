@@ -352,7 +352,7 @@ def rendered_root(wildcards):
 
 
 def synthetic_dji_truth(scene):
-    """The truth beside a synthetic DJI folder (rule synth_dji): labels/ and depth/ of every frame."""
+    """The truth synth_dji writes beside a synthetic DJI folder, labels/ and depth/ of every frame."""
     return f"{SYNTHETIC_DJI_ROOT}/{scene}_truth"
 
 
@@ -401,7 +401,7 @@ def given_labels(wildcards):
 
 def preview_labels(wildcards):
     """The label files a person gave a real scene, as previews' input: adding or editing one rebuilds the
-    previews (not the manifest). Labels made by a rule (classified cloud renders, synthetic truth): none."""
+    previews (not the manifest); none where the workflow makes the labels (classified cloud renders, truth)."""
     scene = wildcards.scene
     if scene in SYNTHETIC.index or scene in SYNTHETIC_DJI.index or scene in CLOUD_MANUAL:
         return {}
