@@ -109,14 +109,19 @@ sources:
   altitude_m: 50
   cells_over: cloud
 
-# 2D -> 3D lifting. class_prior breaks vote ties: earlier classes win.
+# 2D -> 3D lifting. visibility, which source views vote for a point: auto (the reconstruction's
+# correspondences, the views whose depth maps produced it, as the paper; the z-buffer test for oracle
+# geometry and imported clouds), correspondences or zbuffer (tolerance_m, window) to force either.
+# class_prior breaks vote ties, the more frequent class winning: occufly (OccuFly's class frequencies,
+# the paper's; config/taxonomy.yaml), scene (the pixel frequencies of the scene's manual labels) or a list
+# of class names, earlier classes winning.
 lift:
   tolerance_m: 0.2
   window: 3
   fill_k: 8
   denoise_k: 8
-  class_prior: [grass, vegetation, tree, road, roof, building, dirt, walkway, parking_lot, gravel, water,
-                vehicle, construction, ground_obstacle, truck, rock, cable_tower, person, bicycle, cable, crane]
+  visibility: auto
+  class_prior: occufly
 
 # Where a scene's semantic cloud comes from. lifting: the annotation list's manual labels lifted onto
 # the reconstruction. cloud: the scene's classified point cloud (clouds.<scene>) placed on the

@@ -35,3 +35,30 @@ segfly:
     rock: ground_obstacle
     cable_tower: ground_obstacle
   ignore: [person, bicycle, cable, crane]   # -> unlabeled
+
+# OccuFly's class frequencies (% of points), the lifting's default tie-break prior (lift.class_prior:
+# occufly; the more frequent class wins a tie). Source: the SegFly paper's LaTeX source, the
+# \<class>@occuflyfreq macros (segfly-paper.tex, lines 61-82), copied once; OccuFly's flying animals
+# (0.0001) has no class here.
+occufly_frequency_pct:
+  road: 0.9377
+  walkway: 1.0560
+  dirt: 1.2102
+  gravel: 0.7960
+  rock: 0.0210
+  grass: 4.1978
+  vegetation: 2.3234
+  tree: 6.8357
+  ground_obstacle: 1.7566
+  person: 0.0002
+  bicycle: 0.0046
+  vehicle: 0.5195
+  water: 1.1322
+  building: 75.7457
+  roof: 1.7417
+  cable: 0.0017
+  cable_tower: 0.0040
+  parking_lot: 1.4349
+  construction: 0.1689
+  crane: 0.0052
+  truck: 0.1067

@@ -204,6 +204,8 @@ WRONG = [  # (key, value, message)
     ("reconstruction.sfm.rgb.start", "incremntal", "reconstruction.sfm.rgb.start: 'incremntal' is not one of"),
     ("registration.icp.voxels_m", 0.4, "registration.icp.voxels_m: 0.4 is not of type 'array'"),
     ("lift.window", 0, "lift.window: 0 is less than the minimum of 1"),
+    ("lift.class_prior", "frequency", "lift.class_prior: 'frequency' is none of: occufly, scene or a non-empty list"),
+    ("lift.visibility", "mvs", "lift.visibility: 'mvs' is not one of ['auto', 'correspondences', 'zbuffer']"),
     ("firefly.train.betas", [0.9], "firefly.train.betas: [0.9] is too short"),
     ("render", [], "render: [] is not of type 'object'"),
 ]

@@ -4,9 +4,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from segfly.camera import Camera, Pose
+from segfly.camera import Camera, Pose, project
+from segfly.cloud import Visibility
 from segfly.io import write_image, write_label
-from segfly.lift import LiftSettings, lift, load_sources
+from segfly.lift import LabelledView, LiftSettings, class_prior, lift, load_sources, seen_by_sources, vote, voting_views
 
 CAM = Camera(80, 60, 60.0, 60.0, 39.5, 29.5)
 IDS = np.array([1, 6, 16])
@@ -90,3 +91,72 @@ def test_colour_manual_labels_are_lifted_as_their_ids(tmp_path, taxonomy):
                            {"f1": "c"}, taxonomy)
     np.testing.assert_array_equal(sources[0].labels, ids)
     assert sources[0].camera is CAM  # a LabelledView: pose, camera, labels
+
+
+# ---- the tie-break prior (lift.class_prior)
+
+def test_the_occufly_prior_holds_the_papers_class_frequencies(taxonomy):
+    # Hand-checked in the paper's source (segfly-paper.tex): \building@occuflyfreq 75.7457,
+    # \tree@occuflyfreq 6.8357, \person@occuflyfreq 0.0002, \groundobstacles@occuflyfreq 1.7566.
+    freq = {taxonomy.name_of(i): v for i, v in taxonomy.occufly_frequency.items()}
+    assert (freq["building"], freq["tree"], freq["person"], freq["ground_obstacle"]) == (75.7457, 6.8357, 0.0002,
+                                                                                         1.7566)
+    prior = [taxonomy.name_of(i) for i in class_prior("occufly", taxonomy, [])]
+    assert prior[:4] == ["building", "tree", "grass", "vegetation"] and prior[-1] == "person"
+    assert sorted(prior) == sorted(c.name for c in taxonomy.classes if c.name != "unlabeled")
+
+
+def test_the_scene_prior_ranks_classes_by_the_manual_labels_pixels(taxonomy):
+    a = np.zeros((4, 5), np.uint8)  # 0 (unlabeled) is no class
+    a[0, :3], a[1, :] = 6, 1        # grass 3, road 5
+    b = np.full((2, 2), 4, np.uint8)  # gravel 4
+    prior = class_prior("scene", taxonomy, [LabelledView(None, CAM, a), LabelledView(None, CAM, b)])
+    # road, gravel, grass by pixels; the classes the labels lack after them by OccuFly's frequency
+    assert prior[:5] == [1, 4, 6, taxonomy.id_of("building"), taxonomy.id_of("tree")]
+
+
+def test_an_explicit_prior_is_taken_in_its_order_and_a_bad_one_is_refused(taxonomy):
+    assert class_prior(["water", "road"], taxonomy, []) == [14, 1]
+    with pytest.raises(ValueError, match=r"lift.class_prior: 'frequency' is not one of \['occufly', 'scene'\]"):
+        class_prior("frequency", taxonomy, [])
+
+
+# ---- which views vote (lift.visibility)
+
+def test_votes_through_correspondences_equal_a_brute_force_loop():
+    rng = np.random.default_rng(3)
+    points = np.c_[rng.uniform(-3, 3, (300, 2)), rng.uniform(0, 1, 300)]
+    frame_ids = ["f0", "f1", "f2", "f3"]
+    sources = [LabelledView(down_at(x, 0.0), CAM, rng.choice(IDS, (60, 80)).astype(np.uint8)) for x in (-1, 0, 1)]
+    pairs = rng.random((len(points), len(frame_ids))) < 0.6  # which frames produced each point
+    visibility = Visibility.from_pairs(*np.nonzero(pairs), len(points), frame_ids)
+    source_ids = ["f2", "f0", "f3"]  # the sources in listing order, not the reconstruction's
+    votes = vote(points, sources, IDS, LiftSettings(), seen_by_sources(visibility, source_ids))
+    brute = np.zeros((len(points), len(IDS)), int)
+    for p in range(len(points)):
+        for k, frame in enumerate(source_ids):
+            if not pairs[p, frame_ids.index(frame)]:
+                continue
+            pose, camera, labels = sources[k]
+            (u, v), = project(points[p:p + 1], pose, camera)[0]
+            if -0.5 <= u < camera.width - 0.5 and -0.5 <= v < camera.height - 0.5:
+                brute[p, list(IDS).index(labels[int(np.floor(v + 0.5)), int(np.floor(u + 0.5))])] += 1
+    assert brute.sum() > 300 and (brute.sum(axis=1) == 0).any()  # many votes, and points no source produced
+    np.testing.assert_array_equal(votes, brute)
+
+
+def test_the_voting_views_follow_the_geometry_or_the_setting(tmp_path):
+    visibility = Visibility.from_pairs(np.array([0, 1, 1, 2]), np.array([0, 0, 1, 1]), 3, ["a", "b"])
+    visibility.save(tmp_path / "visibility.npz")
+    path = tmp_path / "visibility.npz"
+    seen, how = voting_views("auto", path, True, ["b", "c"], 3)
+    np.testing.assert_array_equal(seen[0], [1, 2])
+    assert seen[1] is None and "correspondences (auto" in how and "vote by z-buffer: ['c']" in how
+    assert voting_views("auto", path, False, ["b"], 3) == (
+        None, "votes through the z-buffer test: the geometry records no correspondences")
+    assert voting_views("zbuffer", path, True, ["b"], 3)[0] is None
+    assert voting_views("correspondences", path, False, ["b"], 3)[0][0].tolist() == [1, 2]
+    seen, how = voting_views("auto", path, True, ["b"], 5)  # a cloud other than the geometry's
+    assert seen is None and "is of another cloud (3 points, 5 here)" in how
+    with pytest.raises(ValueError, match="lift.visibility: correspondences, but .*visibility.npz is of another cloud"):
+        voting_views("correspondences", path, True, ["b"], 5)

@@ -43,15 +43,18 @@ def scene(rng, classes, n_sources=5, noise=0.15):
     return points, sources
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_leave_one_out_equals_lifting_without_that_source(seed):
+@pytest.mark.parametrize("seed, correspondences", [(0, False), (1, False), (0, True)])
+def test_leave_one_out_equals_lifting_without_that_source(seed, correspondences):
     rng = np.random.default_rng(seed)
     ids, prior = np.array([1, 6, 16]), [6, 1, 16]
     points, sources = scene(rng, ids)
-    full, _ = lift(points, sources, ids, prior, SETTINGS)
+    # correspondences: each source votes for a random half of the points (as a visibility.npz would name them)
+    seen = [np.flatnonzero(rng.random(len(points)) < 0.5) for _ in sources] if correspondences else None
+    full, _ = lift(points, sources, ids, prior, SETTINGS, seen)
     differs = 0
-    for k, labels in leave_one_out(points, sources, ids, prior, SETTINGS, range(len(sources))):
-        brute, stats = lift(points, sources[:k] + sources[k + 1:], ids, prior, SETTINGS)
+    for k, labels in leave_one_out(points, sources, ids, prior, SETTINGS, range(len(sources)), seen):
+        rest = None if seen is None else seen[:k] + seen[k + 1:]
+        brute, stats = lift(points, sources[:k] + sources[k + 1:], ids, prior, SETTINGS, rest)
         np.testing.assert_array_equal(labels, brute)
         differs += int((labels != full).sum() > 0)
     assert differs >= 3  # holding a source out changes the lifting (the comparison is not vacuous)

@@ -1,7 +1,10 @@
 """The taxonomy as data: OccuFly ids and colours, and the SegFly 15-class mapping."""
 
+import re
+
 import numpy as np
 import pytest
+from conftest import REPO
 
 from segfly.taxonomy import Taxonomy, TaxonomyError
 
@@ -63,3 +66,27 @@ def test_bad_colour_is_rejected(tmp_path):
     path = _write(tmp_path, "classes:\n  - {id: 0, name: unlabeled, color: [0,0,300]}\n")
     with pytest.raises(TaxonomyError, match="color"):
         Taxonomy.load(path)
+
+
+@pytest.mark.parametrize("entry, message", [("boulder: 1.0", "unknown class name 'boulder'"),
+                                            ("rock: lots", "cannot read taxonomy: could not convert")])
+def test_a_bad_occufly_frequency_is_rejected_naming_the_file(tmp_path, entry, message):
+    path = _write(tmp_path, "classes:\n  - {id: 0, name: unlabeled, color: [0,0,0]}\n"
+                            f"  - {{id: 5, name: rock, color: [1,2,3]}}\noccufly_frequency_pct:\n  {entry}\n")
+    with pytest.raises(TaxonomyError, match=f"{path}: {message}"):
+        Taxonomy.load(path)
+
+
+PAPER = REPO.parent / "shared" / "paper" / "segfly-paper.tex"  # the SegFly paper's source, where it is checked out
+
+
+@pytest.mark.skipif(not PAPER.is_file(), reason="the paper's LaTeX source is not beside the checkout")
+def test_the_occufly_frequencies_are_the_papers_macros(taxonomy):
+    """Every stored frequency equals the paper's \\<class>@occuflyfreq (its names lack our underscores and some
+    are plural); flying animals alone has no class here."""
+    macros = dict(re.findall(r"\\newcommand\{\\(\w+)@occuflyfreq\}\{([\d.]+)\}", PAPER.read_text()))
+    ours = {taxonomy.name_of(i).replace("_", ""): v for i, v in taxonomy.occufly_frequency.items()}
+    paper = {name: float(value) for name, value in macros.items()}
+    for name, value in ours.items():
+        assert paper.get(name, paper.get(name + "s")) == value, name
+    assert len(ours) == len(paper) - 1 == 21 and "flyinganimals" in paper

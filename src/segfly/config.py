@@ -42,6 +42,8 @@ def unknown_keys(values: dict, allowed: Iterable[str], where: list) -> list[str]
 
 def _describe(error: ValidationError) -> list[str]:
     where = list(error.absolute_path)
+    if error.validator in ("oneOf", "anyOf") and "description" in error.schema:  # say what the choices are
+        return [f"{_where(where) or 'top level'}: {error.instance!r} is none of: {error.schema['description']}"]
     if error.validator != "additionalProperties" or error.schema.get("additionalProperties") is not False:
         return [f"{_where(where) or 'top level'}: {error.message}"]
     return unknown_keys(error.instance, error.schema.get("properties", {}), where)

@@ -1,10 +1,11 @@
 """2D -> 3D label lifting (paper, section 3.3, after OccuFly).
 
-Every point collects one vote per labelled source view that sees it (the reconstruction's
-visibility where given, else a z-buffer test); the majority wins, ties go to the class that
-comes first in a fixed class-frequency prior. Points without votes take an inverse-distance-
-weighted kNN vote of the labelled points; a second kNN majority pass over all points removes
-isolated mistakes.
+Every point collects one vote per labelled source view that sees it: through the reconstruction's
+correspondences (visibility.npz: the views whose depth maps produced the point, as the paper votes)
+where the geometry records them, else through a z-buffer test (``LiftSettings.visibility``). The
+majority wins; ties go to the class that comes first in a class-frequency prior (:func:`class_prior`,
+by default OccuFly's, as the paper). Points without votes take an inverse-distance-weighted kNN vote
+of the labelled points; a second kNN majority pass over all points removes isolated mistakes.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .camera import Camera, Pose, project
+from .cloud import Visibility
 from .labels_io import read_label_file
 from .progress import Progress
 from .render.zbuffer import visible_points
@@ -38,6 +40,71 @@ class LiftSettings:
     window: int = 3               # z-buffer visibility window (pixels)
     fill_k: int = 8               # IDW kNN for points without votes
     denoise_k: int = 8            # second, majority kNN pass
+    visibility: str = "auto"      # which views vote for a point: see VISIBILITY_MODES
+
+
+# auto: the reconstruction's correspondences where the geometry records them (MVS, a densified import), the
+# z-buffer where it does not (oracle, an imported cloud); or either forced.
+VISIBILITY_MODES = ("auto", "correspondences", "zbuffer")
+PRIORS = ("occufly", "scene")  # or an explicit list of class names, most preferred first
+
+
+def class_prior(setting, taxonomy, sources: list[LabelledView]) -> list[int]:
+    """The class ids in tie-break order (first wins) that ``lift.class_prior`` names: ``occufly``, OccuFly's
+    class frequencies (the paper's prior, config/taxonomy.yaml); ``scene``, the pixel frequencies of the
+    scene's manual labels ``sources`` (classes absent from them after, by OccuFly's); or a list of names."""
+    if not isinstance(setting, str):
+        return [taxonomy.id_of(name) for name in setting]
+    if setting not in PRIORS:
+        raise ValueError(f"lift.class_prior: {setting!r} is not one of {list(PRIORS)} or a list of class names")
+    occufly = taxonomy.occufly_frequency
+    pixels = np.zeros(256, np.int64)
+    if setting == "scene":
+        for view in sources:
+            pixels += np.bincount(view.labels.ravel(), minlength=256)
+    ids = [int(i) for i in taxonomy.ids if i != taxonomy.unlabeled_id]
+    return sorted(ids, key=lambda i: (-pixels[i], -occufly.get(i, 0.0), i))
+
+
+def voting_views(mode: str, visibility_path: str | Path | None, correspondences: bool, source_ids: list[str],
+                 n_points: int):
+    """Per source, the indices of the points it votes for (None: by z-buffer), and the choice in words.
+
+    ``visibility_path`` is the geometry's visibility.npz; ``correspondences`` whether it records which views
+    produced each point (rather than a z-buffer test of its own); ``n_points`` the size of the cloud lifted
+    onto. A source it does not name votes by z-buffer; so does every source (auto) on a cloud it is not of.
+    """
+    if mode not in VISIBILITY_MODES:
+        raise ValueError(f"lift.visibility: {mode!r} is not one of {list(VISIBILITY_MODES)}")
+    if mode == "zbuffer" or (mode == "auto" and not correspondences):
+        why = "forced (lift.visibility: zbuffer)" if mode == "zbuffer" else "the geometry records no correspondences"
+        return None, f"votes through the z-buffer test: {why}"
+    if visibility_path is None or not Path(visibility_path).is_file():
+        raise ValueError(f"lift.visibility: correspondences, but the geometry has no visibility.npz "
+                         f"({visibility_path}); use auto or zbuffer")
+    visibility = Visibility.load(visibility_path)
+    if len(visibility.indptr) - 1 != n_points:
+        why = f"{visibility_path} is of another cloud ({len(visibility.indptr) - 1} points, {n_points} here)"
+        if mode == "correspondences":
+            raise ValueError(f"lift.visibility: correspondences, but {why}; use auto or zbuffer")
+        return None, f"votes through the z-buffer test: {why}"
+    seen = seen_by_sources(visibility, source_ids)
+    missing = [f for f, s in zip(source_ids, seen) if s is None]
+    how = "auto: the geometry records them" if mode == "auto" else "forced (lift.visibility: correspondences)"
+    text = f"votes through the reconstruction's correspondences ({how})"
+    if missing:
+        text += f"; {len(missing)} source(s) it does not name vote by z-buffer: {missing[:5]}"
+    return seen, text
+
+
+def seen_by_sources(visibility: Visibility, source_ids: list[str]) -> list[np.ndarray | None]:
+    """Per source frame, the indices of the points the reconstruction produced from it (None: not one of its views)."""
+    index = {f: k for k, f in enumerate(visibility.frame_ids)}
+    wanted = np.array([index.get(f, -1) for f in source_ids], np.int64)
+    rows = np.repeat(np.arange(len(visibility.indptr) - 1, dtype=np.int32), np.diff(visibility.indptr))
+    keep = np.isin(visibility.indices, wanted[wanted >= 0])  # the pairs of source views only
+    rows, frames = rows[keep], visibility.indices[keep]
+    return [rows[frames == k].astype(np.int64) if k >= 0 else None for k in wanted]
 
 
 def _prior_rank(class_ids: np.ndarray, prior: list[int]) -> np.ndarray:
@@ -49,14 +116,15 @@ def _prior_rank(class_ids: np.ndarray, prior: list[int]) -> np.ndarray:
 
 def vote(points: np.ndarray, sources: list[LabelledView], class_ids: np.ndarray,
          settings: LiftSettings, seen: list[np.ndarray] | None = None) -> np.ndarray:
-    """(N, C) vote counts of the labelled ``sources``; ``seen`` optional visibility per source."""
+    """(N, C) vote counts of the labelled ``sources``; ``seen``: per source the points it votes for (see
+    :func:`voting_views`), where None or None for a source, those its z-buffer test finds visible."""
     column = np.full(256, -1, np.int64)
     column[class_ids] = np.arange(len(class_ids))
     votes = np.zeros((len(points), len(class_ids)), np.uint16)
     progress = Progress("lift votes", len(sources), log)
     for k, (pose, camera, labels) in enumerate(sources):
-        idx = seen[k] if seen is not None else visible_points(points, pose, camera, settings.tolerance_m,
-                                                               settings.window)
+        idx = seen[k] if seen is not None and seen[k] is not None else visible_points(
+            points, pose, camera, settings.tolerance_m, settings.window)
         uv, _ = project(points[idx], pose, camera)
         inside = camera.contains(uv)
         idx, uv = idx[inside], uv[inside]

@@ -45,22 +45,23 @@ class SelfcheckSettings:
     seed: int = 0                  # of the bootstrap's resampling
 
 
-def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSettings) -> list[tuple]:
-    """Each source's votes, sparse: (point index, class column, count); they sum to lifting's votes."""
+def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSettings, seen=None) -> list[tuple]:
+    """Each source's votes, sparse: (point index, class column, count); they sum to lifting's votes (``seen``:
+    the points each source votes for, as :func:`segfly.lift.vote` takes them)."""
     per_source = []
-    for source in sources:
-        votes = vote(points, [source], np.asarray(class_ids, np.int64), settings)
+    for k, source in enumerate(sources):
+        votes = vote(points, [source], np.asarray(class_ids, np.int64), settings, None if seen is None else [seen[k]])
         rows, cols = np.nonzero(votes)
         per_source.append((rows, cols, votes[rows, cols]))
     return per_source
 
 
 def leave_one_out(points: np.ndarray, sources: list, class_ids, prior: list[int], settings: LiftSettings,
-                  held_out):
+                  held_out, seen=None):
     """Yield (k, labels of every point lifted from all sources but source k) for k in ``held_out``."""
     if len(sources) < 2:
         raise ValueError(f"the self-check needs at least 2 source frames, the annotation list has {len(sources)}")
-    per_source = source_votes(points, sources, class_ids, settings)
+    per_source = source_votes(points, sources, class_ids, settings, seen)
     total = np.zeros((len(points), len(class_ids)), np.uint16)
     for rows, cols, counts in per_source:
         total[rows, cols] += counts  # (row, col) pairs are unique within one source
@@ -80,14 +81,14 @@ def spread(n_items: int, k: int | None) -> np.ndarray:
 
 def held_out_scores(points: np.ndarray, sources: list, source_ids: list[str], modality_of: dict,
                     render: dict[str, RenderSettings], taxonomy: Taxonomy, prior: list[int], lift: LiftSettings,
-                    max_sources: int | None = None) -> tuple[pd.DataFrame, list[np.ndarray]]:
+                    max_sources: int | None = None, seen=None) -> tuple[pd.DataFrame, list[np.ndarray]]:
     """Per held-out source frame: accuracy, FWmIoU and pixels scored on its manual label; and its confusion."""
     ids = taxonomy.segfly_ids
     picks = spread(len(sources), max_sources)
     tiles = PointTiles(points)
     rows, matrices = [], []
     progress = Progress("self-check", len(picks), log)
-    for k, labels in leave_one_out(points, sources, taxonomy.ids[1:], prior, lift, picks):
+    for k, labels in leave_one_out(points, sources, taxonomy.ids[1:], prior, lift, picks, seen):
         pose, camera, manual = sources[k]
         settings = render[modality_of[source_ids[k]]]
         rendered, _ = render_labels(points, labels, pose, camera, settings, tiles)

@@ -1,4 +1,5 @@
-"""The class taxonomy, loaded from ``config/taxonomy.yaml`` (ids, names, colours, the SegFly remap).
+"""The class taxonomy, loaded from ``config/taxonomy.yaml`` (ids, names, colours, the SegFly remap, OccuFly's
+class frequencies).
 
 Label maps are uint8 arrays of class ids; every lookup here is a 256-entry table, so remapping
 and colouring a label map cost one gather per pixel.
@@ -26,7 +27,7 @@ class SemanticClass:
 
 class Taxonomy:
     def __init__(self, classes: list[SemanticClass], unlabeled: str, merge: dict[str, str],
-                 ignore: list[str], source: str = "<taxonomy>"):
+                 ignore: list[str], source: str = "<taxonomy>", occufly_frequency_pct: dict[str, float] | None = None):
         self.source = source
         self.classes = sorted(classes, key=lambda c: c.id)
         self._by_name = {c.name: c for c in self.classes}
@@ -34,6 +35,8 @@ class Taxonomy:
         if len(self._by_name) != len(self.classes) or len(self._by_id) != len(self.classes):
             raise TaxonomyError(f"{source}: class ids and names must be unique")
         self.unlabeled_id = self.id_of(unlabeled)
+        # OccuFly's share of points per class id (%), the lifting's default tie-break prior
+        self.occufly_frequency = {self.id_of(n): float(v) for n, v in (occufly_frequency_pct or {}).items()}
 
         self.valid_lut = np.zeros(256, dtype=bool)
         self.color_lut = np.zeros((256, 3), dtype=np.uint8)
@@ -62,13 +65,15 @@ class Taxonomy:
             classes = [SemanticClass(int(c["id"]), str(c["name"]), tuple(int(v) for v in c["color"]))
                        for c in data["classes"]]
             segfly = data.get("segfly", {})
+            frequency = {str(n): float(v) for n, v in (data.get("occufly_frequency_pct") or {}).items()}
         except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as err:
             raise TaxonomyError(f"{path}: cannot read taxonomy: {err}") from err
         for c in classes:
             if not 0 <= c.id <= 255 or len(c.color) != 3 or not all(0 <= v <= 255 for v in c.color):
                 raise TaxonomyError(f"{path}: class {c.name!r}: id must be 0..255 and color three 0..255 values")
         return cls(classes, data.get("unlabeled", "unlabeled"), dict(segfly.get("merge", {})),
-                   list(segfly.get("ignore", [])), source=str(path))
+                   list(segfly.get("ignore", [])), source=str(path),
+                   occufly_frequency_pct=frequency)
 
     # ---- lookups
     def id_of(self, name: str) -> int:

@@ -47,6 +47,7 @@ class SceneData:
     render: dict             # modality -> RenderSettings (the modalities the scene has)
     lift: LiftSettings
     prior: list[int]
+    seen: list | None = None  # per source, the points it votes for (segfly.lift.voting_views; None: z-buffer)
 
     @functools.cached_property
     def tiles(self) -> PointTiles:
@@ -166,7 +167,8 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
         k = max(1, round(fraction * len(d.sources)))
         keep = _spread(len(d.sources), k)
         labels = d.labels if k == len(d.sources) else lift(
-            d.points, [d.sources[i] for i in keep], d.taxonomy.ids[1:], d.prior, d.lift)[0]
+            d.points, [d.sources[i] for i in keep], d.taxonomy.ids[1:], d.prior, d.lift,
+            None if d.seen is None else [d.seen[i] for i in keep])[0]
         m = render_and_score(d, sample, d.poses, labels, f"trade-off {len(keep)} sources")
         rows.append(_score_row(m, ids, sources=len(keep), manual_share=len(keep) / n_rgb, frames=len(sample)))
     return pd.DataFrame(rows)
@@ -182,11 +184,12 @@ def _sample(frames: pd.DataFrame, n: int) -> pd.DataFrame:
 
 
 def with_geometry(d: SceneData, points: np.ndarray, poses: dict, cameras: dict) -> SceneData:
-    """``d`` on another geometry: the same manual labels lifted onto ``points`` seen from ``poses``."""
+    """``d`` on another geometry: the same manual labels lifted onto ``points`` seen from ``poses`` (by z-buffer)."""
     camera_of = dict(zip(d.frames.frame_id, d.frames.camera_id))
     sources = [LabelledView(poses[f], cameras[camera_of[f]], view.labels) for f, view in zip(d.source_ids, d.sources)]
     labels = lift(points, sources, d.taxonomy.ids[1:], d.prior, d.lift)[0]
-    return dataclasses.replace(d, points=points, labels=labels, poses=poses, cameras=cameras, sources=sources)
+    return dataclasses.replace(d, points=points, labels=labels, poses=poses, cameras=cameras, sources=sources,
+                               seen=None)
 
 
 def geometry_comparison(d: SceneData, other: SceneData, n_per_altitude: int = 10,

@@ -201,6 +201,15 @@ def geometry(name):
     return path
 
 
+def geometry_correspondences(wildcards):
+    """Whether a scene's visibility.npz records the views that produced each point (the dense stage, an import
+    densified by our MVS) rather than a z-buffer test (an imported cloud) or true depth (oracle): lift.visibility
+    auto votes through it then."""
+    if GEOMETRY == "import":
+        return "cloud" not in config["reconstruction"]["import"][wildcards.scene]
+    return GEOMETRY == "reconstruction"
+
+
 def reconstruction_gate(modality):
     """Input function: the quality gate a scene's {modality} reconstruction must pass before labels are made
     from it (rule reconstruction_gate); none when the geometry is not our reconstruction."""

@@ -3,11 +3,13 @@
 
 rule lift_labels:
     """The semantic cloud (semantic.ply): each point's majority vote of the labelled source frames that see
-    it (ties by the class prior, unvoted points by kNN; segfly.lift), and the lifting's figures (lift_stats.md)."""
+    it (through the reconstruction's correspondences or a z-buffer test, lift.visibility; ties by the class
+    prior, unvoted points by kNN; segfly.lift), and the lifting's figures (lift_stats.md)."""
     input:
         frames="results/{scene}/frames.parquet",
         gate=reconstruction_gate("rgb"),
         points=geometry("points"),
+        visibility=geometry("visibility"),
         poses=geometry("poses"),
         cameras=geometry("cameras"),
         listing="results/{scene}/sources/annotation_list.parquet",
@@ -20,6 +22,7 @@ rule lift_labels:
         labels_dir=labels_dir,
         settings=LIFT_SETTINGS,
         prior=config["lift"]["class_prior"],
+        correspondences=geometry_correspondences,
         taxonomy=config["taxonomy"],
     threads: 2
     resources:

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 
 from segfly.cloud import read_ply
-from segfly.lift import LiftSettings, load_sources
+from segfly.lift import LiftSettings, class_prior, load_sources, voting_views
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.render.semantic import RenderSettings
@@ -13,20 +13,24 @@ from segfly.taxonomy import Taxonomy
 from segfly.transfer_scores import SceneData, evaluate_scene, with_geometry
 
 p, i = snakemake.params, snakemake.input
-with logging_to(snakemake.log[0]):
+with logging_to(snakemake.log[0]) as log:
     taxonomy = Taxonomy.load(p.taxonomy)
     frames = pd.read_parquet(i.frames)
     cameras = load_cameras(i.cameras)
     poses = frame_poses(frames, pd.read_parquet(i.poses))
     listing = pd.read_parquet(i.listing)
     cloud = read_ply(i.cloud)
-    data = SceneData(Path(i.survey), frames,
-                     load_sources(listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)), taxonomy),
-                     list(listing.frame_id), cloud["xyz"], cloud["label"], poses, cameras,
-                     Path(p.labels_root), taxonomy,
+    sources = load_sources(listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)),
+                           taxonomy)
+    lift = LiftSettings(**p.lift)  # the trade-off's lifts vote as the lift rule's
+    seen, how = voting_views(lift.visibility, i.visibility, p.correspondences, list(listing.frame_id),
+                             len(cloud["xyz"]))
+    log.info("lift: %s", how)
+    data = SceneData(Path(i.survey), frames, sources, list(listing.frame_id), cloud["xyz"], cloud["label"], poses,
+                     cameras, Path(p.labels_root), taxonomy,
                      {m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
                       for m, g in frames.groupby("modality")},
-                     LiftSettings(**p.lift), [taxonomy.id_of(n) for n in p.prior])
+                     lift, class_prior(p.prior, taxonomy, sources), seen)
     oracle = None
     if hasattr(i, "oracle_points"):
         oracle = with_geometry(data, read_ply(i.oracle_points)["xyz"], frame_poses(frames, pd.read_parquet(i.oracle_poses)),

@@ -4,7 +4,7 @@ import pandas as pd
 
 from segfly.cloud import read_ply, write_ply
 from segfly.io import unchanged_during, write_table
-from segfly.lift import LiftSettings, lift, load_sources
+from segfly.lift import LiftSettings, class_prior, lift, load_sources, voting_views
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.survey import load_cameras
@@ -22,8 +22,14 @@ with logging_to(snakemake.log[0]) as log:
     with unchanged_during(Path(p.labels_dir) / f"{f}.png" for f in listing.frame_id):
         sources = load_sources(listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)),
                                taxonomy)
-        labels, stats = lift(points, sources, taxonomy.ids[1:], [taxonomy.id_of(n) for n in p.prior],
-                             LiftSettings(**p.settings))
+        settings = LiftSettings(**p.settings)
+        seen, how = voting_views(settings.visibility, snakemake.input.visibility, p.correspondences,
+                                 list(listing.frame_id), len(points))
+        log.info("lift: %s; ties by the class prior %s", how, p.prior)
+        labels, stats = lift(points, sources, taxonomy.ids[1:], class_prior(p.prior, taxonomy, sources), settings,
+                             seen)
+        stats = {"votes_through": "zbuffer" if seen is None else "correspondences",
+                 "class_prior": p.prior if isinstance(p.prior, str) else "list", **stats}
     write_ply(snakemake.output.cloud, points, label=labels)
     write_table(Path(snakemake.output.stats).with_suffix(""), pd.DataFrame([{"scene": snakemake.wildcards.scene, "sources": len(sources), **stats}]))
     log.info("lifted %s", stats)

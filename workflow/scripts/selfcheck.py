@@ -4,7 +4,7 @@ import pandas as pd
 
 from segfly.cloud import read_ply
 from segfly.io import unchanged_during, write_html_tables, write_table
-from segfly.lift import LiftSettings, load_sources
+from segfly.lift import LiftSettings, class_prior, load_sources, voting_views
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.render.semantic import RenderSettings
@@ -34,9 +34,12 @@ with logging_to(snakemake.log[0]) as log:
         log.warning("scene %s: the self-check needs at least 2 source frames, the annotation list has %d; "
                     "its estimate is left empty", scene, len(sources))
     else:
+        lift = LiftSettings(**p.lift)  # votes and tie-break as the lift rule's
+        seen, how = voting_views(lift.visibility, i.visibility, p.correspondences, list(listing.frame_id), len(points))
+        log.info("lift: %s", how)
         per_frame, matrices = held_out_scores(points, sources, list(listing.frame_id), modality_of, render, taxonomy,
-                                              [taxonomy.id_of(n) for n in p.prior], LiftSettings(**p.lift),
-                                              settings.max_sources)
+                                              class_prior(p.prior, taxonomy, sources), lift, settings.max_sources,
+                                              seen)
     summary = selfcheck_summary(scene, per_frame, matrices, len(sources), taxonomy.segfly_ids,
                                 settings)
     out = Path(snakemake.output.summary).parent
