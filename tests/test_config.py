@@ -36,9 +36,12 @@ SECTIONS = [
     ("lift", "segfly.lift.LiftSettings", set(), {"class_prior"}),
     ("selfcheck", "segfly.selfcheck.SelfcheckSettings", set(), set()),
     ("firefly", "segfly.firefly.pipeline.FireflyConfig", {"class_ids"},
-     {"enabled", "rgb_regimes", "thermal_regimes", "smoke"}),
+     {"enabled", "rgb_regimes", "thermal_regimes", "smoke", "cpu"}),
     ("firefly.train", "segfly.firefly.train.TrainSettings", set(), set()),
     ("firefly.smoke.train", "segfly.firefly.train.TrainSettings", set(), set()),
+    ("firefly.cpu.train", "segfly.firefly.train.TrainSettings", set(), set()),
+    ("firefly.pretrain", "segfly.firefly.standin.PretrainSettings", set(), set()),
+    ("firefly.cpu.pretrain", "segfly.firefly.standin.PretrainSettings", set(), set()),
 ]
 
 
@@ -325,5 +328,6 @@ def test_segfly_firefly_refuses_a_misspelt_key_of_the_config_it_reads(tmp_path, 
     err = capsys.readouterr().err
     assert f"{tmp_path / 'mine.yaml'}: firefly.train.epochz: unknown key (did you mean epochs?); allowed in " \
            "firefly.train: amp, batch_size," in err, err
-    assert "; firefly.smoke.encodr: unknown key (did you mean encoder?); allowed in firefly.smoke: encoder," in err
+    assert ("; firefly.smoke.encodr: unknown key (did you mean encoder?); allowed in firefly.smoke: cache_inputs, "
+            "encoder,") in err
     assert "Traceback" not in err and not (tmp_path / "rgb").exists()

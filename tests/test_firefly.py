@@ -166,8 +166,9 @@ def test_three_stages_train_what_they_should_and_leave_the_rgb_model_bit_identic
     tables = evaluate_firefly(dataset, {"pseudo": tmp_path / "rgb"},
                               {"pretrained": tmp_path / "pretrained", "adapted": tmp_path / "thermal"},
                               tmp_path / "evaluation", cfg, taxonomy)
-    assert tables["rgb"].evaluated_on.tolist() == ["manual GT", "SegFly-RGB"]
-    assert tables["thermal"].regime.tolist() == ["pretrained", "adapted"]
+    assert tables["rgb"].evaluated_on.tolist() == ["manual GT", "manual GT", "SegFly-RGB", "SegFly-RGB"]
+    assert tables["rgb"].train_labels.tolist() == ["pseudo", "majority class"] * 2
+    assert tables["thermal"].regime.tolist() == ["pretrained", "adapted", "majority class"]
     assert ((tables["thermal"].accuracy > 0) & (tables["thermal"].accuracy <= 1)).all()
     assert "| adapted |" in (tmp_path / "evaluation" / "thermal.md").read_text()
 

@@ -56,11 +56,12 @@ def _firefly(args) -> None:
     if not Path(args.config).exists():
         raise FileNotFoundError(f"{args.config}: no workflow config to read the firefly section from (--config)")
     section = yaml.safe_load(Path(args.config).read_text()).get("firefly") or {}
+    run = "smoke" if args.smoke else f"cpu-seed{args.seed}" if args.cpu else "full"
     try:
-        cfg = pipeline.FireflyConfig.from_workflow(section, "smoke" if args.smoke else "full", taxonomy)
+        cfg = pipeline.FireflyConfig.from_workflow(section, run, taxonomy)
     except ConfigError as err:
         raise ConfigError(f"{args.config}: {err}") from None
-    if args.stage not in ("rgb", "evaluate") and not args.start:
+    if args.stage not in ("pretrain", "rgb", "evaluate") and not args.start:
         raise ValueError(f"firefly {args.stage}: --from the previous stage's folder is needed")
     pipeline.run_named(args.stage, args.dataset, args.out, cfg, taxonomy, args.start or (), args.labels, args.regime)
 
@@ -103,7 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_ingest_dji)
 
     p = sub.add_parser("firefly", help="train or evaluate Firefly on a dataset in SegFly's layout (ours or the download)")
-    p.add_argument("stage", choices=["rgb", "adapt", "thermal", "fusion", "evaluate"])
+    p.add_argument("stage", choices=["pretrain", "rgb", "adapt", "thermal", "fusion", "evaluate"],
+                   help="pretrain: the stand-in encoder of --cpu runs (writes <out>/encoder.pt)")
     p.add_argument("--dataset", required=True, help="dataset root (RGB/, thermal/, statistics/)")
     p.add_argument("--out", required=True, help="folder of this stage (resumes from its last.pt)")
     p.add_argument("--from", dest="start", nargs="+", help="previous stage's folder (evaluate: every model folder)")
@@ -112,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default="config/config.yaml", help="workflow config whose `firefly:` section to use "
                                                                  "(default: %(default)s)")
     p.add_argument("--smoke", action="store_true", help="the smoke settings: tiny random ViT, a few CPU steps")
+    p.add_argument("--cpu", action="store_true", help="the cpu settings (firefly.cpu): the stand-in encoder, "
+                                                      "every regime at a small size")
+    p.add_argument("--seed", type=int, default=0, help="--cpu: the run's seed (default: %(default)s)")
     p.set_defaults(func=_firefly)
 
     p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench "

@@ -199,8 +199,8 @@ properties:
     properties:
       enabled: {type: boolean, default: true, description: 'false: no registration, no thermal labels'}
       icp: {$ref: "#/$defs/icp", default: {}}
-      warp: {type: string, enum: [box, depth], default: box,
-             description: 'RGB_aligned: the paper''s box warp, or per pixel through the rendered depth'}
+      warp: {type: string, enum: [box, depth], default: depth,
+             description: 'RGB_aligned: per pixel through the rendered depth (measured better), or the paper''s box'}
       evaluation_frames: {type: integer, minimum: 1, default: 10,
                           description: 'synthetic scenes, thermal frames per altitude scored against the truth'}
       check_frames: {type: integer, minimum: 0, default: 2, description: of which this many are drawn as check images}
@@ -226,8 +226,9 @@ properties:
     properties:
       enabled: {type: boolean, default: false,
                 description: 'build Firefly''s tables in `all` (needs the PyTorch extra; a GPU for real training)'}
-      encoder: {type: string, enum: [dinov3_vitb16, tiny], default: dinov3_vitb16,
-                description: 'dinov3_vitb16: the paper''s DINOv3 ViT-B/16; tiny: a small random ViT (tests)'}
+      encoder: {type: string, enum: [dinov3_vitb16, standin, tiny], default: dinov3_vitb16,
+                description: 'dinov3_vitb16: the paper''s DINOv3 ViT-B/16; standin: a small ViT pretrained here
+                  (segfly.firefly.standin, encoder_checkpoint names its encoder.pt); tiny: a small random ViT (tests)'}
       encoder_checkpoint: {type: [string, "null"], default: null,
                            description: 'DINOv3 weights file (null: torch.hub''s cache); never downloaded'}
       image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, minItems: 2, maxItems: 2,
@@ -235,6 +236,11 @@ properties:
       thermal_train_split: {type: string, enum: [train, val, test], default: train,
                             description: the split whose RGB-T scenes train the thermal stages}
       fusion: {type: boolean, default: false, description: also train and evaluate the RGB-thermal fusion head}
+      thermal_test_altitude: {type: [string, "null"], default: null,
+                              description: 'where the thermal training split is the test split: the altitude
+                                folder (e.g. 40m) held out of training, the only one validation and test use'}
+      cache_inputs: {type: boolean, default: false,
+                     description: keep the training inputs in memory after their first read (small runs)}
       evaluation_frames: {type: [integer, "null"], minimum: 1, default: null,
                           description: 'test frames per table row (null: all)'}
       rgb_regimes: {type: array, items: {enum: [manual, pseudo]}, default: [manual, pseudo],
@@ -263,12 +269,53 @@ properties:
                                below min_confidence (off: as they are)'}
           min_confidence: {type: number, minimum: 0, maximum: 1, description: the threshold of label_confidence}
         additionalProperties: false
+      pretrain: &firefly_pretrain
+        type: object
+        default: {}
+        description: fields of segfly.firefly.standin.PretrainSettings (the stand-in encoder of the cpu runs)
+        properties:
+          embed_dim: {type: integer, minimum: 16, description: channels}
+          depth: {type: integer, minimum: 1, description: transformer blocks}
+          num_heads: {type: integer, minimum: 1, description: attention heads}
+          patch_size: {type: integer, minimum: 2, description: patch side (px)}
+          image_size: {type: array, items: {type: integer, minimum: 16}, minItems: 2, maxItems: 2,
+                       description: 'pretraining input (height, width)'}
+          epochs: {type: integer, minimum: 1, description: pretraining epochs}
+          batch_size: {type: integer, minimum: 1, description: images per step}
+          lr: {type: number, exclusiveMinimum: 0, description: AdamW peak learning rate (cosine schedule)}
+          weight_decay: {type: number, minimum: 0, description: AdamW weight decay}
+          mask_ratio: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, description: share of masked tokens}
+          mask_block: {type: integer, minimum: 1, description: masked squares of this many tokens a side}
+          visible_weight: {type: number, minimum: 0, description: weight of the visible patches' reconstruction}
+          seed: {type: integer, description: seed of the initialisation, masks and batch order}
+        additionalProperties: false
+      cpu:
+        type: object
+        default: {}
+        description: what `snakemake firefly_cpu` changes (a stand-in encoder, every regime on a CPU, per seed)
+        properties:
+          seeds: {type: array, items: {type: integer}, minItems: 1, default: [0, 1],
+                  description: one run (cpu-seed<N>) per seed; the tables give their mean and spread}
+          encoder: {type: string, enum: [dinov3_vitb16, standin, tiny], default: standin,
+                    description: 'the cpu run''s encoder'}
+          encoder_checkpoint: {type: [string, "null"], description: 'the stand-in''s encoder.pt'}
+          image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, minItems: 2, maxItems: 2,
+                       description: 'the cpu run''s input (height, width)'}
+          thermal_train_split: {type: string, enum: [train, val, test], description: 'the cpu run''s thermal split'}
+          thermal_test_altitude: {type: [string, "null"], description: the altitude held out of thermal training}
+          fusion: {type: boolean, description: train and evaluate the fusion head too}
+          evaluation_frames: {type: [integer, "null"], minimum: 1, description: test frames per table row}
+          cache_inputs: {type: boolean, description: keep the training inputs in memory}
+          pretrain: *firefly_pretrain
+          train: *firefly_train
+        additionalProperties: false
       smoke:
         type: object
         default: {}
         description: what `snakemake firefly_smoke` changes (a tiny random ViT, a few CPU steps)
         properties:
-          encoder: {type: string, enum: [dinov3_vitb16, tiny], default: tiny, description: 'the smoke run''s encoder'}
+          encoder: {type: string, enum: [dinov3_vitb16, standin, tiny], default: tiny,
+                    description: 'the smoke run''s encoder'}
           image_size: {type: array, items: {type: integer, minimum: 16, multipleOf: 16}, default: [96, 128],
                        description: 'the smoke run''s input (height, width)'}
           thermal_train_split: {type: string, enum: [train, val, test], default: test,

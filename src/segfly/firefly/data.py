@@ -66,9 +66,14 @@ def thermal_normalisation(root: str | Path) -> tuple[float, float]:
     return float(values["mean"]), max(float(values["std"]), 1e-6)
 
 
+def resize_image(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``image`` resized to ``size`` (h, w) by pixel area, as every Firefly input is."""
+    return cv2.resize(image, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+
+
 def to_tensor(image: np.ndarray, size: tuple[int, int], mean, std) -> torch.Tensor:
     """(H, W[, 3]) uint8 -> (3, h, w) float, resized to ``size`` (h, w) and normalised."""
-    resized = cv2.resize(image, (size[1], size[0]), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+    resized = resize_image(image, size).astype(np.float32) / 255.0
     if resized.ndim == 2:
         resized = np.repeat(resized[..., None], 3, axis=2)
     return torch.from_numpy(((resized - mean) / std).astype(np.float32).transpose(2, 0, 1))
@@ -82,14 +87,17 @@ def class_lut(class_ids) -> np.ndarray:
 
 
 class SegFlyFrames(Dataset):
-    """``{"image", "target", "full_target", "aligned"?, "name"}`` per frame of one modality and split."""
+    """``{"image", "target", "full_target", "aligned"?, "name"}`` per frame of one modality and split;
+    ``select(frames)`` (a boolean Series over the metadata rows) keeps some of them."""
 
     def __init__(self, root: str | Path, modality: str, split: str, size: tuple[int, int], class_ids,
                  labels: str = "pseudo", with_aligned: bool = False, limit: int | None = None,
-                 confidence: bool = False):
+                 confidence: bool = False, select=None):
         self.root, self.modality, self.size = Path(root), modality, tuple(size)
         self.lut = class_lut(class_ids)
         self.frames = dataset_frames(root, modality, split, labels)
+        if select is not None:  # e.g. one altitude held out (FireflyConfig.thermal_test_altitude)
+            self.frames = self.frames[select(self.frames)].reset_index(drop=True)
         if limit is not None and len(self.frames) > limit:  # evenly spread, e.g. over altitudes
             keep = np.linspace(0, len(self.frames) - 1, limit).round().astype(int)
             self.frames = self.frames.iloc[keep].reset_index(drop=True)
@@ -131,3 +139,29 @@ class SegFlyFrames(Dataset):
             aligned = read_image(self.folder / row.RGB_aligned)
             sample["aligned"] = to_tensor(aligned, self.size, IMAGENET_MEAN, IMAGENET_STD)
         return sample
+
+
+def label_counts(frames: SegFlyFrames) -> np.ndarray:
+    """Pixels per class (index in class_ids) over the full-size labels of ``frames``; the images are not read."""
+    counts = np.zeros(IGNORE + 1, np.int64)
+    for name in frames.frames.label:
+        label = read_image(frames.folder / name, grayscale=True)
+        counts += np.bincount(frames.lut[label].ravel(), minlength=IGNORE + 1)
+    return counts[:IGNORE][:int(frames.lut[frames.lut != IGNORE].max()) + 1]
+
+
+class InMemory(Dataset):
+    """The samples of ``frames`` (a SegFlyFrames), each read once and then kept, without their full-size
+    labels (training never reads them). For small runs (FireflyConfig.cache_inputs), where decoding the
+    full-size images every epoch costs more than the training itself."""
+
+    def __init__(self, frames: SegFlyFrames):
+        self.source, self.frames, self._kept = frames, frames.frames, {}
+
+    def __len__(self) -> int:
+        return len(self.source)
+
+    def __getitem__(self, index: int) -> dict:
+        if index not in self._kept:
+            self._kept[index] = {k: v for k, v in self.source[index].items() if k != "full_target"}
+        return self._kept[index]

@@ -217,5 +217,6 @@ def load_encoder(cfg: VitConfig, checkpoint: str | Path | None = None, pretraine
         missing, unexpected = encoder.load_state_dict(state, strict=False)
         missing = [k for k in missing if not k.endswith("bias_mask")]  # older releases do not store it
         if missing or unexpected:
-            raise ValueError(f"{path}: not a DINOv3 ViT-B/16 checkpoint (missing {missing[:5]}, unexpected {unexpected[:5]})")
+            raise ValueError(f"{path}: not weights of this encoder (a ViT of {cfg.embed_dim} channels and {cfg.depth} "
+                             f"blocks; missing {missing[:5]}, unexpected {unexpected[:5]})")
     return encoder
