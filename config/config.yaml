@@ -99,6 +99,20 @@ firefly:
     thermal_train_split: test     # the demo's only RGB-T scene is a test scene
     evaluation_frames: 8
     train: {epochs: 2, batch_size: 4, max_steps_per_epoch: 3, workers: 0, amp: false, device: cpu}
+  # `snakemake -j2 firefly_cpu`: every regime on a CPU, at a size that converges in minutes, over two seeds,
+  # on a stand-in encoder pretrained here (segfly.firefly.standin; DINOv3's weights are not needed).
+  cpu:
+    seeds: [0, 1]
+    encoder: standin
+    encoder_checkpoint: results/firefly/cpu/encoder/encoder.pt
+    image_size: [96, 128]
+    thermal_train_split: test     # the demo's only RGB-T scene is a test scene: its 40 m frames are held out
+    thermal_test_altitude: 40m
+    fusion: true
+    evaluation_frames: 40         # validation and test frames
+    cache_inputs: true
+    pretrain: {embed_dim: 64, depth: 4, num_heads: 4, patch_size: 8, image_size: [96, 128], epochs: 15}
+    train: {epochs: 4, batch_size: 8, lr: 1.0e-3, workers: 0, amp: false, device: cpu}
 
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
 # cells_over: cloud tiles the ground footprint of the cloud (the outer flight lines are chosen too,

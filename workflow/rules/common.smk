@@ -52,7 +52,7 @@ wildcard_constraints:
     modality="rgb|thermal",
     alt=r"\d+",
     mdir="RGB|thermal",
-    run="full|smoke",
+    run=r"full|smoke|cpu-seed\d+",
     labels="manual|pseudo",
     regime="scratch|pretrained|adapted|fusion",
 
@@ -503,15 +503,34 @@ FIREFLY_DATASET = {"statistics": "results/dataset/statistics", "metadata": DATAS
 def firefly_dataset(wildcards, input):
     """The exported dataset's folder, which the stages train on: the one holding its statistics."""
     return os.path.dirname(input.statistics)
-# A GPU for full runs (the SLURM profile names the partition); smoke runs are CPU-only.
-FIREFLY_RESOURCES = {"gpu": lambda wc: 0 if wc.run == "smoke" else 1,
-                     "mem_mb": lambda wc: 4000 if wc.run == "smoke" else 64000,
-                     "runtime": lambda wc: 30 if wc.run == "smoke" else 1440}
+# A GPU for full runs (the SLURM profile names the partition); smoke and cpu runs are CPU-only.
+def firefly_on_cpu(wildcards):
+    return wildcards.run == "smoke" or wildcards.run.startswith("cpu")
+
+
+FIREFLY_RESOURCES = {"gpu": lambda wc: 0 if firefly_on_cpu(wc) else 1,
+                     "mem_mb": lambda wc: 4000 if firefly_on_cpu(wc) else 64000,
+                     "runtime": lambda wc: 30 if firefly_on_cpu(wc) else 1440}
+# cpu runs: one thread a job, so that `-j2` trains two stages (or seeds) at once on two cores
+FIREFLY_THREADS = lambda wc: 1 if wc.run.startswith("cpu") else 4
+FIREFLY_CPU_SEEDS = config["firefly"].get("cpu", {}).get("seeds", [0, 1])
+FIREFLY_CPU_ENCODER = "results/firefly/cpu/encoder"
 
 
 def firefly_settings(wildcards):
-    """The firefly section as the stage reads it, with the smoke overrides for run=smoke."""
+    """The firefly section as the stage reads it; the run names its overrides (FireflyConfig.from_workflow)."""
     return {"section": config["firefly"], "run": wildcards.run}
+
+
+def firefly_run_value(run, key):
+    """A firefly setting as ``run`` sees it: firefly.smoke / firefly.cpu over the section."""
+    base = run.partition("-seed")[0]
+    return config["firefly"].get(base, {}).get(key, config["firefly"][key])
+
+
+def firefly_encoder(wildcards):
+    """The stand-in encoder a cpu run builds on (its model.pt names encoder.pt in it); none otherwise."""
+    return FIREFLY_CPU_ENCODER if wildcards.run.startswith("cpu") else []
 
 
 def firefly_thermal_stage(wildcards):
@@ -527,7 +546,8 @@ def firefly_thermal_start(wildcards):
 
 
 def firefly_thermal_models(wildcards):
-    regimes = list(config["firefly"]["thermal_regimes"]) + (["fusion"] if config["firefly"]["fusion"] else [])
+    fusion = firefly_run_value(wildcards.run, "fusion")
+    regimes = list(config["firefly"]["thermal_regimes"]) + (["fusion"] if fusion else [])
     return expand("results/firefly/{run}/thermal_{regime}", run=wildcards.run, regime=regimes)
 
 

@@ -1,13 +1,43 @@
 # Firefly, the paper's segmentation baseline, trained on the dataset this workflow exports.
-# {run}: "full" (the config's firefly settings; in `all` when firefly.enabled) or "smoke" (a tiny
-# random ViT for a few CPU steps: `snakemake -j2 firefly_smoke`). Stages read the previous stage's
-# folder (model.pt); each folder holds last.pt / best.pt, metrics.csv and report.md.
+# {run}: "full" (the config's firefly settings; in `all` when firefly.enabled), "smoke" (a tiny
+# random ViT for a few CPU steps: `snakemake -j2 firefly_smoke`) or "cpu-seed<N>" (firefly.cpu: a
+# stand-in encoder pretrained here, every regime at a small size, per seed: `snakemake -j2 firefly_cpu`).
+# Stages read the previous stage's folder (model.pt); each folder holds last.pt / best.pt, metrics.csv
+# and report.md.
+
+
+rule pretrain_firefly_encoder:
+    """The cpu runs' stand-in for DINOv3: a small ViT pretrained on the RGB train images (masked patch
+    reconstruction, no labels), frozen by every stage after it."""
+    input:
+        **FIREFLY_DATASET,
+    output:
+        directory(FIREFLY_CPU_ENCODER),
+    params:
+        stage="pretrain",
+        dataset=firefly_dataset,
+        settings={"section": config["firefly"], "run": "cpu"},
+        taxonomy=config["taxonomy"],
+    threads: 2
+    resources:
+        gpu=0,
+        mem_mb=4000,
+        runtime=60,
+    conda:
+        FIREFLY_ENV
+    log:
+        "logs/firefly/cpu/encoder.log",
+    benchmark:
+        "benchmarks/firefly/cpu/encoder.tsv"
+    script:
+        "../scripts/firefly.py"
 
 
 rule train_firefly_rgb:
     """Stage (i): the RGB head on manual or pseudo labels (the paper's two supervision regimes)."""
     input:
         **FIREFLY_DATASET,
+        encoder=firefly_encoder,
     output:
         directory("results/firefly/{run}/rgb_{labels}"),
     params:
@@ -15,7 +45,7 @@ rule train_firefly_rgb:
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: 4
+    threads: FIREFLY_THREADS
     resources:
         **FIREFLY_RESOURCES,
     conda:
@@ -40,7 +70,7 @@ rule adapt_firefly_rgbt:
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: 4
+    threads: FIREFLY_THREADS
     resources:
         **FIREFLY_RESOURCES,
     conda:
@@ -65,7 +95,7 @@ rule finetune_firefly_thermal:
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: 4
+    threads: FIREFLY_THREADS
     resources:
         **FIREFLY_RESOURCES,
     conda:
@@ -91,7 +121,7 @@ rule evaluate_firefly:
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: 4
+    threads: FIREFLY_THREADS
     resources:
         **FIREFLY_RESOURCES,
     conda:
@@ -106,3 +136,23 @@ rule firefly_smoke:
     """Every Firefly stage for a few CPU steps with a tiny random ViT on the built dataset."""
     input:
         "results/firefly/smoke/evaluation",
+
+
+rule firefly_cpu_tables:
+    """Tables 5 and 6 over the cpu runs' seeds (mean, spread, majority class) and the paper's directions."""
+    input:
+        expand("results/firefly/cpu-seed{seed}/evaluation", seed=FIREFLY_CPU_SEEDS),
+    output:
+        report("results/firefly/cpu/tables.md", category="Firefly"),
+    params:
+        seeds=FIREFLY_CPU_SEEDS,
+    log:
+        "logs/firefly/cpu/tables.log",
+    script:
+        "../scripts/firefly_seeds.py"
+
+
+rule firefly_cpu:
+    """Every Firefly regime on the CPU with a stand-in encoder, two seeds (not in `all`)."""
+    input:
+        "results/firefly/cpu/tables.md",

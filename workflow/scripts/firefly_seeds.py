@@ -1,0 +1,6 @@
+from segfly.logs import logging_to
+
+with logging_to(snakemake.log[0]):
+    from segfly.firefly.seeds import write_summary
+
+    write_summary(dict(zip(snakemake.params.seeds, snakemake.input)), snakemake.output[0])
