@@ -161,7 +161,7 @@ render:
 
 evaluation:
   tradeoff_fractions: [0.333, 0.667, 1.0]   # shares of the source frames kept (supplement table)
-  tradeoff_frames: 20                        # RGB target frames rendered per trade-off point
+  tradeoff_frames: 20    # target frames per modality rendered per trade-off point, and RGB ones per resolution
   # The rendering ablation (Table 4) in ablation_frames source views (null: all) at these multiples
   # of their pixels: at 4x (4000 px, near the paper's 5472) the cloud is sparser than the pixels, as
   # in the paper, and each stage shows what it does; at 1000 px occlusion filtering and splatting

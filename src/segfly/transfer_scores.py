@@ -1,7 +1,8 @@
 """Evaluation of pseudo labels against held-out ground truth, as the paper measures them (section 5.3,
 supplement): label transfer per altitude and modality (Table 3), the rendering ablation in the
-source views (Table 4), the quality-efficiency trade-off of fewer annotated frames, and the class
-frequency discrepancy between manual and pseudo labels. All over the SegFly classes, 0 ignored.
+source views (Table 4), the quality-efficiency trade-off of fewer annotated frames (RGB and thermal
+rows), the resolution study (every RGB frame at a quarter of its pixels), and the class frequency
+discrepancy between manual and pseudo labels. All over the SegFly classes, 0 ignored.
 
 Reads ``truth/`` of a synthetic survey (evaluation is one of the two stages allowed to).
 """
@@ -92,19 +93,28 @@ def transfer(d: SceneData) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _render_confusion(d: SceneData, row, pose, labels: np.ndarray, settings: RenderSettings, truth_labels):
-    rendered, _ = render_labels(d.points, labels, pose, d.cameras[row.camera_id], settings, d.tiles)
+def _render_confusion(d: SceneData, row, pose, labels: np.ndarray, settings: RenderSettings, truth_labels,
+                      scale: float = 1.0):
+    """Rendered vs true labels of one frame; at ``scale`` != 1 both at that multiple of the frame's size
+    (the truth resized by nearest neighbour, the render settings rescaled as for such frames)."""
+    camera = d.cameras[row.camera_id]
+    if scale != 1:
+        settings = settings.rescaled(row.modality, camera.width, scale)
+        camera = camera.scaled(scale)
+        truth_labels = cv2.resize(truth_labels, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
+    rendered, _ = render_labels(d.points, labels, pose, camera, settings, d.tiles)
     ids = d.taxonomy.segfly_ids
     return confusion(d.taxonomy.to_segfly(truth_labels), d.taxonomy.to_segfly(rendered), ids)
 
 
-def render_and_score(d: SceneData, frames: pd.DataFrame, poses: dict, labels: np.ndarray, what: str) -> np.ndarray:
+def render_and_score(d: SceneData, frames: pd.DataFrame, poses: dict, labels: np.ndarray, what: str,
+                     scale: float = 1.0) -> np.ndarray:
     """Render ``labels`` into ``frames`` at ``poses``; the summed confusion matrix against truth."""
     m = 0
     progress = Progress(what, len(frames), log)
     for row in frames.itertuples(index=False):
         m = m + _render_confusion(d, row, poses[row.frame_id], labels, d.render[row.modality],
-                                  truth.read_label(d.survey, row.frame_id))
+                                  truth.read_label(d.survey, row.frame_id), scale)
         progress.step()
     return m
 
@@ -157,10 +167,11 @@ def ablation(d: SceneData, scales=(1,), n_frames: int | None = None) -> pd.DataF
 
 
 def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) -> pd.DataFrame:
-    """Fewer annotated frames: lift from a subset of the sources, render into a sample of RGB targets."""
+    """Fewer annotated frames: lift from a subset of the sources, render into ``n_frames`` targets of each
+    modality (the paper's RGB and thermal rows; the thermal frames' manual share is 0, as there)."""
     ids = d.taxonomy.segfly_ids
-    targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
-    sample = _sample(targets, n_frames)
+    targets = d.frames[~d.frames.frame_id.isin(d.source_ids)]
+    samples = {modality: _sample(group, n_frames) for modality, group in targets.groupby("modality")}
     n_rgb = int((d.frames.modality == "rgb").sum())
     rows = []
     for fraction in fractions:
@@ -169,8 +180,37 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
         labels = d.labels if k == len(d.sources) else lift(
             d.points, [d.sources[i] for i in keep], d.taxonomy.ids[1:], d.prior, d.lift,
             None if d.seen is None else [d.seen[i] for i in keep])[0]
-        m = render_and_score(d, sample, d.poses, labels, f"trade-off {len(keep)} sources")
-        rows.append(_score_row(m, ids, sources=len(keep), manual_share=len(keep) / n_rgb, frames=len(sample)))
+        for modality, sample in samples.items():
+            m = render_and_score(d, sample, d.poses, labels, f"trade-off {len(keep)} sources, {modality}")
+            rows.append(_score_row(m, ids, sources=len(keep), modality=modality, frames=len(sample),
+                                   manual_share=len(keep) / n_rgb if modality == "rgb" else 0.0))
+    return pd.DataFrame(rows)
+
+
+def scaled_view(view: LabelledView, factor: float) -> LabelledView:
+    """A labelled view as it would be with its image resized by ``factor`` (the label by nearest neighbour)."""
+    camera = view.camera.scaled(factor)
+    labels = cv2.resize(view.labels, (camera.width, camera.height), interpolation=cv2.INTER_NEAREST)
+    return LabelledView(view.pose, camera, labels)
+
+
+def resolution(d: SceneData, n_frames: int = 20, factor: float = 0.5) -> pd.DataFrame:
+    """The supplement's resolution study: the label transfer with every RGB frame at ``factor`` of its width
+    and height (0.5: a quarter of the pixels), beside full resolution, on ``n_frames`` RGB targets.
+
+    At the reduced resolution the manual labels are resized and lifted through the resized cameras, and
+    the targets rendered and scored at that size. The cloud stays the full-resolution reconstruction
+    (the paper reconstructs from the reduced frames too; a second reconstruction per scene is not run)."""
+    ids = d.taxonomy.segfly_ids
+    targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
+    sample = _sample(targets, n_frames)
+    reduced = lift(d.points, [scaled_view(v, factor) for v in d.sources], d.taxonomy.ids[1:], d.prior, d.lift,
+                   d.seen)[0]
+    rows = []
+    for name, labels, scale in (("full", d.labels, 1.0), ("quarter", reduced, factor)):
+        m = render_and_score(d, sample, d.poses, labels, f"resolution: {name}", scale)
+        camera = d.cameras[sample.camera_id.iloc[0]].scaled(scale)
+        rows.append(_score_row(m, ids, resolution=name, width=camera.width, height=camera.height, frames=len(sample)))
     return pd.DataFrame(rows)
 
 
@@ -267,7 +307,8 @@ def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.nda
     scene = d.frames.scene.iloc[0]
     tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d),
               "ablation": ablation(d, ablation_scales, ablation_frames),
-              "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames), "class_frequency": class_frequency(d)}
+              "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames),
+              "resolution": resolution(d, tradeoff_frames), "class_frequency": class_frequency(d)}
     if oracle is not None:
         tables["geometry_comparison"] = geometry_comparison(d, oracle, max(1, tradeoff_frames // 2))
     if truth_point_labels is not None:

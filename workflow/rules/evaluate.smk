@@ -1,11 +1,20 @@
 # Scoring the transfer on synthetic scenes, and every scene's figures in one summary.
 
 
+def registered_thermal(wildcards):
+    """A registered scene's thermal poses and cameras: the trade-off renders thermal frames as render_labels does."""
+    if not registers(wildcards.scene):
+        return {}
+    folder = f"results/{wildcards.scene}/registration"
+    return {"thermal_poses": f"{folder}/poses.parquet", "thermal_cameras": f"{folder}/cameras.yaml"}
+
+
 rule evaluate_scene:
     """One synthetic scene's scores (evaluation/): lifted and rendered labels against the truth, the
-    frames-vs-accuracy trade-off and the ablations, tables and figures for the report."""
+    frames-vs-accuracy trade-off, the resolution study and the ablations, tables and figures for the report."""
     input:
         unpack(oracle_comparison),
+        unpack(registered_thermal),
         frames="results/{scene}/frames.parquet",
         cloud=semantic_cloud,
         poses=geometry("poses"),

@@ -18,6 +18,9 @@ with logging_to(snakemake.log[0]) as log:
     frames = pd.read_parquet(i.frames)
     cameras = load_cameras(i.cameras)
     poses = frame_poses(frames, pd.read_parquet(i.poses))
+    if hasattr(i, "thermal_poses"):  # a registered scene's thermal frames are rendered with these
+        poses = frame_poses(frames, pd.concat([pd.read_parquet(i.poses), pd.read_parquet(i.thermal_poses)]))
+        cameras = {**cameras, **load_cameras(i.thermal_cameras)}
     listing = pd.read_parquet(i.listing)
     cloud = read_ply(i.cloud)
     sources = load_sources(listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)),
