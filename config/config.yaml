@@ -67,14 +67,15 @@ reconstruction:
 # the thermal cloud aligned to the RGB cloud by ICP (icp: fields of segfly.register.icp.IcpSettings;
 # a similarity at the finest level removes the thermal SfM's scale error), thermal labels rendered with
 # the registered poses, and RGB_aligned images by the paper's box warp (box) or per pixel through the
-# rendered depth (depth: follows parallax and the rotation between the cameras). On synthetic scenes
+# rendered depth (depth, the default: follows parallax and the rotation between the cameras, and the warp
+# sweep measured it 3.4 points better over thermal lenses and tilts, README). On synthetic scenes
 # evaluation_frames per altitude are scored, check_frames of them drawn as check images. warp_sweep: the
 # warps measured over every thermal k1 with every tilt_deg off nadir, each a size_m synthetic scene flown at
 # altitude_m (seed), frames thermal frames scored at true poses (`snakemake -j2 warp_sweep`; README).
 registration:
   enabled: true
   icp: {}
-  warp: box
+  warp: depth
   evaluation_frames: 10
   check_frames: 2
   warp_sweep: {k1: [-0.05, -0.15, -0.30], tilt_deg: [0, 10, 20], size_m: 40, altitude_m: 30, frames: 8, seed: 5}

@@ -68,7 +68,8 @@ def case_config(synthetic: dict, k1: float, tilt_deg: float, settings: SweepSett
 
 def true_twins(survey: Path) -> tuple[pd.DataFrame, dict[str, Twin]]:
     """The survey's frames (true pose table) and each thermal frame's twin at the true poses."""
-    table, poses, cameras = truth.true_pose_table(survey), truth.true_poses(survey), load_cameras(survey / "cameras.yaml")
+    table, poses = truth.true_pose_table(survey), truth.true_poses(survey)
+    cameras = load_cameras(survey / "cameras.yaml")
     camera_of = dict(zip(table.frame_id, table.camera_id))
     thermal = table[table.modality == "thermal"]
     twins = {row.frame_id: Twin(poses[row.frame_id], cameras[row.camera_id], poses[row.pair_id],
