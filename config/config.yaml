@@ -124,9 +124,10 @@ sources:
   altitude_m: 50
   cells_over: cloud
 
-# 2D -> 3D lifting. visibility, which source views vote for a point: auto (the reconstruction's
-# correspondences, the views whose depth maps produced it, as the paper; the z-buffer test for oracle
-# geometry and imported clouds), correspondences or zbuffer (tolerance_m, window) to force either.
+# 2D -> 3D lifting. visibility, which source views vote for a point: zbuffer (those whose z-buffer holds
+# it, tolerance_m, window; measured best on the demo, README), auto (the reconstruction's correspondences,
+# the views whose depth maps produced it, as the paper; the z-buffer for oracle geometry and imported
+# clouds) or correspondences (forced).
 # class_prior breaks vote ties, the more frequent class winning: occufly (OccuFly's class frequencies,
 # the paper's; config/taxonomy.yaml), scene (the pixel frequencies of the scene's manual labels) or a list
 # of class names, earlier classes winning.
@@ -135,7 +136,7 @@ lift:
   window: 3
   fill_k: 8
   denoise_k: 8
-  visibility: auto
+  visibility: zbuffer
   class_prior: occufly
 
 # Where a scene's semantic cloud comes from. lifting: the annotation list's manual labels lifted onto

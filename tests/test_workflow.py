@@ -70,8 +70,8 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     comparison = pd.read_parquet(root / "results" / "evaluation" / "geometry_comparison.parquet")
     assert set(comparison.geometry) == {"reconstruction", "oracle"}
     lifted = pd.read_parquet(root / "results" / "tiny_rgb" / "semantic" / "lift_stats.parquet").iloc[0]
-    assert (lifted.votes_through, lifted.class_prior) == ("correspondences", "occufly")  # the defaults, MVS geometry
-    assert "votes through the reconstruction's correspondences (auto" in (root / "logs/lift/tiny_rgb.log").read_text()
+    assert (lifted.votes_through, lifted.class_prior) == ("zbuffer", "occufly")  # the defaults
+    assert "votes through the z-buffer test: lift.visibility: zbuffer" in (root / "logs/lift/tiny_rgb.log").read_text()
     for table in ("ablation", "tradeoff", "class_frequency", "lifting", "geometry_comparison"):
         assert (root / "results" / "tiny_rgb" / "evaluation" / f"{table}.md").exists()
     ablation = pd.read_parquet(root / "results" / "tiny_rgb" / "evaluation" / "ablation.parquet")

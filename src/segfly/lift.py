@@ -1,8 +1,9 @@
 """2D -> 3D label lifting (paper, section 3.3, after OccuFly).
 
-Every point collects one vote per labelled source view that sees it: through the reconstruction's
-correspondences (visibility.npz: the views whose depth maps produced the point, as the paper votes)
-where the geometry records them, else through a z-buffer test (``LiftSettings.visibility``). The
+Every point collects one vote per labelled source view that sees it: by a z-buffer test (default: it
+measured better on the demo scenes, README), or through the reconstruction's correspondences
+(visibility.npz: the views whose depth maps produced the point, as the paper votes) where the geometry
+records them (``LiftSettings.visibility``). The
 majority wins; ties go to the class that comes first in a class-frequency prior (:func:`class_prior`,
 by default OccuFly's, as the paper). Points without votes take an inverse-distance-weighted kNN vote
 of the labelled points; a second kNN majority pass over all points removes isolated mistakes.
@@ -40,11 +41,12 @@ class LiftSettings:
     window: int = 3               # z-buffer visibility window (pixels)
     fill_k: int = 8               # IDW kNN for points without votes
     denoise_k: int = 8            # second, majority kNN pass
-    visibility: str = "auto"      # which views vote for a point: see VISIBILITY_MODES
+    visibility: str = "zbuffer"   # which views vote for a point: see VISIBILITY_MODES
 
 
-# auto: the reconstruction's correspondences where the geometry records them (MVS, a densified import), the
-# z-buffer where it does not (oracle, an imported cloud); or either forced.
+# zbuffer: every view in whose z-buffer the point is (measured best); auto: the reconstruction's correspondences
+# where the geometry records them (MVS, a densified import), the z-buffer where it does not (oracle, an imported
+# cloud); correspondences: forced.
 VISIBILITY_MODES = ("auto", "correspondences", "zbuffer")
 PRIORS = ("occufly", "scene")  # or an explicit list of class names, most preferred first
 
@@ -77,7 +79,7 @@ def voting_views(mode: str, visibility_path: str | Path | None, correspondences:
     if mode not in VISIBILITY_MODES:
         raise ValueError(f"lift.visibility: {mode!r} is not one of {list(VISIBILITY_MODES)}")
     if mode == "zbuffer" or (mode == "auto" and not correspondences):
-        why = "forced (lift.visibility: zbuffer)" if mode == "zbuffer" else "the geometry records no correspondences"
+        why = "lift.visibility: zbuffer" if mode == "zbuffer" else "the geometry records no correspondences"
         return None, f"votes through the z-buffer test: {why}"
     if visibility_path is None or not Path(visibility_path).is_file():
         raise ValueError(f"lift.visibility: correspondences, but the geometry has no visibility.npz "

@@ -344,7 +344,8 @@ properties:
       window: {type: integer, minimum: 1, default: 3}
       fill_k: {type: integer, minimum: 1, default: 8}
       denoise_k: {type: integer, minimum: 1, default: 8}
-      visibility: {type: string, enum: [auto, correspondences, zbuffer], default: auto}
+      visibility: {type: string, enum: [auto, correspondences, zbuffer], default: zbuffer,
+                   description: 'which views vote: zbuffer, auto (correspondences where recorded) or correspondences'}
       class_prior:
         description: occufly, scene or a non-empty list of class names (the vote tie-break, segfly.lift.class_prior)
         oneOf:
