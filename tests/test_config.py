@@ -133,6 +133,14 @@ def test_every_section_refuses_unknown_keys_and_every_default_is_valid():
             assert not list(Draft202012Validator(rest).iter_errors(schema["default"])), path
 
 
+def test_every_config_key_is_described():
+    """The schema documents the config: every key (and every shared definition) has a description, its own or,
+    for a $ref, its definition's; a map's values are described by the map."""
+    missing = [path for path, schema in _objects(SCHEMA)
+               if path and not path.endswith(".*") and "description" not in resolve(schema)]
+    assert missing == []
+
+
 def _config() -> dict:
     return yaml.safe_load((REPO / "config" / "config.yaml").read_text())
 

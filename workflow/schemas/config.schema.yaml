@@ -51,7 +51,7 @@ properties:
             thermal_camera: {$ref: "#/$defs/camera"}
             rgb_pose_noise_m: {type: number, minimum: 0, description: recorded RGB position noise (std)}
             rgb_pose_noise_deg: {type: number, minimum: 0, description: 'recorded RGB attitude noise (std, degrees)'}
-            gnss: {type: string, enum: [rtk, consumer], description: 'recorded poses of an RTK drone, or of one without'}
+            gnss: {type: string, enum: [rtk, consumer], description: 'recorded poses of an RTK drone, or one without'}
             gnss_bias_m: {type: number, minimum: 0, description: 'consumer: drifting position bias (std per axis)'}
             gnss_drift_s: {type: number, exclusiveMinimum: 0, description: 'consumer: the bias changes over this time'}
             gnss_jitter_m: {type: number, minimum: 0, description: 'consumer: per-frame position noise (std)'}
@@ -115,7 +115,8 @@ properties:
         description: per modality, fields of segfly.recon.sfm.SfmSettings
         properties:
           rgb: {$ref: "#/$defs/sfm", default: {}}
-          thermal: {$ref: "#/$defs/sfm", default: {prior_position_std_m: 2.0, first_octave: -1, peak_threshold: 0.001, rounds: 3}}
+          thermal: {$ref: "#/$defs/sfm",
+                    default: {prior_position_std_m: 2.0, first_octave: -1, peak_threshold: 0.001, rounds: 3}}
         additionalProperties: false
       gates:
         type: object
@@ -337,13 +338,15 @@ properties:
                    description: 'cloud: cells over the cloud''s footprint; flown: between the outer camera centres'}
     additionalProperties: false
   lift:
+    description: 2D -> 3D lifting of the manual labels (segfly.lift.LiftSettings)
     type: object
     default: {}
     properties:
-      tolerance_m: {type: number, exclusiveMinimum: 0, default: 0.2}
-      window: {type: integer, minimum: 1, default: 3}
-      fill_k: {type: integer, minimum: 1, default: 8}
-      denoise_k: {type: integer, minimum: 1, default: 8}
+      tolerance_m: {type: number, exclusiveMinimum: 0, default: 0.2,
+                    description: z-buffer visibility depth tolerance (m)}
+      window: {type: integer, minimum: 1, default: 3, description: z-buffer visibility window (pixels)}
+      fill_k: {type: integer, minimum: 1, default: 8, description: IDW kNN for points without votes}
+      denoise_k: {type: integer, minimum: 1, default: 8, description: 'second, majority kNN pass'}
       visibility: {type: string, enum: [auto, correspondences, zbuffer], default: zbuffer,
                    description: 'which views vote: zbuffer, auto (correspondences where recorded) or correspondences'}
       class_prior:
@@ -375,7 +378,8 @@ properties:
           required: [path]
           properties:
             path: {type: string, description: LAS/LAZ with a classification, or PLY with a label property}
-            crs: {type: [string, "null"], description: "e.g. EPSG:32615; left out: the LAS header's; world: the survey's frame"}
+            crs: {type: [string, "null"],
+                  description: "e.g. EPSG:32615; left out: the LAS header's; world: the survey's frame"}
             offset: {type: array, items: {type: number}, minItems: 3, maxItems: 3, description: added before the CRS}
             classes: {type: object, additionalProperties: {type: string}, description: this cloud's code table}
             min_overlap: {type: number, minimum: 0, maximum: 1, description: footprint overlap with the survey cloud}
@@ -407,7 +411,8 @@ properties:
     type: object
     default: {}
     properties:
-      tradeoff_fractions: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1}, default: [0.333, 0.667, 1.0],
+      tradeoff_fractions: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1},
+                           default: [0.333, 0.667, 1.0],
                            description: shares of the source frames kept (the annotation trade-off)}
       tradeoff_frames: {type: integer, minimum: 1, default: 20,
                         description: RGB target frames rendered per trade-off point}
