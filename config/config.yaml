@@ -164,11 +164,14 @@ render:
 evaluation:
   tradeoff_fractions: [0.333, 0.667, 1.0]   # shares of the source frames kept (supplement table)
   tradeoff_frames: 20    # target frames per modality rendered per trade-off point, and RGB ones per resolution
-  # The rendering ablation (Table 4) in ablation_frames source views (null: all) at these multiples
-  # of their pixels: at 4x (4000 px, near the paper's 5472) the cloud is sparser than the pixels, as
-  # in the paper, and each stage shows what it does; at 1000 px occlusion filtering and splatting
-  # barely change a pixel.
-  ablation_scales: [1, 4]
+  # The rendering ablation (Table 4) in ablation_frames source views (null: all) at ablation_scales
+  # multiples of their pixels (in `all`: 1x; at 1000 px occlusion filtering and splatting barely change
+  # a pixel). At 4x (4000 px, near the paper's 5472) the cloud is sparser than the pixels, as in the
+  # paper, and each stage shows what it does: its own target, `snakemake -j2 rendering_ablation`
+  # (results/<scene>/ablation/ at ablation_target_scales), outside `all` as it took two thirds of the
+  # demo's evaluation time.
+  ablation_scales: [1]
+  ablation_target_scales: [1, 4]
   ablation_frames: 12
 
 # Leave-one-source-out self-check (segfly.selfcheck): per lifted scene, max_sources source frames (spread

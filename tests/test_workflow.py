@@ -276,6 +276,18 @@ def test_firefly_is_off_in_all_and_its_smoke_target_plans_every_stage_on_the_cpu
     assert re.search(r"finetune_firefly_thermal\s+4\n", full) and "gpu=1" in full, full  # 3 regimes + fusion
 
 
+def test_the_rendering_ablation_beyond_all_is_its_own_target(tmp_path):
+    """`all` scores the ablation at evaluation.ablation_scales inside evaluate_scene; the target
+    rendering_ablation runs it at ablation_target_scales, one job per synthetic scene, into ablation/."""
+    root = make_project(tmp_path / "project", evaluation={"ablation_scales": [1], "ablation_target_scales": [1, 3]})
+    plan = snakemake(root, "-n", "all")
+    assert plan.returncode == 0, plan.stderr
+    assert re.search(r"\nevaluate_scene\s+2\n", plan.stdout) and "rendering_ablation" not in plan.stdout
+    plan = snakemake(root, "-n", "rendering_ablation").stdout
+    assert re.search(r"\nrendering_ablation_scene\s+2\n", plan), plan
+    assert "output: results/tiny_rgb/ablation\n" in plan and "log: logs/ablation/tiny_rgb.log" in plan
+
+
 def _real_survey(tiny_survey, out: Path, altitudes=(35, 60)) -> pd.DataFrame:
     """The tiny survey as a real one (no truth/), its flight lines split into two altitude levels (tags only:
     the images move into their level's folder); returns its true labels' folder."""

@@ -53,6 +53,25 @@ rule evaluate_scene:
         "../scripts/evaluate_scene.py"
 
 
+use rule evaluate_scene as rendering_ablation_scene with:
+    output:
+        directory("results/{scene}/ablation"),
+    params:
+        ablation_scales=config["evaluation"]["ablation_target_scales"],
+        ablation_only=True,
+    log:
+        "logs/ablation/{scene}.log",
+    benchmark:
+        "benchmarks/ablation/{scene}.tsv"
+
+
+rule rendering_ablation:
+    """The rendering ablation (Table 4) at evaluation.ablation_target_scales, 4000 px included: outside `all`
+    (`snakemake -j2 rendering_ablation`), as it cost the demo's evaluation two thirds of its time."""
+    input:
+        expand("results/{scene}/ablation", scene=SYNTHETIC.index),
+
+
 rule evaluation_summary:
     """All scenes' label transfer, geometry comparison and reconstruction quality in one place."""
     input:

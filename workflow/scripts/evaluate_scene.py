@@ -4,13 +4,14 @@ import numpy as np
 import pandas as pd
 
 from segfly.cloud import read_ply
+from segfly.io import write_table
 from segfly.lift import LiftSettings, class_prior, load_sources, voting_views
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.render.semantic import RenderSettings
 from segfly.survey import load_cameras
 from segfly.taxonomy import Taxonomy
-from segfly.transfer_scores import SceneData, evaluate_scene, with_geometry
+from segfly.transfer_scores import SceneData, ablation, evaluate_scene, with_geometry
 
 p, i = snakemake.params, snakemake.input
 with logging_to(snakemake.log[0]) as log:
@@ -34,9 +35,15 @@ with logging_to(snakemake.log[0]) as log:
                      {m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
                       for m, g in frames.groupby("modality")},
                      lift, class_prior(p.prior, taxonomy, sources), seen)
-    oracle = None
-    if hasattr(i, "oracle_points"):
-        oracle = with_geometry(data, read_ply(i.oracle_points)["xyz"], frame_poses(frames, pd.read_parquet(i.oracle_poses)),
-                               load_cameras(Path(i.survey) / "cameras.yaml"))
-    evaluate_scene(data, snakemake.output[0], np.load(i.truth_labels), p.tradeoff_fractions, p.tradeoff_frames, oracle,
-                   p.ablation_scales, p.ablation_frames)
+    if p.get("ablation_only", False):  # rule rendering_ablation_scene: Table 4 at its scales, nothing else
+        table = ablation(data, p.ablation_scales, p.ablation_frames)
+        scene = frames.scene.iloc[0]
+        write_table(Path(snakemake.output[0]) / "ablation", table.assign(scene=scene)[["scene", *table.columns]])
+    else:
+        oracle = None
+        if hasattr(i, "oracle_points"):
+            oracle = with_geometry(data, read_ply(i.oracle_points)["xyz"],
+                                   frame_poses(frames, pd.read_parquet(i.oracle_poses)),
+                                   load_cameras(Path(i.survey) / "cameras.yaml"))
+        evaluate_scene(data, snakemake.output[0], np.load(i.truth_labels), p.tradeoff_fractions, p.tradeoff_frames,
+                       oracle, p.ablation_scales, p.ablation_frames)
