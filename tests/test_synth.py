@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 import pytest
+import yaml
 from conftest import tiny_config
 
 from segfly.camera import Camera, Pose, project
@@ -14,9 +15,15 @@ from segfly.synth import generate as generate_module
 from segfly.synth import generate_survey, truth
 from segfly.synth.check import reproject_depth
 from segfly.synth.flight import lawnmower, nadir_rotation
-from segfly.synth.generate import survey_world
+from segfly.synth.generate import SynthConfig
 from segfly.synth.render import Renderer
 from segfly.synth.world import generate_world
+
+
+def survey_world(survey: Path, taxonomy):
+    """Regenerate the world of a synthetic survey from the settings in its survey.yaml (truth side)."""
+    cfg = SynthConfig.from_dict(yaml.safe_load((survey / "survey.yaml").read_text())["source"]["config"])
+    return generate_world(cfg.seed, taxonomy, cfg.size_m, cfg.ground_margin())
 
 
 def tree_digest(root: Path) -> dict[str, str]:

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from .. import __version__
 from ..camera import Camera, Pose, axis_angle_to_matrix
@@ -280,9 +279,3 @@ def generate_survey(out_dir: str | Path, scene: str, cfg: SynthConfig, taxonomy:
     os.replace(staging, out_dir)
     log.info("wrote %s (%d frames)", out_dir, len(tasks))
     return out_dir
-
-
-def survey_world(survey: str | Path, taxonomy: Taxonomy):
-    """Regenerate the world of a synthetic survey from the settings in its survey.yaml (truth side)."""
-    cfg = SynthConfig.from_dict(yaml.safe_load((Path(survey) / "survey.yaml").read_text())["source"]["config"])
-    return generate_world(cfg.seed, taxonomy, cfg.size_m, cfg.ground_margin())
