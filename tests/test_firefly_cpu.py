@@ -12,6 +12,7 @@ torch = pytest.importorskip("torch")
 from test_firefly import IDS, SIZE, dataset, tiny_config  # noqa: E402,F401  (dataset: the module's fixture)
 
 from segfly.config import ConfigError  # noqa: E402
+from segfly.firefly.model import load_model, save_model  # noqa: E402
 from segfly.firefly.pipeline import MAJORITY, FireflyConfig, _frames, majority_matrix  # noqa: E402
 from segfly.firefly.seeds import directions, over_seeds  # noqa: E402
 from segfly.firefly.standin import (  # noqa: E402
@@ -56,6 +57,10 @@ def test_the_standin_encoder_pretrains_without_labels_and_builds_firefly(dataset
     with torch.no_grad():
         assert model.rgb(torch.zeros(1, 3, 32, 48)).shape == (1, 15, 32, 48)
     assert cfg.saved_checkpoint == checkpoint  # model.pt names the file; its weights are not copied in
+    save_model(model, tmp_path / "model.pt", "elsewhere/encoder.pt")
+    with pytest.raises(FileNotFoundError, match=r"model\.pt: its encoder's weights elsewhere/encoder\.pt are not "
+                                                 r"there \(a relative path is relative to the folder the run"):
+        load_model(tmp_path / "model.pt")
 
 
 def test_a_missing_or_foreign_standin_checkpoint_is_named(tmp_path):

@@ -113,7 +113,11 @@ def load_model(path: str | Path, **changes) -> Firefly:
         raise FileNotFoundError(f"{path}: no Firefly model; run the stage that writes it first")
     saved = read_checkpoint(path)
     cfg = VitConfig(**saved["vit"])
-    encoder = load_encoder(cfg, saved["encoder_checkpoint"], pretrained=saved["encoder_checkpoint"] is not None)
+    weights = saved["encoder_checkpoint"]
+    if weights is not None and not Path(weights).expanduser().is_file():
+        raise FileNotFoundError(f"{path}: its encoder's weights {weights} are not there (a relative path is relative "
+                                "to the folder the run started in: run from there, or put the file back)")
+    encoder = load_encoder(cfg, weights, pretrained=weights is not None)
     options = {"thermal_rein": saved["thermal_rein"], "fusion": saved["fusion"], **changes}
     model = Firefly(encoder, **options)
     missing, unexpected = model.load_state_dict(saved["state"], strict=False)
