@@ -49,12 +49,10 @@ def test_world_has_every_class_of_the_taxonomy(taxonomy):
     assert present == expected
 
 
-def test_survey_is_deterministic_for_a_seed(tiny_survey, taxonomy, tmp_path):
-    again = generate_survey(tmp_path / "again", "tiny", tiny_config(), taxonomy, workers=1)
-    assert tree_digest(again) == tree_digest(tiny_survey)
-
-
-def test_interrupted_generation_resumes(tiny_survey, taxonomy, tmp_path, monkeypatch):
+def test_survey_is_deterministic_and_an_interrupted_generation_resumes(tiny_survey, taxonomy, tmp_path, monkeypatch):
+    """Interrupted after 10 frames, generation resumes with the frames left; the survey is byte for byte the
+    session's tiny_survey, generated uninterrupted with 2 workers (this one: 1): the same seed makes the same
+    survey, whatever the workers and interruptions."""
     real, calls = generate_module._render_task, []
 
     def failing(task):
