@@ -49,6 +49,7 @@ def test_world_has_every_class_of_the_taxonomy(taxonomy):
     assert present == expected
 
 
+@pytest.mark.slow  # a whole survey generated again (make test-fast leaves it out)
 def test_survey_is_deterministic_and_an_interrupted_generation_resumes(tiny_survey, taxonomy, tmp_path, monkeypatch):
     """Interrupted after 10 frames, generation resumes with the frames left; the survey is byte for byte the
     session's tiny_survey, generated uninterrupted with 2 workers (this one: 1): the same seed makes the same
