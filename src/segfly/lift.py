@@ -109,7 +109,7 @@ def seen_by_sources(visibility: Visibility, source_ids: list[str]) -> list[np.nd
     return [rows[frames == k].astype(np.int64) if k >= 0 else None for k in wanted]
 
 
-def _prior_rank(class_ids: np.ndarray, prior: list[int]) -> np.ndarray:
+def prior_rank(class_ids: np.ndarray, prior: list[int]) -> np.ndarray:
     """Tie-break bonus per class column: below one vote, larger for classes earlier in the prior."""
     rank = {c: k for k, c in enumerate(prior)}
     order = np.array([rank.get(int(c), len(prior)) for c in class_ids], float)
@@ -138,15 +138,27 @@ def vote(points: np.ndarray, sources: list[LabelledView], class_ids: np.ndarray,
     return votes
 
 
-def _knn_vote(tree: cKDTree, labelled_classes: np.ndarray, queries: np.ndarray, k: int, n_classes: int,
-              weighted: bool) -> np.ndarray:
+def knn(tree: cKDTree, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(M, k) distances and indices of the ``k`` (at most the tree's size) nearest tree points of each query."""
     k = min(k, tree.n)
     dist, nn = tree.query(queries, k=k)
-    dist, nn = dist.reshape(len(queries), k), nn.reshape(len(queries), k)
-    weights = 1.0 / np.maximum(dist, 1e-3) if weighted else np.ones_like(dist)
-    scores = np.zeros((len(queries), n_classes))
-    np.add.at(scores, (np.repeat(np.arange(len(queries)), k), labelled_classes[nn].ravel()), weights.ravel())
+    return dist.reshape(len(queries), k), nn.reshape(len(queries), k)
+
+
+def knn_majority(neighbour_classes: np.ndarray, dist: np.ndarray | None, n_classes: int) -> np.ndarray:
+    """Per row the class column with the most neighbours (weighted by inverse distance where ``dist`` is
+    given); ties go to the lower column."""
+    weights = np.ones(neighbour_classes.shape) if dist is None else 1.0 / np.maximum(dist, 1e-3)
+    m, k = neighbour_classes.shape
+    scores = np.zeros((m, n_classes))
+    np.add.at(scores, (np.repeat(np.arange(m), k), neighbour_classes.ravel()), weights.ravel())
     return scores.argmax(axis=1)
+
+
+def _knn_vote(tree: cKDTree, labelled_classes: np.ndarray, queries: np.ndarray, k: int, n_classes: int,
+              weighted: bool) -> np.ndarray:
+    dist, nn = knn(tree, queries, k)
+    return knn_majority(labelled_classes[nn], dist if weighted else None, n_classes)
 
 
 def lift(points: np.ndarray, sources, class_ids, prior: list[int], settings: LiftSettings = LiftSettings(),
@@ -163,7 +175,7 @@ def labels_from_votes(points: np.ndarray, votes: np.ndarray, class_ids, prior: l
     class_ids = np.asarray(class_ids, dtype=np.int64)
     total = votes.sum(axis=1)
     voted = total > 0
-    score = votes + _prior_rank(class_ids, prior)
+    score = votes + prior_rank(class_ids, prior)
     column = score.argmax(axis=1)
     top = np.sort(votes, axis=1)
     ties = voted & (top[:, -1] == top[:, -2]) if votes.shape[1] > 1 else np.zeros(len(points), bool)

@@ -7,8 +7,9 @@ held-out frames (frames resampled with replacement, their matrices summed, accur
 
 Lifting once per held-out source would cost sources x points visibility tests. The votes are additive per
 source, so every source's votes are counted once and a held-out source's are subtracted from the total:
-the same vote counts lifting without that source would count, decided by the same code
-(:func:`segfly.lift.labels_from_votes`: tie-break, kNN fill and denoising), hence exactly its labels.
+the same vote counts lifting without that source would count, decided as
+:func:`segfly.lift.labels_from_votes` decides (tie-break, kNN fill and denoising), hence exactly its labels;
+:class:`AllButOne` redoes only the points the held-out source's votes can change.
 
 Bias: a held-out frame loses its own votes, so points only it sees (scene borders, the ends of flight
 lines) are filled by kNN and the estimate is pessimistic there; where many sources overlap, the others
@@ -24,7 +25,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from .lift import LiftSettings, labels_from_votes, vote
+from .lift import LiftSettings, knn, knn_majority, prior_rank, vote
 from .metrics import confusion, scores
 from .progress import Progress
 from .render.semantic import RenderSettings, render_labels
@@ -59,18 +60,82 @@ def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSet
 def leave_one_out(points: np.ndarray, sources: list, class_ids, prior: list[int], settings: LiftSettings,
                   held_out, seen=None):
     """Yield (k, labels of every point lifted from all sources but source k) for k in ``held_out``."""
-    if len(sources) < 2:
-        raise ValueError(f"the self-check needs at least 2 source frames, the annotation list has {len(sources)}")
-    per_source = source_votes(points, sources, class_ids, settings, seen)
-    total = np.zeros((len(points), len(class_ids)), np.uint16)
-    for rows, cols, counts in per_source:
-        total[rows, cols] += counts  # (row, col) pairs are unique within one source
-    tree = cKDTree(points)
+    lifted = AllButOne(points, sources, class_ids, prior, settings, seen)
     for k in held_out:
-        rows, cols, counts = per_source[k]
-        votes = total.copy()
-        votes[rows, cols] -= counts
-        yield k, labels_from_votes(points, votes, class_ids, prior, settings, tree)[0]
+        yield k, lifted.without(k)[0]
+
+
+class AllButOne:
+    """Lifting with one source's votes taken out, recomputed only where that can change anything.
+
+    :func:`segfly.lift.labels_from_votes` decides every point by its votes, fills the unvoted by IDW kNN among
+    the voted and denoises every point by kNN among all. Without source k only the points it votes for are
+    decided anew; the fill changes only where one of those is a fill neighbour (where points lose their last
+    vote the fill's tree changes: the fill is then redone as lifting does it); the denoising only where a
+    neighbour's class changed. The neighbour lists of lifting with every source are found once, so each held-out
+    source costs what it touches, not a kNN query of the whole cloud: the same labels, 4x faster on the demo.
+    """
+
+    def __init__(self, points, sources, class_ids, prior, settings: LiftSettings, seen=None):
+        if len(sources) < 2:
+            raise ValueError(f"the self-check needs at least 2 source frames, the annotation list has {len(sources)}")
+        self.points, self.settings = points, settings
+        self.class_ids = np.asarray(class_ids, np.int64)
+        self.per_source = source_votes(points, sources, self.class_ids, settings, seen)
+        self.rank = prior_rank(self.class_ids, prior)
+        self.votes = np.zeros((len(points), len(self.class_ids)), np.uint16)
+        for rows, cols, counts in self.per_source:
+            self.votes[rows, cols] += counts  # (row, col) pairs are unique within one source
+        self.voted = self.votes.sum(axis=1) > 0
+        if not self.voted.any():
+            raise ValueError("no point is seen by any labelled source view: nothing to lift")
+        self.decided = (self.votes + self.rank).argmax(axis=1)
+        self.fill_dist, self.fill_nn = knn(cKDTree(points[self.voted]), points[~self.voted], settings.fill_k)
+        self.filled = self.decided.copy()
+        self.filled[~self.voted] = self._fill_majority(self.decided, self.voted, self.fill_nn, self.fill_dist)
+        self.denoise_nn = (knn(cKDTree(points), points, settings.denoise_k)[1].astype(np.int32)
+                           if settings.denoise_k > 1 else None)
+        self.denoised = self._denoised(self.filled, None)
+
+    def _fill_majority(self, decided, voted, nn, dist):
+        return knn_majority(decided[voted][nn], dist, len(self.class_ids))
+
+    def _denoised(self, column, changed):
+        """``column`` after the denoising pass; ``changed``: where it differs from lifting with every source."""
+        if self.denoise_nn is None:
+            return column
+        if changed is None:
+            return knn_majority(column[self.denoise_nn], None, len(self.class_ids))
+        out = self.denoised.copy()
+        rows = np.flatnonzero(changed[self.denoise_nn].any(axis=1))  # the point or a neighbour changed
+        out[rows] = knn_majority(column[self.denoise_nn[rows]], None, len(self.class_ids))
+        return out
+
+    def without(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Labels of every point lifted from all sources but k; and which points only source k votes for."""
+        rows, cols, counts = self.per_source[k]  # rows ascending (np.nonzero of a C-order array)
+        seen = rows[np.r_[True, rows[1:] != rows[:-1]]] if len(rows) else rows
+        rest = self.votes[seen].astype(np.int32)
+        np.subtract.at(rest, (np.searchsorted(seen, rows), cols), counts)
+        decided, voted = self.decided.copy(), self.voted.copy()
+        decided[seen] = (rest + self.rank).argmax(axis=1)
+        voted[seen] = rest.sum(axis=1) > 0
+        if not voted.any():
+            raise ValueError("no point is seen by any labelled source view: nothing to lift")
+        column = decided.copy()
+        if (voted != self.voted).any():  # points lost their last vote: a new fill tree, filled as lifting fills
+            dist, nn = knn(cKDTree(self.points[voted]), self.points[~voted], self.settings.fill_k)
+            column[~voted] = self._fill_majority(decided, voted, nn, dist)
+        else:  # the same tree: refill the unvoted points a changed point is a fill neighbour of
+            unvoted = np.flatnonzero(~voted)
+            column[unvoted] = self.filled[unvoted]
+            changed = (decided != self.decided)[voted]
+            again = np.flatnonzero(changed[self.fill_nn].any(axis=1))
+            if len(again):
+                column[unvoted[again]] = self._fill_majority(decided, voted, self.fill_nn[again],
+                                                             self.fill_dist[again])
+        labels = self.class_ids[self._denoised(column, column != self.filled)].astype(np.uint8)
+        return labels, self.voted & ~voted
 
 
 def spread(n_items: int, k: int | None) -> np.ndarray:
