@@ -51,12 +51,77 @@ def test_fill_prefers_the_foreground_and_majority_cleans_up():
     depth = np.full((1, 7), np.inf, np.float32)
     labels[0, 1], depth[0, 1] = 6, 10.0
     labels[0, 5], depth[0, 5] = 16, 5.0
-    off_i, off_j = semantic._disk_offsets(5)
-    out, _ = semantic._depth_guided_fill(labels, depth, 2, off_i, off_j)
+    out, _ = semantic._depth_guided_fill(labels, depth, 2, 5)
     assert out[0, 3] == 16  # equidistant neighbours: the nearer-to-camera wins
     noisy = np.full((5, 5), 6, np.uint8)
     noisy[2, 2] = 1
-    np.testing.assert_array_equal(semantic._knn_majority(noisy, 9, off_i, off_j), np.full((5, 5), 6))
+    np.testing.assert_array_equal(semantic._knn_majority(noisy, 9), np.full((5, 5), 6))
+
+
+def _brute_nearest(labels, at):
+    """For each pixel of ``at`` (a mask), every labelled pixel by distance, ties in raster order: their rows,
+    columns and squared distances, one row per pixel."""
+    li, lj = np.nonzero(labels)
+    ai, aj = np.nonzero(at)
+    d2 = (li[None] - ai[:, None]) ** 2 + (lj[None] - aj[:, None]) ** 2
+    order = np.argsort(d2 * labels.size + li * labels.shape[1] + lj, axis=1)
+    return li[order], lj[order], np.take_along_axis(d2, order, 1)
+
+
+def _brute_fill(labels, depth, k, max_gap):
+    holes = labels == 0
+    li, lj, d2 = _brute_nearest(labels, holes)
+    z = depth[li[:, :k], lj[:, :k]]
+    b = np.argmin(z, axis=1)  # the first of the nearest to the camera
+    rows = np.arange(len(b))
+    inside = d2[:, 0] <= max_gap ** 2
+    out_l, out_d = labels.copy(), depth.copy()
+    out_l[holes] = np.where(inside, labels[li[rows, b], lj[rows, b]], 0)
+    out_d[holes] = np.where(inside, z[rows, b], np.inf)
+    return out_l, out_d
+
+
+def _brute_majority(labels, k, radius):
+    li, lj, d2 = _brute_nearest(labels, labels != 0)
+    out = labels.copy()
+    chosen = []
+    for cls, dist in zip(labels[li, lj], d2):
+        near = cls[dist <= radius ** 2][:k]
+        classes, first, counts = np.unique(near, return_index=True, return_counts=True)
+        top = counts == counts.max()
+        chosen.append(classes[top][np.argmin(first[top])])  # ties: the class met first, nearest first
+    out[labels != 0] = chosen
+    return out
+
+
+def _random_sparse_map(seed, density, hole):
+    rng = np.random.default_rng(seed)
+    labelled = rng.random((48, 64)) < density
+    if hole:
+        labelled[10:40, 8:50] = False  # a hole wider than the disk walks of the old fill
+    labels = np.where(labelled, rng.integers(1, 4, labelled.shape), 0).astype(np.uint8)
+    depth = np.where(labelled, rng.choice([5.0, 6.0, 7.0], labelled.shape), np.inf).astype(np.float32)  # depth ties
+    return labels, depth
+
+
+def test_fill_equals_a_brute_force_nearest_k_search():
+    for seed, density, hole in ((0, 0.02, False), (2, 0.3, True), (3, 0.05, True)):
+        labels, depth = _random_sparse_map(seed, density, hole)
+        for k in (1, 5):
+            for max_gap in (2, 9, 100):
+                out_l, out_d = semantic._depth_guided_fill(labels, depth, k, max_gap)
+                ref_l, ref_d = _brute_fill(labels, depth, k, max_gap)
+                np.testing.assert_array_equal(out_l, ref_l, err_msg=f"seed {seed}, k {k}, max_gap {max_gap}")
+                np.testing.assert_array_equal(out_d, ref_d)
+    assert (semantic._depth_guided_fill(labels, depth, 5, 2)[0] == 0).any()  # the cap leaves far holes empty
+
+
+def test_final_knn_majority_equals_a_brute_force_search():
+    labels, depth = _random_sparse_map(5, 0.2, True)
+    filled, _ = semantic._depth_guided_fill(labels, depth, 5, 6)  # leaves some pixels empty
+    for k in (9, 25):
+        np.testing.assert_array_equal(semantic._knn_majority(filled, k),
+                                      _brute_majority(filled, k, semantic._MAJORITY_RADIUS_PX), err_msg=f"k {k}")
 
 
 def test_full_pipeline_fills_a_sparse_cloud_and_leaves_the_outside_empty():
@@ -111,8 +176,14 @@ def test_paper_defaults_scale_with_the_image_width():
     small = RenderSettings.for_modality("rgb", 1000)
     assert (small.occlusion_window, small.splat_radius) == (3, 1)
     thermal = RenderSettings.for_modality("thermal", 640)
-    assert (thermal.occlusion_window, thermal.splat_radius, thermal.final_k) == (5, 1, 13)
+    assert (thermal.occlusion_window, thermal.splat_radius, thermal.final_k) == (5, 1, 15)
     assert RenderSettings.for_modality("rgb", 1000, splat_radius=4).splat_radius == 4
+    assert RenderSettings.for_modality("rgb", 4000).final_k == 25
+    # the fill's reach is a share of the width; the classified cloud's reference renders get a tight one
+    assert RenderSettings.for_modality("rgb", 4000).max_fill_px == round(semantic.FILL_SHARE * 4000)
+    assert RenderSettings.for_modality("thermal", 640).max_fill_px == round(semantic.FILL_SHARE * 640)
+    reference = RenderSettings.for_reference(4000, max_fill_px=999, tau_m=0.3)
+    assert (reference.max_fill_px, reference.tau_m) == (round(semantic.REFERENCE_FILL_SHARE * 4000), 0.3)
 
 
 def test_rescaled_settings_follow_the_paper_and_keep_what_was_set():
@@ -121,6 +192,7 @@ def test_rescaled_settings_follow_the_paper_and_keep_what_was_set():
     assert small.rescaled("rgb", 1000, 4) == RenderSettings.for_modality("rgb", 4000)
     big = small.rescaled("rgb", 1000, 4)
     assert (big.occlusion_window, big.splat_radius) == (7, 2)  # 9 x 4000 / 5472 = 6.6; 3 x 0.73 = 2.2
+    assert big.max_fill_px == 4 * small.max_fill_px
     custom = RenderSettings.for_modality("rgb", 1000, tau_m=0.5, final_k=15)
     assert custom.rescaled("rgb", 1000, 4) == RenderSettings.for_modality("rgb", 4000, tau_m=0.5, final_k=15)
 

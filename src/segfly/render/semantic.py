@@ -8,7 +8,8 @@
 4. depth-guided fill: an unlabelled pixel takes the label of the nearest-to-camera of its k
    nearest labelled pixels; then a depth-agnostic kNN majority over all labelled pixels.
 
-Pixels with no labelled pixel within ``max_fill_px`` stay 0 (outside the reconstructed scene).
+Pixels with no labelled pixel within ``max_fill_px`` (FILL_SHARE of the frame's width unless set) stay 0,
+outside the reconstructed scene.
 Each stage can be switched off (the rendering ablation).
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -24,6 +26,14 @@ from numba import njit
 from ..camera import Camera, Pose
 from .tiles import PointTiles
 from .zbuffer import label_zbuffer
+
+# Stage 4 fills a hole from labelled pixels up to FILL_SHARE of the frame's width away; farther from any label
+# a pixel is outside the reconstructed scene and stays 0 (a nadir survey has no sky: a hole that large is
+# where the frame looks past the cloud's edge). Measured on Brighton's held-out frames and the demo (README).
+FILL_SHARE = 0.125
+# Reference renders of a classified cloud (the labels it stands in for) stay where the cloud is: a tight fill.
+REFERENCE_FILL_SHARE = 0.01
+_MAJORITY_RADIUS_PX = 12  # the final kNN looks this far for a labelled pixel's k nearest labelled pixels
 
 
 @dataclass(frozen=True)
@@ -35,21 +45,32 @@ class RenderSettings:
     splat_radius: int = 3
     fill: bool = True
     fill_k: int = 5
-    final_k: int = 9
-    max_fill_px: int = 40
+    final_k: int = 25
+    max_fill_px: int = round(FILL_SHARE * 5472)
 
     @classmethod
-    def for_modality(cls, modality: str, width: int | None = None, **overrides) -> RenderSettings:
+    def for_modality(cls, modality: str, width: int | None = None, fill_share: float = FILL_SHARE,
+                     **overrides) -> RenderSettings:
         """The paper's defaults, scaled from its image width to ``width``; ``overrides`` are taken as given.
 
-        The paper's pixel sizes (RGB: 9x9 window, r = 3 at 5472 px; thermal: 5x5, r = 1, k = 13 at
-        640 px) describe neighbourhoods on the ground, so a 1000 px RGB frame gets 3x3 and r = 1.
+        The paper's pixel sizes (RGB: 9x9 window, r = 3 at 5472 px; thermal: 5x5, r = 1 at 640 px)
+        describe neighbourhoods on the ground, so a 1000 px RGB frame gets 3x3 and r = 1; ``max_fill_px``
+        is ``fill_share`` of the width. The final kNN's k (RGB 25, thermal 15: in the paper's ranges
+        7-25 and 13-15, chosen on the demo) counts pixels and is not scaled.
         """
-        window, radius, k, reference = (9, 3, 9, 5472) if modality == "rgb" else (5, 1, 13, 640)
+        window, radius, k, reference = (9, 3, 25, 5472) if modality == "rgb" else (5, 1, 15, 640)
         f = 1.0 if width is None else width / reference
         base = dict(occlusion_window=max(3, 2 * round((window * f - 1) / 2) + 1),
-                    splat_radius=max(1, round(radius * f)), final_k=k)
+                    splat_radius=max(1, round(radius * f)), final_k=k,
+                    max_fill_px=max(1, round(fill_share * (reference if width is None else width))))
         return cls(**{**base, **overrides})
+
+    @classmethod
+    def for_reference(cls, width: int, **overrides) -> RenderSettings:
+        """RGB settings for the reference renders of a classified cloud: its labels filled no farther than
+        REFERENCE_FILL_SHARE of the width (``max_fill_px`` in ``overrides`` is for the pseudo labels)."""
+        overrides.pop("max_fill_px", None)
+        return cls.for_modality("rgb", width, fill_share=REFERENCE_FILL_SHARE, **overrides)
 
     def rescaled(self, modality: str, width: int, factor: float) -> RenderSettings:
         """These settings (for frames ``width`` pixels wide) for frames ``factor`` times larger: the
@@ -121,14 +142,16 @@ def _splat(labels, depth, radius):
     return out_l, out_d
 
 
+@lru_cache(maxsize=4)
 def _disk_offsets(max_r: int):
-    """Pixel offsets within ``max_r``, nearest first: walking them finds the k nearest labelled pixels."""
+    """Pixel offsets within ``max_r``, nearest first, and their squared lengths: walking them finds the k
+    nearest labelled pixels (ties in raster order)."""
     d = np.arange(-max_r, max_r + 1)
     di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
     dist2 = di * di + dj * dj
     keep = dist2 <= max_r * max_r
     order = np.lexsort((dj[keep], di[keep], dist2[keep]))  # fixed order among equal distances
-    return di[keep][order].astype(np.int64), dj[keep][order].astype(np.int64)
+    return di[keep][order].astype(np.int64), dj[keep][order].astype(np.int64), dist2[keep][order].astype(np.int64)
 
 
 @njit(cache=True)
@@ -149,55 +172,145 @@ def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j, start=0):
     return n
 
 
+_BLOCK = 16  # columns whose nearest labelled pixels the fill's search passes over at once
+
+
 @njit(cache=True)
-def _depth_guided_fill_kernel(labels, depth, k, off_i, off_j, gap, max_r):
+def _column_neighbours(labels):
+    """Per pixel, the labelled row at or above it in its column (-1: none), the one at or below (h: none),
+    the squared distance to the nearer of them, and its minimum over blocks of _BLOCK columns."""
     h, w = labels.shape
-    out_l, out_d = labels.copy(), depth.copy()
-    ci, cj = np.empty(k, np.int64), np.empty(k, np.int64)
-    off_d2 = off_i * off_i + off_j * off_j
+    up, down = np.empty((h, w), np.int32), np.empty((h, w), np.int32)
+    near2 = np.empty((h, w), np.int32)
+    block2 = np.empty((h, (w + _BLOCK - 1) // _BLOCK), np.int32)
+    far = np.int32(h * h + w * w + 1)  # beyond any distance in the frame
     for i in range(h):
         for j in range(w):
-            if labels[i, j] != 0 or gap[i, j] > max_r:
-                continue  # labelled already, or outside the scene
-            inner = max(gap[i, j] - 1.5, 0.0)  # no labelled pixel lies closer than the gap
-            start = np.searchsorted(off_d2, inner * inner)
-            n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj, start)
-            best, best_z = -1, np.inf
-            for m in range(n):  # foreground priority: the nearest to the camera wins
-                z = depth[ci[m], cj[m]]
-                if z < best_z:
-                    best, best_z = m, z
-            if best >= 0:
-                out_l[i, j] = labels[ci[best], cj[best]]
-                out_d[i, j] = best_z
+            up[i, j] = i if labels[i, j] != 0 else (up[i - 1, j] if i > 0 else -1)
+    for i in range(h - 1, -1, -1):
+        for j in range(w):
+            down[i, j] = i if labels[i, j] != 0 else (down[i + 1, j] if i < h - 1 else h)
+    for i in range(h):
+        block2[i, :] = far
+        for j in range(w):
+            v = far
+            if up[i, j] >= 0:
+                v = (i - up[i, j]) ** 2
+            if down[i, j] < h:
+                v = min(v, (down[i, j] - i) ** 2)
+            near2[i, j] = v
+            block2[i, j // _BLOCK] = min(block2[i, j // _BLOCK], v)
+    return up, down, near2, block2
+
+
+@njit(cache=True)
+def _keep_nearest(best, n, k, key):
+    """Insert ``key`` (squared distance * pixels + raster index) into the sorted ``best[:n]``, k at most."""
+    if n == k:
+        if key >= best[k - 1]:
+            return n
+        m = k - 1
+    else:
+        m = n
+        n += 1
+    while m > 0 and best[m - 1] > key:
+        best[m] = best[m - 1]
+        m -= 1
+    best[m] = key
+    return n
+
+
+@njit(cache=True)
+def _column_candidates(i, c, s, up, down, best, n, k, kth, size, w):
+    """The labelled pixels of column c (s columns from the hole at row i) that may be among its k nearest,
+    walking up and down from row i while they are within the k-th's distance; returns (n, kth)."""
+    h = up.shape[0]
+    r = up[i, c]
+    while r >= 0 and (i - r) * (i - r) + s * s <= kth:
+        n = _keep_nearest(best, n, k, ((i - r) * (i - r) + s * s) * size + r * w + c)
+        if n == k:
+            kth = best[k - 1] // size
+        r = up[r - 1, c] if r > 0 and (i - r + 1) * (i - r + 1) + s * s <= kth else -1
+    r = down[i + 1, c] if i + 1 < h else h
+    while r < h and (r - i) * (r - i) + s * s <= kth:
+        n = _keep_nearest(best, n, k, ((r - i) * (r - i) + s * s) * size + r * w + c)
+        if n == k:
+            kth = best[k - 1] // size
+        r = down[r + 1, c] if r + 1 < h and (r + 1 - i) * (r + 1 - i) + s * s <= kth else h
+    return n, kth
+
+
+@njit(cache=True)
+def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2, block2):
+    """For each hole, its k nearest labelled pixels column by column outwards (left and right in turn,
+    the nearer column first): in a column only the labelled pixels next above and below the hole's row can
+    be nearest, a column or block of columns whose nearest labelled pixel is farther than the k-th found
+    is passed over, and columns farther than the k-th end the search."""
+    h, w = labels.shape
+    size = h * w
+    out_l, out_d = labels.copy(), depth.copy()
+    best = np.empty(k, np.int64)
+    for i in range(h):
+        for j in range(w):
+            if labels[i, j] != 0 or skip[i, j]:
+                continue
+            kth = np.int64(h * h + w * w + 1)  # the k-th's squared distance, once k are found
+            n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth, size, w)
+            sl, sr = 1, 1
+            while True:
+                left = j - sl >= 0 and sl * sl <= kth
+                right = j + sr < w and sr * sr <= kth
+                if not (left or right):
+                    break
+                go_left = left and (not right or sl <= sr)
+                s = sl if go_left else sr
+                c = j - s if go_left else j + s
+                b = c // _BLOCK
+                if block2[i, b] + s * s > kth:  # nothing in the rest of this block (this way) is near enough
+                    if go_left:
+                        sl = j - b * _BLOCK + 1
+                    else:
+                        sr = (b + 1) * _BLOCK - j
+                    continue
+                if near2[i, c] + s * s <= kth:
+                    n, kth = _column_candidates(i, c, s, up, down, best, n, k, kth, size, w)
+                if go_left:
+                    sl += 1
+                else:
+                    sr += 1
+            if n == 0 or best[0] // size > max_gap2:
+                continue  # outside the reconstructed scene
+            pick, pick_z = 0, np.inf
+            for m in range(n):  # foreground priority: the nearest to the camera wins, ties to the nearest
+                q = best[m] % size
+                if depth[q // w, q % w] < pick_z:
+                    pick, pick_z = q, depth[q // w, q % w]
+            out_l[i, j] = labels[pick // w, pick % w]
+            out_d[i, j] = pick_z
     return out_l, out_d
 
 
-def _depth_guided_fill(labels, depth, k, off_i, off_j):
-    """Each unlabelled pixel takes the nearest-to-camera of its k nearest labelled pixels."""
-    max_r = int(np.abs(off_i).max()) if len(off_i) else 0
-    gap = cv2.distanceTransform((labels == 0).astype(np.uint8), cv2.DIST_L2, 5)  # distance to a label
-    return _depth_guided_fill_kernel(labels, depth, k, off_i, off_j, gap, max_r)
+def _depth_guided_fill(labels, depth, k, max_gap):
+    """Each unlabelled pixel takes the nearest-to-camera of its k nearest labelled pixels (ties in raster
+    order); one with no labelled pixel within ``max_gap`` stays 0, outside the reconstructed scene.
+
+    The cost follows the holes (about 2 r_k steps each), not a disk of max_gap^2 offsets per pixel.
+    """
+    holes = labels == 0
+    gap = cv2.distanceTransform(holes.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    skip = gap > max_gap + 1  # surely outside: not searched (the exact distance decides the rest)
+    return _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, *_column_neighbours(labels))
 
 
 @njit(cache=True)
-def _knn_majority(labels, k, off_i, off_j):
+def _knn_majority_kernel(labels, k, off_i, off_j, uniform):
     h, w = labels.shape
     out = labels.copy()
     ci, cj = np.empty(k, np.int64), np.empty(k, np.int64)
     for i in range(h):
         for j in range(w):
-            c0 = labels[i, j]
-            if c0 == 0:
-                continue
-            if k <= 9 and 0 < i < h - 1 and 0 < j < w - 1:  # fast path: a uniform 3x3 block is its own answer
-                uniform = True
-                for di in range(-1, 2):
-                    for dj in range(-1, 2):
-                        if labels[i + di, j + dj] != c0:
-                            uniform = False
-                if uniform:
-                    continue
+            if labels[i, j] == 0 or uniform[i, j]:
+                continue  # unlabelled, or its k nearest all share its class
             n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj)
             best, best_count = labels[i, j], 0
             for a in range(n):  # majority; candidates come nearest first, so ties go to the nearest
@@ -212,6 +325,18 @@ def _knn_majority(labels, k, off_i, off_j):
                     break  # a strict majority cannot be beaten
             out[i, j] = best
     return out
+
+
+def _knn_majority(labels, k):
+    """The depth-agnostic final pass: each labelled pixel takes the majority of its k nearest labelled
+    pixels (itself included, within _MAJORITY_RADIUS_PX). Where the square around a pixel holding its k nearest
+    offsets is all one class, the answer is that class without a search."""
+    off_i, off_j, off_d2 = _disk_offsets(_MAJORITY_RADIUS_PX)
+    r = int(np.ceil(np.sqrt(off_d2[min(k, len(off_d2)) - 1])))
+    box = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
+    lo = cv2.erode(labels, box, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    hi = cv2.dilate(labels, box, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return _knn_majority_kernel(labels, k, off_i, off_j, lo == hi)
 
 
 def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera,
@@ -232,7 +357,6 @@ def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
     if settings.splat and settings.splat_radius > 0:
         labels, zmap = _splat(labels, zmap, settings.splat_radius)
     if settings.fill:
-        off_i, off_j = _disk_offsets(settings.max_fill_px)
-        labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, off_i, off_j)
-        labels = _knn_majority(labels, settings.final_k, off_i, off_j)
+        labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px)
+        labels = _knn_majority(labels, settings.final_k)
     return labels, zmap
