@@ -161,6 +161,15 @@ render:
   rgb: {}
   thermal: {}
 
+# Per-pixel confidence of the pseudo labels (segfly.confidence): confidence/<frame_id>.png beside each rendered
+# label (8-bit, v / 255). table: the model per modality (refit: `snakemake confidence_fit`, then copy
+# results/confidence/confidence.yaml over it); fit_frames / fit_pixels: frames per synthetic scene and modality
+# and labelled pixels per frame sampled for that fit.
+confidence:
+  table: config/confidence.yaml
+  fit_frames: 24
+  fit_pixels: 4000
+
 evaluation:
   tradeoff_fractions: [0.333, 0.667, 1.0]   # shares of the source frames kept (supplement table)
   tradeoff_frames: 20    # target frames per modality rendered per trade-off point, and RGB ones per resolution

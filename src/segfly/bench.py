@@ -16,6 +16,7 @@ from .synth.generate import SynthConfig
 from .taxonomy import Taxonomy
 
 REPO_TAXONOMY = Path(__file__).resolve().parents[2] / "config" / "taxonomy.yaml"
+REPO_CONFIDENCE = REPO_TAXONOMY.parent / "confidence.yaml"
 CAMERAS = SynthConfig(thermal=True).cameras()  # the synthetic survey's default RGB and thermal cameras
 RGB, THERMAL = CAMERAS["rgb"], CAMERAS["thermal"]
 
@@ -112,10 +113,12 @@ def semantic_scene(n_points: int, width: int, height: int, order: str, seed: int
 def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: int = 3000,
                           repeats: int = 3) -> dict:
     """The four-stage renderer on one frame with ``n_points`` in view, beside open3d's (pinhole) depth
-    projection of the same float32 points, one thread each, for the points in random and coherent order."""
+    projection of the same float32 points, one thread each, for the points in random and coherent order;
+    and the renderer with the confidence map as the render rule makes it (segfly.confidence)."""
     _one_thread()
     import open3d as o3d
 
+    from .confidence import confidence_map, modality_model, pixel_evidence
     from .render.semantic import RenderSettings, render_labels
     from .render.tiles import PointTiles
     from .render.zbuffer import label_zbuffer
@@ -128,6 +131,15 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         ranges, ordered = tiles.candidate_ranges(pose, camera), tiles.in_tile_order(labels)
         stage1 = _cpu_and_wall(lambda: label_zbuffer(tiles.sorted_points, ordered, pose, camera, ranges), repeats)
         full = _cpu_and_wall(lambda: render_labels(points, labels, pose, camera, settings, tiles), repeats)
+        model = modality_model(REPO_CONFIDENCE, "rgb")
+        terms, lut = tiles.in_tile_order(np.zeros(len(points), np.float32)), model.score_lut()  # values: no cost
+
+        def with_confidence(labels=labels):
+            trace = {}
+            rendered, zmap = render_labels(points, labels, pose, camera, settings, tiles, trace)
+            return confidence_map(model, rendered, pixel_evidence(trace, rendered, zmap), terms, lut)
+
+        confident = _cpu_and_wall(with_confidence, repeats)
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
         K = o3d.core.Tensor(camera.K.astype(np.float32))
         extrinsic = o3d.core.Tensor(pose.matrix().astype(np.float32))
@@ -136,10 +148,12 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         figures[order] = {
             "points_read": int((ranges[:, 1] - ranges[:, 0]).sum()),
             "render_four_stages_s": round(full[0], 4), "project_and_zbuffer_s": round(stage1[0], 4),
+            "render_with_confidence_s": round(confident[0], 4),
             "open3d_project_to_depth_image_s": round(theirs[0], 4),
             "open3d_over_ours": round(theirs[0] / stage1[0], 2),
             "cpu_s": {"four_stages": round(full[1], 4), "project_and_zbuffer": round(stage1[1], 4),
-                      "open3d": round(theirs[1], 4)}}
+                      "open3d": round(theirs[1], 4), "with_confidence": round(confident[1], 4)},
+            "confidence_over_render_cpu": round(confident[1] / full[1], 3)}
     figures["settings"] = {"occlusion_window": settings.occlusion_window, "splat_radius": settings.splat_radius,
                            "final_k": settings.final_k}
     return figures

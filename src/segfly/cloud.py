@@ -24,8 +24,11 @@ class CloudError(ValueError):
 
 
 def write_ply(path: str | Path, xyz: np.ndarray, label: np.ndarray | None = None,
-              normals: np.ndarray | None = None, colors: np.ndarray | None = None) -> None:
+              normals: np.ndarray | None = None, colors: np.ndarray | None = None,
+              extra: dict[str, np.ndarray] | None = None) -> None:
+    """``extra``: more per-point properties by name (float32, uint8 or uint16 arrays), after the label."""
     xyz = np.asarray(xyz)
+    extra = extra or {}
     fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
     if normals is not None:
         fields += [("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4")]
@@ -33,6 +36,7 @@ def write_ply(path: str | Path, xyz: np.ndarray, label: np.ndarray | None = None
         fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
     if label is not None:
         fields += [("label", "u1")]
+    fields += [(name, np.asarray(values).dtype.newbyteorder("<").str) for name, values in extra.items()]
     data = np.empty(len(xyz), dtype=fields)
     data["x"], data["y"], data["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     if normals is not None:
@@ -41,7 +45,9 @@ def write_ply(path: str | Path, xyz: np.ndarray, label: np.ndarray | None = None
         data["red"], data["green"], data["blue"] = colors[:, 0], colors[:, 1], colors[:, 2]
     if label is not None:
         data["label"] = label
-    ply_names = {"<f4": "float", "u1": "uchar"}
+    for name, values in extra.items():
+        data[name] = values
+    ply_names = {"<f4": "float", "u1": "uchar", "|u1": "uchar", "<u2": "ushort"}
     header = ["ply", "format binary_little_endian 1.0", "comment written by segfly", f"element vertex {len(xyz)}"]
     header += [f"property {ply_names[t]} {name}" for name, t in fields] + ["end_header"]
     with atomic_output(path) as tmp:

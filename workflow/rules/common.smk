@@ -126,6 +126,7 @@ def all_targets():
     targets = ["results/frames.parquet", "results/frames_summary.md"]
     targets += expand("results/{scene}/previews", scene=SCENES.index)
     targets += expand("results/{scene}/synth_check", scene=SYNTHETIC.index)
+    targets += ["results/evaluation/confidence_calibration.parquet"] if len(SYNTHETIC) else []
     return targets + core_targets() + export_targets() + firefly_targets() + selfcheck_targets()
 
 

@@ -2,12 +2,14 @@
 
 
 rule render_labels:
-    """Pseudo labels of every frame of one scene, modality and altitude."""
+    """Pseudo labels of every frame of one scene, modality and altitude, and their confidence maps
+    (confidence/<frame_id>.png, segfly.confidence, the model of config/confidence.yaml)."""
     input:
         frames="results/{scene}/frames.parquet",
         cloud=semantic_cloud,
         poses=view_geometry("poses"),
         cameras=view_geometry("cameras"),
+        confidence=config["confidence"]["table"],
     output:
         directory("results/{scene}/labels/{modality}/{alt}m"),
     params:

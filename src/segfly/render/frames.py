@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..confidence import ConfidenceModel, confidence_map, pixel_evidence
 from ..io import write_image, write_label, write_parquet
 from ..logs import naming_frame
 from ..parallel import map_frames
@@ -20,20 +21,30 @@ log = logging.getLogger(__name__)
 
 
 def render_frames(points: np.ndarray, labels: np.ndarray, frames: pd.DataFrame, poses: dict, cameras: dict,
-                  settings: RenderSettings, taxonomy: Taxonomy, out_dir: str | Path, threads: int = 1) -> pd.DataFrame:
+                  settings: RenderSettings, taxonomy: Taxonomy, out_dir: str | Path, threads: int = 1,
+                  confidence: ConfidenceModel | None = None, evidence: dict | None = None) -> pd.DataFrame:
     """``<frame_id>.png`` (class ids), ``previews/<frame_id>.png`` (colours) and ``coverage.parquet``;
-    the frames rendered ``threads`` at a time."""
+    the frames rendered ``threads`` at a time. With a ``confidence`` model also ``confidence/<frame_id>.png``
+    (segfly.confidence), from the cloud's per-point lifting ``evidence`` where it has them."""
     out_dir = Path(out_dir)
     tiles = PointTiles(points)
     tiles.in_tile_order(labels)  # once here, so the workers inherit it
+    if confidence is not None:
+        terms = confidence.point_terms(evidence)
+        terms, lut = (None if terms is None else tiles.in_tile_order(terms)), confidence.score_lut()
 
     table = list(frames.itertuples(index=False))  # the workers inherit it; only row numbers are sent
 
     def render_one(k):
         row = table[k]
         with naming_frame(row.frame_id, "rendering"):
-            rendered, _ = render_labels(points, labels, poses[row.frame_id], cameras[row.camera_id], settings, tiles)
+            trace = {} if confidence is not None else None
+            rendered, zmap = render_labels(points, labels, poses[row.frame_id], cameras[row.camera_id], settings,
+                                           tiles, trace)
             write_label(out_dir / f"{row.frame_id}.png", rendered)
+            if confidence is not None:
+                write_label(out_dir / "confidence" / f"{row.frame_id}.png",
+                            confidence_map(confidence, rendered, pixel_evidence(trace, rendered, zmap), terms, lut))
             write_image(out_dir / "previews" / f"{row.frame_id}.png", taxonomy.colorize(rendered))
         return {"frame_id": row.frame_id, "labelled_fraction": float((rendered != 0).mean())}
 

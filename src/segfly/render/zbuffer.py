@@ -43,6 +43,27 @@ def _label_zbuffer(points, ranges, point_labels, R, t, fx, fy, cx, cy, dist, min
 
 
 @njit(cache=True)
+def _label_index_zbuffer(points, ranges, point_labels, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height):
+    """:func:`_label_zbuffer`, also keeping the index (int32, into ``points``) of each pixel's point."""
+    labels = np.zeros((height, width), np.uint8)
+    zmap = np.full((height, width), np.inf, np.float32)
+    imap = np.full((height, width), -1, np.int32)
+    for m in range(ranges.shape[0]):
+        for k in range(ranges[m, 0], ranges[m, 1]):
+            c = point_labels[k]
+            if c == 0:
+                continue
+            u, v, z = project_point(points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth,
+                                    r2_max)
+            i, j = pixel_of(u, v, z, width, height)
+            if i >= 0 and z < zmap[i, j]:
+                zmap[i, j] = z
+                labels[i, j] = c
+                imap[i, j] = k
+    return labels, zmap, imap
+
+
+@njit(cache=True)
 def _index_zbuffer(points, ranges, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height):
     """Projection + z-buffer fused: per pixel the depth and the index (into ``points``) of the nearest point."""
     zmap = np.full((height, width), np.inf, np.float32)
@@ -80,6 +101,15 @@ def label_zbuffer(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
     """
     points, ranges = _points_and_ranges(points, ranges)
     return _label_zbuffer(points, ranges, np.asarray(point_labels), *_camera_args(pose, camera))
+
+
+def label_index_zbuffer(points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera,
+                        ranges: np.ndarray | None = None):
+    """:func:`label_zbuffer` plus the index map (int32 into ``points``, -1 = none) of each pixel's point."""
+    points, ranges = _points_and_ranges(points, ranges)
+    if len(points) > np.iinfo(np.int32).max:
+        raise ValueError(f"{len(points)} points: the index map holds at most 2**31 - 1")
+    return _label_index_zbuffer(points, ranges, np.asarray(point_labels), *_camera_args(pose, camera))
 
 
 def index_zbuffer(points: np.ndarray, pose: Pose, camera: Camera, ranges: np.ndarray | None = None):

@@ -1,0 +1,446 @@
+"""Per-pixel confidence of a rendered pseudo label (issue 16): how likely the pixel's class is right.
+
+What the chain knows about a pixel, in two parts:
+
+* its point (kept per point in the semantic cloud by lifting, :func:`point_evidence`): the number of
+  source views that voted for it (``votes``), the vote margin (top minus second count over all votes,
+  ``vote_margin``), for a point without votes the distance to the nearest voted point it took its
+  class from (``knn_m``, 0 when voted), and the share of its ``denoise_k`` nearest points holding its
+  final class (``agreement``);
+* its rendering (:func:`pixel_evidence`, from ``render_labels(..., trace=...)``): the stage that
+  labelled it (:data:`STAGES`), its distance in pixels to the nearest projected pixel (``source_px``:
+  0 where projected, the fill distance elsewhere; its point's evidence is that projected pixel's),
+  the distance to the nearest class boundary of the label map (``edge_px``) and the depth step to
+  its 3x3 neighbours (``depth_step_m``).
+
+Each feature is cut into bins; a logistic model adds one weight per bin (plus an intercept) and a
+monotone (isotonic, PAV) map turns the logistic score into a calibrated confidence, so that pixels
+of confidence c are right about c of the time on the synthetic scenes it was fitted on
+(config/confidence.yaml, refitted by ``snakemake confidence_fit``; :func:`fit_model`).
+
+Stored as ``confidence/<frame_id>.png`` beside each label map: 8-bit, value v means confidence
+v / 255; unlabeled pixels (class 0) are 0. A thermal frame's registration residual is one figure per
+scene (the registration is one transform), so it cannot rank the pixels of a scene and is not used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import yaml
+from numba import njit
+from scipy.spatial import cKDTree
+
+STAGES = {0: "none", 1: "projected", 2: "splatted", 3: "depth-guided fill", 4: "final kNN"}
+POINT_FEATURES = ("votes", "vote_margin", "knn_m", "agreement")
+PIXEL_FEATURES = ("stage", "source_px", "edge_px", "depth_step_m")
+EDGE_CLIP_PX = 32.0  # distances beyond this all fall in the last bin
+# Bin thresholds (value v falls in bin searchsorted(edges, v, side="right")); stage is categorical (0..4).
+DEFAULT_EDGES = {
+    "votes": [0.5, 1.5, 2.5, 3.5, 5.5, 8.5, 12.5, 20.5],
+    "vote_margin": [0.01, 0.3, 0.5, 0.7, 0.9, 0.999],
+    "knn_m": [1e-6, 0.1, 0.25, 0.5, 1.0, 2.0],
+    "agreement": [0.51, 0.7, 0.8, 0.9, 0.999],
+    "source_px": [0.5, 1.5, 2.5, 4.0, 6.0, 10.0, 16.0, 25.0],
+    "edge_px": [1.5, 2.5, 3.5, 5.0, 7.0, 10.0, 15.0, 22.0],
+    "depth_step_m": [0.05, 0.1, 0.2, 0.4, 0.8, 1.5, 3.0],
+}
+FEATURE_GROUPS = {"stage": ("stage",), "rendering": PIXEL_FEATURES, "lifting": POINT_FEATURES,
+                  "all": PIXEL_FEATURES + POINT_FEATURES}
+
+
+class ConfidenceModelError(ValueError):
+    """A confidence table that cannot be used (names the file and the problem)."""
+
+
+# --- point evidence, kept in the semantic cloud ---
+
+def point_evidence(points: np.ndarray, votes: np.ndarray, labels: np.ndarray, denoise_k: int = 8) -> dict:
+    """Per point: ``votes`` (uint16), ``vote_margin``, ``knn_m`` and ``agreement`` (float32), see the module doc.
+
+    ``votes`` are lifting's (N, C) vote counts, ``labels`` its final class per point.
+    """
+    total = votes.sum(axis=1, dtype=np.int64)
+    voted = total > 0
+    top = np.sort(votes, axis=1)
+    second = top[:, -2] if votes.shape[1] > 1 else np.zeros(len(votes), top.dtype)
+    margin = (top[:, -1].astype(np.float32) - second) / np.maximum(total, 1)
+    knn_m = np.zeros(len(points), np.float32)
+    if voted.any() and (~voted).any():
+        knn_m[~voted] = cKDTree(points[voted]).query(points[~voted], k=1)[0]
+    k = min(max(denoise_k, 2), len(points))
+    _, nn = cKDTree(points).query(points, k=k)
+    agreement = (labels[nn.reshape(len(points), k)] == labels[:, None]).mean(axis=1)
+    return {"votes": np.minimum(total, np.iinfo(np.uint16).max).astype(np.uint16),
+            "vote_margin": margin.astype(np.float32), "knn_m": knn_m, "agreement": agreement.astype(np.float32)}
+
+
+# --- pixel evidence, from the renderer's trace ---
+
+FULL_RESOLUTION_PX = 2_000_000  # larger frames get their distance features on 2x2 blocks (the 20 % time budget)
+
+
+@dataclass
+class PixelEvidence:
+    """A rendered frame's per-pixel features (see the module doc). ``stage`` is per pixel; the others per block
+    of ``step`` x ``step`` pixels (1: per pixel), in pixels of the frame. ``point`` indexes the points as
+    rendered (tile order where a tile index was used), -1 where no point stands behind the pixel."""
+    stage: np.ndarray         # (H, W) uint8, STAGES
+    source_px: np.ndarray     # (H / step, W / step) float32
+    edge_px: np.ndarray       # float32
+    depth_step_m: np.ndarray  # float32
+    point: np.ndarray         # int32
+    step: int = 1
+
+    def at(self, flat: np.ndarray) -> dict:
+        """The features of the pixels ``flat`` (indices into the raveled frame), by name."""
+        i, j = np.divmod(flat, self.stage.shape[1])
+        block = (i // self.step, j // self.step)
+        return {"stage": self.stage.ravel()[flat], "source_px": self.source_px[block], "edge_px": self.edge_px[block],
+                "depth_step_m": self.depth_step_m[block], "point": self.point[block]}
+
+
+@njit(cache=True)
+def _stage_kernel(projected, splatted, filled, labels):
+    h, w = labels.shape
+    stage = np.zeros((h, w), np.uint8)
+    for i in range(h):
+        for j in range(w):
+            c = labels[i, j]
+            if c == 0:
+                continue
+            if c != filled[i, j]:
+                stage[i, j] = 4  # changed by the final kNN majority
+            elif projected[i, j] != 0:
+                stage[i, j] = 1
+            elif splatted[i, j] != 0:
+                stage[i, j] = 2
+            else:
+                stage[i, j] = 3
+    return stage
+
+
+def stage_map(trace: dict, labels: np.ndarray) -> np.ndarray:
+    """Which stage labelled each pixel (:data:`STAGES`) from ``render_labels``' trace and its final labels."""
+    splatted = trace.get("splatted", trace["projected"])
+    return _stage_kernel(trace["projected"], splatted, trace.get("filled", splatted), labels)
+
+
+@njit(cache=True)
+def _blocks(projected, splatted, filled, index, labels, zmap, step):
+    """Each pixel's stage (as :func:`_stage_kernel`), and per block of step x step pixels: whether a pixel is
+    projected and the point of the first one, whether a pixel sits on a class boundary (a 4-neighbour, both
+    labelled, of another class), least and largest finite depth. One pass over the frame."""
+    h, w = labels.shape
+    stage = np.zeros((h, w), np.uint8)
+    bh, bw = (h + step - 1) // step, (w + step - 1) // step
+    unprojected = np.ones((bh, bw), np.uint8)
+    point = np.full((bh, bw), -1, np.int32)
+    no_edge = np.ones((bh, bw), np.uint8)
+    low = np.full((bh, bw), 1e6, np.float32)
+    high = np.zeros((bh, bw), np.float32)
+    for i in range(h):
+        for j in range(w):
+            bi, bj = i // step, j // step
+            if projected[i, j] != 0 and point[bi, bj] < 0:
+                unprojected[bi, bj] = 0
+                point[bi, bj] = index[i, j]
+            c = labels[i, j]
+            if c != 0:
+                if c != filled[i, j]:
+                    stage[i, j] = 4
+                elif projected[i, j] != 0:
+                    stage[i, j] = 1
+                elif splatted[i, j] != 0:
+                    stage[i, j] = 2
+                else:
+                    stage[i, j] = 3
+            if c != 0:  # a boundary pair marks both its pixels' blocks
+                if j + 1 < w and labels[i, j + 1] != 0 and labels[i, j + 1] != c:
+                    no_edge[bi, bj] = 0
+                    no_edge[bi, (j + 1) // step] = 0
+                if i + 1 < h and labels[i + 1, j] != 0 and labels[i + 1, j] != c:
+                    no_edge[bi, bj] = 0
+                    no_edge[(i + 1) // step, bj] = 0
+            z = zmap[i, j]
+            if z < np.inf:
+                low[bi, bj] = min(low[bi, bj], z)
+                high[bi, bj] = max(high[bi, bj], z)
+    return stage, unprojected, point, no_edge, low, high
+
+
+def pixel_evidence(trace: dict, labels: np.ndarray, zmap: np.ndarray) -> PixelEvidence:
+    """The features of every pixel of a frame rendered with ``render_labels(..., trace=trace)``: distances by
+    OpenCV's distance transforms over blocks (single pixels up to :data:`FULL_RESOLUTION_PX`)."""
+    step = 1 if labels.size <= FULL_RESOLUTION_PX else 2
+    splatted = trace.get("splatted", trace["projected"])
+    stage, unprojected, first_point, no_edge, low, high = _blocks(
+        trace["projected"], splatted, trace.get("filled", splatted), trace["index"], labels, zmap, step)
+    if not unprojected.all():
+        # Each block's nearest projected block (its own where projected): its distance and its point.
+        dist, nearest = cv2.distanceTransformWithLabels(unprojected, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
+        where = np.flatnonzero(unprojected.ravel() == 0)
+        block_of_label = np.zeros(int(nearest.max()) + 1, np.int64)
+        block_of_label[nearest.ravel()[where]] = where
+        point = first_point.ravel()[block_of_label[nearest]].reshape(nearest.shape)
+    else:
+        dist, point = np.full(unprojected.shape, np.inf, np.float32), np.full(unprojected.shape, -1, np.int32)
+    if no_edge.all():
+        edge = np.full(no_edge.shape, EDGE_CLIP_PX, np.float32)
+    else:
+        edge = np.minimum(step * cv2.distanceTransform(no_edge, cv2.DIST_L2, 3), EDGE_CLIP_PX)
+    kernel = np.ones((3, 3), np.uint8)
+    depth = np.where(high > 0, np.clip(cv2.dilate(high, kernel) - cv2.erode(low, kernel), 0, 100), 0)
+    return PixelEvidence(stage, (step * dist).astype(np.float32), edge.astype(np.float32),
+                         depth.astype(np.float32), point.astype(np.int32), step)
+
+
+# --- the model: binned logistic score, then an isotonic map ---
+
+@dataclass
+class ConfidenceModel:
+    """Weights per bin of each feature used, an intercept, and the calibration (isotonic) knots."""
+    features: dict           # name -> {"edges": [...] (none for stage), "weights": [...]}
+    intercept: float
+    calibration: dict        # {"score": [...], "confidence": [...]}: raw probability -> calibrated, monotone
+
+    def term(self, name: str, values: np.ndarray) -> np.ndarray:
+        """Each value's weight (float32); 0 for a feature the model does not use."""
+        if name not in self.features:
+            return np.zeros(np.shape(values), np.float32)
+        f = self.features[name]
+        weights = np.asarray(f["weights"], np.float32)
+        if name == "stage":
+            return weights[np.asarray(values, np.int64)]
+        return weights[np.searchsorted(np.asarray(f["edges"], np.float64), values, side="right")]
+
+    def point_terms(self, evidence: dict | None) -> np.ndarray | None:
+        """Per point, the summed weight of its lifting features (one array per cloud, gathered per pixel);
+        None for a cloud without them (a classified cloud): its pixels get the rendering terms only."""
+        if not evidence or not all(name in evidence for name in POINT_FEATURES):
+            return None
+        return sum(self.term(name, evidence[name]) for name in POINT_FEATURES).astype(np.float32)
+
+    def calibrate(self, probability: np.ndarray) -> np.ndarray:
+        return np.interp(probability, self.calibration["score"], self.calibration["confidence"])
+
+    def score_lut(self, size: int = 4096, span: float = 16.0):
+        """Calibrated 8-bit confidence of logistic scores on a grid of ``size`` over [-span, span]."""
+        grid = np.linspace(-span, span, size)
+        lut = np.round(255 * self.calibrate(1 / (1 + np.exp(-grid)))).astype(np.uint8)
+        return lut, -span, (size - 1) / (2 * span)
+
+    def to_dict(self) -> dict:
+        return {"intercept": float(self.intercept),
+                "features": {n: {k: [float(x) if k == "edges" else round(float(x), 5) for x in v]
+                                 for k, v in f.items()} for n, f in self.features.items()},  # edges exact
+                "calibration": {k: [round(float(x), 6) for x in v] for k, v in self.calibration.items()}}
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "confidence model") -> ConfidenceModel:
+        try:
+            features, intercept, calibration = d["features"], float(d["intercept"]), d["calibration"]
+            for name, f in features.items():
+                if name not in PIXEL_FEATURES + POINT_FEATURES:
+                    raise ConfidenceModelError(f"{where}: unknown feature {name!r} (known: "
+                                               f"{', '.join(PIXEL_FEATURES + POINT_FEATURES)})")
+                bins = len(STAGES) if name == "stage" else len(f["edges"]) + 1
+                if len(f["weights"]) != bins:
+                    raise ConfidenceModelError(f"{where}: feature {name} has {len(f['weights'])} weights for "
+                                               f"{bins} bins")
+            x, y = np.asarray(calibration["score"], float), np.asarray(calibration["confidence"], float)
+        except (KeyError, TypeError) as e:
+            raise ConfidenceModelError(f"{where}: needs features (edges, weights), intercept and calibration "
+                                       f"(score, confidence); {e!r} is missing or malformed") from None
+        if len(x) < 2 or len(x) != len(y) or np.any(np.diff(x) < 0) or np.any(np.diff(y) < 0) \
+                or y.min() < 0 or y.max() > 1:
+            raise ConfidenceModelError(f"{where}: calibration needs two or more non-decreasing score and "
+                                       "confidence knots, confidence within 0..1")
+        return cls(features, intercept, {"score": list(x), "confidence": list(y)})
+
+
+def load_models(path: str | Path) -> dict[str, ConfidenceModel]:
+    """The confidence model of each modality from a table like config/confidence.yaml."""
+    path = Path(path)
+    try:
+        table = yaml.safe_load(path.read_text())
+    except OSError as e:
+        raise ConfidenceModelError(f"{path}: cannot read the confidence table ({e.strerror})") from None
+    except yaml.YAMLError as e:
+        raise ConfidenceModelError(f"{path}: not valid YAML ({e})") from None
+    if not isinstance(table, dict) or not table:
+        raise ConfidenceModelError(f"{path}: expected a model per modality (rgb:, thermal:)")
+    return {m: ConfidenceModel.from_dict(d, f"{path} ({m})") for m, d in table.items()}
+
+
+@njit(cache=True)
+def _bin_weight(value, edges, weights):
+    k = 0
+    while k < edges.shape[0] and value >= edges[k]:
+        k += 1
+    return weights[k]
+
+
+@njit(cache=True)
+def _block_terms(source_px, edge_px, depth_step, point, point_term, src_e, src_w, edge_e, edge_w, depth_e, depth_w):
+    """Per block, the summed weights of its distance features and its point's lifting features."""
+    bh, bw = source_px.shape
+    out = np.zeros((bh, bw), np.float32)
+    for i in range(bh):
+        for j in range(bw):
+            s = _bin_weight(source_px[i, j], src_e, src_w) + _bin_weight(edge_px[i, j], edge_e, edge_w)
+            s += _bin_weight(depth_step[i, j], depth_e, depth_w)
+            p = point[i, j]
+            if p >= 0 and point_term.shape[0] > 0:
+                s += point_term[p]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True)
+def _confidence_kernel(labels, stage, block_terms, step, base, stage_w, lut, lut_lo, lut_scale):
+    h, w = labels.shape
+    out = np.zeros((h, w), np.uint8)
+    n = lut.shape[0]
+    shift = 0 if step == 1 else 1  # blocks of 1 or 2 pixels
+    for i in range(h):
+        row = block_terms[i >> shift]
+        for j in range(w):
+            if labels[i, j] == 0:
+                continue
+            s = base + stage_w[stage[i, j]] + row[j >> shift]
+            k = int((s - lut_lo) * lut_scale + 0.5)
+            out[i, j] = lut[min(max(k, 0), n - 1)]
+    return out
+
+
+def _edges_and_weights(model: ConfidenceModel, name: str):
+    f = model.features.get(name)
+    if f is None:
+        return np.zeros(0, np.float64), np.zeros(1, np.float64)
+    return np.asarray(f["edges"], np.float64), np.asarray(f["weights"], np.float64)
+
+
+def confidence_map(model: ConfidenceModel, labels: np.ndarray, e: PixelEvidence,
+                   point_term: np.ndarray | None, lut=None) -> np.ndarray:
+    """8-bit confidence (v / 255) of each pixel of ``labels``; ``point_term`` in the order ``e.point`` indexes."""
+    lut, lo, scale = lut if lut is not None else model.score_lut()
+    stage_w = np.asarray(model.features["stage"]["weights"], np.float64) if "stage" in model.features \
+        else np.zeros(len(STAGES))
+    terms = point_term if point_term is not None else np.zeros(0, np.float32)
+    blocks = _block_terms(e.source_px, e.edge_px, e.depth_step_m, e.point, terms,
+                          *_edges_and_weights(model, "source_px"), *_edges_and_weights(model, "edge_px"),
+                          *_edges_and_weights(model, "depth_step_m"))
+    return _confidence_kernel(labels, e.stage, blocks, e.step, float(model.intercept), stage_w, lut, lo, scale)
+
+
+def encode(confidence: np.ndarray) -> np.ndarray:
+    """Confidence in 0..1 as stored: uint8, v = round(255 c)."""
+    c = np.asarray(confidence, np.float64)
+    if np.any(~np.isfinite(c)) or c.min(initial=0) < 0 or c.max(initial=0) > 1:
+        raise ValueError("confidence must lie within 0..1")
+    return np.round(255 * c).astype(np.uint8)
+
+
+def decode(stored: np.ndarray) -> np.ndarray:
+    """A stored confidence map (uint8) as float32 in 0..1."""
+    if stored.dtype != np.uint8:
+        raise ValueError(f"confidence maps are 8-bit, got {stored.dtype}")
+    return stored.astype(np.float32) / 255
+
+
+# --- fitting ---
+
+def pav(y: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Isotonic (non-decreasing) least-squares fit of ``y`` in the given order: pool adjacent violators."""
+    y = np.asarray(y, np.float64)
+    w = np.ones_like(y) if weights is None else np.asarray(weights, np.float64)
+    means, sizes, counts = [], [], []
+    for value, weight in zip(y, w):
+        means.append(value)
+        sizes.append(weight)
+        counts.append(1)
+        while len(means) > 1 and means[-2] > means[-1]:  # a violation: pool the last two blocks
+            m, s, c = means.pop(), sizes.pop(), counts.pop()
+            total = sizes[-1] + s
+            means[-1] = (means[-1] * sizes[-1] + m * s) / total if total > 0 else 0.5 * (means[-1] + m)
+            sizes[-1], counts[-1] = total, counts[-1] + c
+    return np.repeat(means, counts)
+
+
+def _design(table, names: tuple[str, ...], edges: dict):
+    """One-hot columns of every feature's bins; returns the matrix and each feature's column slice."""
+    columns, slices, start = [], {}, 0
+    for name in names:
+        values = np.asarray(table[name])
+        if name == "stage":
+            code, bins = values.astype(np.int64), len(STAGES)
+        else:
+            code, bins = np.searchsorted(edges[name], values, side="right"), len(edges[name]) + 1
+        onehot = np.zeros((len(values), bins), np.float32)
+        onehot[np.arange(len(values)), code] = 1
+        columns.append(onehot)
+        slices[name] = slice(start, start + bins)
+        start += bins
+    return np.hstack(columns + [np.ones((len(table), 1), np.float32)]), slices
+
+
+def _logistic(x: np.ndarray, y: np.ndarray, l2: float = 1.0, iterations: int = 30) -> np.ndarray:
+    """Weights of an L2-penalised logistic regression by Newton's method (intercept, last column, unpenalised)."""
+    beta = np.zeros(x.shape[1])
+    penalty = np.full(x.shape[1], l2)
+    penalty[-1] = 0
+    for _ in range(iterations):
+        p = 1 / (1 + np.exp(-np.clip(x @ beta, -30, 30)))
+        gradient = x.T @ (p - y) + penalty * beta
+        hessian = (x * (p * (1 - p))[:, None]).T @ x + np.diag(penalty + 1e-9)
+        step = np.linalg.solve(hessian, gradient)
+        beta -= step
+        if np.abs(step).max() < 1e-6:
+            break
+    return beta
+
+
+def isotonic_knots(probability: np.ndarray, correct: np.ndarray, bins: int = 100) -> dict:
+    """The calibration knots: PAV of correctness over ``bins`` quantile bins of the raw probability."""
+    order = np.argsort(probability, kind="stable")
+    groups = np.array_split(order, min(bins, len(order)))
+    x = np.array([probability[g].mean() for g in groups])
+    fitted = pav(np.array([correct[g].mean() for g in groups]), np.array([len(g) for g in groups], float))
+    return {"score": [0.0, *x, 1.0], "confidence": [float(fitted[0]), *fitted, float(fitted[-1])]}
+
+
+def fit_model(samples, names: tuple[str, ...] = FEATURE_GROUPS["all"], edges: dict = DEFAULT_EDGES,
+              l2: float = 1.0) -> ConfidenceModel:
+    """The model on ``samples`` (a table of features and ``correct``, one row per sampled pixel)."""
+    x, slices = _design(samples, names, {k: np.asarray(v) for k, v in edges.items()})
+    y = np.asarray(samples["correct"], np.float64)
+    beta = _logistic(x, y, l2)
+    features = {n: ({"weights": list(beta[s])} if n == "stage" else {"edges": list(edges[n]), "weights": list(beta[s])})
+                for n, s in slices.items()}
+    model = ConfidenceModel(features, float(beta[-1]), {"score": [0.0, 1.0], "confidence": [0.0, 1.0]})
+    model.calibration = isotonic_knots(raw_probability(model, samples), y)
+    return model
+
+
+def raw_probability(model: ConfidenceModel, samples) -> np.ndarray:
+    """The logistic (uncalibrated) probability of sampled pixels."""
+    score = model.intercept + sum(model.term(n, np.asarray(samples[n])) for n in model.features)
+    return 1 / (1 + np.exp(-np.asarray(score, np.float64)))
+
+
+def predict(model: ConfidenceModel, samples) -> np.ndarray:
+    """Calibrated confidence of sampled pixels, quantised as stored (v / 255)."""
+    return np.round(255 * model.calibrate(raw_probability(model, samples))) / 255
+
+
+def modality_model(path: str | Path, modality: str) -> ConfidenceModel:
+    """The model of ``modality`` in the confidence table at ``path``; a clear error where it has none."""
+    models = load_models(path)
+    if modality not in models:
+        raise ConfidenceModelError(f"{path}: no confidence model for {modality} (it has {', '.join(models)}); "
+                                   "refit it with `snakemake confidence_fit`")
+    return models[modality]
