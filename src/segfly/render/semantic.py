@@ -25,7 +25,7 @@ from numba import njit
 
 from ..camera import Camera, Pose
 from .tiles import PointTiles
-from .zbuffer import label_zbuffer
+from .zbuffer import label_index_zbuffer, label_zbuffer
 
 # Stage 4 fills a hole from labelled pixels up to FILL_SHARE of the frame's width away; farther from any label
 # a pixel is outside the reconstructed scene and stays 0 (a nadir survey has no sky: a hole that large is
@@ -340,13 +340,23 @@ def _knn_majority(labels, k):
 
 
 def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera,
-                  settings: RenderSettings = RenderSettings(), tiles: PointTiles | None = None):
+                  settings: RenderSettings = RenderSettings(), tiles: PointTiles | None = None,
+                  trace: dict | None = None):
     """Label map (uint8 class ids, 0 = none) and depth map (float32, inf = none) of one view.
 
     With ``tiles`` (an index over ``points``) only the points under the frustum are projected.
     An empty view (no point in front of the camera inside the image) gives an all-zero label map.
+    A ``trace`` dict receives what segfly.confidence needs: ``index`` (the point of each projected pixel,
+    in tile order with ``tiles``, -1 none) and the label maps after ``projected`` (stages 1-2), ``splatted``
+    and ``filled`` (depth-guided fill), for the stages that ran.
     """
-    if tiles is not None:
+    if trace is not None:  # the same z-buffer, keeping each pixel's point
+        if tiles is not None:
+            labels, zmap, trace["index"] = label_index_zbuffer(tiles.sorted_points, tiles.in_tile_order(point_labels),
+                                                               pose, camera, tiles.candidate_ranges(pose, camera))
+        else:
+            labels, zmap, trace["index"] = label_index_zbuffer(points, point_labels, pose, camera)
+    elif tiles is not None:
         labels, zmap = label_zbuffer(tiles.sorted_points, tiles.in_tile_order(point_labels), pose, camera,
                                      tiles.candidate_ranges(pose, camera))
     else:
@@ -354,9 +364,16 @@ def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
     if settings.occlusion:
         labels = _occlusion_filter(labels, zmap, settings.occlusion_window, settings.tau_m)
         zmap[labels == 0] = np.inf
+    if trace is not None:
+        trace["projected"] = labels.copy()
     if settings.splat and settings.splat_radius > 0:
         labels, zmap = _splat(labels, zmap, settings.splat_radius)
+        if trace is not None:
+            trace["splatted"] = labels
     if settings.fill:
         labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px)
+        if trace is not None:
+            trace["filled"] = labels
         labels = _knn_majority(labels, settings.final_k)
     return labels, zmap
+
