@@ -19,6 +19,8 @@ LEAF = {"images", "labels", "metadata.csv"}
 COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "modality"]
 OURS_AT_ROOT = {"README.md", "pointclouds", "statistics"}   # documented additions (README, layout.py)
 OURS_PER_MODALITY = {"metadata.parquet"}
+OURS_PER_FOLDER = {"confidence"}  # <alt>m/confidence/<frame>.png, named in metadata.csv's last column (ours)
+OUR_COLUMNS = ["confidence"]
 SNAKEMAKE_MARKER = ".snakemake_timestamp"  # Snakemake's hidden stamp in each directory output (<modality>/<scene>/)
 
 
@@ -34,8 +36,10 @@ def check_tree(root: Path, image_suffixes: set[str]) -> dict[str, int]:
             assert altitude.is_dir() and re.fullmatch(r"\d+m", altitude.name), altitude
             table = pd.read_csv(altitude / "metadata.csv", keep_default_na=False)
             aligned = modality == "thermal" and (table.RGB_aligned != "").all()
-            assert {p.name for p in altitude.iterdir()} == LEAF | ({"RGB_aligned"} if aligned else set()), altitude
-            assert list(table.columns) == COLUMNS
+            confident = (table.confidence != "").any()
+            assert {p.name for p in altitude.iterdir()} == LEAF | ({"RGB_aligned"} if aligned else set()) | (
+                OURS_PER_FOLDER if confident else set()), altitude
+            assert list(table.columns) == COLUMNS + OUR_COLUMNS  # SegFly's as they are, ours after them
             assert set(table.scene) == {altitude.parent.name} and set(table.altitude) == {altitude.name}
             assert set(table.modality) == {modality}
             stems = [Path(f).stem for f in table.file_name]
@@ -46,6 +50,8 @@ def check_tree(root: Path, image_suffixes: set[str]) -> dict[str, int]:
             expected = [f"RGB_aligned/{s}.jpg" for s in stems] if aligned else [""] * len(stems)
             assert table.RGB_aligned.tolist() == expected
             assert all((altitude / f).is_file() for f in expected if f)
+            assert set(table.confidence) <= {""} | {f"confidence/{s}.png" for s in stems}
+            assert all((altitude / f).is_file() for f in table.confidence if f)
             frames[modality] += len(table)
     return frames
 
@@ -64,7 +70,8 @@ def check_loads(root: Path, frames: dict[str, int], cache: Path) -> None:
         assert data.features == datasets.Features({"image": image, "label": image, "RGB_aligned": image,
                                                    "scene": datasets.Value("string"),
                                                    "altitude": datasets.Value("string"),
-                                                   "modality": datasets.Value("string")})
+                                                   "modality": datasets.Value("string"),
+                                                   "confidence": image})
         assert len(data) == count
         rows = {}
         for path in (root / config).glob("*/*/metadata.csv"):
@@ -78,4 +85,8 @@ def check_loads(root: Path, frames: dict[str, int], cache: Path) -> None:
                 assert Path(sample["RGB_aligned"].filename).resolve() == (folder / row.RGB_aligned).resolve()
             else:
                 assert sample["RGB_aligned"] is None
+            if row.confidence:
+                assert np.array_equal(np.asarray(sample["confidence"]), np.asarray(Image.open(folder / row.confidence)))
+            else:
+                assert sample["confidence"] is None
         assert not rows  # every exported frame loaded once

@@ -29,6 +29,8 @@ def scene(tmp_path):
     thermal = np.full((2, 2), ROCK, np.uint8)
     thermal[1, 1] = 0
     write_label(tmp_path / "labels" / "thermal" / "40m" / "th_0.png", thermal)
+    write_label(tmp_path / "labels" / "thermal" / "40m" / "confidence" / "th_0.png",
+                np.array([[255, 200], [128, 0]], np.uint8))
     write_image(tmp_path / "aligned" / "40m" / "th_0.png", np.full((2, 2, 3), 7, np.uint8))
     frames = pd.DataFrame({"scene": "demo", "split": "test", "season": "summer", "environment": "rural",
                            "modality": ["rgb", "thermal"], "altitude_m": 40, "frame_id": ["rgb_0", "th_0"],
@@ -55,7 +57,10 @@ def test_export_keeps_manual_labels_maps_to_segfly_and_links_images(scene, taxon
     # SegFly's metadata.csv in the altitude folder, paths relative to it, SegFly's modality names
     folder = pd.read_csv(out / "thermal" / "demo" / "40m" / "metadata.csv", keep_default_na=False)
     assert folder.values.tolist() == [["images/th_0.png", "labels/th_0.png", "RGB_aligned/th_0.jpg", "demo", "40m",
-                                       "thermal"]]
+                                       "thermal", "confidence/th_0.png"]]  # SegFly's six, then ours
+    assert read_image(out / "thermal" / th.confidence.iloc[0], True).tolist() == [[255, 200], [128, 0]]
+    manual_confidence = read_image(out / "RGB" / rgb.confidence.iloc[0], True)
+    assert rgb.confidence.tolist() == ["demo/40m/confidence/rgb_0.png"] and (manual_confidence == 255).all()
     assert pd.read_csv(out / "RGB" / "demo" / "40m" / "metadata.csv").modality.tolist() == ["RGB"]
     paths = METADATA_COLUMNS[:3]  # read back relative to the modality folder, as the export table has them
     assert read_metadata(out / "RGB")[paths].values.tolist() == rgb[paths].values.tolist()
@@ -81,6 +86,9 @@ def test_the_export_is_segflys_tree_and_loads_with_hugging_face_datasets(scene, 
             for png in (root / kind / "40m").glob("*.png"):
                 (root / kind / alt).mkdir(parents=True, exist_ok=True)
                 (root / kind / alt / png.name).write_bytes(png.read_bytes())
+    (root / "labels/thermal/50m/confidence").mkdir()
+    (root / "labels/thermal/50m/confidence/th_0.png").write_bytes((root / "labels/thermal/40m/confidence/th_0.png")
+                                                                  .read_bytes())
     out = root / "dataset"
     rgb = export_frames(frames, "rgb", {}, root / "labels" / "rgb", None, taxonomy, out / "RGB" / "demo")
     th = export_frames(frames, "thermal", {}, root / "labels" / "thermal", root / "aligned", taxonomy,

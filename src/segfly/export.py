@@ -2,11 +2,13 @@
 
     <dataset>/<RGB|thermal>/<scene>/<alt>m/images/<frame>.<ext>    the survey's image (hard link, else a copy)
     <dataset>/<RGB|thermal>/<scene>/<alt>m/labels/<frame>.png      8-bit SegFly class ids (15 classes, 0 = unlabeled)
+    <dataset>/<RGB|thermal>/<scene>/<alt>m/confidence/<frame>.png  its per-pixel confidence, 8-bit v / 255 (ours)
     <dataset>/thermal/<scene>/<alt>m/RGB_aligned/<frame>.jpg       the registered RGB image
     <dataset>/<RGB|thermal>/<scene>/<alt>m/metadata.csv            SegFly's columns, paths relative to its folder
     <dataset>/pointclouds/<scene>.ply                              the semantic cloud, SegFly class per point (ours)
 
-Frames with a manual label keep it; rendered pseudo labels fill the rest. The OccuFly ids of the
+Frames with a manual label keep it (confidence 255 on its classes); rendered pseudo labels fill the rest,
+with the confidence map rendered beside them (segfly.confidence), where there is one. The OccuFly ids of the
 pipeline become SegFly's at this point only. The dataset card and the modality indices that
 Hugging Face ``datasets`` loads are written once all scenes are exported (``layout.write_card``).
 """
@@ -30,7 +32,7 @@ from .taxonomy import Taxonomy
 
 log = logging.getLogger(__name__)
 EXPORT_COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "modality", "frame_id",
-                  "label_source", "unlabeled_fraction"]
+                  "label_source", "unlabeled_fraction", "confidence"]
 ALIGNED_JPEG_QUALITY = 95  # SegFly ships RGB_aligned as .jpg; registration writes PNG
 
 
@@ -56,6 +58,8 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
             link(Path(row.image_path), out_dir / image)
             ids = taxonomy.to_segfly(read_image(source, grayscale=True))
             write_label(out_dir / label, ids)
+            confidence = _export_confidence(row.frame_id in manual, ids, rendered_dir / alt, row.frame_id,
+                                            out_dir / alt)
             aligned = ""
             if aligned_dir is not None:
                 aligned_source = aligned_dir / alt / f"{row.frame_id}.png"
@@ -67,7 +71,8 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
         return {"file_name": f"{scene}/{image.as_posix()}", "label": f"{scene}/{label.as_posix()}",
                 "RGB_aligned": aligned, "scene": scene, "altitude": alt, "modality": modality,
                 "frame_id": row.frame_id, "label_source": "manual" if row.frame_id in manual else "pseudo",
-                "unlabeled_fraction": float((ids == 0).mean())}
+                "unlabeled_fraction": float((ids == 0).mean()),
+                "confidence": f"{scene}/{confidence.as_posix()}" if confidence else ""}
 
     rows, progress = [], Progress(f"export {scene} {modality}", len(batch), log)
     for row in map_frames(export_one, range(len(batch)), threads):
@@ -76,6 +81,25 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
     table = pd.DataFrame(rows, columns=EXPORT_COLUMNS)
     write_folder_metadata(table, out_dir.parent)
     return table
+
+
+def _export_confidence(is_manual: bool, ids: np.ndarray, rendered_dir: Path, frame_id: str,
+                       alt_dir: Path) -> Path | None:
+    """The frame's ``confidence/<frame>.png`` (relative to the scene folder): 255 on a manual label's classes, the
+    rendered map beside a pseudo label; None where a pseudo label has no map (rendered before there were any)."""
+    relative = Path(alt_dir.name) / "confidence" / f"{frame_id}.png"
+    if is_manual:
+        write_label(alt_dir.parent / relative, np.where(ids != 0, 255, 0).astype(np.uint8))
+        return relative
+    source = rendered_dir / "confidence" / f"{frame_id}.png"
+    if not source.exists():
+        return None
+    stored = read_image(source, grayscale=True)
+    if stored.shape != ids.shape:
+        raise ValueError(f"{source}: confidence map {stored.shape[1]}x{stored.shape[0]} px but its label "
+                         f"{ids.shape[1]}x{ids.shape[0]} px")
+    link(source, alt_dir.parent / relative)
+    return relative
 
 
 def export_cloud(cloud_path: str | Path, taxonomy: Taxonomy, out_path: str | Path) -> int:

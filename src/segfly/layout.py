@@ -6,9 +6,11 @@
     <dataset>/<RGB|thermal>/<scene>/<alt>m/metadata.csv             file_name, label, RGB_aligned, scene, altitude,
                                                                     modality; paths relative to its folder
 
-and ours beside it: ``<dataset>/README.md``, a dataset card whose YAML header Hugging Face ``datasets``
-reads (one config per modality), and ``<dataset>/<RGB|thermal>/metadata.parquet``, the modality's index
-it loads. The card cannot point at SegFly's metadata.csv: the image-folder loader turns ``file_name``
+and ours beside it: ``<alt>m/confidence/<frame>.png``, each label's per-pixel confidence (8-bit, v / 255:
+segfly.confidence; 255 on a manual label's classes), named in metadata.csv's last column ``confidence``
+after SegFly's six (empty where a frame has none); ``<dataset>/README.md``, a dataset card whose YAML header
+Hugging Face ``datasets`` reads (one config per modality), and ``<dataset>/<RGB|thermal>/metadata.parquet``, the
+modality's index it loads. The card cannot point at SegFly's metadata.csv: the image-folder loader turns ``file_name``
 and ``*_file_name`` columns into images, so ``label`` and ``RGB_aligned`` would stay strings. The index
 has the same rows with ``label_file_name`` and ``RGB_aligned_file_name`` (paths relative to the
 modality folder; null for RGB), and typed string columns, so an all-empty ``RGB_aligned`` still loads
@@ -30,15 +32,18 @@ from .io import atomic_output, write_csv, write_text
 
 MODALITY_DIRS = {"rgb": "RGB", "thermal": "thermal"}
 METADATA_COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "modality"]
-PATH_COLUMNS = ["file_name", "label", "RGB_aligned"]
+OUR_COLUMNS = ["confidence"]  # after SegFly's, where the table has it
+PATH_COLUMNS = ["file_name", "label", "RGB_aligned", "confidence"]
 INDEX_NAME = "metadata.parquet"
-INDEX_COLUMNS = {"file_name": "file_name", "label": "label_file_name", "RGB_aligned": "RGB_aligned_file_name"}
+INDEX_COLUMNS = {"file_name": "file_name", "label": "label_file_name", "RGB_aligned": "RGB_aligned_file_name",
+                 "confidence": "confidence_file_name"}
 CARD_FEATURES = [("image", "image"), ("label", "image"), ("RGB_aligned", "image"), ("scene", "string"),
                  ("altitude", "string"), ("modality", "string")]
+OUR_CARD_FEATURES = [("confidence", "image")]
 
 
 def _segfly_rows(table: pd.DataFrame) -> pd.DataFrame:
-    rows = table[METADATA_COLUMNS].copy()
+    rows = table[METADATA_COLUMNS + [c for c in OUR_COLUMNS if c in table.columns]].copy()
     rows["modality"] = rows.modality.map(lambda m: MODALITY_DIRS.get(m, m))
     return rows
 
@@ -49,7 +54,7 @@ def write_folder_metadata(table: pd.DataFrame, modality_dir: str | Path) -> list
     for (scene, altitude), rows in _segfly_rows(table).groupby(["scene", "altitude"], sort=True):
         prefix = f"{scene}/{altitude}/"
         rows = rows.copy()
-        for column in PATH_COLUMNS:
+        for column in (c for c in PATH_COLUMNS if c in rows.columns):
             rows[column] = rows[column].map(lambda p: p.removeprefix(prefix) if p else "")  # noqa: B023 (mapped here)
         path = Path(modality_dir) / scene / altitude / "metadata.csv"
         write_csv(path, rows)
@@ -71,7 +76,7 @@ def read_metadata(modality_dir: str | Path) -> pd.DataFrame:
         if missing:
             raise ValueError(f"{path}: columns {missing} missing (SegFly's are {', '.join(METADATA_COLUMNS)})")
         folder = path.parent.relative_to(modality_dir).as_posix()
-        for column in PATH_COLUMNS:
+        for column in (c for c in PATH_COLUMNS if c in table.columns):
             table[column] = table[column].map(lambda p: f"{folder}/{p}" if p else "")  # noqa: B023 (mapped here)
         tables.append(table)
     return pd.concat(tables, ignore_index=True)
@@ -80,7 +85,9 @@ def read_metadata(modality_dir: str | Path) -> pd.DataFrame:
 def write_index(table: pd.DataFrame, modality_dir: str | Path) -> Path:
     """``<modality>/metadata.parquet``: the modality's frames as Hugging Face's image-folder loader reads them."""
     rows = _segfly_rows(table).rename(columns=INDEX_COLUMNS)
-    rows["RGB_aligned_file_name"] = rows.RGB_aligned_file_name.map(lambda p: p or None)
+    for column in ("RGB_aligned_file_name", "confidence_file_name"):
+        if column in rows.columns:
+            rows[column] = rows[column].map(lambda p: p or None)
     schema = pa.schema([(name, pa.string()) for name in rows.columns])
     path = Path(modality_dir) / INDEX_NAME
     with atomic_output(path) as tmp:
@@ -100,7 +107,8 @@ def dataset_card(table: pd.DataFrame) -> str:
     yaml.append("dataset_info:")
     for name, _ in configs:  # features only: `datasets` wants splits with num_bytes, known after loading
         yaml += [f"- config_name: {name}", "  features:"]
-        yaml += [line for feature, dtype in CARD_FEATURES for line in (f"  - name: {feature}", f"    dtype: {dtype}")]
+        features = CARD_FEATURES + (OUR_CARD_FEATURES if "confidence" in table.columns else [])
+        yaml += [line for feature, dtype in features for line in (f"  - name: {feature}", f"    dtype: {dtype}")]
     yaml.append("---")
     counts = "\n".join(f"| {name} | {', '.join(sorted(rows.scene.unique()))} | {', '.join(_altitudes(rows))} | "
                        f"{len(rows)} |" for name, rows in configs)
@@ -110,6 +118,9 @@ def dataset_card(table: pd.DataFrame) -> str:
 Built by segfly (the SegFly 2D-3D-2D paradigm) in the folder tree of SegFly's release: per modality,
 scene and altitude `images/`, `labels/` (8-bit SegFly class ids), for thermal `RGB_aligned/`, and a
 `metadata.csv` (`file_name, label, RGB_aligned, scene, altitude, modality`, paths relative to its folder).
+Ours beside them: `confidence/` (each label's per-pixel confidence, 8-bit PNG, value v meaning v / 255, so that
+pixels of confidence c were right about c of the time on the synthetic scenes; 255 on a manual label's
+classes, 0 on unlabeled pixels), named in metadata.csv's last column `confidence`.
 
 | config | scenes | altitudes | frames |
 | :--- | :--- | :--- | ---: |
@@ -118,11 +129,12 @@ scene and altitude `images/`, `labels/` (8-bit SegFly class ids), for thermal `R
 ```python
 from datasets import load_dataset
 thermal = load_dataset("path/to/this/folder", "thermal")["train"]
-sample = thermal[0]  # image, label, RGB_aligned (images), scene, altitude, modality (strings)
+sample = thermal[0]  # image, label, RGB_aligned, confidence (images), scene, altitude, modality (strings)
 ```
 
 `<modality>/{INDEX_NAME}` is the index this card's configs load (our addition to SegFly's tree: the same rows
-as the folders' metadata.csv, with `label_file_name` and `RGB_aligned_file_name` so that both load as images).
+as the folders' metadata.csv, with `label_file_name`, `RGB_aligned_file_name` and `confidence_file_name` so that
+they load as images).
 `statistics/` (splits, class frequencies, sample counts) and `pointclouds/` are ours as well.
 """
     return "\n".join(yaml) + "\n" + body
