@@ -1,10 +1,12 @@
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from segfly.cloud import read_ply, write_ply
+from segfly.confidence import point_evidence
 from segfly.io import unchanged_during, write_table
-from segfly.lift import LiftSettings, class_prior, lift, load_sources, voting_views
+from segfly.lift import LiftSettings, class_prior, labels_from_votes, load_sources, vote, voting_views
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.survey import load_cameras
@@ -26,10 +28,13 @@ with logging_to(snakemake.log[0]) as log:
         seen, how = voting_views(settings.visibility, snakemake.input.visibility, p.correspondences,
                                  list(listing.frame_id), len(points))
         log.info("lift: %s; ties by the class prior %s", how, p.prior)
-        labels, stats = lift(points, sources, taxonomy.ids[1:], class_prior(p.prior, taxonomy, sources), settings,
-                             seen)
+        class_ids = np.asarray(taxonomy.ids[1:], np.int64)  # lift() in two steps: the votes feed the confidence
+        votes = vote(points, sources, class_ids, settings, seen)
+        labels, stats = labels_from_votes(points, votes, class_ids, class_prior(p.prior, taxonomy, sources), settings)
         stats = {"votes_through": "zbuffer" if seen is None else "correspondences",
                  "class_prior": p.prior if isinstance(p.prior, str) else "list", **stats}
-    write_ply(snakemake.output.cloud, points, label=labels)
+    # Per point what segfly.confidence reads: votes, vote margin, kNN distance, neighbour agreement.
+    write_ply(snakemake.output.cloud, points, label=labels,
+              extra=point_evidence(points, votes, labels, settings.denoise_k))
     write_table(Path(snakemake.output.stats).with_suffix(""), pd.DataFrame([{"scene": snakemake.wildcards.scene, "sources": len(sources), **stats}]))
     log.info("lifted %s", stats)
