@@ -78,10 +78,11 @@ def test_held_out_scores_table_and_summary(taxonomy):
     render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
     per_frame, matrices = held_out_scores(points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy,
                                           [int(c) for c in classes], SETTINGS, max_sources=4)
-    assert list(per_frame.columns) == ["frame_id", "accuracy", "fwmiou", "pixels"]
+    assert list(per_frame.columns) == ["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"]
     assert list(per_frame.frame_id) == ["f0", "f2", "f3", "f5"]
     # Noise-free, world-consistent labels: the others' lifting renders back almost exactly.
     assert (per_frame.pixels == CAM.width * CAM.height).all() and (per_frame.accuracy > 0.97).all()
+    assert (per_frame.uncovered == 0).all()
     segfly_ids = [c.id for c in taxonomy.segfly_classes]
     summary = selfcheck_summary("s", per_frame, matrices, len(sources), segfly_ids, SelfcheckSettings(resamples=300))
     assert list(summary.columns) == ["scene", "sources", "held_out", "accuracy", "accuracy_low", "accuracy_high",
@@ -91,6 +92,21 @@ def test_held_out_scores_table_and_summary(taxonomy):
     assert row.accuracy == pytest.approx(sum(np.diag(m[:-1]).sum() for m in matrices) / per_frame.pixels.sum())
     assert row.accuracy_low <= row.accuracy <= row.accuracy_high
 
+
+
+def test_pixels_past_the_cloud_are_left_out_and_counted(taxonomy):
+    """A held-out frame that looks past the cloud (no label rendered there) is scored on the rest only: an
+    unlabelled pixel says the cloud ends, not that the others' labels are wrong."""
+    classes = np.array([taxonomy.id_of("road"), taxonomy.id_of("grass")])
+    points, sources = scene(np.random.default_rng(2), classes, n_sources=6, noise=0.0)
+    points = points[points[:, 0] < 1.0]  # the last frames (centred at x 2.4 and 4) look past the cloud's end
+    ids = [f"f{k}" for k in range(len(sources))]
+    render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
+    per_frame, _ = held_out_scores(points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy,
+                                   [int(c) for c in classes], SETTINGS)
+    last = per_frame.iloc[-1]
+    assert last.uncovered > 0.2 and last.pixels == round((1 - last.uncovered) * CAM.width * CAM.height)
+    assert last.accuracy > 0.97 and per_frame.uncovered.iloc[0] == 0
 
 def _matrix(correct, wrong):
     """Confusion of two classes: ``correct`` pixels right, ``wrong`` of class 0 predicted as class 1."""
@@ -141,6 +157,6 @@ def test_the_workflow_plans_a_selfcheck_per_scene_and_a_summary(tmp_path):
 
 
 def test_a_scene_with_one_source_gets_an_empty_estimate():
-    empty = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels"])
+    empty = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"])
     row = selfcheck_summary("s", empty, [], 1, [1, 2], SelfcheckSettings()).iloc[0]
     assert (row.sources, row.held_out, row.pixels) == (1, 0, 0) and np.isnan(row.accuracy) and np.isnan(row.fwmiou_high)

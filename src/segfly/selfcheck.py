@@ -13,7 +13,11 @@ the same vote counts lifting without that source would count, decided as
 
 Bias: a held-out frame loses its own votes, so points only it sees (scene borders, the ends of flight
 lines) are filled by kNN and the estimate is pessimistic there; where many sources overlap, the others
-see almost all of it and the estimate approaches the accuracy of a frame between sources.
+see almost all of it and the estimate approaches the accuracy of a frame between sources. Pixels where no
+label is rendered (the frame looks past the cloud) are not scored: the sources, spread to the rim at the
+highest altitude, see past it far more often than the frames between them (demo: 1.8 / 5.2 % of the held-out
+pixels against 0.1 / 0.7 % of the non-source frames'), which made the estimate 1.8 / 4.8 points low; the
+estimate is of the labelled pixels, high by the non-source frames' unlabelled share.
 """
 
 from __future__ import annotations
@@ -147,7 +151,8 @@ def spread(n_items: int, k: int | None) -> np.ndarray:
 def held_out_scores(points: np.ndarray, sources: list, source_ids: list[str], modality_of: dict,
                     render: dict[str, RenderSettings], taxonomy: Taxonomy, prior: list[int], lift: LiftSettings,
                     max_sources: int | None = None, seen=None) -> tuple[pd.DataFrame, list[np.ndarray]]:
-    """Per held-out source frame: accuracy, FWmIoU and pixels scored on its manual label; and its confusion."""
+    """Per held-out source frame: accuracy, FWmIoU and pixels scored on its manual label where a label is rendered,
+    the share of its labelled pixels left out as no label is rendered there (uncovered); and its confusion."""
     ids = taxonomy.segfly_ids
     picks = spread(len(sources), max_sources)
     tiles = PointTiles(points)
@@ -157,9 +162,14 @@ def held_out_scores(points: np.ndarray, sources: list, source_ids: list[str], mo
         pose, camera, manual = sources[k]
         settings = render[modality_of[source_ids[k]]]
         rendered, _ = render_labels(points, labels, pose, camera, settings, tiles)
-        m = confusion(taxonomy.to_segfly(manual), taxonomy.to_segfly(rendered), ids)
+        # Pixels the cloud does not reach (no label rendered) are left out: sources are spread to the rim, where
+        # they look past the reconstruction far more than the frames between them (see the README's figures).
+        covered = rendered != 0
+        m = confusion(taxonomy.to_segfly(manual)[covered], taxonomy.to_segfly(rendered)[covered], ids)
         s = scores(m, ids)
-        rows.append({"frame_id": source_ids[k], "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels})
+        uncovered = float(((~covered) & (manual != 0)).sum() / max(1, int((manual != 0).sum())))
+        rows.append({"frame_id": source_ids[k], "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels,
+                     "uncovered": uncovered})
         matrices.append(m)
         progress.step()
     return pd.DataFrame(rows), matrices

@@ -29,7 +29,7 @@ with logging_to(snakemake.log[0]) as log:
     modality_of = dict(zip(frames.frame_id, frames.modality))
     render = {m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
               for m, g in frames.groupby("modality")}
-    per_frame, matrices = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels"]), []
+    per_frame, matrices = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"]), []
     if len(sources) < 2:
         log.warning("scene %s: the self-check needs at least 2 source frames, the annotation list has %d; "
                     "its estimate is left empty", scene, len(sources))
