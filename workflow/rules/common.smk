@@ -265,6 +265,14 @@ def view_geometry(name):
     return path
 
 
+def registered_thermal(wildcards):
+    """A registered scene's thermal poses and cameras: the trade-off renders thermal frames as render_labels does."""
+    if not registers(wildcards.scene):
+        return {}
+    folder = f"results/{wildcards.scene}/registration"
+    return {"thermal_poses": f"{folder}/poses.parquet", "thermal_cameras": f"{folder}/cameras.yaml"}
+
+
 def registration_evaluations():
     """Synthetic RGB-T scenes' registration measured against their truth (known before they are built)."""
     return [f"results/{scene}/registration/evaluation" for scene in filter(registers, SYNTHETIC.index)]

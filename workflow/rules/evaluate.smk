@@ -1,14 +1,6 @@
 # Scoring the transfer on synthetic scenes, and every scene's figures in one summary.
 
 
-def registered_thermal(wildcards):
-    """A registered scene's thermal poses and cameras: the trade-off renders thermal frames as render_labels does."""
-    if not registers(wildcards.scene):
-        return {}
-    folder = f"results/{wildcards.scene}/registration"
-    return {"thermal_poses": f"{folder}/poses.parquet", "thermal_cameras": f"{folder}/cameras.yaml"}
-
-
 rule evaluate_scene:
     """One synthetic scene's scores (evaluation/): lifted and rendered labels against the truth, the
     frames-vs-accuracy trade-off, the resolution study and the ablations, tables and figures for the report."""
