@@ -45,11 +45,29 @@ def survey_copy(tiny_survey, tmp_path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def tiny_oracle_build(tmp_path_factory) -> Path:
-    """One synthetic RGB scene built whole (`snakemake -j2 all`, oracle geometry), once for the suite: the
-    reference of the kill-and-resume test and the starting point of the fault tests. Copy it, never change it."""
-    from test_workflow import ONE_SCENE, ORACLE, make_project, snakemake
-    root = make_project(tmp_path_factory.mktemp("tiny_oracle") / "built", ONE_SCENE, geometry=ORACLE)
+def tiny_build(tmp_path_factory) -> Path:
+    """.test's configuration built whole (`snakemake -j2 all`: two synthetic scenes, reconstructed), once for the
+    suite: the workflow tests each read one promise from it; a test that reruns a step copies it (copy_build)."""
+    from test_workflow import make_project, snakemake
+    root = make_project(tmp_path_factory.mktemp("tiny") / "built")
     run = snakemake(root, "-j2", "all")
     assert run.returncode == 0, run.stderr[-3000:]
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_oracle_build(tmp_path_factory) -> Path:
+    """One synthetic RGB scene built up to its dataset (ORACLE_TARGET, oracle geometry: no reconstruction; not the
+    previews, evaluation and self-check of `all`, which tiny_build has), once for the suite: the reference of the
+    kill-and-resume test and the starting point of the fault tests. Copy it, never change it."""
+    from test_workflow import ONE_SCENE, ORACLE, ORACLE_TARGET, make_project, snakemake
+    root = make_project(tmp_path_factory.mktemp("tiny_oracle") / "built", ONE_SCENE, geometry=ORACLE)
+    run = snakemake(root, "-j2", ORACLE_TARGET)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return root
+
+
+def copy_build(built: Path, to: Path) -> Path:
+    """A built project copied whole (file times kept: Snakemake sees the same state), for a test to change."""
+    shutil.copytree(built, to, symlinks=True)
+    return to

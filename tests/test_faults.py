@@ -8,7 +8,6 @@ workflow-level ones (slow) copy the suite's one built one-scene project (conftes
 import errno
 import hashlib
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -18,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from test_workflow import SNAKEMAKE, snakemake
+from conftest import copy_build
+from test_workflow import ORACLE_TARGET, SNAKEMAKE, snakemake
 
 from segfly.export import export_frames
 from segfly.io import DiskFullError, InputChangedError, unchanged_during, write_image, write_label, write_text
@@ -201,12 +201,7 @@ def test_a_real_scenes_label_edited_while_it_is_accepted_fails_naming_it_and_a_r
 
 # ---- the workflow: a job killed, two runs at once (one built project, copied per test)
 
-TARGET = "results/dataset/statistics"
-
-
-def _copy(built: Path, to: Path) -> Path:
-    shutil.copytree(built, to, symlinks=True)  # file times kept: Snakemake sees the same state
-    return to
+TARGET = ORACLE_TARGET  # what tiny_oracle_build built: its dataset statistics
 
 
 def _inputs(root: Path) -> dict[str, str]:
@@ -231,7 +226,7 @@ def _wait_for(ready, run: subprocess.Popen, timeout_s: float = 120.0) -> None:
 
 @pytest.mark.slow
 def test_a_job_killed_during_dataset_statistics_reruns_and_loses_nothing(tiny_oracle_build, tmp_path):
-    root = _copy(tiny_oracle_build, tmp_path / "killed")
+    root = copy_build(tiny_oracle_build, tmp_path / "killed")
     inputs, before = _inputs(root), _results(root)
     log = root / "logs" / "export" / "statistics.log"
     log.unlink()
@@ -253,7 +248,7 @@ def test_a_job_killed_during_dataset_statistics_reruns_and_loses_nothing(tiny_or
 
 @pytest.mark.slow
 def test_a_second_snakemake_on_the_same_project_is_refused_and_the_first_finishes(tiny_oracle_build, tmp_path):
-    root = _copy(tiny_oracle_build, tmp_path / "twice")
+    root = copy_build(tiny_oracle_build, tmp_path / "twice")
     inputs, before = _inputs(root), _results(root)
     command = ("-j1", "--forcerun", "render_labels", "--", TARGET)  # one scene's labels, export, statistics
     first = _start(root, *command)

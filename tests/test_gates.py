@@ -101,15 +101,26 @@ def test_lifting_and_registration_wait_for_the_gates(tmp_path):
     assert "reconstruction_gate" not in snakemake(oracle, "-n", "results/tiny_rgb/semantic/semantic.ply").stdout
 
 
+def _set_config(root, section: str, key: str, value) -> None:
+    config = yaml.safe_load((root / "config" / "config.yaml").read_text())
+    config[section][key] = value
+    (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
+
+
 @pytest.mark.slow
-def test_a_failed_gate_stops_the_labels_and_accept_poor_marks_them(tmp_path):
+def test_a_failed_gate_stops_the_labels_and_accept_poor_marks_them(tiny_build, tmp_path):
     """A bar the tiny reconstruction cannot meet stands in for a poor geometry: the scene stops before
     lifting with the figure named and nothing labelled; accept_poor: true lets it through, and the export
-    marks its pseudo labels."""
-    from test_workflow import ONE_SCENE, make_project, snakemake
+    marks its pseudo labels. On a copy of the suite's build (its reconstruction reused), tiny_rgb's semantic
+    cloud removed: only the gate and what follows it run."""
+    import shutil
 
-    strict = {"modalities": ["rgb"], "mvs": {"min_views": 2}, "gates": {"max_reprojection_error_px": 0.05}}
-    root = make_project(tmp_path / "project", ONE_SCENE, reconstruction=strict)
+    from conftest import copy_build
+    from test_workflow import snakemake
+
+    root = copy_build(tiny_build, tmp_path / "project")
+    shutil.rmtree(root / "results" / "tiny_rgb" / "semantic")
+    _set_config(root, "reconstruction", "gates", {"max_reprojection_error_px": 0.05})
     run = snakemake(root, "-j2", "-k", "results/tiny_rgb/export/RGB.parquet")
     assert run.returncode != 0
     log = (root / "logs" / "reconstruction_gate" / "tiny_rgb" / "rgb.log").read_text()
@@ -119,9 +130,7 @@ def test_a_failed_gate_stops_the_labels_and_accept_poor_marks_them(tmp_path):
     assert not (root / "results" / "tiny_rgb" / "reconstruction" / "rgb" / "gate.yaml").exists()
     assert not (root / "results" / "tiny_rgb" / "semantic").exists()
 
-    config = yaml.safe_load((root / "config" / "config.yaml").read_text())
-    config["reconstruction"]["accept_poor"] = True
-    (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
+    _set_config(root, "reconstruction", "accept_poor", True)
     run = snakemake(root, "-j2", "results/tiny_rgb/export/RGB.parquet")
     assert run.returncode == 0, run.stderr[-3000:]
     gate = yaml.safe_load((root / "results" / "tiny_rgb" / "reconstruction" / "rgb" / "gate.yaml").read_text())

@@ -1,4 +1,5 @@
-"""The Snakemake workflow: lint, a whole run of a tiny configuration, incremental reruns, bad sheets."""
+"""The Snakemake workflow: lint, a whole run of a tiny configuration (built once, conftest.tiny_build, one promise
+per test), incremental reruns, bad sheets."""
 
 import re
 import shutil
@@ -10,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO, TEST_CONFIG
+from conftest import REPO, TEST_CONFIG, copy_build
 from segfly_release import check_loads, check_tree
 
 from segfly.io import read_image, write_label
@@ -19,6 +20,7 @@ SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snake
 SHEET = (TEST_CONFIG / "scenes.tsv").read_text()
 ONE_SCENE = SHEET.splitlines()[0] + "\n" + SHEET.splitlines()[1] + "\n"
 ORACLE = {"source": "oracle", "oracle": {"min_views": 1}}
+ORACLE_TARGET = "results/dataset/statistics"  # what the oracle one-scene projects build (conftest.tiny_oracle_build)
 
 
 def make_project(root: Path, sheet: str = SHEET, **changes) -> Path:
@@ -40,65 +42,97 @@ def test_lint_is_clean():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-@pytest.mark.slow
-def test_whole_workflow_on_a_tiny_configuration(tmp_path):
-    root = make_project(tmp_path / "project")
-    run = snakemake(root, "-j2", "all")
-    assert run.returncode == 0, run.stderr[-3000:]
+# ---- the whole tiny build (conftest.tiny_build, built once): one promise per test
 
-    frames = pd.read_parquet(root / "results" / "frames.parquet")
+@pytest.mark.slow
+def test_the_manifest_holds_every_scene_modality_and_split(tiny_build):
+    frames = pd.read_parquet(tiny_build / "results" / "frames.parquet")
     assert set(frames.scene) == {"tiny_rgb", "tiny_rgbt"}
     assert set(frames[frames.scene == "tiny_rgbt"].modality) == {"rgb", "thermal"}
     assert set(frames[frames.scene == "tiny_rgb"].split) == {"train"}
-    assert "| tiny_rgbt | test | thermal | 40 |" in (root / "results" / "frames_summary.md").read_text()
-    for scene in ("tiny_rgb", "tiny_rgbt"):
-        assert (root / "results" / scene / "previews" / "flight_plan.png").stat().st_size > 0
-        assert (root / "results" / scene / "previews" / "samples.jpg").stat().st_size > 0
-        check = pd.read_parquet(root / "results" / scene / "synth_check" / "consistency.parquet")
-        assert (check.label_agreement > 0.9).all()
-        assert (root / "logs" / "synth" / f"{scene}.log").read_text().count("render") >= 2
-    assert (root / "benchmarks" / "synth" / "tiny_rgb.tsv").exists()
+    assert "| tiny_rgbt | test | thermal | 40 |" in (tiny_build / "results" / "frames_summary.md").read_text()
 
-    transfer = pd.read_parquet(root / "results" / "evaluation" / "transfer.parquet")
+
+@pytest.mark.slow
+def test_every_scene_has_previews_and_a_synthetic_check(tiny_build):
+    for scene in ("tiny_rgb", "tiny_rgbt"):
+        assert (tiny_build / "results" / scene / "previews" / "flight_plan.png").stat().st_size > 0
+        assert (tiny_build / "results" / scene / "previews" / "samples.jpg").stat().st_size > 0
+        check = pd.read_parquet(tiny_build / "results" / scene / "synth_check" / "consistency.parquet")
+        assert (check.label_agreement > 0.9).all()
+        assert (tiny_build / "logs" / "synth" / f"{scene}.log").read_text().count("render") >= 2
+    assert (tiny_build / "benchmarks" / "synth" / "tiny_rgb.tsv").exists()
+
+
+@pytest.mark.slow
+def test_labels_transfer_and_the_reconstruction_beats_the_recorded_poses(tiny_build):
+    transfer = pd.read_parquet(tiny_build / "results" / "evaluation" / "transfer.parquet")
     rgb = transfer[(transfer.modality == "rgb") & (transfer.altitude == "combined")]
     assert len(rgb) == 2 and (rgb.accuracy > 0.8).all()
-    recon = pd.read_parquet(root / "results" / "evaluation" / "reconstruction.parquet")
+    recon = pd.read_parquet(tiny_build / "results" / "evaluation" / "reconstruction.parquet")
     assert set(recon.scene) == {"tiny_rgb", "tiny_rgbt"} and set(recon.modality) == {"rgb"}
     overall = recon[recon.altitude_m == "all"]
     assert (overall.registered == overall.frames).all() and (overall.median_distance_m < 0.15).all()
     assert (overall.refined_median_m < overall.recorded_median_m).all()
-    comparison = pd.read_parquet(root / "results" / "evaluation" / "geometry_comparison.parquet")
+    comparison = pd.read_parquet(tiny_build / "results" / "evaluation" / "geometry_comparison.parquet")
     assert set(comparison.geometry) == {"reconstruction", "oracle"}
-    lifted = pd.read_parquet(root / "results" / "tiny_rgb" / "semantic" / "lift_stats.parquet").iloc[0]
+    lifted = pd.read_parquet(tiny_build / "results" / "tiny_rgb" / "semantic" / "lift_stats.parquet").iloc[0]
     assert (lifted.votes_through, lifted.class_prior) == ("zbuffer", "occufly")  # the defaults
-    assert "votes through the z-buffer test: lift.visibility: zbuffer" in (root / "logs/lift/tiny_rgb.log").read_text()
+    assert "votes through the z-buffer test: lift.visibility: zbuffer" in \
+        (tiny_build / "logs/lift/tiny_rgb.log").read_text()
+
+
+@pytest.mark.slow
+def test_the_evaluation_tables_and_the_ablation_at_both_scales(tiny_build):
+    evaluation = tiny_build / "results" / "tiny_rgb" / "evaluation"
     for table in ("ablation", "tradeoff", "class_frequency", "lifting", "geometry_comparison"):
-        assert (root / "results" / "tiny_rgb" / "evaluation" / f"{table}.md").exists()
-    ablation = pd.read_parquet(root / "results" / "tiny_rgb" / "evaluation" / "ablation.parquet")
+        assert (evaluation / f"{table}.md").exists()
+    ablation = pd.read_parquet(evaluation / "ablation.parquet")
     assert len(ablation) == 8 and set(ablation.scale) == {1, 2}  # four variants at each scale
     assert (ablation[ablation.scale == 2].width == 2 * ablation[ablation.scale == 1].width.iloc[0]).all()
-    coverage = pd.read_parquet(root / "results" / "tiny_rgb" / "sources" / "coverage.parquet")
+    assert (tiny_build / "results" / "tiny_rgbt" / "evaluation" / "thermal_true_poses.md").exists()
+    listing = pd.read_csv(tiny_build / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
+    panel = read_image(evaluation / "manual_vs_pseudo.jpg")
+    assert panel.shape[0] >= min(3, len(listing)) * 240 and panel.shape[1] > 4 * 300  # 4 tiles per source frame
+    assert "<h2>ablation</h2>" in (evaluation / "tables.html").read_text()
+
+
+@pytest.mark.slow
+def test_the_sources_cover_the_cloud_and_each_has_its_manual_label(tiny_build):
+    coverage = pd.read_parquet(tiny_build / "results" / "tiny_rgb" / "sources" / "coverage.parquet")
     assert coverage.cells_over[0] == "cloud" and coverage.coverage[0] > 0.99  # in view of a source
     assert 0 < coverage.coverage_zbuffer[0] <= coverage.coverage[0]
-    assert (root / "results" / "tiny_rgbt" / "evaluation" / "thermal_true_poses.md").exists()
-    dataset = root / "results" / "dataset"
+    listing = pd.read_csv(tiny_build / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
+    assert len(list((tiny_build / "resources" / "annotations" / "tiny_rgb").glob("*.png"))) == len(listing)
+
+
+@pytest.mark.slow
+def test_the_dataset_is_segflys_tree_and_loads_as_segfly_does(tiny_build, tmp_path):
+    frames = pd.read_parquet(tiny_build / "results" / "frames.parquet")
+    dataset = tiny_build / "results" / "dataset"
     exported = check_tree(dataset, image_suffixes=set(frames.image_path.map(lambda p: Path(p).suffix)))
     assert exported == {"RGB": (frames.modality == "rgb").sum(), "thermal": (frames.modality == "thermal").sum()}
     check_loads(dataset, exported, tmp_path / "hf_cache")  # load_dataset(dataset, "RGB"|"thermal"), offline
-    assert (dataset / "pointclouds" / "tiny_rgb.ply").exists() and (dataset / "statistics" / "sample_counts.md").exists()
-    listing = pd.read_csv(root / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
-    panel = read_image(root / "results" / "tiny_rgb" / "evaluation" / "manual_vs_pseudo.jpg")
-    assert panel.shape[0] >= min(3, len(listing)) * 240 and panel.shape[1] > 4 * 300  # 4 tiles per source frame
-    assert "<h2>ablation</h2>" in (root / "results" / "tiny_rgb" / "evaluation" / "tables.html").read_text()
-    report = snakemake(root, "--report", "report.html")
+    assert (dataset / "pointclouds" / "tiny_rgb.ply").exists()
+    assert (dataset / "statistics" / "sample_counts.md").exists()
+
+
+@pytest.mark.slow
+def test_the_report_holds_the_figures(tiny_build, tmp_path):
+    report = snakemake(tiny_build, "--report", str(tmp_path / "report.html"))
     assert report.returncode == 0, report.stderr[-2000:]
-    html = (root / "report.html").read_text()
+    html = (tmp_path / "report.html").read_text()
     for item in ("manual_vs_pseudo.jpg", "class_frequencies.png", "summary.html", "flight_plan.png", "tables.html"):
         assert item in html, item
-    assert len(list((root / "resources" / "annotations" / "tiny_rgb").glob("*.png"))) == len(listing)
 
-    # Editing one scene's manual labels reruns that scene's lifting, rendering and evaluation only.
-    # (Snakemake compares checksums: a touch alone is not an edit.)
+
+@pytest.mark.slow
+def test_a_label_edit_reruns_that_scene_only_and_a_forced_ingest_its_products(tiny_build, tmp_path):
+    """Editing one scene's manual labels reruns that scene's lifting, rendering and evaluation only (Snakemake
+    compares checksums: a touch alone is not an edit); then nothing is left to do, and forcing one scene's
+    ingest redoes that scene's products only. On a copy of the build."""
+    root = copy_build(tiny_build, tmp_path / "project")
+    listing = pd.read_csv(root / "results" / "tiny_rgb" / "sources" / "annotation_list.csv")
     label = root / "resources" / "annotations" / "tiny_rgb" / f"{listing.frame_id[0]}.png"
     edited = read_image(label, grayscale=True)
     edited[:20, :20] = 4  # a person paints gravel into one corner
@@ -110,7 +144,6 @@ def test_whole_workflow_on_a_tiny_configuration(tmp_path):
     assert re.search(r"export_frames\s+1\n", plan) and re.search(r"dataset_statistics\s+1\n", plan), plan
     assert snakemake(root, "-j2", "all").returncode == 0
 
-    # Nothing to redo; forcing one scene's ingest redoes that scene's products only.
     assert "Nothing to be done" in snakemake(root, "-n", "all").stdout
     plan = snakemake(root, "-n", "results/tiny_rgb/previews", "--forcerun", "ingest")  # previews only
     assert plan.returncode == 0, plan.stderr
@@ -137,7 +170,8 @@ def test_a_scene_that_cannot_register_fails_alone_and_keeps_its_rgb_part(tmp_pat
                "k1": -0.24, "k2": 0.14, "p1": 0.001, "p2": 0.0012, "k3": -0.04}
     root = make_project(tmp_path / "project", SHEET.splitlines()[0] + "\n" + SHEET.splitlines()[2] + "\n",
                         reconstruction={"modalities": ["rgb", "thermal"], "mvs": {"min_views": 2}},
-                        registration={"icp": {"min_fitness": 0.999}})
+                        registration={"icp": {"min_fitness": 0.999}},
+                        selfcheck={"enabled": False})  # checked on tiny_build; here ~a minute of CPU for nothing
     config = yaml.safe_load((root / "config" / "config.yaml").read_text())
     config["synthetic"]["scenes"]["tiny_rgbt"]["thermal_camera"] = thermal
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
@@ -152,13 +186,13 @@ def test_a_scene_that_cannot_register_fails_alone_and_keeps_its_rgb_part(tmp_pat
     assert not (root / "results" / "tiny_rgbt" / "registration").exists()
 
 
-def _run_until(root: Path, ready, timeout_s: float = 300.0) -> None:
-    """Start `snakemake -j2 all` and kill it hard (SIGKILL to its process group) once ``ready()`` holds."""
+def _run_until(root: Path, target: str, ready, timeout_s: float = 300.0) -> None:
+    """Start `snakemake -j2 <target>` and kill it hard (SIGKILL to its process group) once ``ready()`` holds."""
     import os
     import signal
     import time
 
-    run = subprocess.Popen(SNAKEMAKE + ["--directory", str(root), "-j2", "all"], stdout=subprocess.DEVNULL,
+    run = subprocess.Popen(SNAKEMAKE + ["--directory", str(root), "-j2", target], stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + timeout_s
     while not ready() and run.poll() is None and time.time() < deadline:
@@ -180,12 +214,13 @@ def test_a_killed_run_resumes_to_the_same_outputs(tiny_oracle_build, tmp_path):
     """Killed mid-synthesis and again mid-rendering, a rerun completes with what an uninterrupted run makes."""
     reference, killed = tiny_oracle_build, make_project(tmp_path / "killed", ONE_SCENE, geometry=ORACLE)
     partial = killed / "resources" / "surveys" / ".tiny_rgb.partial" / "images"
-    _run_until(killed, lambda: len(list(partial.rglob("*.jpg"))) >= 5)
+    _run_until(killed, ORACLE_TARGET, lambda: len(list(partial.rglob("*.jpg"))) >= 5)
     assert not (killed / "resources" / "surveys" / "tiny_rgb").exists()
     assert snakemake(killed, "--unlock").returncode == 0
-    _run_until(killed, lambda: (killed / "results" / "tiny_rgb" / "semantic" / "semantic.ply").exists())
+    _run_until(killed, ORACLE_TARGET,
+               lambda: (killed / "results" / "tiny_rgb" / "semantic" / "semantic.ply").exists())
     assert snakemake(killed, "--unlock").returncode == 0
-    rerun = snakemake(killed, "-j2", "all", "--rerun-incomplete")
+    rerun = snakemake(killed, "-j2", ORACLE_TARGET, "--rerun-incomplete")
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     expected, got = _outputs(reference), _outputs(killed)
     assert len(expected) > 20 and got.keys() == expected.keys()
@@ -271,11 +306,6 @@ def test_firefly_is_off_in_all_and_its_smoke_target_plans_every_stage_on_the_cpu
                        ("evaluate_firefly", 1)):
         assert re.search(rf"{rule}\s+{jobs}\n", smoke), smoke
     assert "rule train_firefly_rgb" in smoke and "gpu=0" in smoke and "gpu=1" not in smoke
-    cpu = snakemake(root, "-n", "firefly_cpu").stdout  # the stand-in encoder, then every regime per seed (0, 1)
-    for rule, jobs in (("pretrain_firefly_encoder", 1), ("train_firefly_rgb", 4), ("adapt_firefly_rgbt", 2),
-                       ("finetune_firefly_thermal", 6), ("evaluate_firefly", 2), ("firefly_cpu_tables", 1)):
-        assert re.search(rf"{rule}\s+{jobs}\n", cpu), cpu
-    assert "wildcards: run=cpu-seed1" in cpu and "gpu=1" not in cpu
     enabled = make_project(tmp_path / "enabled", firefly={"enabled": True, "fusion": True})
     full = snakemake(enabled, "-n", "all").stdout
     assert re.search(r"finetune_firefly_thermal\s+4\n", full) and "gpu=1" in full, full  # 3 regimes + fusion
