@@ -306,6 +306,11 @@ def test_firefly_is_off_in_all_and_its_smoke_target_plans_every_stage_on_the_cpu
                        ("evaluate_firefly", 1)):
         assert re.search(rf"{rule}\s+{jobs}\n", smoke), smoke
     assert "rule train_firefly_rgb" in smoke and "gpu=0" in smoke and "gpu=1" not in smoke
+    cpu = snakemake(root, "-n", "firefly_cpu").stdout  # the stand-in encoder, then every regime per seed (0, 1)
+    for rule, jobs in (("pretrain_firefly_encoder", 1), ("train_firefly_rgb", 4), ("adapt_firefly_rgbt", 2),
+                       ("finetune_firefly_thermal", 6), ("evaluate_firefly", 2), ("firefly_cpu_tables", 1)):
+        assert re.search(rf"{rule}\s+{jobs}\n", cpu), cpu
+    assert "wildcards: run=cpu-seed1" in cpu and "gpu=1" not in cpu
     enabled = make_project(tmp_path / "enabled", firefly={"enabled": True, "fusion": True})
     full = snakemake(enabled, "-n", "all").stdout
     assert re.search(r"finetune_firefly_thermal\s+4\n", full) and "gpu=1" in full, full  # 3 regimes + fusion
