@@ -52,7 +52,7 @@ def dji_names(recorded: pd.DataFrame, start: datetime = START) -> pd.DataFrame:
     RGB frame and its thermal twin) shares a number; flights (altitudes) follow each other."""
     rows, number, offset = [], 0, 0.0
     rgb = recorded[recorded.modality == "rgb"]
-    for flight, (alt, group) in enumerate(rgb.groupby("altitude_m", sort=True), start=1):
+    for flight, (_, group) in enumerate(rgb.groupby("altitude_m", sort=True), start=1):
         began = start + timedelta(seconds=offset)
         folder = f"DJI_{began:%Y%m%d%H%M}_{flight:03d}"
         for row in group.itertuples(index=False):
