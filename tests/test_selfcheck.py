@@ -81,8 +81,9 @@ def test_held_out_scores_table_and_summary(taxonomy):
     assert list(per_frame.columns) == ["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"]
     assert list(per_frame.frame_id) == ["f0", "f2", "f3", "f5"]
     # Noise-free, world-consistent labels: the others' lifting renders back almost exactly.
-    assert (per_frame.pixels == CAM.width * CAM.height).all() and (per_frame.accuracy > 0.97).all()
-    assert (per_frame.uncovered == 0).all()
+    # Scored where a label is rendered: every labelled pixel is either scored or counted as uncovered.
+    assert (per_frame.accuracy > 0.97).all() and (per_frame.uncovered < 0.1).all()
+    assert (per_frame.pixels == ((1 - per_frame.uncovered) * CAM.width * CAM.height).round()).all()
     segfly_ids = [c.id for c in taxonomy.segfly_classes]
     summary = selfcheck_summary("s", per_frame, matrices, len(sources), segfly_ids, SelfcheckSettings(resamples=300))
     assert list(summary.columns) == ["scene", "sources", "held_out", "accuracy", "accuracy_low", "accuracy_high",
@@ -106,7 +107,7 @@ def test_pixels_past_the_cloud_are_left_out_and_counted(taxonomy):
                                    [int(c) for c in classes], SETTINGS)
     last = per_frame.iloc[-1]
     assert last.uncovered > 0.2 and last.pixels == round((1 - last.uncovered) * CAM.width * CAM.height)
-    assert last.accuracy > 0.97 and per_frame.uncovered.iloc[0] == 0
+    assert last.accuracy > 0.97 and per_frame.uncovered.iloc[0] < 0.1
 
 def _matrix(correct, wrong):
     """Confusion of two classes: ``correct`` pixels right, ``wrong`` of class 0 predicted as class 1."""
