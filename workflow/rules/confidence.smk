@@ -2,14 +2,6 @@
 # render_labels from config/confidence.yaml; scored here on the synthetic scenes, and refitted on demand.
 
 
-def confidence_samples():
-    return [
-        f"results/{scene}/confidence/samples_{modality}.parquet"
-        for scene in SYNTHETIC.index
-        for modality in scene_layout(scene)[0]
-    ]
-
-
 rule confidence_samples:
     """Features and correctness of sampled labelled pixels of one synthetic scene and modality (the fit's data):
     frames spread over the non-source ones, rendered with the renderer's trace."""
@@ -45,7 +37,11 @@ rule confidence_fit:
     comparison of feature groups it was chosen by (fit.md); copy it over config/confidence.yaml to use it.
     Not part of `all`: `snakemake confidence_fit`."""
     input:
-        confidence_samples(),
+        [
+            f"results/{scene}/confidence/samples_{modality}.parquet"
+            for scene in SYNTHETIC.index
+            for modality in scene_layout(scene)[0]
+        ],
     output:
         table="results/confidence/confidence.yaml",
         comparison="results/confidence/fit.md",
