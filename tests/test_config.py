@@ -31,6 +31,7 @@ SECTIONS = [
     ("reconstruction.mvs", "segfly.recon.mvs_cpu.MvsSettings", set(), set()),
     ("registration.icp", "segfly.register.icp.IcpSettings", set(), set()),
     ("reconstruction.gates", "segfly.recon.gates.GateSettings", set(), set()),
+    ("registration.warp_sweep", "segfly.register.warp_sweep.SweepSettings", set(), set()),
     ("semantic.clouds.*", "segfly.classified.CloudSource", set(), {"manual_labels"}),
     ("semantic.clouds.*.icp", "segfly.register.icp.IcpSettings", set(), set()),
     ("lift", "segfly.lift.LiftSettings", set(), {"class_prior"}),
