@@ -156,7 +156,9 @@ semantic:
 
 # 3D -> 2D rendering per modality: any field of segfly.render.semantic.RenderSettings, in pixels.
 # Left out, window and splat radius are the paper's (RGB 9x9, r=3 at 5472 px wide; thermal 5x5,
-# r=1 at 640 px) scaled to the frame's width; tau 0.2 m, fill k=5, final k 9 (RGB) / 13 (thermal).
+# r=1 at 640 px) scaled to the frame's width; tau 0.2 m, fill k=5, final k 25 (RGB) / 15 (thermal);
+# max_fill_px 1/8 of the width (farther from any label a pixel is outside the scene and stays 0).
+# A classified cloud's reference renders (classified_labels) fill no farther than 1% of the width.
 render:
   rgb: {}
   thermal: {}

@@ -464,8 +464,9 @@ $defs:
   render:
     type: object
     description: >-
-      fields of segfly.render.semantic.RenderSettings, in pixels; left out, window, splat radius and final k
-      are the paper's scaled to the frame's width (RenderSettings.for_modality)
+      fields of segfly.render.semantic.RenderSettings, in pixels; left out, window and splat radius are the
+      paper's scaled to the frame's width, max_fill_px 1/8 of the width, final k 25 (RGB) / 15 (thermal)
+      (RenderSettings.for_modality)
     properties:
       occlusion: {type: boolean,
                   description: 'stage 2: drop a pixel when another class within the window is nearer by more than tau'}
@@ -477,7 +478,8 @@ $defs:
       fill_k: {type: integer, minimum: 1, description: labelled neighbours of the depth-guided fill}
       final_k: {type: integer, minimum: 1, description: neighbours of the final kNN majority}
       max_fill_px: {type: integer, minimum: 1,
-                    description: pixels farther than this from a labelled one stay unlabelled}
+                    description: 'pixels farther than this from a labelled one stay unlabelled (outside the scene);
+                      left out, 1/8 of the frame width; not applied to classified-cloud reference renders'}
     additionalProperties: false
   sfm:
     type: object
