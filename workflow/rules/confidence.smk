@@ -60,7 +60,7 @@ rule confidence_evaluation:
         frames=expand("results/{scene}/frames.parquet", scene=SYNTHETIC.index),
         listings=expand("results/{scene}/sources/annotation_list.parquet", scene=SYNTHETIC.index),
         rendered=[t for scene in SYNTHETIC.index for t in rendered_targets(type("W", (), {"scene": scene}))],
-        table=config["confidence"]["table"],
+        table=CONFIDENCE_TABLE,
     output:
         calibration="results/evaluation/confidence_calibration.parquet",
         reliability="results/evaluation/confidence_reliability.parquet",

@@ -1,5 +1,12 @@
 # Paper step 3, 3D to 2D: the semantic cloud rendered into every frame as its pseudo label.
 
+# The confidence model (segfly.confidence): the project's confidence.table, else the one shipped with segfly.
+CONFIDENCE_TABLE = (
+    config["confidence"]["table"]
+    if os.path.exists(config["confidence"]["table"])
+    else os.path.join(workflow.basedir, "config", "confidence.yaml")
+)
+
 
 rule render_labels:
     """Pseudo labels of every frame of one scene, modality and altitude, and their confidence maps
@@ -9,7 +16,7 @@ rule render_labels:
         cloud=semantic_cloud,
         poses=view_geometry("poses"),
         cameras=view_geometry("cameras"),
-        confidence=config["confidence"]["table"],
+        confidence=CONFIDENCE_TABLE,
     output:
         directory("results/{scene}/labels/{modality}/{alt}m"),
     params:
