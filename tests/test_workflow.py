@@ -322,7 +322,8 @@ def test_the_rendering_ablation_beyond_all_is_its_own_target(tmp_path):
     root = make_project(tmp_path / "project", evaluation={"ablation_scales": [1], "ablation_target_scales": [1, 3]})
     plan = snakemake(root, "-n", "all")
     assert plan.returncode == 0, plan.stderr
-    assert re.search(r"\nevaluate_scene\s+2\n", plan.stdout) and "rendering_ablation" not in plan.stdout
+    # No rendering_ablation job in the plan (the test's own folder name holds the word, so match job lines).
+    assert re.search(r"\nevaluate_scene\s+2\n", plan.stdout) and not re.search(r"\nrendering_ablation", plan.stdout)
     plan = snakemake(root, "-n", "rendering_ablation").stdout
     assert re.search(r"\nrendering_ablation_scene\s+2\n", plan), plan
     assert "output: results/tiny_rgb/ablation\n" in plan and "log: logs/ablation/tiny_rgb.log" in plan

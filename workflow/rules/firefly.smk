@@ -146,6 +146,8 @@ rule firefly_cpu_tables:
         report("results/firefly/cpu/tables.md", category="Firefly"),
     params:
         seeds=FIREFLY_CPU_SEEDS,
+    conda:
+        FIREFLY_ENV
     log:
         "logs/firefly/cpu/tables.log",
     script:
