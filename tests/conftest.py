@@ -16,8 +16,9 @@ REPO = Path(__file__).resolve().parents[1]
 # The workflow tests' tiny configuration (.test/, runnable by hand); TINY is its generator world: a small
 # world flown once at 40 m with small cameras (keeps the suite fast; same code paths).
 TEST_CONFIG = REPO / ".test" / "config"
-TINY = {k: v for k, v in yaml.safe_load((TEST_CONFIG / "config.yaml").read_text())["synthetic"].items()
-        if k != "scenes"}
+TINY = {
+    k: v for k, v in yaml.safe_load((TEST_CONFIG / "config.yaml").read_text())["synthetic"].items() if k != "scenes"
+}
 
 
 def tiny_config(**overrides) -> SynthConfig:
@@ -49,6 +50,7 @@ def tiny_build(tmp_path_factory) -> Path:
     """.test's configuration built whole (`snakemake -j2 all`: two synthetic scenes, reconstructed), once for the
     suite: the workflow tests each read one promise from it; a test that reruns a step copies it (copy_build)."""
     from test_workflow import make_project, snakemake
+
     root = make_project(tmp_path_factory.mktemp("tiny") / "built")
     run = snakemake(root, "-j2", "all")
     assert run.returncode == 0, run.stderr[-3000:]
@@ -61,6 +63,7 @@ def tiny_oracle_build(tmp_path_factory) -> Path:
     previews, evaluation and self-check of `all`, which tiny_build has), once for the suite: the reference of the
     kill-and-resume test and the starting point of the fault tests. Copy it, never change it."""
     from test_workflow import ONE_SCENE, ORACLE, ORACLE_TARGET, make_project, snakemake
+
     root = make_project(tmp_path_factory.mktemp("tiny_oracle") / "built", ONE_SCENE, geometry=ORACLE)
     run = snakemake(root, "-j2", ORACLE_TARGET)
     assert run.returncode == 0, run.stderr[-3000:]

@@ -17,7 +17,7 @@ import datasets  # noqa: E402
 # SegFly/<RGB|thermal>/<scene>/<alt>m/ holds exactly these (README listing); thermal adds RGB_aligned/.
 LEAF = {"images", "labels", "metadata.csv"}
 COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "modality"]
-OURS_AT_ROOT = {"README.md", "pointclouds", "statistics"}   # documented additions (README, layout.py)
+OURS_AT_ROOT = {"README.md", "pointclouds", "statistics"}  # documented additions (README, layout.py)
 OURS_PER_MODALITY = {"metadata.parquet"}
 OURS_PER_FOLDER = {"confidence"}  # <alt>m/confidence/<frame>.png, named in metadata.csv's last column (ours)
 OUR_COLUMNS = ["confidence"]
@@ -38,7 +38,8 @@ def check_tree(root: Path, image_suffixes: set[str]) -> dict[str, int]:
             aligned = modality == "thermal" and (table.RGB_aligned != "").all()
             confident = (table.confidence != "").any()
             assert {p.name for p in altitude.iterdir()} == LEAF | ({"RGB_aligned"} if aligned else set()) | (
-                OURS_PER_FOLDER if confident else set()), altitude
+                OURS_PER_FOLDER if confident else set()
+            ), altitude
             assert list(table.columns) == COLUMNS + OUR_COLUMNS  # SegFly's as they are, ours after them
             assert set(table.scene) == {altitude.parent.name} and set(table.altitude) == {altitude.name}
             assert set(table.modality) == {modality}
@@ -67,11 +68,17 @@ def check_loads(root: Path, frames: dict[str, int], cache: Path) -> None:
     image = datasets.Image()
     for config, count in frames.items():
         data = load(root, config, cache / config)
-        assert data.features == datasets.Features({"image": image, "label": image, "RGB_aligned": image,
-                                                   "scene": datasets.Value("string"),
-                                                   "altitude": datasets.Value("string"),
-                                                   "modality": datasets.Value("string"),
-                                                   "confidence": image})
+        assert data.features == datasets.Features(
+            {
+                "image": image,
+                "label": image,
+                "RGB_aligned": image,
+                "scene": datasets.Value("string"),
+                "altitude": datasets.Value("string"),
+                "modality": datasets.Value("string"),
+                "confidence": image,
+            }
+        )
         assert len(data) == count
         rows = {}
         for path in (root / config).glob("*/*/metadata.csv"):

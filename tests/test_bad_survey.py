@@ -57,7 +57,7 @@ def first_rgb(survey):
 def test_truncated_jpeg_is_refused(survey_copy, tmp_path, capsys, decode):
     path = survey_copy / first_rgb(survey_copy).image
     data = path.read_bytes()
-    path.write_bytes(data[:len(data) // 2])  # libjpeg decodes this with a warning only
+    path.write_bytes(data[: len(data) // 2])  # libjpeg decodes this with a warning only
     refused(survey_copy, tmp_path, capsys, path, "JPEG is cut short (no end-of-image marker)", decode=decode)
 
 
@@ -70,7 +70,7 @@ def test_sound_survey_passes_when_decoding(tiny_survey, tmp_path):
 def test_truncated_jpeg_with_its_end_marker_fails_to_decode(survey_copy, tmp_path, capsys):
     path = survey_copy / first_rgb(survey_copy).image
     data = path.read_bytes()
-    path.write_bytes(data[:len(data) // 2] + b"\xff\xd9")
+    path.write_bytes(data[: len(data) // 2] + b"\xff\xd9")
     refused(survey_copy, tmp_path, capsys, path, "cannot read image", decode=True)
 
 
@@ -81,12 +81,15 @@ def test_truncated_png_is_refused(survey_copy, tmp_path, capsys):
     refused(survey_copy, tmp_path, capsys, path, "cannot read image")
 
 
-@pytest.mark.parametrize("image, problem", [
-    ("../elsewhere/x.jpg", "leaves the survey folder"),
-    ("images/rgb/../../../x.jpg", "leaves the survey folder"),
-    ("/etc/passwd", "leaves the survey folder"),
-    ("truth/labels/x.png", "is not under images/"),
-])
+@pytest.mark.parametrize(
+    "image, problem",
+    [
+        ("../elsewhere/x.jpg", "leaves the survey folder"),
+        ("images/rgb/../../../x.jpg", "leaves the survey folder"),
+        ("/etc/passwd", "leaves the survey folder"),
+        ("truth/labels/x.png", "is not under images/"),
+    ],
+)
 def test_image_path_outside_the_survey_is_refused(survey_copy, tmp_path, capsys, image, problem):
     frame = edit_poses(survey_copy, image=(3, image)).frame_id[3]
     refused(survey_copy, tmp_path, capsys, f"poses.csv line 5 ({frame}): image path {image!r} {problem}")
@@ -103,14 +106,17 @@ def test_symlinked_image_inside_the_survey_is_followed(survey_copy, tmp_path):
 
 
 # --------------------------------------------------------------------------- geometry
-@pytest.mark.parametrize("key, value, problem", [
-    ("fx", "0.0", "fx 0.0 must be positive (focal length in pixels)"),
-    ("fy", "-243.0", "fy -243.0 must be positive"),
-    ("width", "0", "width 0 must be a positive whole number of pixels"),
-    ("height", "240.5", "height 240.5 must be a positive whole number"),
-    ("k1", ".nan", "k1 nan is not a finite number"),
-    ("cx", "left", "cx 'left' is not a finite number"),
-])
+@pytest.mark.parametrize(
+    "key, value, problem",
+    [
+        ("fx", "0.0", "fx 0.0 must be positive (focal length in pixels)"),
+        ("fy", "-243.0", "fy -243.0 must be positive"),
+        ("width", "0", "width 0 must be a positive whole number of pixels"),
+        ("height", "240.5", "height 240.5 must be a positive whole number"),
+        ("k1", ".nan", "k1 nan is not a finite number"),
+        ("cx", "left", "cx 'left' is not a finite number"),
+    ],
+)
 def test_impossible_intrinsics_are_refused(survey_copy, tmp_path, capsys, key, value, problem):
     path = survey_copy / "cameras.yaml"
     lines = path.read_text().splitlines()
@@ -125,8 +131,14 @@ def test_non_unit_quaternion_is_refused(survey_copy, tmp_path, capsys):
     poses = pd.read_csv(survey_copy / "poses.csv")
     q = poses.loc[2, ["qw", "qx", "qy", "qz"]].to_numpy(float) * 2
     edit_poses(survey_copy, **{c: (2, str(float(v))) for c, v in zip(["qw", "qx", "qy", "qz"], q)})
-    refused(survey_copy, tmp_path, capsys, f"line 4 ({poses.frame_id[2]}): quaternion", "has norm 2,",
-            "check the values and the column order qw,qx,qy,qz")
+    refused(
+        survey_copy,
+        tmp_path,
+        capsys,
+        f"line 4 ({poses.frame_id[2]}): quaternion",
+        "has norm 2,",
+        "check the values and the column order qw,qx,qy,qz",
+    )
 
 
 def test_nearly_unit_quaternion_is_stored_normalised(survey_copy, taxonomy):
@@ -137,11 +149,14 @@ def test_nearly_unit_quaternion_is_stored_normalised(survey_copy, taxonomy):
     np.testing.assert_allclose(np.linalg.norm(frames[["qw", "qx", "qy", "qz"]].to_numpy(), axis=1), 1.0, atol=1e-12)
 
 
-@pytest.mark.parametrize("value, problems", [
-    ("nonsense", ["qx 'nonsense' is not a finite number"]),
-    ("", ["qx is empty"]),
-    ("inf", ["qx inf is not a finite number"]),
-])
+@pytest.mark.parametrize(
+    "value, problems",
+    [
+        ("nonsense", ["qx 'nonsense' is not a finite number"]),
+        ("", ["qx is empty"]),
+        ("inf", ["qx inf is not a finite number"]),
+    ],
+)
 def test_one_bad_cell_names_its_row_and_column_only(survey_copy, tmp_path, capsys, value, problems):
     frame = edit_poses(survey_copy, qx=(4, value)).frame_id[4]
     message = refused(survey_copy, tmp_path, capsys, *[f"poses.csv line 6 ({frame}): {p}" for p in problems])
@@ -157,24 +172,32 @@ def test_altitude_contradicting_its_folder_is_refused(survey_copy, tmp_path, cap
 def test_non_integer_altitude_is_refused_not_cut(survey_copy, tmp_path, capsys):
     row = first_rgb(survey_copy)
     edit_poses(survey_copy, altitude_m=(0, "40.7"))
-    refused(survey_copy, tmp_path, capsys, f"line 2 ({row.frame_id}): altitude_m 40.7 must be a positive whole number "
-            "of metres")
+    refused(
+        survey_copy,
+        tmp_path,
+        capsys,
+        f"line 2 ({row.frame_id}): altitude_m 40.7 must be a positive whole number of metres",
+    )
 
 
 def test_modality_contradicting_its_folder_is_refused(survey_copy, tmp_path, capsys):
     row = first_rgb(survey_copy)
     edit_poses(survey_copy, modality=(0, "thermal"))
-    refused(survey_copy, tmp_path, capsys,
-            f"({row.frame_id}): modality thermal contradicts its image folder images/rgb/")
+    refused(
+        survey_copy, tmp_path, capsys, f"({row.frame_id}): modality thermal contradicts its image folder images/rgb/"
+    )
 
 
 # --------------------------------------------------------------------------- tables
-@pytest.mark.parametrize("text, problem", [
-    ("- rgb\n- thermal\n", "must map camera ids to calibrations"),
-    ("3\n", "must map camera ids to calibrations"),
-    ("rgb: 5\nthermal: 6\n", "camera rgb: must be a mapping of width, height, fx, fy, cx, cy"),
-    ("", "file is empty"),
-])
+@pytest.mark.parametrize(
+    "text, problem",
+    [
+        ("- rgb\n- thermal\n", "must map camera ids to calibrations"),
+        ("3\n", "must map camera ids to calibrations"),
+        ("rgb: 5\nthermal: 6\n", "camera rgb: must be a mapping of width, height, fx, fy, cx, cy"),
+        ("", "file is empty"),
+    ],
+)
 def test_cameras_yaml_of_the_wrong_shape_is_refused(survey_copy, tmp_path, capsys, text, problem):
     (survey_copy / "cameras.yaml").write_text(text)
     refused(survey_copy, tmp_path, capsys, f"{survey_copy / 'cameras.yaml'}: ", problem)
@@ -190,8 +213,13 @@ def test_malformed_yaml_names_the_file_and_line(survey_copy, tmp_path, capsys, n
 
 def test_empty_poses_csv_names_the_expected_columns(survey_copy, tmp_path, capsys):
     (survey_copy / "poses.csv").write_text("")
-    refused(survey_copy, tmp_path, capsys, f"{survey_copy / 'poses.csv'}: file is empty; expected a header line with "
-            "the columns frame_id,modality,altitude_m,image,camera_id,timestamp_s,qw,qx,qy,qz,tx,ty,tz")
+    refused(
+        survey_copy,
+        tmp_path,
+        capsys,
+        f"{survey_copy / 'poses.csv'}: file is empty; expected a header line with "
+        "the columns frame_id,modality,altitude_m,image,camera_id,timestamp_s,qw,qx,qy,qz,tx,ty,tz",
+    )
 
 
 def test_ragged_poses_csv_names_the_line(survey_copy, tmp_path, capsys):
@@ -211,6 +239,7 @@ def test_poses_csv_without_rows_is_refused(survey_copy, tmp_path, capsys):
 # --------------------------------------------------------------------------- manual labels
 def _taxonomy():
     from segfly.taxonomy import Taxonomy
+
     return Taxonomy.load(TAXONOMY)
 
 
@@ -264,20 +293,28 @@ def test_colour_label_previews_as_its_ids(survey_copy, taxonomy, tmp_path):
     write_image(survey_copy / "labels" / f"{row.frame_id}.png", taxonomy.colorize(ids))
     frames = scene_manifest("s", survey_copy, taxonomy, "train")
     assert label_previews(frames, taxonomy, tmp_path / "previews") == 1
-    np.testing.assert_array_equal(read_image(tmp_path / "previews" / "labels" / f"{row.frame_id}.png"),
-                                  taxonomy.colorize(ids))
+    np.testing.assert_array_equal(
+        read_image(tmp_path / "previews" / "labels" / f"{row.frame_id}.png"), taxonomy.colorize(ids)
+    )
 
 
 def test_unknown_colours_are_named_with_their_pixel_counts(survey_copy, tmp_path, capsys, taxonomy):
     row = first_rgb(survey_copy)
     colours = taxonomy.colorize(np.full((240, 320), 6, np.uint8))
-    colours[:10, :10] = (1, 2, 3)       # 100 px
-    colours[-1, :7] = (250, 251, 252)   # 7 px: an anti-aliased edge
+    colours[:10, :10] = (1, 2, 3)  # 100 px
+    colours[-1, :7] = (250, 251, 252)  # 7 px: an anti-aliased edge
     path = survey_copy / "labels" / f"{row.frame_id}.png"
     path.parent.mkdir()
     write_image(path, colours)
-    refused(survey_copy, tmp_path, capsys, path, "2 colour(s) not in the taxonomy's palette",
-            "(1, 2, 3) in 100 px, (250, 251, 252) in 7 px", "no anti-aliasing or blending")
+    refused(
+        survey_copy,
+        tmp_path,
+        capsys,
+        path,
+        "2 colour(s) not in the taxonomy's palette",
+        "(1, 2, 3) in 100 px, (250, 251, 252) in 7 px",
+        "no anti-aliasing or blending",
+    )
 
 
 def test_unknown_palette_entries_are_named_with_their_pixel_counts(tmp_path, taxonomy):

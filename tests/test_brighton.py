@@ -28,15 +28,24 @@ def test_brighton_beach_reconstructs_like_opendronemap(tmp_path, taxonomy):
     ingest_folder(images, tmp_path / "survey", "brighton")
     frames = scene_manifest("brighton", tmp_path / "survey", taxonomy, "test")
     out = tmp_path / "results"
-    report = write_sparse(frames, load_cameras(tmp_path / "survey" / "cameras.yaml"), "rgb", out / "sparse",
-                          out / "work" / "sfm", BRIGHTON_SFM, threads=2, accuracy=pose_accuracy(tmp_path / "survey"))
+    report = write_sparse(
+        frames,
+        load_cameras(tmp_path / "survey" / "cameras.yaml"),
+        "rgb",
+        out / "sparse",
+        out / "work" / "sfm",
+        BRIGHTON_SFM,
+        threads=2,
+        accuracy=pose_accuracy(tmp_path / "survey"),
+    )
     assert report.registered.all() and len(report) == 18
     report_md = (out / "sparse" / "report.md").read_text()
     assert "SfM start: incremental (auto: the survey states gnss poses within 3 m" in report_md
     residuals = camera_residuals(frames, out / "sparse" / "poses.parquet")
-    assert np.median(residuals) < 1.0   # camera centres vs GPS after a similarity fit
-    dense.write_dense(frames, out / "sparse", "rgb", out / "dense", out / "work", "cpu",
-                      mvs_cpu.MvsSettings(scale=0.5), threads=2)
+    assert np.median(residuals) < 1.0  # camera centres vs GPS after a similarity fit
+    dense.write_dense(
+        frames, out / "sparse", "rgb", out / "dense", out / "work", "cpu", mvs_cpu.MvsSettings(scale=0.5), threads=2
+    )
     from segfly.cloud import read_ply
 
     figures = compare_clouds(read_ply(out / "dense" / "points.ply")["xyz"], read_cloud(BRIGHTON / "model.laz"))

@@ -31,15 +31,21 @@ def random_camera(rng, strong=False) -> Camera:
         h = int(w * rng.uniform(0.56, 0.8))
         f = rng.uniform(0.8, 1.2) * w  # up to about 64 degrees horizontal field of view
         k1 = rng.uniform(-0.45, -0.2) if strong else rng.uniform(-0.25, 0.1)
-        dist = (k1, rng.uniform(-0.05, 0.15), rng.uniform(-2e-3, 2e-3), rng.uniform(-2e-3, 2e-3),
-                rng.uniform(-0.05, 0.02))
+        dist = (
+            k1,
+            rng.uniform(-0.05, 0.15),
+            rng.uniform(-2e-3, 2e-3),
+            rng.uniform(-2e-3, 2e-3),
+            rng.uniform(-0.05, 0.02),
+        )
         corner = np.hypot(w / 2 + 20, h / 2 + 20) / f  # distorted radius of the farthest pixel
         r = np.linspace(0, 3, 3001)
         r_d = r * (1 + dist[0] * r**2 + dist[1] * r**4 + dist[4] * r**6)
         fold = np.argmax(np.diff(r_d) <= 0) if np.any(np.diff(r_d) <= 0) else len(r) - 1
         if r_d[fold] > 1.05 * corner:
-            return Camera(w, h, f, f * rng.uniform(0.98, 1.02), w / 2 + rng.uniform(-20, 20),
-                          h / 2 + rng.uniform(-20, 20), dist)
+            return Camera(
+                w, h, f, f * rng.uniform(0.98, 1.02), w / 2 + rng.uniform(-20, 20), h / 2 + rng.uniform(-20, 20), dist
+            )
 
 
 def random_pose(rng) -> Pose:
@@ -221,4 +227,6 @@ def test_similarity_fit_recovers_a_known_similarity_and_moves_poses():
     point = np.array([[0.5, 1.0, 0.0]])
     before, moved = pose.transform(point), fit.move(pose).transform(fit.apply(point))
     assert np.allclose(moved[:, :2] / moved[:, 2:], before[:, :2] / before[:, 2:])
-    assert pose_error(fit.move(pose), pose)[0] == pytest.approx(np.linalg.norm(fit.apply(pose.center[None])[0] - pose.center))
+    assert pose_error(fit.move(pose), pose)[0] == pytest.approx(
+        np.linalg.norm(fit.apply(pose.center[None])[0] - pose.center)
+    )

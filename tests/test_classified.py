@@ -26,10 +26,20 @@ from segfly.classified import (
 from segfly.cloud import read_ply, write_ply
 from segfly.geodesy import EnuFrame
 
-ORIGIN = EnuFrame(46.842607, -91.994560, 198.3)   # Brighton's survey origin (UTM zone 15N)
-SURVEY_META = {"world_frame": {"type": "ENU", **{f"origin_{k}": v for k, v in
-                               (("latitude_deg", ORIGIN.latitude), ("longitude_deg", ORIGIN.longitude),
-                                ("height_m", ORIGIN.height_m))}}}
+ORIGIN = EnuFrame(46.842607, -91.994560, 198.3)  # Brighton's survey origin (UTM zone 15N)
+SURVEY_META = {
+    "world_frame": {
+        "type": "ENU",
+        **{
+            f"origin_{k}": v
+            for k, v in (
+                ("latitude_deg", ORIGIN.latitude),
+                ("longitude_deg", ORIGIN.longitude),
+                ("height_m", ORIGIN.height_m),
+            )
+        },
+    }
+}
 BRIGHTON_CLASSES = {2: "dirt", 3: "vegetation", 6: "building"}
 
 
@@ -56,8 +66,16 @@ def terrain(step=0.25, size=40.0, seed=0):
 
 
 def test_las_classes_map_to_the_taxonomy_and_unmapped_codes_are_named(tmp_path, taxonomy, caplog):
-    xyz = np.array([[10.0, 20.0, 1.0], [10.5, 20.0, 1.2], [11.0, 21.0, 3.5], [12.0, 22.0, 6.0], [9.0, 19.0, 0.9],
-                    [9.5, 19.5, 12.0]])
+    xyz = np.array(
+        [
+            [10.0, 20.0, 1.0],
+            [10.5, 20.0, 1.2],
+            [11.0, 21.0, 3.5],
+            [12.0, 22.0, 6.0],
+            [9.0, 19.0, 0.9],
+            [9.5, 19.5, 12.0],
+        ]
+    )
     path = write_las(tmp_path / "c.laz", xyz, [2, 2, 3, 6, 0, 7])
     cloud = read_classified(path)
     assert cloud.crs is None and list(cloud.codes) == [2, 2, 3, 6, 0, 7]
@@ -68,8 +86,11 @@ def test_las_classes_map_to_the_taxonomy_and_unmapped_codes_are_named(tmp_path, 
     assert list(labels) == ids and labels.dtype == np.uint8
     assert unmapped == {0: 1, 7: 1}
     assert f"{path}: class codes not in the class table become unlabeled (0): 0: 1 points, 7: 1 points" in caplog.text
-    with pytest.raises(ClassifiedCloudError, match=r"c\.laz: the class table maps code 2 to 'ground', which is not "
-                                                   r"a class of .*taxonomy\.yaml"):
+    with pytest.raises(
+        ClassifiedCloudError,
+        match=r"c\.laz: the class table maps code 2 to 'ground', which is not "
+        r"a class of .*taxonomy\.yaml",
+    ):
         map_classes(cloud.codes, {2: "ground"}, taxonomy, str(path))
 
 
@@ -96,45 +117,52 @@ def test_utm_points_land_where_grid_convergence_and_scale_factor_put_them(tmp_pa
     e0, n0 = utm(ORIGIN.longitude, ORIGIN.latitude)
     factors = utm.get_factors(ORIGIN.longitude, ORIGIN.latitude)
     d = np.array([[0.0, 0.0, 0.0], [60.0, 0.0, 0.0], [0.0, -60.0, 5.0], [45.0, 40.0, -30.0]])
-    offset = (e0 - 100.0, n0 - 200.0, 0.0)   # a cloud kept in local coordinates (Brighton's is)
+    offset = (e0 - 100.0, n0 - 200.0, 0.0)  # a cloud kept in local coordinates (Brighton's is)
     local = np.c_[d[:, 0] + 100.0, d[:, 1] + 200.0, ORIGIN.height_m + d[:, 2]]
     path = write_las(tmp_path / "utm.laz", local, [2] * len(d))
     world = to_world(read_classified(path), CloudSource(str(path), {}, crs="EPSG:32615", offset=offset), ORIGIN)
-    gamma = np.radians(factors.meridian_convergence)   # east of the central meridian: grid north is east of true
-    turn = np.array([[np.cos(gamma), np.sin(gamma)], [-np.sin(gamma), np.cos(gamma)]])   # by -gamma
+    gamma = np.radians(factors.meridian_convergence)  # east of the central meridian: grid north is east of true
+    turn = np.array([[np.cos(gamma), np.sin(gamma)], [-np.sin(gamma), np.cos(gamma)]])  # by -gamma
     expected_en = d[:, :2] @ turn.T / factors.meridional_scale * (1 + ORIGIN.height_m / 6.37e6)
     np.testing.assert_allclose(world[:, :2], expected_en, atol=0.001)
-    drop = np.hypot(*d[:, :2].T) ** 2 / (2 * 6.37e6)   # the ENU plane rises off the curved surface
+    drop = np.hypot(*d[:, :2].T) ** 2 / (2 * 6.37e6)  # the ENU plane rises off the curved surface
     np.testing.assert_allclose(world[:, 2], d[:, 2] - drop, atol=0.005)
     # the header's CRS is used when config gives none, and gives the same points
-    with_crs = write_las(tmp_path / "crs.laz", local + np.array([e0 - 100.0, n0 - 200.0, 0.0]), [2] * len(d),
-                         "EPSG:32615")
-    np.testing.assert_allclose(to_world(read_classified(with_crs), CloudSource(str(with_crs), {}), ORIGIN),
-                               world, atol=0.002)
+    with_crs = write_las(
+        tmp_path / "crs.laz", local + np.array([e0 - 100.0, n0 - 200.0, 0.0]), [2] * len(d), "EPSG:32615"
+    )
+    np.testing.assert_allclose(
+        to_world(read_classified(with_crs), CloudSource(str(with_crs), {}), ORIGIN), world, atol=0.002
+    )
 
 
 def test_a_cloud_without_a_crs_is_refused_naming_the_file(tmp_path):
     path = write_las(tmp_path / "local.laz", np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]), [2, 2])
-    with pytest.raises(ClassifiedCloudError, match=r"local\.laz: no CRS: the file's header has none and config "
-                                                   r"gives none; set its CRS \(e\.g\. crs: EPSG:32615"):
+    with pytest.raises(
+        ClassifiedCloudError,
+        match=r"local\.laz: no CRS: the file's header has none and config "
+        r"gives none; set its CRS \(e\.g\. crs: EPSG:32615",
+    ):
         to_world(read_classified(path), CloudSource(str(path), {}), ORIGIN)
-    with pytest.raises(ClassifiedCloudError, match=r"local\.laz: CRS EPSG:32615 given, but the survey keeps no "
-                                                   r"geodetic world frame"):
+    with pytest.raises(
+        ClassifiedCloudError,
+        match=r"local\.laz: CRS EPSG:32615 given, but the survey keeps no "
+        r"geodetic world frame",
+    ):
         to_world(read_classified(path), CloudSource(str(path), {}, crs="EPSG:32615"), None)
 
 
 def test_icp_recovers_a_known_offset_and_turn(tmp_path, taxonomy):
     survey = terrain()
     truth = Similarity(1.0, axis_angle_to_matrix(np.radians([0.0, 0.0, 0.8])), np.array([1.6, -1.1, 0.7]))
-    classified = terrain(step=0.3, seed=1)[::2]   # sampled apart from the survey's points
+    classified = terrain(step=0.3, seed=1)[::2]  # sampled apart from the survey's points
     path = tmp_path / "classified.ply"
-    moved = truth.apply(classified)                 # the classified cloud sits off the survey by ``truth``
+    moved = truth.apply(classified)  # the classified cloud sits off the survey by ``truth``
     write_ply(path, moved, label=np.full(len(moved), 2))
-    xyz, labels, figures = place_classified(CloudSource(str(path), BRIGHTON_CLASSES, crs="world"), {}, survey,
-                                            taxonomy)
+    xyz, labels, figures = place_classified(CloudSource(str(path), BRIGHTON_CLASSES, crs="world"), {}, survey, taxonomy)
     np.testing.assert_allclose(xyz, classified, atol=0.03)
     assert set(labels) == {taxonomy.id_of("dirt")}
-    assert figures["icp_fitness"] > 0.95 and figures["icp_rmse_m"] < 0.15   # to voxelised nearest points
+    assert figures["icp_fitness"] > 0.95 and figures["icp_rmse_m"] < 0.15  # to voxelised nearest points
     assert abs(figures["rotation_deg"] - 0.8) < 0.05
 
 
@@ -144,8 +172,15 @@ def test_a_cloud_off_the_survey_is_refused_with_both_bounds_and_nothing_written(
     write_ply(path, terrain(step=0.5) + [500.0, 0.0, 0.0], label=np.full(len(terrain(step=0.5)), 2))
     out = tmp_path / "semantic" / "semantic.ply"
     with pytest.raises(ClassifiedCloudError) as err:
-        build_semantic_cloud(CloudSource(str(path), BRIGHTON_CLASSES, crs="world"), {}, survey, taxonomy, out,
-                             tmp_path / "semantic" / "cloud_source", "s")
+        build_semantic_cloud(
+            CloudSource(str(path), BRIGHTON_CLASSES, crs="world"),
+            {},
+            survey,
+            taxonomy,
+            out,
+            tmp_path / "semantic" / "cloud_source",
+            "s",
+        )
     message = str(err.value)
     assert message.startswith(f"{path}: does not overlap the survey: 0.0% overlap of the two ground footprints")
     assert "it spans x 480.0..519.5 m, y -20.0..19.5 m, the survey cloud x -20.0..19.8 m, y -20.0..19.8 m" in message
@@ -159,11 +194,15 @@ def test_an_icp_fit_that_fails_names_fitness_and_rmse(tmp_path, taxonomy):
     path = tmp_path / "noisy.ply"
     write_ply(path, scattered, label=np.full(len(scattered), 2))
     out = tmp_path / "semantic.ply"
-    with pytest.raises(ClassifiedCloudError, match=r"noisy\.ply: ICP against the survey cloud failed: fitness "
-                                                   r"0\.\d{3} < 0\.6 \(too little overlap\); inlier RMSE 0\.\d{3} m > "
-                                                   r"0\.35 m"):
-        build_semantic_cloud(CloudSource(str(path), BRIGHTON_CLASSES, crs="world"), {}, survey, taxonomy, out,
-                             tmp_path / "report", "s")
+    with pytest.raises(
+        ClassifiedCloudError,
+        match=r"noisy\.ply: ICP against the survey cloud failed: fitness "
+        r"0\.\d{3} < 0\.6 \(too little overlap\); inlier RMSE 0\.\d{3} m > "
+        r"0\.35 m",
+    ):
+        build_semantic_cloud(
+            CloudSource(str(path), BRIGHTON_CLASSES, crs="world"), {}, survey, taxonomy, out, tmp_path / "report", "s"
+        )
     assert not out.exists()
 
 
@@ -189,20 +228,32 @@ def test_brighton_classified_cloud_renders_reference_labels_into_all_18_views(tm
     odm = read_classified(tmp_path / "model.laz")
     assert odm.crs.to_epsg() == 32615
     survey_xyz = to_world(odm, CloudSource(str(odm.path), {}), survey_frame(meta))
-    source = CloudSource(str(tmp_path / "classified.laz"), BRIGHTON_CLASSES, crs="EPSG:32615",
-                         offset=(576704.5, 5188169.3, 0.0))
-    figures = build_semantic_cloud(source, meta, survey_xyz, taxonomy, tmp_path / "semantic.ply",
-                                   tmp_path / "cloud_source", "brighton")
+    source = CloudSource(
+        str(tmp_path / "classified.laz"), BRIGHTON_CLASSES, crs="EPSG:32615", offset=(576704.5, 5188169.3, 0.0)
+    )
+    figures = build_semantic_cloud(
+        source, meta, survey_xyz, taxonomy, tmp_path / "semantic.ply", tmp_path / "cloud_source", "brighton"
+    )
     assert figures["icp_fitness"] > 0.95 and figures["icp_rmse_m"] < 0.2 and figures["shift_m"] < 2.0, figures
     assert figures["unmapped_codes"] == "0: 2791" and figures["points_dirt"] == 383325
     cloud = read_ply(tmp_path / "semantic.ply")
     frames = load_poses(tmp_path / "survey" / "poses.csv")
     cameras = {k: c.scaled(0.25) for k, c in load_cameras(tmp_path / "survey" / "cameras.yaml").items()}
-    coverage = render_frames(cloud["xyz"], cloud["label"], frames, frame_poses(frames), cameras,
-                             RenderSettings.for_modality("rgb", 1000), taxonomy, tmp_path / "reference")
+    coverage = render_frames(
+        cloud["xyz"],
+        cloud["label"],
+        frames,
+        frame_poses(frames),
+        cameras,
+        RenderSettings.for_modality("rgb", 1000),
+        taxonomy,
+        tmp_path / "reference",
+    )
     assert len(coverage) == 18 and (coverage.labelled_fraction > 0.1).all(), coverage
-    counts = sum(np.bincount(read_image(tmp_path / "reference" / f"{f}.png", grayscale=True).ravel(), minlength=256)
-                 for f in frames.frame_id)
+    counts = sum(
+        np.bincount(read_image(tmp_path / "reference" / f"{f}.png", grayscale=True).ravel(), minlength=256)
+        for f in frames.frame_id
+    )
     share = counts / counts[1:].sum()
     assert share[taxonomy.id_of("dirt")] > 0.9, share
     assert 0.005 < share[taxonomy.id_of("vegetation")] < 0.08 and 0.001 < share[taxonomy.id_of("building")] < 0.02
@@ -219,7 +270,7 @@ def _plan(tmp_path, sheet, semantic):
 def test_the_workflow_renders_a_classified_cloud_in_place_of_lifting(tmp_path):
     from test_workflow import SHEET
 
-    sheet = "\n".join(SHEET.splitlines()[:2]) + "\n"   # tiny_rgb alone
+    sheet = "\n".join(SHEET.splitlines()[:2]) + "\n"  # tiny_rgb alone
     _, plan = _plan(tmp_path, sheet, {"source": "cloud", "clouds": {"tiny_rgb": {"path": "cloud.ply", "crs": "world"}}})
     assert plan.returncode == 0, plan.stderr
     assert re.search(r"classified_cloud\s+1\n", plan.stdout) and "lift_labels" not in plan.stdout, plan.stdout
@@ -230,8 +281,11 @@ def test_the_workflow_renders_a_classified_cloud_in_place_of_lifting(tmp_path):
 def test_a_classified_cloud_can_stand_in_for_a_real_scenes_manual_labels(tmp_path, tiny_survey):
     from test_workflow import make_project, snakemake
 
-    root = make_project(tmp_path / "project", "scene\tsurvey\tsplit\nfield\tfield_survey\ttest\n",
-                        semantic={"clouds": {"field": {"path": "cloud.ply", "crs": "world", "manual_labels": True}}})
+    root = make_project(
+        tmp_path / "project",
+        "scene\tsurvey\tsplit\nfield\tfield_survey\ttest\n",
+        semantic={"clouds": {"field": {"path": "cloud.ply", "crs": "world", "manual_labels": True}}},
+    )
     (root / "cloud.ply").write_text("")
     shutil.copytree(tiny_survey, root / "field_survey", ignore=shutil.ignore_patterns("truth"))
     plan = snakemake(root, "-n", "all")
@@ -244,8 +298,10 @@ def test_a_classified_cloud_can_stand_in_for_a_real_scenes_manual_labels(tmp_pat
 def test_contradictory_classified_cloud_settings_stop_before_any_job(tmp_path):
     from test_workflow import SHEET
 
-    semantic = {"source": "cloud", "clouds": {"tiny_rgb": {"path": "cloud.ply", "manual_labels": True},
-                                              "nowhere": {"path": "cloud.ply"}}}
+    semantic = {
+        "source": "cloud",
+        "clouds": {"tiny_rgb": {"path": "cloud.ply", "manual_labels": True}, "nowhere": {"path": "cloud.ply"}},
+    }
     _, plan = _plan(tmp_path, SHEET, semantic)
     said = plan.stdout + plan.stderr
     assert plan.returncode != 0 and "Building DAG" not in said, said

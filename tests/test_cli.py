@@ -11,8 +11,9 @@ SEGFLY = [sys.executable, "-m", "segfly.cli", "--taxonomy", str(REPO / "config" 
 
 def test_ingest_writes_a_manifest(tiny_survey, tmp_path):
     out = tmp_path / "frames.parquet"
-    run = subprocess.run(SEGFLY + ["ingest", str(tiny_survey), "--split", "val", "-o", str(out)],
-                         capture_output=True, text=True)
+    run = subprocess.run(
+        SEGFLY + ["ingest", str(tiny_survey), "--split", "val", "-o", str(out)], capture_output=True, text=True
+    )
     assert run.returncode == 0, run.stderr
     assert "thermal" in run.stdout and len(pd.read_parquet(out)) == len(pd.read_csv(tiny_survey / "poses.csv"))
 
@@ -27,11 +28,27 @@ def test_ingest_of_a_broken_survey_fails_naming_the_file(survey_copy):
 
 def test_synth_from_the_command_line(tmp_path):
     out = tmp_path / "cli_scene"
-    run = subprocess.run(SEGFLY + ["synth", str(out), "--seed", "9", "--workers", "1",
-                                   "--config", str(REPO / "config" / "config.yaml"),
-                                   "--set", "size_m=20", "--set", "altitudes_m=[50]",
-                                   "--set", "rgb_camera={width: 160, height: 120, fx: 122, fy: 122, cx: 79.5, cy: 59.5}"],
-                         capture_output=True, text=True)
+    run = subprocess.run(
+        SEGFLY
+        + [
+            "synth",
+            str(out),
+            "--seed",
+            "9",
+            "--workers",
+            "1",
+            "--config",
+            str(REPO / "config" / "config.yaml"),
+            "--set",
+            "size_m=20",
+            "--set",
+            "altitudes_m=[50]",
+            "--set",
+            "rgb_camera={width: 160, height: 120, fx: 122, fy: 122, cx: 79.5, cy: 59.5}",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert run.returncode == 0, run.stderr
     poses = pd.read_csv(out / "poses.csv")
     assert set(poses.modality) == {"rgb"} and set(poses.altitude_m) == {50}
@@ -39,12 +56,31 @@ def test_synth_from_the_command_line(tmp_path):
 
 def test_bench_render_prints_json():
     import json
-    run = subprocess.run([sys.executable, "-m", "segfly.cli", "bench", "render", "--points", "20000",
-                          "--width", "200", "--height", "150", "--repeats", "1"], capture_output=True, text=True)
+
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "segfly.cli",
+            "bench",
+            "render",
+            "--points",
+            "20000",
+            "--width",
+            "200",
+            "--height",
+            "150",
+            "--repeats",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert run.returncode == 0, run.stderr
     figures = json.loads(run.stdout)
     assert figures["points"] == 20000 and figures["threads"] == 1
     for order in ("random", "coherent"):
         assert figures[order]["points_read"] > 15000
         assert {"render_four_stages_s", "project_and_zbuffer_s", "open3d_project_to_depth_image_s"} <= set(
-            figures[order])
+            figures[order]
+        )

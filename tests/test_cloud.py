@@ -23,8 +23,10 @@ def test_ply_round_trip_and_open3d_reads_it(tmp_path):
 
 def test_ascii_ply_is_read(tmp_path):
     path = tmp_path / "a.ply"
-    path.write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
-                    "property float z\nproperty uchar label\nend_header\n1 2 3 6\n4 5 6 16\n")
+    path.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+        "property float z\nproperty uchar label\nend_header\n1 2 3 6\n4 5 6 16\n"
+    )
     back = read_ply(path)
     np.testing.assert_array_equal(back["xyz"], [[1, 2, 3], [4, 5, 6]])
     np.testing.assert_array_equal(back["label"], [6, 16])

@@ -66,9 +66,11 @@ def test_a_confidence_map_survives_its_png_round_trip(tmp_path):
 
 
 def test_the_stage_map_names_the_stage_that_labelled_each_pixel():
-    trace = {"projected": np.array([[3, 0, 0, 0, 0]], np.uint8),
-             "splatted": np.array([[3, 3, 0, 0, 0]], np.uint8),
-             "filled": np.array([[3, 3, 3, 5, 0]], np.uint8)}
+    trace = {
+        "projected": np.array([[3, 0, 0, 0, 0]], np.uint8),
+        "splatted": np.array([[3, 3, 0, 0, 0]], np.uint8),
+        "filled": np.array([[3, 3, 3, 5, 0]], np.uint8),
+    }
     final = np.array([[3, 3, 3, 3, 0]], np.uint8)  # the final kNN turned the 5 into a 3
     assert stage_map(trace, final).tolist() == [[1, 2, 3, 4, 0]]
     assert [STAGES[s] for s in (1, 2, 3, 4)] == ["projected", "splatted", "depth-guided fill", "final kNN"]
@@ -142,8 +144,9 @@ def test_the_map_kernel_gives_what_the_sample_model_predicts():
     model = fit_model(table, ("stage", "edge_px"))
     points, labels, pose, camera = tiny_view()
     trace = {}
-    rendered, zmap = render_labels(points, labels, pose, camera, RenderSettings(occlusion=False, max_fill_px=3),
-                                   trace=trace)
+    rendered, zmap = render_labels(
+        points, labels, pose, camera, RenderSettings(occlusion=False, max_fill_px=3), trace=trace
+    )
     e = pixel_evidence(trace, rendered, zmap)
     stored = confidence_map(model, rendered, e, None)
     labelled = rendered != 0
@@ -176,12 +179,16 @@ def test_the_shipped_table_loads_and_bad_tables_are_named(tmp_path):
     models = load_models("config/confidence.yaml")
     assert set(models) == {"rgb", "thermal"}
     bad = tmp_path / "c.yaml"
-    bad.write_text("rgb: {intercept: 0, features: {colour: {edges: [1], weights: [0, 1]}}, "
-                   "calibration: {score: [0, 1], confidence: [0, 1]}}\n")
+    bad.write_text(
+        "rgb: {intercept: 0, features: {colour: {edges: [1], weights: [0, 1]}}, "
+        "calibration: {score: [0, 1], confidence: [0, 1]}}\n"
+    )
     with pytest.raises(ConfidenceModelError, match=r"c\.yaml \(rgb\): unknown feature 'colour'"):
         load_models(bad)
-    bad.write_text("rgb: {intercept: 0, features: {edge_px: {edges: [1, 2], weights: [0, 1]}}, "
-                   "calibration: {score: [0, 1], confidence: [0, 1]}}\n")
+    bad.write_text(
+        "rgb: {intercept: 0, features: {edge_px: {edges: [1, 2], weights: [0, 1]}}, "
+        "calibration: {score: [0, 1], confidence: [0, 1]}}\n"
+    )
     with pytest.raises(ConfidenceModelError, match=r"feature edge_px has 2 weights for 3 bins"):
         load_models(bad)
     bad.write_text("rgb: {intercept: 0, features: {}, calibration: {score: [0, 1], confidence: [0.9, 0.2]}}\n")
@@ -196,6 +203,9 @@ def test_the_shipped_table_loads_and_bad_tables_are_named(tmp_path):
     with pytest.raises(ConfidenceModelError, match=r"missing\.yaml: cannot read the confidence table"):
         load_models(tmp_path / "missing.yaml")
     bad.write_text("rgb: {intercept: 0, features: {}, calibration: {score: [0, 1], confidence: [0, 1]}}\n")
-    with pytest.raises(ConfidenceModelError, match=r"c\.yaml: no confidence model for thermal \(it has rgb\); "
-                                                   r"refit it with `snakemake confidence_fit`"):
+    with pytest.raises(
+        ConfidenceModelError,
+        match=r"c\.yaml: no confidence model for thermal \(it has rgb\); "
+        r"refit it with `snakemake confidence_fit`",
+    ):
         modality_model(bad, "thermal")

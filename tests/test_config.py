@@ -36,8 +36,12 @@ SECTIONS = [
     ("semantic.clouds.*.icp", "segfly.register.icp.IcpSettings", set(), set()),
     ("lift", "segfly.lift.LiftSettings", set(), {"class_prior"}),
     ("selfcheck", "segfly.selfcheck.SelfcheckSettings", set(), set()),
-    ("firefly", "segfly.firefly.pipeline.FireflyConfig", {"class_ids"},
-     {"enabled", "rgb_regimes", "thermal_regimes", "smoke", "cpu"}),
+    (
+        "firefly",
+        "segfly.firefly.pipeline.FireflyConfig",
+        {"class_ids"},
+        {"enabled", "rgb_regimes", "thermal_regimes", "smoke", "cpu"},
+    ),
     ("firefly.train", "segfly.firefly.train.TrainSettings", set(), set()),
     ("firefly.smoke.train", "segfly.firefly.train.TrainSettings", set(), set()),
     ("firefly.cpu.train", "segfly.firefly.train.TrainSettings", set(), set()),
@@ -65,8 +69,10 @@ def node(path: str) -> dict:
 
 def resolve(schema: dict) -> dict:
     while "$ref" in schema:
-        schema = {**SCHEMA["$defs"][schema["$ref"].rsplit("/", 1)[1]], **{k: v for k, v in schema.items()
-                                                                           if k != "$ref"}}
+        schema = {
+            **SCHEMA["$defs"][schema["$ref"].rsplit("/", 1)[1]],
+            **{k: v for k, v in schema.items() if k != "$ref"},
+        }
     return schema
 
 
@@ -77,8 +83,15 @@ def json_types(hint) -> set[str]:
     origin = typing.get_origin(hint) or hint
     if dataclasses.is_dataclass(origin) or origin is dict:
         return {"object"}
-    return {type(None): {"null"}, bool: {"boolean"}, int: {"integer"}, float: {"number"}, str: {"string"},
-            list: {"array"}, tuple: {"array"}}[origin]
+    return {
+        type(None): {"null"},
+        bool: {"boolean"},
+        int: {"integer"},
+        float: {"number"},
+        str: {"string"},
+        list: {"array"},
+        tuple: {"array"},
+    }[origin]
 
 
 def default_of(field: dataclasses.Field):
@@ -126,6 +139,7 @@ def _objects(schema: dict, path: str = ""):
 
 def test_every_section_refuses_unknown_keys_and_every_default_is_valid():
     from jsonschema import Draft202012Validator
+
     for path, schema in _objects(SCHEMA):
         if resolve(schema).get("type") == "object":
             assert "additionalProperties" in resolve(schema), path  # false, or the schema of a map's values
@@ -137,8 +151,11 @@ def test_every_section_refuses_unknown_keys_and_every_default_is_valid():
 def test_every_config_key_is_described():
     """The schema documents the config: every key (and every shared definition) has a description, its own or,
     for a $ref, its definition's; a map's values are described by the map."""
-    missing = [path for path, schema in _objects(SCHEMA)
-               if path and not path.endswith(".*") and "description" not in resolve(schema)]
+    missing = [
+        path
+        for path, schema in _objects(SCHEMA)
+        if path and not path.endswith(".*") and "description" not in resolve(schema)
+    ]
     assert missing == []
 
 
@@ -206,10 +223,16 @@ def test_a_misspelt_key_is_named_where_it_is_with_the_allowed_keys(key, allowed)
 
 WRONG = [  # (key, value, message)
     ("synthetic.size_m", "100", "synthetic.size_m: '100' is not of type 'number'"),
-    ("synthetic.rgb_camera", {"width": 10, "height": 10, "fy": 9, "cx": 5, "cy": 5},
-     "synthetic.rgb_camera: 'fx' is a required property"),
-    ("synthetic.scenes.synth_rgbt.altitudes_m", 40,
-     "synthetic.scenes.synth_rgbt.altitudes_m: 40 is not of type 'array'"),
+    (
+        "synthetic.rgb_camera",
+        {"width": 10, "height": 10, "fy": 9, "cx": 5, "cy": 5},
+        "synthetic.rgb_camera: 'fx' is a required property",
+    ),
+    (
+        "synthetic.scenes.synth_rgbt.altitudes_m",
+        40,
+        "synthetic.scenes.synth_rgbt.altitudes_m: 40 is not of type 'array'",
+    ),
     ("render.thermal.splat_radius", 1.5, "render.thermal.splat_radius: 1.5 is not of type 'integer'"),
     ("render.rgb.occlusion", "yes", "render.rgb.occlusion: 'yes' is not of type 'boolean'"),
     ("reconstruction.mvs.scale", "half", "reconstruction.mvs.scale: 'half' is not of type 'number'"),
@@ -241,37 +264,64 @@ def test_check_config_names_the_files_and_every_problem():
 
 # ---- the scene sheet
 
+
 def _sheet(tmp_path, text: str):
     (tmp_path / "scenes.tsv").write_text(text)
     return read_scene_sheet(tmp_path / "scenes.tsv", SHEET_SCHEMA, "resources/surveys")
 
 
 SHEETS = [  # (sheet text, message)
-    (SHEET.replace("environment", "enviroment"),
-     "scenes.tsv: unknown column 'enviroment' (did you mean environment?); the columns are: scene, survey, dji, "
-     "synthetic, format, seed, split, season, environment (required: scene, split)"),
-    (SHEET.replace("\t", " "),
-     "scenes.tsv: the scene sheet must be tab-separated; its header was read as 1 column(s): "
-     "['scene survey synthetic seed split season environment'] (separate the columns with tabs, not spaces)"),
-    ("scene\tsurvey  synthetic\tsplit\nx\t\trgb\ttrain\n", "the scene sheet must be tab-separated; its header was "
-     "read as 3 column(s): ['scene', 'survey  synthetic', 'split']"),
+    (
+        SHEET.replace("environment", "enviroment"),
+        "scenes.tsv: unknown column 'enviroment' (did you mean environment?); the columns are: scene, survey, dji, "
+        "synthetic, format, seed, split, season, environment (required: scene, split)",
+    ),
+    (
+        SHEET.replace("\t", " "),
+        "scenes.tsv: the scene sheet must be tab-separated; its header was read as 1 column(s): "
+        "['scene survey synthetic seed split season environment'] (separate the columns with tabs, not spaces)",
+    ),
+    (
+        "scene\tsurvey  synthetic\tsplit\nx\t\trgb\ttrain\n",
+        "the scene sheet must be tab-separated; its header was "
+        "read as 3 column(s): ['scene', 'survey  synthetic', 'split']",
+    ),
     ("scene\tsynthetic\nx\trgb\n", "scenes.tsv: missing column(s) split; the columns are: "),
-    (SHEET.replace("\ttrain\t", "\ttraining\t"),
-     "scenes.tsv: row 1 (scene 'tiny_rgb'): split: 'training' is not one of ['train', 'val', 'test']"),
-    (SHEET.replace("tiny_rgbt\t", "tiny rgbt\t"),
-     "scenes.tsv: row 2 (scene 'tiny rgbt'): scene: 'tiny rgbt' does not match"),
+    (
+        SHEET.replace("\ttrain\t", "\ttraining\t"),
+        "scenes.tsv: row 1 (scene 'tiny_rgb'): split: 'training' is not one of ['train', 'val', 'test']",
+    ),
+    (
+        SHEET.replace("tiny_rgbt\t", "tiny rgbt\t"),
+        "scenes.tsv: row 2 (scene 'tiny rgbt'): scene: 'tiny rgbt' does not match",
+    ),
     (SHEET + "tiny_rgb\t\trgb\t5\tval\t\t\n", "scenes.tsv: duplicated scene names: ['tiny_rgb']"),
     ("", "scenes.tsv: the scene sheet is empty"),
-    ("scene\tdji\tformat\tsplit\nfield\tdji_images\tdji\ttest\n",
-     "scenes.tsv: scene field: format dji is how a synthetic scene is written; leave it empty for a survey or dji "
-     "folder"),
+    (
+        "scene\tdji\tformat\tsplit\nfield\tdji_images\tdji\ttest\n",
+        "scenes.tsv: scene field: format dji is how a synthetic scene is written; leave it empty for a survey or dji "
+        "folder",
+    ),
     (SHEET + "extra\t\trgb\t5\tval\t\t\t\tmore\n", "scenes.tsv: not a tab-separated sheet: Error tokenizing data"),
 ]
 
 
-@pytest.mark.parametrize("text, message", SHEETS, ids=["misspelt column", "spaces", "spaces in one cell of the header",
-                                                       "missing column", "bad value", "bad name", "duplicate",
-                                                       "empty", "format of a real scene", "too many cells"])
+@pytest.mark.parametrize(
+    "text, message",
+    SHEETS,
+    ids=[
+        "misspelt column",
+        "spaces",
+        "spaces in one cell of the header",
+        "missing column",
+        "bad value",
+        "bad name",
+        "duplicate",
+        "empty",
+        "format of a real scene",
+        "too many cells",
+    ],
+)
 def test_a_bad_scene_sheet_is_named_with_its_problem(tmp_path, text, message):
     with pytest.raises(ConfigError, match=re.escape(message)):
         _sheet(tmp_path, text)
@@ -283,8 +333,9 @@ def test_a_missing_scene_sheet_names_its_path(tmp_path):
 
 
 def test_the_sheet_fills_in_left_out_columns_and_where_each_survey_lies(tmp_path):
-    sheet = _sheet(tmp_path, "scene\tsurvey\tsynthetic\tsplit\n# a comment\nfield\tdata/field\t\tval\n"
-                             "sim\t\trgb\ttest\n")
+    sheet = _sheet(
+        tmp_path, "scene\tsurvey\tsynthetic\tsplit\n# a comment\nfield\tdata/field\t\tval\nsim\t\trgb\ttest\n"
+    )
     assert list(sheet.index) == ["field", "sim"]
     assert sheet.survey.tolist() == ["data/field", "resources/surveys/sim"]
     assert sheet.dji.tolist() == ["", ""] and sheet.seed.tolist() == ["0", "0"]
@@ -294,25 +345,32 @@ def test_the_sheet_fills_in_left_out_columns_and_where_each_survey_lies(tmp_path
 def test_a_synthetic_scene_of_format_dji_is_a_dji_folder_to_the_workflow(tmp_path):
     sheet = _sheet(tmp_path, "scene\tsynthetic\tformat\tsplit\nmavic\trgbt\tdji\ttest\nsim\trgb\tsurvey\ttest\n")
     assert sheet.dji.tolist() == ["resources/dji/mavic", ""] and sheet.synthetic.tolist() == ["rgbt", "rgb"]
-    assert sheet.survey.tolist() == ["resources/surveys/mavic", "resources/surveys/sim"]   # ingest_dji's output
+    assert sheet.survey.tolist() == ["resources/surveys/mavic", "resources/surveys/sim"]  # ingest_dji's output
 
 
 # ---- the same at start-up: Snakemake stops before any job, with the message
 
 START_UP = [  # (sheet, config changes, message lines)
-    (SHEET, {"synthetic": {"size_mm": 40}},
-     ["config/config.yaml: 1 problem(s) in the configuration:",
-      "synthetic.size_mm: unknown key (did you mean size_m?); allowed in synthetic: altitudes_m,"]),
-    (SHEET, {"render": {"rgb": {"splat_radius": "2"}}},
-     ["render.rgb.splat_radius: '2' is not of type 'integer'"]),
+    (
+        SHEET,
+        {"synthetic": {"size_mm": 40}},
+        [
+            "config/config.yaml: 1 problem(s) in the configuration:",
+            "synthetic.size_mm: unknown key (did you mean size_m?); allowed in synthetic: altitudes_m,",
+        ],
+    ),
+    (SHEET, {"render": {"rgb": {"splat_radius": "2"}}}, ["render.rgb.splat_radius: '2' is not of type 'integer'"]),
     (SHEET.replace("\t", " "), {}, ["config/scenes.tsv: the scene sheet must be tab-separated"]),
     (SHEET.replace("environment", "enviroment"), {}, ["config/scenes.tsv: unknown column 'enviroment'"]),
     (SHEET, {"scenes": "config/other.tsv"}, ["config/other.tsv: no such scene sheet (looked for"]),
 ]
 
 
-@pytest.mark.parametrize("sheet, changes, lines", START_UP, ids=["synthetic typo", "render type", "spaces",
-                                                                 "misspelt column", "missing sheet"])
+@pytest.mark.parametrize(
+    "sheet, changes, lines",
+    START_UP,
+    ids=["synthetic typo", "render type", "spaces", "misspelt column", "missing sheet"],
+)
 def test_snakemake_stops_at_start_up_naming_the_problem_and_builds_nothing(tmp_path, sheet, changes, lines):
     root = make_project(tmp_path / "project", sheet, **changes)
     before = sorted(p.relative_to(root) for p in root.rglob("*"))
@@ -330,13 +388,31 @@ def test_segfly_firefly_refuses_a_misspelt_key_of_the_config_it_reads(tmp_path, 
     """`segfly firefly --config` reads the firefly section alone, without the workflow's start-up check."""
     pytest.importorskip("torch")
     from segfly.cli import main
+
     config = _set(_set(_config(), "firefly.train.epochz", 3), "firefly.smoke.encodr", "tiny")
     (tmp_path / "mine.yaml").write_text(yaml.safe_dump(config))
-    assert main(["firefly", "rgb", "--dataset", str(tmp_path), "--out", str(tmp_path / "rgb"), "--smoke",
-                 "--config", str(tmp_path / "mine.yaml")]) == 1
+    assert (
+        main(
+            [
+                "firefly",
+                "rgb",
+                "--dataset",
+                str(tmp_path),
+                "--out",
+                str(tmp_path / "rgb"),
+                "--smoke",
+                "--config",
+                str(tmp_path / "mine.yaml"),
+            ]
+        )
+        == 1
+    )
     err = capsys.readouterr().err
-    assert f"{tmp_path / 'mine.yaml'}: firefly.train.epochz: unknown key (did you mean epochs?); allowed in " \
-           "firefly.train: amp, batch_size," in err, err
-    assert ("; firefly.smoke.encodr: unknown key (did you mean encoder?); allowed in firefly.smoke: cache_inputs, "
-            "encoder,") in err
+    assert (
+        f"{tmp_path / 'mine.yaml'}: firefly.train.epochz: unknown key (did you mean epochs?); allowed in "
+        "firefly.train: amp, batch_size," in err
+    ), err
+    assert (
+        "; firefly.smoke.encodr: unknown key (did you mean encoder?); allowed in firefly.smoke: cache_inputs, encoder,"
+    ) in err
     assert "Traceback" not in err and not (tmp_path / "rgb").exists()

@@ -45,7 +45,7 @@ def test_every_import_of_the_package_and_scripts_is_a_declared_dependency():
 
 
 def _job_counts(plan: str) -> dict[str, int]:
-    table = plan[plan.index("Job stats:"):plan.index("\ntotal")]
+    table = plan[plan.index("Job stats:") : plan.index("\ntotal")]
     return {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", table, re.MULTILINE)}
 
 
@@ -67,11 +67,27 @@ use rule * from segfly
     plan = subprocess.run([sys.executable, "-m", "snakemake", "-n"], cwd=deployed, capture_output=True, text=True)
     assert plan.returncode == 0, plan.stderr[-3000:]
     shutil.copytree(TEST_CONFIG, tmp_path / "checkout" / "config")  # as `--directory .test`, outside the tree
-    direct = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--snakefile", str(REPO / "Snakefile"),
-                             "--directory", str(tmp_path / "checkout")], capture_output=True, text=True)
+    direct = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "snakemake",
+            "-n",
+            "--snakefile",
+            str(REPO / "Snakefile"),
+            "--directory",
+            str(tmp_path / "checkout"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert direct.returncode == 0, direct.stderr[-3000:]
     jobs = _job_counts(plan.stdout)
     assert jobs == _job_counts(direct.stdout)  # the module plans what the checkout plans for .test/
     # two scenes, RGB labels of both and thermal labels of the RGB-T one, one dataset
     assert {rule: jobs[rule] for rule in ("synth_survey", "lift_labels", "render_labels", "all")} == {
-        "synth_survey": 2, "lift_labels": 2, "render_labels": 3, "all": 1}
+        "synth_survey": 2,
+        "lift_labels": 2,
+        "render_labels": 3,
+        "all": 1,
+    }

@@ -15,8 +15,11 @@ from segfly.geodesy import E2, A, EnuFrame
 from segfly.survey import load_cameras, load_poses, pose_of, validate_survey
 
 # The real-data fixture: $SEGFLY_BRIGHTON, else ../shared beside the checkout, else the workplace's copy.
-_CANDIDATES = [os.environ.get("SEGFLY_BRIGHTON", ""), Path(__file__).resolve().parents[2] / "shared/data/brighton_beach",
-               "/work/shared/data/brighton_beach"]
+_CANDIDATES = [
+    os.environ.get("SEGFLY_BRIGHTON", ""),
+    Path(__file__).resolve().parents[2] / "shared/data/brighton_beach",
+    "/work/shared/data/brighton_beach",
+]
 BRIGHTON = next((Path(c) for c in _CANDIDATES if c and (Path(c) / "images").is_dir()), Path(_CANDIDATES[1]))
 needs_brighton = pytest.mark.skipif(not (BRIGHTON / "images").is_dir(), reason="Brighton Beach data not present")
 
@@ -34,9 +37,9 @@ def brighton_copy(tmp_path) -> Path:
 def test_enu_frame_matches_the_local_radii_of_curvature_and_round_trips():
     frame = EnuFrame(46.84, -91.99, 198.0)
     lat = np.radians(46.84)
-    meridian = A * (1 - E2) / (1 - E2 * np.sin(lat) ** 2) ** 1.5      # M: metres per radian north
-    normal = A / np.sqrt(1 - E2 * np.sin(lat) ** 2)                     # N: east radius
-    d = 1e-5                                                  # degrees: about a metre (at height 198 m)
+    meridian = A * (1 - E2) / (1 - E2 * np.sin(lat) ** 2) ** 1.5  # M: metres per radian north
+    normal = A / np.sqrt(1 - E2 * np.sin(lat) ** 2)  # N: east radius
+    d = 1e-5  # degrees: about a metre (at height 198 m)
     north = frame.from_geodetic(46.84 + d, -91.99, 198.0)
     east = frame.from_geodetic(46.84, -91.99 + d, 198.0)
     assert north[1] == pytest.approx((meridian + 198.0) * np.radians(d), rel=1e-6) and abs(north[0]) < 1e-6
@@ -50,9 +53,9 @@ def test_enu_frame_matches_the_local_radii_of_curvature_and_round_trips():
 def test_gimbal_angles_give_the_camera_axes():
     # Nadir, yaw 0: the camera looks down, image right is east, image top is north.
     R = rotation_from_gimbal(0.0, -90.0, 0.0)
-    assert np.allclose(R[2], [0, 0, -1], atol=1e-12)   # optical axis in the world
-    assert np.allclose(R[0], [1, 0, 0], atol=1e-12)    # image x
-    assert np.allclose(R[1], [0, -1, 0], atol=1e-12)   # image y (down the image) points south
+    assert np.allclose(R[2], [0, 0, -1], atol=1e-12)  # optical axis in the world
+    assert np.allclose(R[0], [1, 0, 0], atol=1e-12)  # image x
+    assert np.allclose(R[1], [0, -1, 0], atol=1e-12)  # image y (down the image) points south
     # Yaw 90 (east), level: looking east, image right is south.
     R = rotation_from_gimbal(90.0, 0.0, 0.0)
     assert np.allclose(R[2], [1, 0, 0], atol=1e-12) and np.allclose(R[0], [0, -1, 0], atol=1e-12)
@@ -81,8 +84,20 @@ def test_brighton_metadata_and_camera():
 def test_dewarp_data_gives_the_calibrated_lens():
     from segfly.dji.metadata import ImageMetadata
 
-    meta = ImageMetadata(Path("x_T.JPG"), "DJI", "M3T", 640, 512, 0, 0, 0, None, None, None,
-                         {"DewarpData": "2022-06-08;720.5,719.8,2.1,-1.4,-0.24,0.14,0.001,0.0012,-0.04"})
+    meta = ImageMetadata(
+        Path("x_T.JPG"),
+        "DJI",
+        "M3T",
+        640,
+        512,
+        0,
+        0,
+        0,
+        None,
+        None,
+        None,
+        {"DewarpData": "2022-06-08;720.5,719.8,2.1,-1.4,-0.24,0.14,0.001,0.0012,-0.04"},
+    )
     camera = camera_from_metadata(meta, "thermal")
     assert (camera.fx, camera.fy) == (720.5, 719.8)
     assert (camera.cx, camera.cy) == pytest.approx((319.5 + 2.1, 255.5 - 1.4))
@@ -120,21 +135,29 @@ def test_ingest_writes_a_valid_survey_and_names_every_bad_file(brighton_copy, tm
     assert set(frames.altitude_m) == {40}
     poses = load_poses(tmp_path / "survey" / "poses.csv")
     first = pose_of(poses.iloc[0])
-    assert np.allclose(first.center, 0, atol=1e-6)        # the ENU origin is the first image
-    assert first.R[2] @ [0, 0, -1] > 0.999                  # nadir
+    assert np.allclose(first.center, 0, atol=1e-6)  # the ENU origin is the first image
+    assert first.R[2] @ [0, 0, -1] > 0.999  # nadir
     assert all(p.read_bytes() == q.read_bytes() for p, q in zip(good, sorted(brighton_copy.glob("DJI_*.JPG"))))
 
 
 def test_thermal_frames_pair_with_their_rgb_twin(tmp_path):
     from segfly.dji import ingest
 
-    rows = [dict(frame_id="A_W", modality="rgb", capture="A", timestamp_s=0.0, pair_id=""),
-            dict(frame_id="A_T", modality="thermal", capture="A", timestamp_s=0.0, pair_id=""),
-            dict(frame_id="B_W", modality="rgb", capture="B", timestamp_s=2.0, pair_id=""),
-            dict(frame_id="C_T", modality="thermal", capture="C", timestamp_s=2.4, pair_id=""),
-            dict(frame_id="D_T", modality="thermal", capture="D", timestamp_s=9.0, pair_id="")]
+    rows = [
+        dict(frame_id="A_W", modality="rgb", capture="A", timestamp_s=0.0, pair_id=""),
+        dict(frame_id="A_T", modality="thermal", capture="A", timestamp_s=0.0, pair_id=""),
+        dict(frame_id="B_W", modality="rgb", capture="B", timestamp_s=2.0, pair_id=""),
+        dict(frame_id="C_T", modality="thermal", capture="C", timestamp_s=2.4, pair_id=""),
+        dict(frame_id="D_T", modality="thermal", capture="D", timestamp_s=9.0, pair_id=""),
+    ]
     ingest._pairs(rows, window_s=1.0)
-    assert {r["frame_id"]: r["pair_id"] for r in rows} == {"A_W": "A_T", "A_T": "A_W", "B_W": "C_T", "C_T": "B_W", "D_T": ""}
+    assert {r["frame_id"]: r["pair_id"] for r in rows} == {
+        "A_W": "A_T",
+        "A_T": "A_W",
+        "B_W": "C_T",
+        "C_T": "B_W",
+        "D_T": "",
+    }
 
 
 def test_an_unreadable_file_is_named():
@@ -146,7 +169,6 @@ def test_empty_folder_says_so(tmp_path):
     with pytest.raises(MetadataError, match="no usable DJI image"):
         ingest_folder(tmp_path, tmp_path / "out", "empty")
     assert not (tmp_path / "out" / "poses.csv").exists()
-
 
 
 @needs_brighton
@@ -163,7 +185,7 @@ def test_command_line_ingest(brighton_copy, tmp_path, capsys):
 def test_mixed_cameras_in_one_folder_are_kept_apart_and_named(brighton_copy, tmp_path, caplog):
     source = sorted(brighton_copy.glob("*.JPG"))[0]
     data = source.read_bytes()
-    xmp = data[data.find(b"<x:xmpmeta"):data.find(b"</x:xmpmeta>") + len(b"</x:xmpmeta>")]
+    xmp = data[data.find(b"<x:xmpmeta") : data.find(b"</x:xmpmeta>") + len(b"</x:xmpmeta>")]
     image = Image.open(source)
     exif = image.getexif()
     exif[0x0110] = "FC6310"  # another drone's camera, flown into the same folder
@@ -178,16 +200,24 @@ def test_mixed_cameras_in_one_folder_are_kept_apart_and_named(brighton_copy, tmp
 # The user's data is never written through (issue 19): each probe through the command line, checking the
 # message (file and problem), the exit status, no traceback, and every input file's checksum before and after.
 
+
 def _tree(folder: Path) -> dict:
     """Every entry under ``folder``: a link's target or a file's sha256 (a photo replaced by a link shows)."""
     import hashlib
-    return {str(p.relative_to(folder)): f"-> {os.readlink(p)}" if p.is_symlink()
-            else hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(folder.rglob("*"))}
+
+    return {
+        str(p.relative_to(folder)): f"-> {os.readlink(p)}"
+        if p.is_symlink()
+        else hashlib.sha256(p.read_bytes()).hexdigest()
+        if p.is_file()
+        else "dir"
+        for p in sorted(folder.rglob("*"))
+    }
 
 
 def _refused(capsys, argv: list[str], *message: str) -> str:
     from segfly.cli import main
+
     assert main(argv) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and all(m in err for m in message), err
@@ -201,16 +231,25 @@ def test_ingest_in_place_is_refused_and_no_photo_changes(brighton_copy, tmp_path
     brighton_copy.rename(flight / "images" / "rgb" / "40m")  # the photos already lie where the survey would
     photos = flight / "images" / "rgb" / "40m"
     before = _tree(tmp_path)
-    _refused(capsys, ["ingest-dji", str(photos), str(flight)],
-             f"{flight}: the output folder contains the DJI folder {photos}", "would replace the photos")
-    _refused(capsys, ["ingest-dji", str(photos), str(photos), "--force"],
-             f"{photos}: the output folder is the DJI folder", "also with --force")
+    _refused(
+        capsys,
+        ["ingest-dji", str(photos), str(flight)],
+        f"{flight}: the output folder contains the DJI folder {photos}",
+        "would replace the photos",
+    )
+    _refused(
+        capsys,
+        ["ingest-dji", str(photos), str(photos), "--force"],
+        f"{photos}: the output folder is the DJI folder",
+        "also with --force",
+    )
     assert _tree(tmp_path) == before
 
 
 @needs_brighton
 def test_an_output_folder_holding_another_survey_is_refused_unless_forced(brighton_copy, tmp_path, capsys):
     from segfly.cli import main
+
     other = tmp_path / "other"
     (other / "images").mkdir(parents=True)
     for name in ("survey.yaml", "poses.csv", "cameras.yaml"):
@@ -220,17 +259,30 @@ def test_an_output_folder_holding_another_survey_is_refused_unless_forced(bright
     notes.mkdir()
     (notes / "todo.txt").write_text("not a survey")
     before = _tree(tmp_path)
-    _refused(capsys, ["ingest-dji", str(brighton_copy), str(other)],
-             f"{other}: already holds a survey not written by segfly ingest-dji (cameras.yaml, images, poses.csv",
-             "refusing to replace it", "--force")
-    _refused(capsys, ["ingest-dji", str(brighton_copy), str(notes)],
-             f"{notes}: already holds files not written by segfly ingest-dji (todo.txt)")
+    _refused(
+        capsys,
+        ["ingest-dji", str(brighton_copy), str(other)],
+        f"{other}: already holds a survey not written by segfly ingest-dji (cameras.yaml, images, poses.csv",
+        "refusing to replace it",
+        "--force",
+    )
+    _refused(
+        capsys,
+        ["ingest-dji", str(brighton_copy), str(notes)],
+        f"{notes}: already holds files not written by segfly ingest-dji (todo.txt)",
+    )
     assert _tree(tmp_path) == before
 
     assert main(["ingest-dji", str(brighton_copy), str(other), "--force"]) == 0
     assert "replacing it (--force)" in capsys.readouterr().err
-    assert sorted(p.name for p in other.iterdir()) == ["cameras.yaml", "images", "ingest_report.md",
-                                                       "ingest_report.parquet", "poses.csv", "survey.yaml"]
+    assert sorted(p.name for p in other.iterdir()) == [
+        "cameras.yaml",
+        "images",
+        "ingest_report.md",
+        "ingest_report.parquet",
+        "poses.csv",
+        "survey.yaml",
+    ]
     assert len(load_poses(other / "poses.csv")) == 4 and not (other / "images" / "IMG_1.JPG").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dji", "notes", "other"]  # no temporary left
     assert _tree(brighton_copy) == {k[4:]: v for k, v in before.items() if k.startswith("dji/")}
@@ -239,6 +291,7 @@ def test_an_output_folder_holding_another_survey_is_refused_unless_forced(bright
 @needs_brighton
 def test_a_rerun_replaces_its_own_output_even_inside_the_dji_folder(brighton_copy, tmp_path, capsys):
     from segfly.cli import main
+
     before = _tree(brighton_copy)
     out = brighton_copy / "survey"  # inside the DJI folder: the scan must not pick up its own links
     for _ in range(2):
@@ -248,11 +301,17 @@ def test_a_rerun_replaces_its_own_output_even_inside_the_dji_folder(brighton_cop
     assert {k: v for k, v in _tree(brighton_copy).items() if not k.startswith("survey")} == before
     (out / "labels").mkdir()
     (out / "labels" / "DJI_0018.png").write_bytes(b"a manual label")
-    _refused(capsys, ["ingest-dji", str(brighton_copy), str(out)],
-             f"{out}: holds files the ingest did not write (labels), which replacing the survey would delete")
+    _refused(
+        capsys,
+        ["ingest-dji", str(brighton_copy), str(out)],
+        f"{out}: holds files the ingest did not write (labels), which replacing the survey would delete",
+    )
     assert (out / "labels" / "DJI_0018.png").read_bytes() == b"a manual label"
-    _refused(capsys, ["ingest-dji", str(tmp_path), str(out)],  # the same folder, from another DJI folder
-             f"{out}: already holds the survey ingested from another folder ({brighton_copy.resolve()})")
+    _refused(
+        capsys,
+        ["ingest-dji", str(tmp_path), str(out)],  # the same folder, from another DJI folder
+        f"{out}: already holds the survey ingested from another folder ({brighton_copy.resolve()})",
+    )
 
 
 @needs_brighton
@@ -261,23 +320,29 @@ def test_an_interrupted_ingest_leaves_the_old_survey_intact(brighton_copy, tmp_p
 
     from segfly.cli import main
     from segfly.dji import ingest
+
     out = tmp_path / "survey"
     assert main(["ingest-dji", str(brighton_copy), str(out)]) == 0
     before = _tree(tmp_path)
 
     def disk_full(*args):
         raise OSError(errno.ENOSPC, "No space left on device")
+
     monkeypatch.setattr(ingest, "write_cameras", disk_full)
     _refused(capsys, ["ingest-dji", str(brighton_copy), str(out)], "No space left on device")
     assert _tree(tmp_path) == before  # the old survey whole, no half-built folder beside it
 
 
 def test_a_missing_dji_folder_says_it_is_missing(tmp_path, capsys):
-    _refused(capsys, ["ingest-dji", str(tmp_path / "nothing"), str(tmp_path / "out")],
-             f"{tmp_path / 'nothing'}: no such folder: the folder of DJI images is missing")
+    _refused(
+        capsys,
+        ["ingest-dji", str(tmp_path / "nothing"), str(tmp_path / "out")],
+        f"{tmp_path / 'nothing'}: no such folder: the folder of DJI images is missing",
+    )
     (tmp_path / "a.JPG").write_bytes(b"")
-    _refused(capsys, ["ingest-dji", str(tmp_path / "a.JPG"), str(tmp_path / "out")],
-             f"{tmp_path / 'a.JPG'}: not a folder")
+    _refused(
+        capsys, ["ingest-dji", str(tmp_path / "a.JPG"), str(tmp_path / "out")], f"{tmp_path / 'a.JPG'}: not a folder"
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.JPG"]
 
 
@@ -287,11 +352,15 @@ def test_pose_accuracy_comes_from_the_rtk_flags_in_the_xmp():
     from segfly.dji.metadata import ImageMetadata, pose_accuracy
 
     def meta(**xmp):
-        return ImageMetadata(Path("x.jpg"), "DJI", "M3E", 10, 10, 0.0, 0.0, 0.0, None, None, None,
-                             {k: str(v) for k, v in xmp.items()})
+        return ImageMetadata(
+            Path("x.jpg"), "DJI", "M3E", 10, 10, 0.0, 0.0, 0.0, None, None, None, {k: str(v) for k, v in xmp.items()}
+        )
 
     fixed = [meta(RtkFlag=50, RtkStdLon=0.011, RtkStdLat=0.012, RtkStdHgt=0.019), meta(RtkFlag=50, RtkStdLon=0.01)]
     assert pose_accuracy(fixed) == {"source": "rtk", "position_m": 0.019, "attitude_deg": 0.3}
     assert pose_accuracy(fixed + [meta(RtkFlag=34, RtkStdLon=0.4)])["source"] == "gnss"  # one float solution
-    assert pose_accuracy([read_metadata(p) for p in sorted((BRIGHTON / "images").glob("*.JPG"))[:3]]) == \
-        {"source": "gnss", "position_m": 3.0, "attitude_deg": 2.0}
+    assert pose_accuracy([read_metadata(p) for p in sorted((BRIGHTON / "images").glob("*.JPG"))[:3]]) == {
+        "source": "gnss",
+        "position_m": 3.0,
+        "attitude_deg": 2.0,
+    }

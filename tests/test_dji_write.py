@@ -25,12 +25,16 @@ def dji_folder(tiny_survey, tmp_path_factory):
 
 
 # (40, -90.5, 0): a camera tilted just past nadir keeps roll 0 and pitch below -90, not yaw + 180 and roll 180
-@pytest.mark.parametrize("angles", [(30.0, -90.0 + 0.4, 0.2), (-170.0, -89.6, -0.3), (95.0, -80.0, 1.5),
-                                    (0.0, -45.0, -20.0), (40.0, -90.5, 0.0)])
+@pytest.mark.parametrize(
+    "angles",
+    [(30.0, -90.0 + 0.4, 0.2), (-170.0, -89.6, -0.3), (95.0, -80.0, 1.5), (0.0, -45.0, -20.0), (40.0, -90.5, 0.0)],
+)
 def test_gimbal_angles_invert_the_ingest_rotation(angles):
     R = rotation_from_gimbal(*angles)
     yaw, pitch, roll = gimbal_from_rotation(R)
-    assert rotation_angle_deg(rotation_from_gimbal(yaw, pitch, roll) @ R.T) < 1e-5   # arccos of the trace: ~1e-6 degree precision
+    assert (
+        rotation_angle_deg(rotation_from_gimbal(yaw, pitch, roll) @ R.T) < 1e-5
+    )  # arccos of the trace: ~1e-6 degree precision
     assert abs(roll) <= 90 and (yaw, pitch, roll) == pytest.approx(angles, abs=1e-9)
 
 
@@ -54,17 +58,20 @@ def test_written_pairs_read_back_with_their_gps_and_gimbal(tiny_survey, dji_fold
         gimbal = [m.xmp_float(f"Gimbal{k}Degree") for k in ("Yaw", "Pitch", "Roll")]
         assert gimbal == pytest.approx(gimbal_from_rotation(pose.R), abs=0.005)
         assert m.xmp["RtkFlag"] == "0" and m.xmp_float("FlightYawDegree") == gimbal[0]
-        assert camera_from_metadata(m, row.camera_id) == cameras[row.camera_id]   # DewarpData: the lens exactly
+        assert camera_from_metadata(m, row.camera_id) == cameras[row.camera_id]  # DewarpData: the lens exactly
         expected = truth.read_label(tiny_survey, frame_id)
         assert np.array_equal(read_image(dji_folder / "tiny_truth" / "labels" / f"{path.stem}.png", True), expected)
-        if row.modality == "rgb":   # the survey's JPEG bytes: pixels not encoded again
+        if row.modality == "rgb":  # the survey's JPEG bytes: pixels not encoded again
             assert np.array_equal(read_image(path), read_image(tiny_survey / row.image))
-        else:                        # 8-bit thermal as a JPEG visual
+        else:  # 8-bit thermal as a JPEG visual
             thermal = read_thermal(path).astype(int)
-            assert read_image(path).shape[2] == 3 and np.abs(thermal - read_image(tiny_survey / row.image, True)).mean() < 2
+            assert (
+                read_image(path).shape[2] == 3
+                and np.abs(thermal - read_image(tiny_survey / row.image, True)).mean() < 2
+            )
         relative = m.xmp_float("RelativeAltitude")
-        assert relative == pytest.approx(row.altitude_m, abs=0.01)   # the barometer's height above take-off
-    assert pose_accuracy([read_metadata(p) for p in images[:4]])["source"] == "gnss"   # no RTK
+        assert relative == pytest.approx(row.altitude_m, abs=0.01)  # the barometer's height above take-off
+    assert pose_accuracy([read_metadata(p) for p in images[:4]])["source"] == "gnss"  # no RTK
 
 
 def test_the_folder_ingests_as_the_survey_it_was_written_from(tiny_survey, dji_folder, tmp_path):
@@ -80,7 +87,7 @@ def test_the_folder_ingests_as_the_survey_it_was_written_from(tiny_survey, dji_f
     for dji_id, row in ingested.iterrows():
         source = recorded.loc[names.loc[dji_id, "frame_id"]]
         assert row.modality == source.modality and row.altitude_m == source.altitude_m
-        assert names.loc[row.pair_id, "frame_id"] == source.pair_id   # W/T twins paired by name
+        assert names.loc[row.pair_id, "frame_id"] == source.pair_id  # W/T twins paired by name
         centre = generator.from_geodetic(*ingest.to_geodetic(pose_of(row).center))
         assert np.abs(centre - pose_of(source).center).max() < 0.005
         # ENU frames 40 m apart turn by ~1e-5 degree; the gimbal's two decimals by up to ~0.01

@@ -37,8 +37,21 @@ def tiny_scene(tiny_survey, taxonomy):
     prior = list(taxonomy.ids[1:])
     labels = lift(points, sources, taxonomy.ids[1:], prior, LiftSettings())[0]
     render = {m: RenderSettings.for_modality(m, cameras[m].width) for m in ("rgb", "thermal")}
-    return SceneData(tiny_survey, frames, sources, source_ids, points, labels, poses, cameras, tiny_survey,
-                     taxonomy, render, LiftSettings(), prior)
+    return SceneData(
+        tiny_survey,
+        frames,
+        sources,
+        source_ids,
+        points,
+        labels,
+        poses,
+        cameras,
+        tiny_survey,
+        taxonomy,
+        render,
+        LiftSettings(),
+        prior,
+    )
 
 
 def test_the_tradeoff_has_rgb_and_thermal_rows_per_share_of_sources(tiny_scene):
@@ -58,13 +71,18 @@ def test_the_resolution_study_lifts_and_renders_at_half_width_and_height(tiny_sc
     from segfly.lift import LabelledView
     from segfly.transfer_scores import resolution, scaled_view
 
-    view = LabelledView(None, tiny_scene.cameras["rgb"], np.kron(np.arange(12, dtype=np.uint8).reshape(3, 4),
-                                                                np.ones((80, 80), np.uint8)))
+    view = LabelledView(
+        None,
+        tiny_scene.cameras["rgb"],
+        np.kron(np.arange(12, dtype=np.uint8).reshape(3, 4), np.ones((80, 80), np.uint8)),
+    )
     half = scaled_view(view, 0.5)
     assert half.camera.size == (160, 120) and (half.labels == np.kron(view.labels[::80, ::80], np.ones((40, 40)))).all()
     table = resolution(tiny_scene, n_frames=3).set_index("resolution")
     rgb = tiny_scene.cameras["rgb"]
     assert (table.loc["full", ["width", "height"]].tolist(), table.loc["quarter", ["width", "height"]].tolist()) == (
-        [rgb.width, rgb.height], [rgb.width // 2, rgb.height // 2])
+        [rgb.width, rgb.height],
+        [rgb.width // 2, rgb.height // 2],
+    )
     assert 3.5 < table.loc["full", "pixels"] / table.loc["quarter", "pixels"] < 4.5  # a quarter of the pixels scored
     assert table.accuracy.min() > 0.8 and abs(table.accuracy.diff().iloc[-1]) < 0.05

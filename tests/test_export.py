@@ -29,22 +29,40 @@ def scene(tmp_path):
     thermal = np.full((2, 2), ROCK, np.uint8)
     thermal[1, 1] = 0
     write_label(tmp_path / "labels" / "thermal" / "40m" / "th_0.png", thermal)
-    write_label(tmp_path / "labels" / "thermal" / "40m" / "confidence" / "th_0.png",
-                np.array([[255, 200], [128, 0]], np.uint8))
+    write_label(
+        tmp_path / "labels" / "thermal" / "40m" / "confidence" / "th_0.png", np.array([[255, 200], [128, 0]], np.uint8)
+    )
     write_image(tmp_path / "aligned" / "40m" / "th_0.png", np.full((2, 2, 3), 7, np.uint8))
-    frames = pd.DataFrame({"scene": "demo", "split": "test", "season": "summer", "environment": "rural",
-                           "modality": ["rgb", "thermal"], "altitude_m": 40, "frame_id": ["rgb_0", "th_0"],
-                           "image_path": [str(survey / "rgb.JPG"), str(survey / "th.png")]})
+    frames = pd.DataFrame(
+        {
+            "scene": "demo",
+            "split": "test",
+            "season": "summer",
+            "environment": "rural",
+            "modality": ["rgb", "thermal"],
+            "altitude_m": 40,
+            "frame_id": ["rgb_0", "th_0"],
+            "image_path": [str(survey / "rgb.JPG"), str(survey / "th.png")],
+        }
+    )
     return tmp_path, frames
 
 
 def test_export_keeps_manual_labels_maps_to_segfly_and_links_images(scene, taxonomy):
     root, frames = scene
     out = root / "dataset"
-    rgb = export_frames(frames, "rgb", {"rgb_0": root / "annotations" / "rgb_0.png"}, root / "labels" / "rgb",
-                        None, taxonomy, out / "RGB" / "demo")
-    th = export_frames(frames, "thermal", {}, root / "labels" / "thermal", root / "aligned", taxonomy,
-                       out / "thermal" / "demo")
+    rgb = export_frames(
+        frames,
+        "rgb",
+        {"rgb_0": root / "annotations" / "rgb_0.png"},
+        root / "labels" / "rgb",
+        None,
+        taxonomy,
+        out / "RGB" / "demo",
+    )
+    th = export_frames(
+        frames, "thermal", {}, root / "labels" / "thermal", root / "aligned", taxonomy, out / "thermal" / "demo"
+    )
     assert rgb.file_name.tolist() == ["demo/40m/images/rgb_0.JPG"] and rgb.label_source.tolist() == ["manual"]
     label = read_image(out / "RGB" / rgb.label.iloc[0], grayscale=True)
     assert label[0, 0] == GROUND_OBSTACLE and (label.ravel()[1:] == GRASS).all()  # manual, remapped
@@ -56,8 +74,9 @@ def test_export_keeps_manual_labels_maps_to_segfly_and_links_images(scene, taxon
 
     # SegFly's metadata.csv in the altitude folder, paths relative to it, SegFly's modality names
     folder = pd.read_csv(out / "thermal" / "demo" / "40m" / "metadata.csv", keep_default_na=False)
-    assert folder.values.tolist() == [["images/th_0.png", "labels/th_0.png", "RGB_aligned/th_0.jpg", "demo", "40m",
-                                       "thermal", "confidence/th_0.png"]]  # SegFly's six, then ours
+    assert folder.values.tolist() == [
+        ["images/th_0.png", "labels/th_0.png", "RGB_aligned/th_0.jpg", "demo", "40m", "thermal", "confidence/th_0.png"]
+    ]  # SegFly's six, then ours
     assert read_image(out / "thermal" / th.confidence.iloc[0], True).tolist() == [[255, 200], [128, 0]]
     manual_confidence = read_image(out / "RGB" / rgb.confidence.iloc[0], True)
     assert rgb.confidence.tolist() == ["demo/40m/confidence/rgb_0.png"] and (manual_confidence == 255).all()
@@ -87,12 +106,14 @@ def test_the_export_is_segflys_tree_and_loads_with_hugging_face_datasets(scene, 
                 (root / kind / alt).mkdir(parents=True, exist_ok=True)
                 (root / kind / alt / png.name).write_bytes(png.read_bytes())
     (root / "labels/thermal/50m/confidence").mkdir()
-    (root / "labels/thermal/50m/confidence/th_0.png").write_bytes((root / "labels/thermal/40m/confidence/th_0.png")
-                                                                  .read_bytes())
+    (root / "labels/thermal/50m/confidence/th_0.png").write_bytes(
+        (root / "labels/thermal/40m/confidence/th_0.png").read_bytes()
+    )
     out = root / "dataset"
     rgb = export_frames(frames, "rgb", {}, root / "labels" / "rgb", None, taxonomy, out / "RGB" / "demo")
-    th = export_frames(frames, "thermal", {}, root / "labels" / "thermal", root / "aligned", taxonomy,
-                       out / "thermal" / "demo")
+    th = export_frames(
+        frames, "thermal", {}, root / "labels" / "thermal", root / "aligned", taxonomy, out / "thermal" / "demo"
+    )
     exported = pd.concat([rgb, th], ignore_index=True)
     for modality, folder in (("rgb", "RGB"), ("thermal", "thermal")):
         write_index(exported[exported.modality == modality], out / folder)
@@ -109,7 +130,8 @@ def test_a_dataset_without_segflys_metadata_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"RGB: no <scene>/<alt>m/metadata\.csv; is .* SegFly's layout"):
         read_metadata(tmp_path / "RGB")
     pd.DataFrame({"file_name": ["images/a.JPG"], "label": ["labels/a.png"]}).to_csv(
-        tmp_path / "RGB" / "demo" / "40m" / "metadata.csv", index=False)
+        tmp_path / "RGB" / "demo" / "40m" / "metadata.csv", index=False
+    )
     missing = r"40m/metadata\.csv: columns \['RGB_aligned', 'scene', 'altitude', 'modality'\] missing \(SegFly's are "
     with pytest.raises(ValueError, match=missing + "file_name, label"):
         read_metadata(tmp_path / "RGB")
@@ -119,7 +141,9 @@ def test_a_frame_whose_label_is_missing_names_itself(scene, taxonomy):
     root, frames = scene
     (root / "labels" / "thermal" / "40m" / "th_0.png").unlink()
     with pytest.raises(FrameError, match=r"^frame th_0: export failed: .*th_0\.png"):
-        export_frames(frames, "thermal", {}, root / "labels" / "thermal", None, taxonomy, root / "dataset" / "thermal" / "demo")
+        export_frames(
+            frames, "thermal", {}, root / "labels" / "thermal", None, taxonomy, root / "dataset" / "thermal" / "demo"
+        )
 
 
 def test_a_failing_job_logs_the_frame_and_the_log_to_read(tmp_path):
@@ -130,8 +154,13 @@ def test_a_failing_job_logs_the_frame_and_the_log_to_read(tmp_path):
 
 
 def test_split_lists_follow_the_scene_sheet():
-    frames = pd.DataFrame({"modality": ["rgb", "rgb", "thermal", "thermal"], "split": ["train", "val", "train", "val"],
-                           "file_name": ["a", "b", "c", "d"]})
+    frames = pd.DataFrame(
+        {
+            "modality": ["rgb", "rgb", "thermal", "thermal"],
+            "split": ["train", "val", "train", "val"],
+            "file_name": ["a", "b", "c", "d"],
+        }
+    )
     lists = split_lists(frames)
     assert lists["RGB_train"] == ["a"] and lists["RGB_val"] == ["b"] and lists["thermal_val"] == ["d"]
     assert lists["thermal_test"] == []
@@ -148,17 +177,39 @@ def test_frames_exported_on_two_threads_are_those_of_one(scene, taxonomy):
     more = [frames]
     for k in range(1, 4):  # three more thermal frames of the same capture
         (root / "labels" / "thermal" / "40m" / f"th_{k}.png").write_bytes(
-            (root / "labels" / "thermal" / "40m" / "th_0.png").read_bytes())
+            (root / "labels" / "thermal" / "40m" / "th_0.png").read_bytes()
+        )
         more.append(frames[frames.modality == "thermal"].assign(frame_id=f"th_{k}"))
     frames = pd.concat(more, ignore_index=True)
-    one, two = (export_frames(frames, "thermal", {}, root / "labels" / "thermal", root / "aligned", taxonomy,
-                              root / f"dataset{threads}" / "thermal" / "demo", threads) for threads in (1, 2))
+    one, two = (
+        export_frames(
+            frames,
+            "thermal",
+            {},
+            root / "labels" / "thermal",
+            root / "aligned",
+            taxonomy,
+            root / f"dataset{threads}" / "thermal" / "demo",
+            threads,
+        )
+        for threads in (1, 2)
+    )
     pd.testing.assert_frame_equal(one, two)
     assert two.frame_id.tolist() == ["th_0", "th_1", "th_2", "th_3"]
     for label in two.label:
-        np.testing.assert_array_equal(read_image(root / "dataset1" / "thermal" / label, grayscale=True),
-                                      read_image(root / "dataset2" / "thermal" / label, grayscale=True))
+        np.testing.assert_array_equal(
+            read_image(root / "dataset1" / "thermal" / label, grayscale=True),
+            read_image(root / "dataset2" / "thermal" / label, grayscale=True),
+        )
     (root / "labels" / "thermal" / "40m" / "th_2.png").unlink()
     with pytest.raises(FrameError, match=r"^frame th_2: export failed: .*th_2\.png"):
-        export_frames(frames, "thermal", {}, root / "labels" / "thermal", None, taxonomy,
-                      root / "dataset3" / "thermal" / "demo", threads=2)
+        export_frames(
+            frames,
+            "thermal",
+            {},
+            root / "labels" / "thermal",
+            None,
+            taxonomy,
+            root / "dataset3" / "thermal" / "demo",
+            threads=2,
+        )

@@ -16,11 +16,18 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from conftest import REPO  # noqa: E402
+
 from segfly.firefly.data import SegFlyFrames, class_lut  # noqa: E402
 from segfly.firefly.losses import dice_loss  # noqa: E402
 from segfly.firefly.model import Firefly, load_model, parameter_counts, save_model  # noqa: E402
-from segfly.firefly.pipeline import (FireflyConfig, adapt_rgbt, evaluate_firefly, finetune_thermal,  # noqa: E402
-                                     train_fusion, train_rgb)
+from segfly.firefly.pipeline import (  # noqa: E402
+    FireflyConfig,
+    adapt_rgbt,
+    evaluate_firefly,
+    finetune_thermal,
+    train_fusion,
+    train_rgb,
+)
 from segfly.firefly.train import TrainSettings, load_trainable  # noqa: E402
 from segfly.firefly.vit import DinoV3, VitConfig, find_checkpoint, load_encoder  # noqa: E402
 from segfly.io import read_image, write_image, write_label, write_yaml  # noqa: E402
@@ -48,9 +55,18 @@ def dataset(tiny_survey, taxonomy, tmp_path_factory):
         if row.modality == "thermal":
             twin = read_image(frames.set_index("frame_id").image_path[row.pair_id])
             aligned = f"tiny/40m/RGB_aligned/{row.frame_id}.png"
-            write_image(root / folder / aligned, np.ascontiguousarray(twin[::2, ::2][:row.height, :row.width]))
-        rows.append({"file_name": image, "label": label, "RGB_aligned": aligned, "scene": "tiny", "altitude": "40m",
-                     "modality": row.modality, "frame_id": row.frame_id})
+            write_image(root / folder / aligned, np.ascontiguousarray(twin[::2, ::2][: row.height, : row.width]))
+        rows.append(
+            {
+                "file_name": image,
+                "label": label,
+                "RGB_aligned": aligned,
+                "scene": "tiny",
+                "altitude": "40m",
+                "modality": row.modality,
+                "frame_id": row.frame_id,
+            }
+        )
     table = pd.DataFrame(rows)
     splits = root / "statistics" / "splits"
     splits.mkdir(parents=True)
@@ -84,9 +100,9 @@ def unchanged(before, module):
 def test_the_dinov3_vitb16_architecture_has_the_papers_parameter_counts():
     model = Firefly(DinoV3(VitConfig.vitb16()))
     counts = parameter_counts(model)
-    assert counts["encoder"] == pytest.approx(85.6e6, rel=0.01)   # 85.67 M
-    assert counts["head"] == pytest.approx(2.36e6, rel=0.01)      # 2.37 M
-    assert counts["rein"] == pytest.approx(2.50e6, rel=0.01)      # 2.50 M
+    assert counts["encoder"] == pytest.approx(85.6e6, rel=0.01)  # 85.67 M
+    assert counts["head"] == pytest.approx(2.36e6, rel=0.01)  # 2.37 M
+    assert counts["rein"] == pytest.approx(2.50e6, rel=0.01)  # 2.50 M
     with torch.no_grad():
         logits = model.rgb(torch.zeros(1, 3, 32, 48))
     assert logits.shape == (1, 15, 32, 48)
@@ -163,9 +179,14 @@ def test_three_stages_train_what_they_should_and_leave_the_rgb_model_bit_identic
         assert torch.equal(final.rgb(probe), rgb_before)  # bit-identical RGB outputs
 
     finetune_thermal(dataset, tmp_path / "rgb", tmp_path / "pretrained", tiny_config(), "pretrained")
-    tables = evaluate_firefly(dataset, {"pseudo": tmp_path / "rgb"},
-                              {"pretrained": tmp_path / "pretrained", "adapted": tmp_path / "thermal"},
-                              tmp_path / "evaluation", cfg, taxonomy)
+    tables = evaluate_firefly(
+        dataset,
+        {"pseudo": tmp_path / "rgb"},
+        {"pretrained": tmp_path / "pretrained", "adapted": tmp_path / "thermal"},
+        tmp_path / "evaluation",
+        cfg,
+        taxonomy,
+    )
     assert tables["rgb"].evaluated_on.tolist() == ["manual GT", "manual GT", "SegFly-RGB", "SegFly-RGB"]
     assert tables["rgb"].train_labels.tolist() == ["pseudo", "majority class"] * 2
     assert tables["thermal"].regime.tolist() == ["pretrained", "adapted", "majority class"]
@@ -245,9 +266,16 @@ def test_a_checkpoint_holding_other_pickled_objects_is_refused_by_name_and_never
 
 def test_the_command_line_trains_a_smoke_rgb_model_and_names_a_missing_start(dataset, tmp_path, capsys):
     from segfly.cli import main
+
     config = str(REPO / "config" / "config.yaml")
-    assert main(["firefly", "rgb", "--dataset", str(dataset), "--out", str(tmp_path / "rgb"), "--smoke",
-                 "--config", config]) == 0
+    assert (
+        main(
+            ["firefly", "rgb", "--dataset", str(dataset), "--out", str(tmp_path / "rgb"), "--smoke", "--config", config]
+        )
+        == 0
+    )
     assert (tmp_path / "rgb" / "model.pt").exists() and len(pd.read_csv(tmp_path / "rgb" / "metrics.csv")) == 2
-    assert main(["firefly", "adapt", "--dataset", str(dataset), "--out", str(tmp_path / "adapt"), "--config", config]) == 1
+    assert (
+        main(["firefly", "adapt", "--dataset", str(dataset), "--out", str(tmp_path / "adapt"), "--config", config]) == 1
+    )
     assert "--from the previous stage's folder is needed" in capsys.readouterr().err

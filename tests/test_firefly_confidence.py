@@ -31,14 +31,23 @@ def dataset(tmp_path):
         write_label(tmp_path / "RGB" / f"demo/40m/labels/{stem}.png", label)
         confidence = np.where(np.arange(SIZE[1]) < SIZE[1] // 2, 255, 51)[None].repeat(SIZE[0], 0).astype(np.uint8)
         write_label(tmp_path / "RGB" / f"demo/40m/confidence/{stem}.png", confidence)
-        rows.append({"file_name": f"demo/40m/images/{stem}.png", "label": f"demo/40m/labels/{stem}.png",
-                     "RGB_aligned": "", "scene": "demo", "altitude": "40m", "modality": "rgb",
-                     "confidence": f"demo/40m/confidence/{stem}.png"})
+        rows.append(
+            {
+                "file_name": f"demo/40m/images/{stem}.png",
+                "label": f"demo/40m/labels/{stem}.png",
+                "RGB_aligned": "",
+                "scene": "demo",
+                "altitude": "40m",
+                "modality": "rgb",
+                "confidence": f"demo/40m/confidence/{stem}.png",
+            }
+        )
     write_folder_metadata(pd.DataFrame(rows), tmp_path / "RGB")
     (tmp_path / "statistics" / "splits").mkdir(parents=True)
     for split in ("train", "val"):
-        (tmp_path / "statistics" / "splits" / f"RGB_{split}.txt").write_text("demo/40m/images/f0.png\n"
-                                                                            "demo/40m/images/f1.png\n")
+        (tmp_path / "statistics" / "splits" / f"RGB_{split}.txt").write_text(
+            "demo/40m/images/f0.png\ndemo/40m/images/f1.png\n"
+        )
     return tmp_path
 
 
@@ -46,14 +55,17 @@ def test_the_dataset_gives_each_label_its_confidence_and_names_frames_without(da
     frames = SegFlyFrames(dataset, "rgb", "train", SIZE, IDS, confidence=True)
     sample = frames[0]
     assert sample["confidence"].shape == SIZE
-    assert torch.allclose(sample["confidence"][:, :SIZE[1] // 2], torch.tensor(1.0))
-    assert torch.allclose(sample["confidence"][:, SIZE[1] // 2:], torch.tensor(0.2))
+    assert torch.allclose(sample["confidence"][:, : SIZE[1] // 2], torch.tensor(1.0))
+    assert torch.allclose(sample["confidence"][:, SIZE[1] // 2 :], torch.tensor(0.2))
     assert "confidence" not in SegFlyFrames(dataset, "rgb", "train", SIZE, IDS)[0]  # off: not read
     metadata = dataset / "RGB" / "demo" / "40m" / "metadata.csv"
     table = pd.read_csv(metadata, keep_default_na=False)
     table.assign(confidence="").to_csv(metadata, index=False)
-    with pytest.raises(ValueError, match=r"RGB: 2 frames have no confidence map \(e\.g\. \['demo/40m/images/f0.png'"
-                                         r".*label_confidence needs a dataset exported by segfly"):
+    with pytest.raises(
+        ValueError,
+        match=r"RGB: 2 frames have no confidence map \(e\.g\. \['demo/40m/images/f0.png'"
+        r".*label_confidence needs a dataset exported by segfly",
+    ):
         SegFlyFrames(dataset, "rgb", "train", SIZE, IDS, confidence=True)
 
 
@@ -63,8 +75,9 @@ def test_a_confidence_weight_of_zero_is_an_ignored_pixel_and_of_one_the_plain_di
     assert torch.allclose(dice_loss(logits, target, weight=torch.ones(2, 6, 7)), dice_loss(logits, target))
     weight = torch.ones(2, 6, 7)
     weight[:, :, 4:] = 0
-    assert torch.allclose(dice_loss(logits, target, weight=weight),
-                          dice_loss(logits, target.masked_fill(weight == 0, IGNORE)))
+    assert torch.allclose(
+        dice_loss(logits, target, weight=weight), dice_loss(logits, target.masked_fill(weight == 0, IGNORE))
+    )
     halved = weight * 0.5  # a uniform weight changes only the smoothing term's share
     assert not torch.allclose(dice_loss(logits, target, weight=halved), dice_loss(logits, target, weight=weight))
 
@@ -72,8 +85,11 @@ def test_a_confidence_weight_of_zero_is_an_ignored_pixel_and_of_one_the_plain_di
 def test_the_loss_learns_nothing_from_pixels_the_settings_leave_out(dataset):
     """Gradients at the logits of the RGB stage's loss: with the confidence (threshold 0.5 drops the right half,
     weight counts it 0.2) against the plain Dice with the same pixels ignored or weighted by hand."""
-    batch = next(iter(torch.utils.data.DataLoader(SegFlyFrames(dataset, "rgb", "train", SIZE, IDS, confidence=True),
-                                                  batch_size=2)))
+    batch = next(
+        iter(
+            torch.utils.data.DataLoader(SegFlyFrames(dataset, "rgb", "train", SIZE, IDS, confidence=True), batch_size=2)
+        )
+    )
     target, confidence = batch["target"], batch["confidence"]
     logits = torch.randn(2, len(IDS), *SIZE, generator=torch.Generator().manual_seed(0)).requires_grad_()
 
@@ -92,7 +108,7 @@ def test_the_loss_learns_nothing_from_pixels_the_settings_leave_out(dataset):
     plain = gradient(dice_loss(logits, target))
     dropped = ours(label_confidence="threshold", min_confidence=0.5)
     assert torch.allclose(dropped, gradient(dice_loss(logits, target.masked_fill(confidence < 0.5, IGNORE))))
-    assert (dropped[..., SIZE[1] // 2:] == 0).all() and not torch.allclose(dropped, plain)
+    assert (dropped[..., SIZE[1] // 2 :] == 0).all() and not torch.allclose(dropped, plain)
     weighted = ours(label_confidence="weight")
     assert torch.allclose(weighted, gradient(dice_loss(logits, target, weight=confidence)))
     assert not torch.allclose(weighted, plain) and not torch.allclose(weighted, dropped)
@@ -100,14 +116,18 @@ def test_the_loss_learns_nothing_from_pixels_the_settings_leave_out(dataset):
 
 
 def test_rgb_training_with_a_confidence_threshold_runs_on_the_cpu(dataset, tmp_path):
-    train = TrainSettings(epochs=1, batch_size=2, workers=0, amp=False, device="cpu", label_confidence="threshold",
-                          max_steps_per_epoch=1)
+    train = TrainSettings(
+        epochs=1, batch_size=2, workers=0, amp=False, device="cpu", label_confidence="threshold", max_steps_per_epoch=1
+    )
     best = train_rgb(dataset, tmp_path / "rgb", FireflyConfig(IDS, encoder="tiny", image_size=SIZE, train=train))
     assert best["epoch"] == 1 and 0 <= best["accuracy"] <= 1
     assert (tmp_path / "rgb" / "model.pt").is_file()
 
 
 def test_an_unknown_confidence_mode_is_named():
-    with pytest.raises(ValueError, match=r"firefly train\.label_confidence must be off, weight or threshold, "
-                                         r"not 'soft'"):
+    with pytest.raises(
+        ValueError,
+        match=r"firefly train\.label_confidence must be off, weight or threshold, "
+        r"not 'soft'",
+    ):
         TrainSettings(label_confidence="soft")

@@ -24,8 +24,9 @@ from segfly.firefly.standin import (  # noqa: E402
 )
 from segfly.metrics import confusion, scores  # noqa: E402
 
-TINY_PRETRAIN = PretrainSettings(embed_dim=32, depth=2, num_heads=2, patch_size=8, image_size=(32, 48), epochs=2,
-                                 batch_size=6, mask_block=2)
+TINY_PRETRAIN = PretrainSettings(
+    embed_dim=32, depth=2, num_heads=2, patch_size=8, image_size=(32, 48), epochs=2, batch_size=6, mask_block=2
+)
 
 
 def test_block_masks_cover_the_ratio_in_whole_blocks():
@@ -53,13 +54,17 @@ def test_the_standin_encoder_pretrains_without_labels_and_builds_firefly(dataset
     model = cfg.new_model()
     saved = torch.load(checkpoint, weights_only=True)
     assert model.encoder.cfg.embed_dim == 32 and all(
-        torch.equal(v, saved["model"][k]) for k, v in model.encoder.state_dict().items())
+        torch.equal(v, saved["model"][k]) for k, v in model.encoder.state_dict().items()
+    )
     with torch.no_grad():
         assert model.rgb(torch.zeros(1, 3, 32, 48)).shape == (1, 15, 32, 48)
     assert cfg.saved_checkpoint == checkpoint  # model.pt names the file; its weights are not copied in
     save_model(model, tmp_path / "model.pt", "elsewhere/encoder.pt")
-    with pytest.raises(FileNotFoundError, match=r"model\.pt: its encoder's weights elsewhere/encoder\.pt are not "
-                                                 r"there \(a relative path is relative to the folder the run"):
+    with pytest.raises(
+        FileNotFoundError,
+        match=r"model\.pt: its encoder's weights elsewhere/encoder\.pt are not "
+        r"there \(a relative path is relative to the folder the run",
+    ):
         load_model(tmp_path / "model.pt")
 
 
@@ -93,9 +98,18 @@ def test_the_majority_baseline_predicts_one_class_everywhere():
 
 
 def test_cpu_runs_take_their_overrides_and_seed_and_refuse_unknown_keys(taxonomy):
-    section = {"encoder": "dinov3_vitb16", "train": {"lr": 1e-4, "epochs": 40},
-               "cpu": {"seeds": [0, 1], "encoder": "standin", "encoder_checkpoint": "e.pt", "train": {"epochs": 3},
-                       "pretrain": {"epochs": 2}, "thermal_test_altitude": "40m"}}
+    section = {
+        "encoder": "dinov3_vitb16",
+        "train": {"lr": 1e-4, "epochs": 40},
+        "cpu": {
+            "seeds": [0, 1],
+            "encoder": "standin",
+            "encoder_checkpoint": "e.pt",
+            "train": {"epochs": 3},
+            "pretrain": {"epochs": 2},
+            "thermal_test_altitude": "40m",
+        },
+    }
     cfg = FireflyConfig.from_workflow(section, "cpu-seed1", taxonomy)
     assert (cfg.encoder, cfg.encoder_checkpoint, cfg.thermal_test_altitude) == ("standin", "e.pt", "40m")
     assert (cfg.train.epochs, cfg.train.lr, cfg.train.seed, cfg.pretrain.epochs) == (3, 1e-4, 1, 2)
@@ -106,10 +120,23 @@ def test_cpu_runs_take_their_overrides_and_seed_and_refuse_unknown_keys(taxonomy
 
 
 def _seed_tables():
-    rgb = pd.DataFrame({"train_labels": ["pseudo", MAJORITY] * 2, "evaluated_on": "SegFly-RGB",
-                        "accuracy": [0.90, 0.40, 0.88, 0.40], "fwmiou": [0.8, 0.2, 0.78, 0.2], "seed": [0, 0, 1, 1]})
-    thermal = pd.DataFrame({"regime": ["scratch", "adapted", MAJORITY] * 2, "seed": [0] * 3 + [1] * 3,
-                            "accuracy": [0.60, 0.70, 0.4, 0.64, 0.69, 0.4], "fwmiou": [0.5, 0.52, 0.2, 0.5, 0.56, 0.2]})
+    rgb = pd.DataFrame(
+        {
+            "train_labels": ["pseudo", MAJORITY] * 2,
+            "evaluated_on": "SegFly-RGB",
+            "accuracy": [0.90, 0.40, 0.88, 0.40],
+            "fwmiou": [0.8, 0.2, 0.78, 0.2],
+            "seed": [0, 0, 1, 1],
+        }
+    )
+    thermal = pd.DataFrame(
+        {
+            "regime": ["scratch", "adapted", MAJORITY] * 2,
+            "seed": [0] * 3 + [1] * 3,
+            "accuracy": [0.60, 0.70, 0.4, 0.64, 0.69, 0.4],
+            "fwmiou": [0.5, 0.52, 0.2, 0.5, 0.56, 0.2],
+        }
+    )
     return over_seeds(rgb, ["train_labels", "evaluated_on"]), over_seeds(thermal, ["regime"])
 
 
@@ -122,5 +149,7 @@ def test_tables_over_seeds_give_mean_and_spread_and_check_the_papers_directions(
     # accuracy: adapted 0.695 - scratch 0.62 = 0.075 > spread 0.04; FWmIoU: 0.04 margin < 0.04 spread
     assert checks.loc["thermal adapted - scratch accuracy > run-to-run spread", "holds"]
     assert not checks.loc["thermal adapted - scratch fwmiou > run-to-run spread", "holds"]
-    assert "+0.0750; spread 0.0400; majority class 0.4000" in checks.loc[
-        "thermal adapted - scratch accuracy > run-to-run spread", "figures"]
+    assert (
+        "+0.0750; spread 0.0400; majority class 0.4000"
+        in checks.loc["thermal adapted - scratch accuracy > run-to-run spread", "figures"]
+    )

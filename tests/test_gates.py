@@ -10,9 +10,15 @@ import yaml
 from segfly.camera import Pose
 from segfly.recon.gates import GateError, GateSettings, accepted_poor, cloud_coverage, failures, write_gate
 
-GOOD = {"modality": "rgb", "start": "recorded", "reason": "auto: the survey states rtk poses",
-        "mean_reprojection_error_px": 0.3, "triangulated_share": 0.5, "registered_share": 1.0,
-        "pose_residual_m": 0.04}
+GOOD = {
+    "modality": "rgb",
+    "start": "recorded",
+    "reason": "auto: the survey states rtk poses",
+    "mean_reprojection_error_px": 0.3,
+    "triangulated_share": 0.5,
+    "registered_share": 1.0,
+    "pose_residual_m": 0.04,
+}
 
 
 def grid_poses(step=10.0, n=5) -> pd.DataFrame:
@@ -20,8 +26,18 @@ def grid_poses(step=10.0, n=5) -> pd.DataFrame:
     for x in np.arange(n) * step:
         for y in np.arange(n) * step:
             pose = Pose.from_center(np.diag([1.0, -1.0, -1.0]), np.array([x, y, 40.0]))
-            rows.append(dict(frame_id=f"f{len(rows)}", qw=pose.quaternion[0], qx=pose.quaternion[1],
-                             qy=pose.quaternion[2], qz=pose.quaternion[3], tx=pose.t[0], ty=pose.t[1], tz=pose.t[2]))
+            rows.append(
+                dict(
+                    frame_id=f"f{len(rows)}",
+                    qw=pose.quaternion[0],
+                    qx=pose.quaternion[1],
+                    qy=pose.quaternion[2],
+                    qz=pose.quaternion[3],
+                    tx=pose.t[0],
+                    ty=pose.t[1],
+                    tz=pose.t[2],
+                )
+            )
     return pd.DataFrame(rows)
 
 
@@ -38,16 +54,25 @@ def test_cloud_coverage_is_the_share_of_hull_cells_holding_points():
 def test_each_missed_threshold_is_named_with_its_setting():
     settings = GateSettings()
     assert failures({**GOOD, "cloud_coverage": 0.95}, settings) == []
-    poor = {**GOOD, "mean_reprojection_error_px": 1.52, "triangulated_share": 0.08, "registered_share": 0.5,
-            "pose_residual_m": 7.5, "cloud_coverage": 0.4}
+    poor = {
+        **GOOD,
+        "mean_reprojection_error_px": 1.52,
+        "triangulated_share": 0.08,
+        "registered_share": 0.5,
+        "pose_residual_m": 7.5,
+        "cloud_coverage": 0.4,
+    }
     assert failures(poor, settings) == [
         "mean reprojection error 1.52 px > 1 px (max_reprojection_error_px)",
         "8% of the features triangulated < 20% (min_triangulated_share)",
         "50% of the frames registered < 80% (min_registered_share)",
         "refined camera centres 7.50 m (median) from the recorded after a similarity > 5 m (max_pose_residual_m)",
-        "dense cloud covers 40% of the flown area < 80% (min_cloud_coverage)"]
-    assert failures({**poor, "pose_residual_m": float("nan"), "cloud_coverage": float("nan")}, settings)[-1] == \
-        "50% of the frames registered < 80% (min_registered_share)"  # what cannot be judged is not failed
+        "dense cloud covers 40% of the flown area < 80% (min_cloud_coverage)",
+    ]
+    assert (
+        failures({**poor, "pose_residual_m": float("nan"), "cloud_coverage": float("nan")}, settings)[-1]
+        == "50% of the frames registered < 80% (min_registered_share)"
+    )  # what cannot be judged is not failed
 
 
 def _summary(tmp_path, **figures):
@@ -64,12 +89,19 @@ def test_a_failed_gate_writes_nothing_and_names_the_figures_and_the_setting(tmp_
     assert record["passed"] and yaml.safe_load(out.read_text())["figures"]["cloud_coverage"] > 0.99
     assert not accepted_poor([out])
     out.unlink()
-    summary = _summary(tmp_path, mean_reprojection_error_px=1.52, triangulated_share=0.08,
-                       reason="start: recorded is set in the config")
-    with pytest.raises(GateError, match=r"reconstruction/rgb: the rgb reconstruction failed its quality gates, so no "
-                                        r"labels are made from it: mean reprojection error 1.52 px > 1 px .*8% of the "
-                                        r"features triangulated < 20%.*try reconstruction.sfm.rgb.start: incremental.*"
-                                        r"reconstruction.accept_poor: true"):
+    summary = _summary(
+        tmp_path,
+        mean_reprojection_error_px=1.52,
+        triangulated_share=0.08,
+        reason="start: recorded is set in the config",
+    )
+    with pytest.raises(
+        GateError,
+        match=r"reconstruction/rgb: the rgb reconstruction failed its quality gates, so no "
+        r"labels are made from it: mean reprojection error 1.52 px > 1 px .*8% of the "
+        r"features triangulated < 20%.*try reconstruction.sfm.rgb.start: incremental.*"
+        r"reconstruction.accept_poor: true",
+    ):
         write_gate(summary, cloud, poses, out, GateSettings())
     assert not out.exists()
     record = write_gate(summary, cloud, poses, out, GateSettings(), accept_poor=True)
@@ -78,10 +110,12 @@ def test_a_failed_gate_writes_nothing_and_names_the_figures_and_the_setting(tmp_
 
 
 def test_an_incremental_start_that_fails_is_told_about_overlap_and_features(tmp_path):
-    summary = _summary(tmp_path, start="incremental", reason="auto: the survey states gnss poses",
-                       registered_share=0.6)
-    with pytest.raises(GateError, match=r"60% of the frames registered < 80%.*started from incremental mapping.*"
-                                        r"overlap and texture.*reconstruction.sfm.rgb.max_features"):
+    summary = _summary(tmp_path, start="incremental", reason="auto: the survey states gnss poses", registered_share=0.6)
+    with pytest.raises(
+        GateError,
+        match=r"60% of the frames registered < 80%.*started from incremental mapping.*"
+        r"overlap and texture.*reconstruction.sfm.rgb.max_features",
+    ):
         write_gate(summary, np.zeros((1, 3)), grid_poses(), tmp_path / "gate.yaml", GateSettings(min_cloud_coverage=0))
 
 
@@ -124,8 +158,11 @@ def test_a_failed_gate_stops_the_labels_and_accept_poor_marks_them(tiny_build, t
     run = snakemake(root, "-j2", "-k", "results/tiny_rgb/export/RGB.parquet")
     assert run.returncode != 0
     log = (root / "logs" / "reconstruction_gate" / "tiny_rgb" / "rgb.log").read_text()
-    assert re.search(r"the rgb reconstruction failed its quality gates, so no labels are made from it: mean "
-                     r"reprojection error 0\.\d\d px > 0.05 px \(max_reprojection_error_px\)", log)
+    assert re.search(
+        r"the rgb reconstruction failed its quality gates, so no labels are made from it: mean "
+        r"reprojection error 0\.\d\d px > 0.05 px \(max_reprojection_error_px\)",
+        log,
+    )
     assert "tiny_rgb/reconstruction/rgb: the rgb reconstruction failed its quality gates" in run.stderr
     assert not (root / "results" / "tiny_rgb" / "reconstruction" / "rgb" / "gate.yaml").exists()
     assert not (root / "results" / "tiny_rgb" / "semantic").exists()

@@ -35,6 +35,7 @@ def test_atomic_output_replaces_whole(tmp_path):
 def test_outputs_get_the_umask_mode_not_mkstemps_0600(tmp_path):
     import os
     import stat
+
     write_table(tmp_path / "t", pd.DataFrame({"a": [1]}))
     mask = os.umask(0)
     os.umask(mask)
@@ -70,9 +71,13 @@ def test_tables_in_parquet_and_markdown(tmp_path):
 
 def test_html_tables_page_heads_each_table_and_skips_empty_ones(tmp_path):
     from segfly.io import write_html_tables
+
     page = tmp_path / "tables.html"
-    write_html_tables(page, "scene <1>", {"ablation": pd.DataFrame({"setting": ["D"], "accuracy": [0.98765]}),
-                                          "empty": pd.DataFrame()})
+    write_html_tables(
+        page,
+        "scene <1>",
+        {"ablation": pd.DataFrame({"setting": ["D"], "accuracy": [0.98765]}), "empty": pd.DataFrame()},
+    )
     text = page.read_text()
     assert "<h1>scene &lt;1&gt;</h1>" in text and "<h2>ablation</h2>" in text and "0.988" in text
     assert "empty" not in text
@@ -82,36 +87,46 @@ def _tree(folder):
     """Every entry under ``folder``: a link's target or a file's sha256 (a photo replaced by a link shows)."""
     import hashlib
     import os
-    return {str(p.relative_to(folder)): f"-> {os.readlink(p)}" if p.is_symlink()
-            else hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(folder.rglob("*"))}
+
+    return {
+        str(p.relative_to(folder)): f"-> {os.readlink(p)}"
+        if p.is_symlink()
+        else hashlib.sha256(p.read_bytes()).hexdigest()
+        if p.is_file()
+        else "dir"
+        for p in sorted(folder.rglob("*"))
+    }
 
 
 @pytest.mark.parametrize("symbolic", [False, True])
 def test_link_refuses_to_write_onto_its_own_source(tmp_path, symbolic):
     from segfly.io import SourceOverwriteError, link
+
     photos = tmp_path / "photos"
     photos.mkdir()
     (photos / "a.jpg").write_bytes(b"\xff\xd8 a photo \xff\xd9")
-    (photos / "alias.jpg").symlink_to(photos / "a.jpg")        # a symlinked input, resolving to a.jpg
+    (photos / "alias.jpg").symlink_to(photos / "a.jpg")  # a symlinked input, resolving to a.jpg
     (tmp_path / "via").symlink_to(photos, target_is_directory=True)
     before = _tree(tmp_path)
-    for source, target in [(photos / "a.jpg", photos / "a.jpg"),          # the same path
-                           (photos / "a.jpg", tmp_path / "via" / "a.jpg"),  # the same entry via a symlinked folder
-                           (photos / "alias.jpg", photos / "a.jpg"),      # the file a symlinked source resolves to
-                           (photos / "alias.jpg", photos / "alias.jpg")]:  # the user's symlink itself
+    for source, target in [
+        (photos / "a.jpg", photos / "a.jpg"),  # the same path
+        (photos / "a.jpg", tmp_path / "via" / "a.jpg"),  # the same entry via a symlinked folder
+        (photos / "alias.jpg", photos / "a.jpg"),  # the file a symlinked source resolves to
+        (photos / "alias.jpg", photos / "alias.jpg"),
+    ]:  # the user's symlink itself
         with pytest.raises(SourceOverwriteError, match=rf"^{target}: is the input file {source} itself.*refused"):
             link(source, target, symbolic=symbolic)
-    assert _tree(tmp_path) == before                                   # nothing written, not even a temporary
+    assert _tree(tmp_path) == before  # nothing written, not even a temporary
 
 
 def test_link_leaves_a_target_that_already_links_the_same_file(tmp_path):
     import os
 
     from segfly.io import link
+
     source = tmp_path / "a.jpg"
     source.write_bytes(b"photo")
-    os.link(source, tmp_path / "hard.jpg")                             # the same inode, another entry
+    os.link(source, tmp_path / "hard.jpg")  # the same inode, another entry
     (tmp_path / "soft.jpg").symlink_to(source)
     before = _tree(tmp_path)
     link(source, tmp_path / "hard.jpg")
@@ -123,6 +138,7 @@ def test_link_leaves_a_target_that_already_links_the_same_file(tmp_path):
 
 def test_atomic_folder_replaces_whole_and_keeps_the_old_until_complete(tmp_path):
     from segfly.io import atomic_folder
+
     out = tmp_path / "out"
     out.mkdir()
     (out / "old.txt").write_text("old")
@@ -140,11 +156,12 @@ def test_atomic_folder_replaces_whole_and_keeps_the_old_until_complete(tmp_path)
 
 def test_atomic_folder_puts_back_a_folder_a_killed_swap_left_aside(tmp_path):
     from segfly.io import atomic_folder
+
     out = tmp_path / "out"
-    aside = tmp_path / ".out.replaced"                                 # killed between the swap's two renames
+    aside = tmp_path / ".out.replaced"  # killed between the swap's two renames
     aside.mkdir()
     (aside / "survey.yaml").write_text("old")
-    stale = tmp_path / ".out.tmp-folder-x1"                            # a killed run's half-built folder
+    stale = tmp_path / ".out.tmp-folder-x1"  # a killed run's half-built folder
     stale.mkdir()
     (stale / "half").write_text("")
     with pytest.raises(RuntimeError):

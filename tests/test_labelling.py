@@ -25,12 +25,25 @@ def scene(tmp_path):
     """Four 8x6 RGB frames at two altitudes and one thermal frame; frames a and c are on the annotation list."""
     images = tmp_path / "images"
     rows = []
-    for frame_id, modality, alt in (("a", "rgb", 35), ("b", "rgb", 35), ("c", "rgb", 80), ("d", "rgb", 80),
-                                    ("t", "thermal", 80)):
+    for frame_id, modality, alt in (
+        ("a", "rgb", 35),
+        ("b", "rgb", 35),
+        ("c", "rgb", 80),
+        ("d", "rgb", 80),
+        ("t", "thermal", 80),
+    ):
         path = images / f"{frame_id}.JPG"
         write_image(path, np.full((H, W, 3), 100, np.uint8))
-        rows.append({"frame_id": frame_id, "modality": modality, "altitude_m": alt, "image_path": str(path),
-                     "width": W, "height": H})
+        rows.append(
+            {
+                "frame_id": frame_id,
+                "modality": modality,
+                "altitude_m": alt,
+                "image_path": str(path),
+                "width": W,
+                "height": H,
+            }
+        )
     listing = pd.DataFrame({"frame_id": ["a", "c"]})
     labels = tmp_path / "labels"
     labels.mkdir()
@@ -72,7 +85,7 @@ def test_labels_are_accepted_as_ids_or_palette_colours_and_beyond_the_list_held_
     write_label(labels / "a.png", np.full((H, W), 6, np.uint8))
     colours = np.zeros((H, W, 3), np.uint8)
     colours[:, :4] = taxonomy.color_lut[16]  # building, as an annotation tool exports it
-    colours[:, 4:] = taxonomy.color_lut[1]   # road
+    colours[:, 4:] = taxonomy.color_lut[1]  # road
     write_image(labels / "c.png", colours)
     write_label(labels / "t.png", np.full((H, W), 14, np.uint8))
     table = accept_labels("field", frames, listing, labels, taxonomy, root / "manual", "list.csv", "pack")
@@ -86,16 +99,19 @@ def test_labels_are_accepted_as_ids_or_palette_colours_and_beyond_the_list_held_
 def test_a_scene_labelled_by_a_classified_cloud_needs_no_label_and_holds_out_the_given_ones(scene, taxonomy):
     frames, listing, labels, root = scene
     table = accept_labels("field", frames, listing, labels, taxonomy, root / "manual", "list.csv", "pack", lifted=False)
-    assert table.empty and pd.read_parquet(root / "manual" / "labels.parquet").empty   # no stop for labels
-    write_label(labels / "a.png", np.full((H, W), 6, np.uint8))   # on the list, but nothing is lifted
+    assert table.empty and pd.read_parquet(root / "manual" / "labels.parquet").empty  # no stop for labels
+    write_label(labels / "a.png", np.full((H, W), 6, np.uint8))  # on the list, but nothing is lifted
     table = accept_labels("field", frames, listing, labels, taxonomy, root / "out", "list.csv", "pack", lifted=False)
     assert dict(zip(table.frame_id, table.role)) == {"a": "held_out"}
 
 
-@pytest.mark.parametrize("make, problem", [
-    (lambda p: write_label(p, np.zeros((H + 1, W), np.uint8)), "label is 8x7 but its image is 8x6"),
-    (lambda p: write_image(p, np.full((H, W, 3), (1, 2, 3), np.uint8)), "not in the taxonomy's palette"),
-])
+@pytest.mark.parametrize(
+    "make, problem",
+    [
+        (lambda p: write_label(p, np.zeros((H + 1, W), np.uint8)), "label is 8x7 but its image is 8x6"),
+        (lambda p: write_image(p, np.full((H, W, 3), (1, 2, 3), np.uint8)), "not in the taxonomy's palette"),
+    ],
+)
 def test_a_bad_label_names_its_file_and_nothing_is_written(scene, taxonomy, make, problem):
     frames, listing, labels, root = scene
     write_label(labels / "a.png", np.full((H, W), 6, np.uint8))
@@ -116,11 +132,11 @@ def test_a_label_of_an_unknown_frame_is_named(scene, taxonomy):
 def test_held_out_frames_are_scored_against_their_pseudo_labels(tmp_path, taxonomy):
     manual_dir, rendered = tmp_path / "manual", tmp_path / "labels"
     truth = np.full((H, W), 6, np.uint8)  # grass
-    truth[:, :2] = 16                     # two columns of building
-    truth[0, :] = 0                       # one row unlabelled: not scored
+    truth[:, :2] = 16  # two columns of building
+    truth[0, :] = 0  # one row unlabelled: not scored
     pseudo = np.full((H, W), 6, np.uint8)
-    pseudo[:, :1] = 16                    # one building column found, the other called grass
-    pseudo[5, 7] = 0                      # one pixel the pseudo labels leave unlabelled
+    pseudo[:, :1] = 16  # one building column found, the other called grass
+    pseudo[5, 7] = 0  # one pixel the pseudo labels leave unlabelled
     write_label(manual_dir / "b.png", truth)
     write_label(rendered / "rgb" / "35m" / "b.png", pseudo)
     write_label(manual_dir / "a.png", np.zeros((H, W), np.uint8))  # a source frame: not scored
@@ -135,8 +151,13 @@ def test_held_out_frames_are_scored_against_their_pseudo_labels(tmp_path, taxono
     assert row.fwmiou == pytest.approx(0.25 * 5 / 10 + 0.75 * 29 / 35)
     assert row.labelled_share == pytest.approx(39 / 40) and row.majority_accuracy == pytest.approx(0.75)
     assert row.pixels_building == 10 and row.pixels_grass == 30
-    summary = scene_summary("field", pd.DataFrame({"frame_id": ["a", "b"], "modality": "rgb", "altitude_m": 35}),
-                            manual, pd.DataFrame({"frame_id": ["a", "b"], "labelled_fraction": [1.0, 0.5]}), table)
+    summary = scene_summary(
+        "field",
+        pd.DataFrame({"frame_id": ["a", "b"], "modality": "rgb", "altitude_m": 35}),
+        manual,
+        pd.DataFrame({"frame_id": ["a", "b"], "labelled_fraction": [1.0, 0.5]}),
+        table,
+    )
     assert summary[["frames", "manual_sources", "held_out"]].values.tolist() == [[2, 1, 1]]
     assert summary.pseudo_labelled_share[0] == 0.75 and summary.held_out_accuracy[0] == pytest.approx(34 / 40)
     # every real scene's table in one: a scene without held-out frames adds no row
@@ -151,6 +172,9 @@ def test_without_held_out_frames_the_table_is_empty_and_the_log_says_why(tmp_pat
     manual = pd.DataFrame({"frame_id": ["a"], "modality": "rgb", "altitude_m": 35, "role": ["source"]})
     with caplog.at_level("WARNING", logger="segfly.labelling"):
         table = write_held_out("field", manual, tmp_path / "manual", tmp_path / "labels", taxonomy, tmp_path / "out")
-    assert table.empty and list(pd.read_parquet(tmp_path / "out" / "held_out.parquet").columns)[:3] == \
-        ["scene", "modality", "altitude"]
+    assert table.empty and list(pd.read_parquet(tmp_path / "out" / "held_out.parquet").columns)[:3] == [
+        "scene",
+        "modality",
+        "altitude",
+    ]
     assert "scene field: no labelled frame beyond the annotation list, so none is held out" in caplog.text

@@ -31,8 +31,7 @@ def split_labels():
 
 def test_votes_follow_the_source_labels():
     points = ground()
-    labels, stats = lift(points, [(down_at(0, 0), CAM, split_labels())], IDS, [6, 1, 16],
-                         LiftSettings(denoise_k=1))
+    labels, stats = lift(points, [(down_at(0, 0), CAM, split_labels())], IDS, [6, 1, 16], LiftSettings(denoise_k=1))
     left, right = points[:, 0] < -0.2, points[:, 0] > 0.2
     assert (labels[left] == 6).all() and (labels[right] == 1).all()
     assert stats["voted"] == len(points)
@@ -87,20 +86,26 @@ def test_bad_manual_labels_name_the_file(tmp_path, taxonomy):
 def test_colour_manual_labels_are_lifted_as_their_ids(tmp_path, taxonomy):
     ids = split_labels()
     write_image(tmp_path / "f1.png", taxonomy.colorize(ids))  # what CVAT exports: RGB in the palette
-    sources = load_sources(pd.DataFrame({"frame_id": ["f1"]}), tmp_path, {"f1": down_at(0, 0)}, {"c": CAM},
-                           {"f1": "c"}, taxonomy)
+    sources = load_sources(
+        pd.DataFrame({"frame_id": ["f1"]}), tmp_path, {"f1": down_at(0, 0)}, {"c": CAM}, {"f1": "c"}, taxonomy
+    )
     np.testing.assert_array_equal(sources[0].labels, ids)
     assert sources[0].camera is CAM  # a LabelledView: pose, camera, labels
 
 
 # ---- the tie-break prior (lift.class_prior)
 
+
 def test_the_occufly_prior_holds_the_papers_class_frequencies(taxonomy):
     # Hand-checked in the paper's source (segfly-paper.tex): \building@occuflyfreq 75.7457,
     # \tree@occuflyfreq 6.8357, \person@occuflyfreq 0.0002, \groundobstacles@occuflyfreq 1.7566.
     freq = {taxonomy.name_of(i): v for i, v in taxonomy.occufly_frequency.items()}
-    assert (freq["building"], freq["tree"], freq["person"], freq["ground_obstacle"]) == (75.7457, 6.8357, 0.0002,
-                                                                                         1.7566)
+    assert (freq["building"], freq["tree"], freq["person"], freq["ground_obstacle"]) == (
+        75.7457,
+        6.8357,
+        0.0002,
+        1.7566,
+    )
     prior = [taxonomy.name_of(i) for i in class_prior("occufly", taxonomy, [])]
     assert prior[:4] == ["building", "tree", "grass", "vegetation"] and prior[-1] == "person"
     assert sorted(prior) == sorted(c.name for c in taxonomy.classes if c.name != "unlabeled")
@@ -108,7 +113,7 @@ def test_the_occufly_prior_holds_the_papers_class_frequencies(taxonomy):
 
 def test_the_scene_prior_ranks_classes_by_the_manual_labels_pixels(taxonomy):
     a = np.zeros((4, 5), np.uint8)  # 0 (unlabeled) is no class
-    a[0, :3], a[1, :] = 6, 1        # grass 3, road 5
+    a[0, :3], a[1, :] = 6, 1  # grass 3, road 5
     b = np.full((2, 2), 4, np.uint8)  # gravel 4
     prior = class_prior("scene", taxonomy, [LabelledView(None, CAM, a), LabelledView(None, CAM, b)])
     # road, gravel, grass by pixels; the classes the labels lack after them by OccuFly's frequency
@@ -122,6 +127,7 @@ def test_an_explicit_prior_is_taken_in_its_order_and_a_bad_one_is_refused(taxono
 
 
 # ---- which views vote (lift.visibility)
+
 
 def test_votes_through_correspondences_equal_a_brute_force_loop():
     rng = np.random.default_rng(3)
@@ -138,7 +144,7 @@ def test_votes_through_correspondences_equal_a_brute_force_loop():
             if not pairs[p, frame_ids.index(frame)]:
                 continue
             pose, camera, labels = sources[k]
-            (u, v), = project(points[p:p + 1], pose, camera)[0]
+            ((u, v),) = project(points[p : p + 1], pose, camera)[0]
             if -0.5 <= u < camera.width - 0.5 and -0.5 <= v < camera.height - 0.5:
                 brute[p, list(IDS).index(labels[int(np.floor(v + 0.5)), int(np.floor(u + 0.5))])] += 1
     assert brute.sum() > 300 and (brute.sum(axis=1) == 0).any()  # many votes, and points no source produced
@@ -153,7 +159,9 @@ def test_the_voting_views_follow_the_geometry_or_the_setting(tmp_path):
     np.testing.assert_array_equal(seen[0], [1, 2])
     assert seen[1] is None and "correspondences (auto" in how and "vote by z-buffer: ['c']" in how
     assert voting_views("auto", path, False, ["b"], 3) == (
-        None, "votes through the z-buffer test: the geometry records no correspondences")
+        None,
+        "votes through the z-buffer test: the geometry records no correspondences",
+    )
     assert voting_views("zbuffer", path, True, ["b"], 3)[0] is None
     assert voting_views("correspondences", path, False, ["b"], 3)[0][0].tolist() == [1, 2]
     seen, how = voting_views("auto", path, True, ["b"], 5)  # a cloud other than the geometry's

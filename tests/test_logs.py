@@ -24,7 +24,7 @@ def test_a_failing_frame_logs_its_line_then_the_traceback_with_the_warning_befor
     assert lines[errors[0]].endswith(f"ERROR segfly: frame f7: render failed: ValueError: bad pixels (log: {log})")
     warning = next(k for k, line in enumerate(lines) if "RuntimeWarning: depth buffer saturated" in line)
     assert " WARNING py.warnings: " in lines[warning] and warning < errors[0]
-    traceback = text[text.index("Traceback (most recent call last):"):]
+    traceback = text[text.index("Traceback (most recent call last):") :]
     assert text.index("Traceback") > text.index("frame f7: render failed")
     assert 'raise ValueError("bad pixels")' in traceback and "in _fail_rendering" in traceback
     assert traceback.rstrip().endswith("segfly.logs.FrameError: frame f7: render failed: ValueError: bad pixels")

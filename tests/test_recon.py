@@ -26,8 +26,9 @@ def frame_table(centres, altitude=30.0) -> pd.DataFrame:
     rows = []
     for k, (x, y) in enumerate(centres):
         q, t = nadir_pose(x, y, altitude).quaternion, nadir_pose(x, y, altitude).t
-        rows.append(dict(frame_id=f"f{k}", altitude_m=altitude, qw=q[0], qx=q[1], qy=q[2], qz=q[3],
-                         tx=t[0], ty=t[1], tz=t[2]))
+        rows.append(
+            dict(frame_id=f"f{k}", altitude_m=altitude, qw=q[0], qx=q[1], qy=q[2], qz=q[3], tx=t[0], ty=t[1], tz=t[2])
+        )
     return pd.DataFrame(rows)
 
 
@@ -69,8 +70,9 @@ def render_plane(camera: Camera, pose: Pose, texture: np.ndarray, metres_per_tex
     ground = pose.center + s[:, None] * rays
     tx = (ground[:, 0] / metres_per_texel + texture.shape[1] / 2).astype(np.float32)
     ty = (ground[:, 1] / metres_per_texel + texture.shape[0] / 2).astype(np.float32)
-    image = cv2.remap(texture, tx.reshape(camera.height, camera.width), ty.reshape(camera.height, camera.width),
-                      cv2.INTER_LINEAR)
+    image = cv2.remap(
+        texture, tx.reshape(camera.height, camera.width), ty.reshape(camera.height, camera.width), cv2.INTER_LINEAR
+    )
     return image
 
 
@@ -81,8 +83,9 @@ def texture():
     return np.clip(cv2.GaussianBlur(noise, (0, 0), 1.2) * 3 - 255, 0, 255).astype(np.uint8)
 
 
-@pytest.mark.parametrize("offset", [(6.0, 0.0), (-6.0, 0.0), (0.0, 6.0), (0.0, -6.0)],
-                         ids=["right", "left", "behind", "ahead"])
+@pytest.mark.parametrize(
+    "offset", [(6.0, 0.0), (-6.0, 0.0), (0.0, 6.0), (0.0, -6.0)], ids=["right", "left", "behind", "ahead"]
+)
 def test_pair_stereo_recovers_a_plane_whatever_the_baseline_direction(texture, offset):
     """Rectification handles horizontal and vertical baselines in both directions (flips undone)."""
     ref, other = nadir_pose(0, 0, 30), nadir_pose(offset[0], offset[1], 30, yaw_deg=2.0, tilt=(0.01, -0.01))
@@ -127,8 +130,7 @@ def test_colmap_dense_without_cuda_says_what_to_use(tmp_path):
 
 
 def test_import_refuses_a_cloud_in_another_frame(tmp_path):
-    frames = frame_table([(0, 0), (10, 0)]).assign(modality="rgb", camera_id="cam",
-                                                    image_path=["i/f0.jpg", "i/f1.jpg"])
+    frames = frame_table([(0, 0), (10, 0)]).assign(modality="rgb", camera_id="cam", image_path=["i/f0.jpg", "i/f1.jpg"])
     poses = tmp_path / "poses.csv"
     frames[["frame_id", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]].to_csv(poses, index=False)
     cloud = tmp_path / "cloud.ply"
@@ -151,7 +153,9 @@ def test_import_pose_table_needs_its_columns(tmp_path):
     frames = frame_table([(0, 0)]).assign(modality="rgb", camera_id="cam", image_path=["i/f0.jpg"])
     poses = tmp_path / "poses.csv"
     frames[["frame_id", "qw", "tx"]].to_csv(poses, index=False)
-    with pytest.raises(ReconstructionError, match=r"poses.csv: pose table lacks columns \['qx', 'qy', 'qz', 'ty', 'tz'\]"):
+    with pytest.raises(
+        ReconstructionError, match=r"poses.csv: pose table lacks columns \['qx', 'qy', 'qz', 'ty', 'tz'\]"
+    ):
         imports.read_poses(poses, frames)
 
 
@@ -165,8 +169,15 @@ def test_sfm_refines_the_poses_and_names_a_frame_that_cannot_register(survey_cop
     rgb = frames[frames.modality == "rgb"]
     blank = rgb.image_path.iloc[3]
     cv2.imwrite(blank, np.full((240, 320, 3), 128, np.uint8))  # a lens cap: no features at all
-    report = write_sparse(frames, load_cameras(survey_copy / "cameras.yaml"), "rgb", tmp_path / "sparse",
-                          tmp_path / "work", SfmSettings(min_observations=20), accuracy=pose_accuracy(survey_copy))
+    report = write_sparse(
+        frames,
+        load_cameras(survey_copy / "cameras.yaml"),
+        "rgb",
+        tmp_path / "sparse",
+        tmp_path / "work",
+        SfmSettings(min_observations=20),
+        accuracy=pose_accuracy(survey_copy),
+    )
     failed = report[~report.registered]
     assert list(failed.frame_id) == [rgb.frame_id.iloc[3]]
     assert rgb.frame_id.iloc[3] in (tmp_path / "sparse" / "report.md").read_text()
@@ -182,8 +193,14 @@ def test_sfm_refines_the_poses_and_names_a_frame_that_cannot_register(survey_cop
 
     (tmp_path / "as_text").mkdir()
     model.write_text(str(tmp_path / "as_text"))  # COLMAP's text format reads the same
-    summary = imports.write_import(frames, load_cameras(survey_copy / "cameras.yaml"), None, tmp_path / "as_text",
-                                   tmp_path / "import", mvs=mvs_cpu.MvsSettings(min_views=2))
+    summary = imports.write_import(
+        frames,
+        load_cameras(survey_copy / "cameras.yaml"),
+        None,
+        tmp_path / "as_text",
+        tmp_path / "import",
+        mvs=mvs_cpu.MvsSettings(min_views=2),
+    )
     assert summary["densified"] and summary["frames"] == len(rgb) - 1
     points = read_ply(tmp_path / "import" / "points.ply")["xyz"]
     assert len(points) > 1000 and np.median(surface_distance(points, survey_copy)) < 0.15
@@ -212,10 +229,19 @@ def test_sfm_stops_with_the_failed_frames_named_when_most_cannot_register(survey
 
     frames = scene_manifest("tiny", survey_copy, taxonomy, "train")
     first = frames[frames.modality == "rgb"].frame_id.iloc[0]
-    with pytest.raises(ReconstructionError, match=rf"rgb: only 0 of \d+ frames registered \(failed: \['{first}'.*"
-                                                  "too few matches"):
-        write_sparse(frames, load_cameras(survey_copy / "cameras.yaml"), "rgb", tmp_path / "sparse", tmp_path / "work",
-                     SfmSettings(min_observations=10 ** 6, rounds=1, start="recorded"))
+    with pytest.raises(
+        ReconstructionError,
+        match=rf"rgb: only 0 of \d+ frames registered \(failed: \['{first}'.*"
+        "too few matches",
+    ):
+        write_sparse(
+            frames,
+            load_cameras(survey_copy / "cameras.yaml"),
+            "rgb",
+            tmp_path / "sparse",
+            tmp_path / "work",
+            SfmSettings(min_observations=10**6, rounds=1, start="recorded"),
+        )
     assert not (tmp_path / "sparse" / "poses.parquet").exists()
 
 
@@ -261,7 +287,8 @@ def consumer_survey(survey_copy, taxonomy):
 
 
 def test_sfm_starts_incremental_without_rtk_and_switches_when_the_recorded_poses_fit_poorly(
-        consumer_survey, taxonomy, tmp_path):
+    consumer_survey, taxonomy, tmp_path
+):
     """Stated consumer GNSS: auto starts from incremental mapping, and the poses come out right up to a
     similarity. A survey that claims RTK but is metres off: auto tries the recorded poses under RTK
     priors, and a last round above switch_error_px switches (this small block converges to 0.4-0.6 px
@@ -280,8 +307,15 @@ def test_sfm_starts_incremental_without_rtk_and_switches_when_the_recorded_poses
         source, target = np.array([poses[f].center for f in ids]), np.array([true[f].center for f in ids])
         return float(np.median(np.linalg.norm(Similarity.fit(source, target).apply(source) - target, axis=1)))
 
-    write_sparse(frames, cameras, "rgb", tmp_path / "sparse", tmp_path / "work", SfmSettings(),
-                 accuracy=pose_accuracy(consumer_survey))
+    write_sparse(
+        frames,
+        cameras,
+        "rgb",
+        tmp_path / "sparse",
+        tmp_path / "work",
+        SfmSettings(),
+        accuracy=pose_accuracy(consumer_survey),
+    )
     report = (tmp_path / "sparse" / "report.md").read_text()
     assert report.startswith("SfM start: incremental (auto: the survey states gnss poses within 1.53 m and 1.5 deg")
     refined = {r.frame_id: pose_of(r) for r in pd.read_parquet(tmp_path / "sparse" / "poses.parquet").itertuples()}
@@ -289,9 +323,18 @@ def test_sfm_starts_incremental_without_rtk_and_switches_when_the_recorded_poses
     assert len(refined) == len(recorded) and similarity_error(refined) < 0.2 < similarity_error(recorded)
 
     claimed_rtk = {"source": "rtk", "position_m": 0.03, "attitude_deg": 0.1}
-    write_sparse(frames, cameras, "rgb", tmp_path / "claimed", tmp_path / "work", SfmSettings(switch_error_px=0.3),
-                 accuracy=claimed_rtk)
+    write_sparse(
+        frames,
+        cameras,
+        "rgb",
+        tmp_path / "claimed",
+        tmp_path / "work",
+        SfmSettings(switch_error_px=0.3),
+        accuracy=claimed_rtk,
+    )
     summary = yaml.safe_load((tmp_path / "claimed" / "summary.yaml").read_text())
     assert summary["start"] == "incremental" and re.search(
         r"but the recorded poses still fit poorly by round 2 \(0\.\d+ px mean reprojection error, "
-        r"limit 0.3;.*switched to incremental mapping", summary["reason"])
+        r"limit 0.3;.*switched to incremental mapping",
+        summary["reason"],
+    )

@@ -58,7 +58,7 @@ def test_the_finest_level_follows_the_tie_points_not_a_biased_dense_cloud():
     rgb = terrain()
     truth = thermal_world(rgb[::3], TRUE)
     dense = truth + [0.0, 0.0, 0.06]  # dense thermal depths 6 cm short of the cameras' own geometry
-    tie = truth[::20]                 # SfM points: sparse, but triangulated with the cameras
+    tie = truth[::20]  # SfM points: sparse, but triangulated with the cameras
     settings = IcpSettings(voxels_m=(1.0, 0.4, 0.2))
     centre = np.array([[30.0, 30.0, 0.0]])
     with_ties = align(dense, rgb, settings, tie_points=tie)
@@ -93,8 +93,15 @@ def test_register_scene_writes_registered_poses(tmp_path):
     true_pose = nadir(25, 35, 40)
     in_thermal = Pose.from_center(true_pose.R @ TRUE.R, thermal_world(true_pose.center[None], TRUE, 0.0)[0])
     out = tmp_path / "registration"
-    register_scene("demo", thermal_world(rgb[::3], TRUE), rgb, pose_table({"thermal_0": in_thermal}),
-                   {"thermal": Camera(64, 48, 50, 50, 31.5, 23.5)}, out, IcpSettings(voxels_m=(1.0, 0.4, 0.2)))
+    register_scene(
+        "demo",
+        thermal_world(rgb[::3], TRUE),
+        rgb,
+        pose_table({"thermal_0": in_thermal}),
+        {"thermal": Camera(64, 48, 50, 50, 31.5, 23.5)},
+        out,
+        IcpSettings(voxels_m=(1.0, 0.4, 0.2)),
+    )
     table = pd.read_parquet(out / "poses.parquet")
     assert list(table.frame_id) == ["thermal_0"]
     assert np.allclose(table[["tx", "ty", "tz"]].to_numpy()[0], true_pose.t, atol=0.05)
@@ -127,8 +134,14 @@ def plane_reference(twin: warp.Twin) -> np.ndarray:
 
 def test_depth_warp_matches_the_exact_plane_mapping():
     # The twins 0.8 m apart and slightly rotated against each other (an unsynchronised pair).
-    twin = warp.Twin(Pose.from_center(np.diag([1.0, -1.0, -1.0]) @ axis_angle_to_matrix(np.radians([0.4, 0.2, 1.0])),
-                                      [0.8, -0.3, 30.0]), THERMAL, nadir(0, 0, 30), RGB)
+    twin = warp.Twin(
+        Pose.from_center(
+            np.diag([1.0, -1.0, -1.0]) @ axis_angle_to_matrix(np.radians([0.4, 0.2, 1.0])), [0.8, -0.3, 30.0]
+        ),
+        THERMAL,
+        nadir(0, 0, 30),
+        RGB,
+    )
     maps = warp.depth_maps(ground_plane(), twin)
     reference = plane_reference(twin)
     error = np.hypot(maps[0] - reference[..., 0], maps[1] - reference[..., 1])
@@ -189,8 +202,18 @@ def test_aligned_images_and_evaluation_of_a_tiny_survey_at_true_poses(tiny_surve
     assert image.shape == (cameras["thermal"].height, cameras["thermal"].width, 3)
 
     stages = {"recorded": frame_poses(thermal), "true": {f: poses[f] for f in thermal.frame_id}}
-    tables = evaluate_registration(points, frames, poses, cameras, stages, tiny_survey, taxonomy,
-                                   tmp_path / "evaluation", frames_per_altitude=4, check_frames=1)
+    tables = evaluate_registration(
+        points,
+        frames,
+        poses,
+        cameras,
+        stages,
+        tiny_survey,
+        taxonomy,
+        tmp_path / "evaluation",
+        frames_per_altitude=4,
+        check_frames=1,
+    )
     warps = tables["warps"].set_index(["warp", "altitude"]).accuracy
     assert warps["box", "combined"] > 0.9
     assert warps["depth", "combined"] >= warps["box", "combined"] - 0.005
@@ -206,11 +229,25 @@ def test_a_thermal_view_without_cloud_gets_a_black_aligned_image(tmp_path):
     from segfly.register.scene import write_aligned
 
     write_image(tmp_path / "rgb.png", np.full((RGB.height, RGB.width, 3), 90, np.uint8))
-    frames = pd.DataFrame({"frame_id": ["r", "t"], "modality": ["rgb", "thermal"], "camera_id": ["rgb", "thermal"],
-                           "pair_id": ["t", "r"], "image_path": [str(tmp_path / "rgb.png"), ""]})
+    frames = pd.DataFrame(
+        {
+            "frame_id": ["r", "t"],
+            "modality": ["rgb", "thermal"],
+            "camera_id": ["rgb", "thermal"],
+            "pair_id": ["t", "r"],
+            "image_path": [str(tmp_path / "rgb.png"), ""],
+        }
+    )
     poses = {"r": nadir(500, 500, 30), "t": nadir(500, 500, 30)}  # far from the cloud
-    table = write_aligned(ground_plane(20.0, 0.1), frames, frames.iloc[1:], poses, {"rgb": RGB, "thermal": THERMAL},
-                          "box", tmp_path / "aligned")
+    table = write_aligned(
+        ground_plane(20.0, 0.1),
+        frames,
+        frames.iloc[1:],
+        poses,
+        {"rgb": RGB, "thermal": THERMAL},
+        "box",
+        tmp_path / "aligned",
+    )
     assert table.valid_fraction.tolist() == [0.0]
     assert read_image(tmp_path / "aligned" / "t.png").max() == 0
 
@@ -222,9 +259,24 @@ def test_a_sweep_case_is_the_workflows_synthetic_scene_with_the_lens_and_tilt_re
     settings = SweepSettings(k1=(-0.05, -0.3), tilt_deg=(0, 20), size_m=30, altitude_m=35, seed=9)
     assert list(settings.cases()) == ["k1_-0.05_tilt_0", "k1_-0.05_tilt_20", "k1_-0.30_tilt_0", "k1_-0.30_tilt_20"]
     assert SweepSettings.from_dict({"k1": [-0.1], "frames": 3}) == SweepSettings(k1=(-0.1,), frames=3)
-    synthetic = {"size_m": 100, "speed_mps": 4.0, "thermal_camera": {"width": 320, "height": 256, "fx": 360.0,
-                 "fy": 360.0, "cx": 160.0, "cy": 128.0, "k1": -0.24, "k2": 0.14, "p1": 0.0, "p2": 0.0, "k3": -0.04},
-                 "scenes": {"synth_rgbt": {"tilt_deg": 10}}}
+    synthetic = {
+        "size_m": 100,
+        "speed_mps": 4.0,
+        "thermal_camera": {
+            "width": 320,
+            "height": 256,
+            "fx": 360.0,
+            "fy": 360.0,
+            "cx": 160.0,
+            "cy": 128.0,
+            "k1": -0.24,
+            "k2": 0.14,
+            "p1": 0.0,
+            "p2": 0.0,
+            "k3": -0.04,
+        },
+        "scenes": {"synth_rgbt": {"tilt_deg": 10}},
+    }
     cfg = case_config(synthetic, -0.3, 20, settings)
     assert (cfg.thermal, cfg.seed, cfg.size_m, cfg.altitudes_m, cfg.tilt_deg) == (True, 9, 30, [35], 20.0)
     assert cfg.speed_mps == 4.0 and cfg.thermal_camera == {**synthetic["thermal_camera"], "k1": -0.3}
@@ -232,9 +284,13 @@ def test_a_sweep_case_is_the_workflows_synthetic_scene_with_the_lens_and_tilt_re
 
 
 def _sweep_rows(box, depth):
-    return pd.DataFrame([dict(thermal_k1=k, tilt_deg=0.0, warp=w, frames=8, accuracy=a, fwmiou=a - 0.05,
-                              filled_fraction=0.99)
-                         for k, (b, d) in zip((-0.05, -0.3), zip(box, depth)) for w, a in (("box", b), ("depth", d))])
+    return pd.DataFrame(
+        [
+            dict(thermal_k1=k, tilt_deg=0.0, warp=w, frames=8, accuracy=a, fwmiou=a - 0.05, filled_fraction=0.99)
+            for k, (b, d) in zip((-0.05, -0.3), zip(box, depth))
+            for w, a in (("box", b), ("depth", d))
+        ]
+    )
 
 
 def test_the_sweep_keeps_the_papers_warp_unless_the_other_leads_by_more_than_half_a_point():

@@ -39,8 +39,8 @@ def test_occlusion_filter_drops_pixels_hidden_by_a_nearer_class():
 def test_splats_are_drawn_back_to_front():
     labels = np.zeros((5, 5), np.uint8)
     depth = np.full((5, 5), np.inf, np.float32)
-    labels[2, 1], depth[2, 1] = 6, 10.0   # far
-    labels[2, 3], depth[2, 3] = 16, 5.0   # near
+    labels[2, 1], depth[2, 1] = 6, 10.0  # far
+    labels[2, 3], depth[2, 3] = 16, 5.0  # near
     out, out_depth = semantic._splat(labels, depth, 1)
     assert out[2, 2] == 16 and out_depth[2, 2] == 5.0  # the shared pixel goes to the nearer label
     assert out[2, 0] == 6 and out[2, 4] == 16 and out[0, 0] == 0
@@ -74,7 +74,7 @@ def _brute_fill(labels, depth, k, max_gap):
     z = depth[li[:, :k], lj[:, :k]]
     b = np.argmin(z, axis=1)  # the first of the nearest to the camera
     rows = np.arange(len(b))
-    inside = d2[:, 0] <= max_gap ** 2
+    inside = d2[:, 0] <= max_gap**2
     out_l, out_d = labels.copy(), depth.copy()
     out_l[holes] = np.where(inside, labels[li[rows, b], lj[rows, b]], 0)
     out_d[holes] = np.where(inside, z[rows, b], np.inf)
@@ -86,7 +86,7 @@ def _brute_majority(labels, k, radius):
     out = labels.copy()
     chosen = []
     for cls, dist in zip(labels[li, lj], d2):
-        near = cls[dist <= radius ** 2][:k]
+        near = cls[dist <= radius**2][:k]
         classes, first, counts = np.unique(near, return_index=True, return_counts=True)
         top = counts == counts.max()
         chosen.append(classes[top][np.argmin(first[top])])  # ties: the class met first, nearest first
@@ -120,8 +120,11 @@ def test_final_knn_majority_equals_a_brute_force_search():
     labels, depth = _random_sparse_map(5, 0.2, True)
     filled, _ = semantic._depth_guided_fill(labels, depth, 5, 6)  # leaves some pixels empty
     for k in (9, 25):
-        np.testing.assert_array_equal(semantic._knn_majority(filled, k),
-                                      _brute_majority(filled, k, semantic._MAJORITY_RADIUS_PX), err_msg=f"k {k}")
+        np.testing.assert_array_equal(
+            semantic._knn_majority(filled, k),
+            _brute_majority(filled, k, semantic._MAJORITY_RADIUS_PX),
+            err_msg=f"k {k}",
+        )
 
 
 def test_full_pipeline_fills_a_sparse_cloud_and_leaves_the_outside_empty():
@@ -222,8 +225,10 @@ def test_frames_rendered_on_two_threads_are_those_of_one(tmp_path, taxonomy):
     pd.testing.assert_frame_equal(one, two)
     assert list(two.frame_id) == list(frames.frame_id) and (two.labelled_fraction > 0.5).all()
     for frame_id in frames.frame_id:
-        np.testing.assert_array_equal(read_image(tmp_path / "1" / f"{frame_id}.png", grayscale=True),
-                                      read_image(tmp_path / "2" / f"{frame_id}.png", grayscale=True))
+        np.testing.assert_array_equal(
+            read_image(tmp_path / "1" / f"{frame_id}.png", grayscale=True),
+            read_image(tmp_path / "2" / f"{frame_id}.png", grayscale=True),
+        )
 
 
 def test_a_frame_failing_in_a_worker_is_named(tmp_path, taxonomy):
@@ -244,8 +249,9 @@ def test_tiles_follow_a_turned_oblique_footprint_not_its_box():
     rng = np.random.default_rng(6)
     points = np.c_[rng.uniform(-60, 60, (300_000, 2)), rng.uniform(-1, 2, 300_000)]
     labels = rng.choice([1, 6, 16], len(points)).astype(np.uint8)
-    turned = Pose.from_center(DOWN.R @ axis_angle_to_matrix([0.0, 0.0, np.pi / 4]).T @ axis_angle_to_matrix(
-        [0.5, 0.0, 0.0]), [0.0, 0.0, 25.0])  # yawed 45 degrees and tilted about 30: a diamond on the ground
+    turned = Pose.from_center(
+        DOWN.R @ axis_angle_to_matrix([0.0, 0.0, np.pi / 4]).T @ axis_angle_to_matrix([0.5, 0.0, 0.0]), [0.0, 0.0, 25.0]
+    )  # yawed 45 degrees and tilted about 30: a diamond on the ground
     wide = Camera(160, 60, 60.0, 60.0, 79.5, 29.5, (-0.05, 0.01, 0.0, 0.0, 0.0))
     tiles = PointTiles(points, tile_m=2.0)
     corners = tiles._footprint(turned, wide)

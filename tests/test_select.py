@@ -14,9 +14,24 @@ from segfly.synth import truth
 def grid_frames(step=10.0, n=11, altitude=50):
     xs = np.arange(n) * step
     X, Y = np.meshgrid(xs, xs)
-    return pd.DataFrame({"frame_id": [f"f{k}" for k in range(X.size)], "modality": "rgb", "altitude_m": altitude,
-                         "camera_id": "rgb", "image_path": "", "cx_w": X.ravel(), "cy_w": Y.ravel(),
-                         "qw": 1.0, "qx": 0.0, "qy": 0.0, "qz": 0.0, "tx": 0.0, "ty": 0.0, "tz": 0.0})
+    return pd.DataFrame(
+        {
+            "frame_id": [f"f{k}" for k in range(X.size)],
+            "modality": "rgb",
+            "altitude_m": altitude,
+            "camera_id": "rgb",
+            "image_path": "",
+            "cx_w": X.ravel(),
+            "cy_w": Y.ravel(),
+            "qw": 1.0,
+            "qx": 0.0,
+            "qy": 0.0,
+            "qz": 0.0,
+            "tx": 0.0,
+            "ty": 0.0,
+            "tz": 0.0,
+        }
+    )
 
 
 def test_one_frame_per_cell_nearest_the_centre():
@@ -71,6 +86,7 @@ def test_oracle_points_lie_on_the_true_surface(tiny_survey, tiny_oracle):
     row = frames[frames.modality == "rgb"].iloc[5]
     seen = visibility.seen_by(list(visibility.frame_ids).index(row.frame_id))
     from segfly.camera import project
+
     uv, depth = project(xyz[seen], poses[row.frame_id], cameras[row.camera_id])
     true_depth = truth.read_depth(tiny_survey, row.frame_id)
     col, r = np.round(uv).astype(int).T

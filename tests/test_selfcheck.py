@@ -53,8 +53,8 @@ def test_leave_one_out_equals_lifting_without_that_source(seed, correspondences)
     full, _ = lift(points, sources, ids, prior, SETTINGS, seen)
     differs = 0
     for k, labels in leave_one_out(points, sources, ids, prior, SETTINGS, range(len(sources)), seen):
-        rest = None if seen is None else seen[:k] + seen[k + 1:]
-        brute, stats = lift(points, sources[:k] + sources[k + 1:], ids, prior, SETTINGS, rest)
+        rest = None if seen is None else seen[:k] + seen[k + 1 :]
+        brute, stats = lift(points, sources[:k] + sources[k + 1 :], ids, prior, SETTINGS, rest)
         np.testing.assert_array_equal(labels, brute)
         differs += int((labels != full).sum() > 0)
     assert differs >= 3  # holding a source out changes the lifting (the comparison is not vacuous)
@@ -76,8 +76,17 @@ def test_held_out_scores_table_and_summary(taxonomy):
     points, sources = scene(np.random.default_rng(2), classes, n_sources=6, noise=0.0)
     ids = [f"f{k}" for k in range(len(sources))]
     render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
-    per_frame, matrices = held_out_scores(points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy,
-                                          [int(c) for c in classes], SETTINGS, max_sources=4)
+    per_frame, matrices = held_out_scores(
+        points,
+        sources,
+        ids,
+        dict.fromkeys(ids, "rgb"),
+        render,
+        taxonomy,
+        [int(c) for c in classes],
+        SETTINGS,
+        max_sources=4,
+    )
     assert list(per_frame.columns) == ["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"]
     assert list(per_frame.frame_id) == ["f0", "f2", "f3", "f5"]
     # Noise-free, world-consistent labels: the others' lifting renders back almost exactly.
@@ -86,13 +95,24 @@ def test_held_out_scores_table_and_summary(taxonomy):
     assert (per_frame.pixels == ((1 - per_frame.uncovered) * CAM.width * CAM.height).round()).all()
     segfly_ids = [c.id for c in taxonomy.segfly_classes]
     summary = selfcheck_summary("s", per_frame, matrices, len(sources), segfly_ids, SelfcheckSettings(resamples=300))
-    assert list(summary.columns) == ["scene", "sources", "held_out", "accuracy", "accuracy_low", "accuracy_high",
-                                     "fwmiou", "fwmiou_low", "fwmiou_high", "confidence", "interval", "pixels"]
+    assert list(summary.columns) == [
+        "scene",
+        "sources",
+        "held_out",
+        "accuracy",
+        "accuracy_low",
+        "accuracy_high",
+        "fwmiou",
+        "fwmiou_low",
+        "fwmiou_high",
+        "confidence",
+        "interval",
+        "pixels",
+    ]
     row = summary.iloc[0]
     assert (row.sources, row.held_out, row.interval) == (6, 4, METHOD)
     assert row.accuracy == pytest.approx(sum(np.diag(m[:-1]).sum() for m in matrices) / per_frame.pixels.sum())
     assert row.accuracy_low <= row.accuracy <= row.accuracy_high
-
 
 
 def test_pixels_past_the_cloud_are_left_out_and_counted(taxonomy):
@@ -103,11 +123,13 @@ def test_pixels_past_the_cloud_are_left_out_and_counted(taxonomy):
     points = points[points[:, 0] < 1.0]  # the last frames (centred at x 2.4 and 4) look past the cloud's end
     ids = [f"f{k}" for k in range(len(sources))]
     render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
-    per_frame, _ = held_out_scores(points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy,
-                                   [int(c) for c in classes], SETTINGS)
+    per_frame, _ = held_out_scores(
+        points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy, [int(c) for c in classes], SETTINGS
+    )
     last = per_frame.iloc[-1]
     assert last.uncovered > 0.2 and last.pixels == round((1 - last.uncovered) * CAM.width * CAM.height)
     assert last.accuracy > 0.97 and per_frame.uncovered.iloc[0] < 0.1
+
 
 def _matrix(correct, wrong):
     """Confusion of two classes: ``correct`` pixels right, ``wrong`` of class 0 predicted as class 1."""
@@ -136,10 +158,19 @@ def test_bootstrap_interval_covers_the_population_accuracy():
 
 
 def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
-    summary = pd.DataFrame({"scene": ["a", "b"], "accuracy": [0.90, 0.80], "accuracy_low": [0.88, 0.7],
-                            "accuracy_high": [0.92, 0.85]})
-    truth = pd.DataFrame({"scene": ["a", "a"], "modality": ["rgb", "rgb"], "altitude": ["40m", "combined"],
-                          "accuracy": [0.5, 0.93], "fwmiou": [0.5, 0.88], "truth": "synthetic truth"})
+    summary = pd.DataFrame(
+        {"scene": ["a", "b"], "accuracy": [0.90, 0.80], "accuracy_low": [0.88, 0.7], "accuracy_high": [0.92, 0.85]}
+    )
+    truth = pd.DataFrame(
+        {
+            "scene": ["a", "a"],
+            "modality": ["rgb", "rgb"],
+            "altitude": ["40m", "combined"],
+            "accuracy": [0.5, 0.93],
+            "fwmiou": [0.5, 0.88],
+            "truth": "synthetic truth",
+        }
+    )
     out = with_truth(summary, truth)
     a, b = out.iloc[0], out.iloc[1]
     assert a.true_accuracy == 0.93 and a.accuracy_error == pytest.approx(-0.03) and not a.truth_in_interval
@@ -148,6 +179,7 @@ def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
 
 def test_the_workflow_plans_a_selfcheck_per_scene_and_a_summary(tmp_path):
     from test_workflow import make_project, snakemake
+
     plan = snakemake(make_project(tmp_path / "on"), "-n", "all")
     assert plan.returncode == 0, plan.stderr[-3000:]
     assert re.search(r"\bselfcheck\s+2\n", plan.stdout) and re.search(r"selfcheck_summary\s+1\n", plan.stdout)

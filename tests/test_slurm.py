@@ -52,11 +52,26 @@ def test_one_scene_and_altitude_through_slurm(slurm, tmp_path):
     root = make_project(tmp_path / "project", sheet=SHEET)
     target = "results/tiny_rgb/labels/rgb/40m"
     command = SNAKEMAKE + [
-        "--directory", str(root), "--profile", str(REPO / "profiles" / "slurm"), target,
+        "--directory",
+        str(root),
+        "--profile",
+        str(REPO / "profiles" / "slurm"),
+        target,
         # The CI cluster: no slurmdbd (sacct has no records), two cores, its own partition.
-        "--slurm-status-command", "squeue", "--slurm-init-seconds-before-status-checks", "2",
-        "--default-resources", f"slurm_partition={slurm}", "mem_mb=2000", "runtime=30",
-        "--max-threads", str(os.cpu_count()), "--latency-wait", "5", "--retries", "0",
+        "--slurm-status-command",
+        "squeue",
+        "--slurm-init-seconds-before-status-checks",
+        "2",
+        "--default-resources",
+        f"slurm_partition={slurm}",
+        "mem_mb=2000",
+        "runtime=30",
+        "--max-threads",
+        str(os.cpu_count()),
+        "--latency-wait",
+        "5",
+        "--retries",
+        "0",
     ]
     code, output = run_with_sigint_timeout(command, TIMEOUT_S)
     assert code == 0, output[-4000:]

@@ -81,8 +81,16 @@ def test_unknown_camera_and_bad_pose_values(survey_copy, taxonomy):
     poses.loc[1, ["qw", "qx", "qy", "qz"]] = 0.0
     poses.loc[2, "modality"] = "lidar"
     poses.to_csv(survey_copy / "poses.csv", index=False)
-    err = assert_problem(survey_copy, taxonomy, "line 2", "'drone2' is not in cameras.yaml", "line 3",
-                         "quaternion is zero", "line 4", "'lidar'")
+    err = assert_problem(
+        survey_copy,
+        taxonomy,
+        "line 2",
+        "'drone2' is not in cameras.yaml",
+        "line 3",
+        "quaternion is zero",
+        "line 4",
+        "'lidar'",
+    )
     assert len(err.problems) >= 3
 
 

@@ -27,8 +27,11 @@ def survey_world(survey: Path, taxonomy):
 
 
 def tree_digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def test_world_is_deterministic_for_a_seed(taxonomy):
@@ -88,8 +91,9 @@ def test_true_depth_reprojects_between_views(tiny_survey, taxonomy):
         frames = table[table.modality == modality].sort_values("timestamp_s")
         a, b = frames.iloc[3], frames.iloc[4]
         cam = cameras[a.camera_id]
-        uv_a, points, uv_b, _ = reproject_depth(truth.read_depth(tiny_survey, a.frame_id), poses[a.frame_id],
-                                                 poses[b.frame_id], cam, cam, stride=3)
+        uv_a, points, uv_b, _ = reproject_depth(
+            truth.read_depth(tiny_survey, a.frame_id), poses[a.frame_id], poses[b.frame_id], cam, cam, stride=3
+        )
         inside = cam.contains(uv_b)
         # Cast view B's rays through the exact (sub-pixel) positions and find what B sees there.
         pose_b = poses[b.frame_id]
@@ -149,7 +153,7 @@ def test_lawnmower_overlap_and_camera_orientation():
     assert u_right > cam.cx and abs(v_right - cam.cy) < 1e-9
     # Tilted forward by 20 degrees: the nadir point moves to the lower half of the image.
     tilted = Pose.from_center(nadir_rotation(0.0, 20.0), [0, 0, 30])
-    (_, v_nadir), = project(np.array([[0.0, 0, 0]]), tilted, cam)[0]
+    ((_, v_nadir),) = project(np.array([[0.0, 0, 0]]), tilted, cam)[0]
     assert v_nadir > cam.cy
 
 

@@ -49,15 +49,19 @@ def _write(tmp_path, text):
 
 
 def test_duplicate_ids_are_rejected_naming_the_file(tmp_path):
-    path = _write(tmp_path, "classes:\n  - {id: 0, name: unlabeled, color: [0,0,0]}\n"
-                            "  - {id: 0, name: road, color: [1,2,3]}\n")
+    path = _write(
+        tmp_path, "classes:\n  - {id: 0, name: unlabeled, color: [0,0,0]}\n  - {id: 0, name: road, color: [1,2,3]}\n"
+    )
     with pytest.raises(TaxonomyError, match=f"{path}.*unique"):
         Taxonomy.load(path)
 
 
 def test_unknown_merge_target_is_rejected(tmp_path):
-    path = _write(tmp_path, "classes:\n  - {id: 0, name: unlabeled, color: [0,0,0]}\n"
-                            "  - {id: 5, name: rock, color: [1,2,3]}\nsegfly:\n  merge: {rock: boulder}\n")
+    path = _write(
+        tmp_path,
+        "classes:\n  - {id: 0, name: unlabeled, color: [0,0,0]}\n"
+        "  - {id: 5, name: rock, color: [1,2,3]}\nsegfly:\n  merge: {rock: boulder}\n",
+    )
     with pytest.raises(TaxonomyError, match="unknown class name 'boulder'"):
         Taxonomy.load(path)
 
@@ -68,11 +72,16 @@ def test_bad_colour_is_rejected(tmp_path):
         Taxonomy.load(path)
 
 
-@pytest.mark.parametrize("entry, message", [("boulder: 1.0", "unknown class name 'boulder'"),
-                                            ("rock: lots", "cannot read taxonomy: could not convert")])
+@pytest.mark.parametrize(
+    "entry, message",
+    [("boulder: 1.0", "unknown class name 'boulder'"), ("rock: lots", "cannot read taxonomy: could not convert")],
+)
 def test_a_bad_occufly_frequency_is_rejected_naming_the_file(tmp_path, entry, message):
-    path = _write(tmp_path, "classes:\n  - {id: 0, name: unlabeled, color: [0,0,0]}\n"
-                            f"  - {{id: 5, name: rock, color: [1,2,3]}}\noccufly_frequency_pct:\n  {entry}\n")
+    path = _write(
+        tmp_path,
+        "classes:\n  - {id: 0, name: unlabeled, color: [0,0,0]}\n"
+        f"  - {{id: 5, name: rock, color: [1,2,3]}}\noccufly_frequency_pct:\n  {entry}\n",
+    )
     with pytest.raises(TaxonomyError, match=f"{path}: {message}"):
         Taxonomy.load(path)
 

@@ -44,6 +44,7 @@ def test_lint_is_clean():
 
 # ---- the whole tiny build (conftest.tiny_build, built once): one promise per test
 
+
 @pytest.mark.slow
 def test_the_manifest_holds_every_scene_modality_and_split(tiny_build):
     frames = pd.read_parquet(tiny_build / "results" / "frames.parquet")
@@ -78,8 +79,10 @@ def test_labels_transfer_and_the_reconstruction_beats_the_recorded_poses(tiny_bu
     assert set(comparison.geometry) == {"reconstruction", "oracle"}
     lifted = pd.read_parquet(tiny_build / "results" / "tiny_rgb" / "semantic" / "lift_stats.parquet").iloc[0]
     assert (lifted.votes_through, lifted.class_prior) == ("zbuffer", "occufly")  # the defaults
-    assert "votes through the z-buffer test: lift.visibility: zbuffer" in \
-        (tiny_build / "logs/lift/tiny_rgb.log").read_text()
+    assert (
+        "votes through the z-buffer test: lift.visibility: zbuffer"
+        in (tiny_build / "logs/lift/tiny_rgb.log").read_text()
+    )
 
 
 @pytest.mark.slow
@@ -166,12 +169,26 @@ def test_thermal_labels_wait_for_registration_and_rgb_labels_do_not(tmp_path):
 def test_a_scene_that_cannot_register_fails_alone_and_keeps_its_rgb_part(tmp_path):
     """Thermal frames reconstructed, registration refused (a bar no thermal cloud meets stands in for
     a wrong calibration): the scene's error is named, and with -k every RGB target is still built."""
-    thermal = {"width": 320, "height": 256, "fx": 360.0, "fy": 360.0, "cx": 160.6, "cy": 127.6,
-               "k1": -0.24, "k2": 0.14, "p1": 0.001, "p2": 0.0012, "k3": -0.04}
-    root = make_project(tmp_path / "project", SHEET.splitlines()[0] + "\n" + SHEET.splitlines()[2] + "\n",
-                        reconstruction={"modalities": ["rgb", "thermal"], "mvs": {"min_views": 2}},
-                        registration={"icp": {"min_fitness": 0.999}},
-                        selfcheck={"enabled": False})  # checked on tiny_build; here ~a minute of CPU for nothing
+    thermal = {
+        "width": 320,
+        "height": 256,
+        "fx": 360.0,
+        "fy": 360.0,
+        "cx": 160.6,
+        "cy": 127.6,
+        "k1": -0.24,
+        "k2": 0.14,
+        "p1": 0.001,
+        "p2": 0.0012,
+        "k3": -0.04,
+    }
+    root = make_project(
+        tmp_path / "project",
+        SHEET.splitlines()[0] + "\n" + SHEET.splitlines()[2] + "\n",
+        reconstruction={"modalities": ["rgb", "thermal"], "mvs": {"min_views": 2}},
+        registration={"icp": {"min_fitness": 0.999}},
+        selfcheck={"enabled": False},
+    )  # checked on tiny_build; here ~a minute of CPU for nothing
     config = yaml.safe_load((root / "config" / "config.yaml").read_text())
     config["synthetic"]["scenes"]["tiny_rgbt"]["thermal_camera"] = thermal
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
@@ -192,8 +209,12 @@ def _run_until(root: Path, target: str, ready, timeout_s: float = 300.0) -> None
     import signal
     import time
 
-    run = subprocess.Popen(SNAKEMAKE + ["--directory", str(root), "-j2", target], stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL, start_new_session=True)
+    run = subprocess.Popen(
+        SNAKEMAKE + ["--directory", str(root), "-j2", target],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     deadline = time.time() + timeout_s
     while not ready() and run.poll() is None and time.time() < deadline:
         time.sleep(0.2)
@@ -204,8 +225,11 @@ def _run_until(root: Path, target: str, ready, timeout_s: float = 300.0) -> None
 
 def _outputs(root: Path) -> dict:
     """Every label, dataset file and survey image of a finished tiny run, by relative path."""
-    files = [*(root / "results" / "tiny_rgb" / "labels").rglob("*.png"), *(root / "results" / "dataset").rglob("*.png"),
-             *(root / "resources" / "surveys" / "tiny_rgb" / "images").rglob("*.jpg")]
+    files = [
+        *(root / "results" / "tiny_rgb" / "labels").rglob("*.png"),
+        *(root / "results" / "dataset").rglob("*.png"),
+        *(root / "resources" / "surveys" / "tiny_rgb" / "images").rglob("*.jpg"),
+    ]
     return {str(p.relative_to(root)): p.read_bytes() for p in files}
 
 
@@ -217,8 +241,7 @@ def test_a_killed_run_resumes_to_the_same_outputs(tiny_oracle_build, tmp_path):
     _run_until(killed, ORACLE_TARGET, lambda: len(list(partial.rglob("*.jpg"))) >= 5)
     assert not (killed / "resources" / "surveys" / "tiny_rgb").exists()
     assert snakemake(killed, "--unlock").returncode == 0
-    _run_until(killed, ORACLE_TARGET,
-               lambda: (killed / "results" / "tiny_rgb" / "semantic" / "semantic.ply").exists())
+    _run_until(killed, ORACLE_TARGET, lambda: (killed / "results" / "tiny_rgb" / "semantic" / "semantic.ply").exists())
     assert snakemake(killed, "--unlock").returncode == 0
     rerun = snakemake(killed, "-j2", ORACLE_TARGET, "--rerun-incomplete")
     assert rerun.returncode == 0, rerun.stderr[-3000:]
@@ -258,8 +281,17 @@ def test_a_synthetic_scene_written_as_a_dji_folder_plans_ingest_dji_and_the_real
     root = make_project(tmp_path / "project", sheet)
     plan = snakemake(root, "-n", "all")
     assert plan.returncode == 0, plan.stderr
-    for rule in ("synth_dji", "ingest_dji", "ingest", "sfm", "select_sources", "accept_labels", "lift_labels",
-                 "evaluate_held_out", "scene_summary"):
+    for rule in (
+        "synth_dji",
+        "ingest_dji",
+        "ingest",
+        "sfm",
+        "select_sources",
+        "accept_labels",
+        "lift_labels",
+        "evaluate_held_out",
+        "scene_summary",
+    ):
         assert re.search(rf"\n{rule}\s+1\n", plan.stdout), (rule, plan.stdout)
     assert "synth_survey" not in plan.stdout and "evaluate_scene" not in plan.stdout  # no truth/ in its survey
     jobs = {j.split(":")[0]: j for j in plan.stdout.split("\nrule ")[1:]}
@@ -302,13 +334,23 @@ def test_firefly_is_off_in_all_and_its_smoke_target_plans_every_stage_on_the_cpu
     root = make_project(tmp_path / "project")
     assert "rule train_firefly_rgb" not in snakemake(root, "-n", "all").stdout
     smoke = snakemake(root, "-n", "firefly_smoke").stdout
-    for rule, jobs in (("train_firefly_rgb", 2), ("adapt_firefly_rgbt", 1), ("finetune_firefly_thermal", 3),
-                       ("evaluate_firefly", 1)):
+    for rule, jobs in (
+        ("train_firefly_rgb", 2),
+        ("adapt_firefly_rgbt", 1),
+        ("finetune_firefly_thermal", 3),
+        ("evaluate_firefly", 1),
+    ):
         assert re.search(rf"{rule}\s+{jobs}\n", smoke), smoke
     assert "rule train_firefly_rgb" in smoke and "gpu=0" in smoke and "gpu=1" not in smoke
     cpu = snakemake(root, "-n", "firefly_cpu").stdout  # the stand-in encoder, then every regime per seed (0, 1)
-    for rule, jobs in (("pretrain_firefly_encoder", 1), ("train_firefly_rgb", 4), ("adapt_firefly_rgbt", 2),
-                       ("finetune_firefly_thermal", 6), ("evaluate_firefly", 2), ("firefly_cpu_tables", 1)):
+    for rule, jobs in (
+        ("pretrain_firefly_encoder", 1),
+        ("train_firefly_rgb", 4),
+        ("adapt_firefly_rgbt", 2),
+        ("finetune_firefly_thermal", 6),
+        ("evaluate_firefly", 2),
+        ("firefly_cpu_tables", 1),
+    ):
         assert re.search(rf"{rule}\s+{jobs}\n", cpu), cpu
     assert "wildcards: run=cpu-seed1" in cpu and "gpu=1" not in cpu
     enabled = make_project(tmp_path / "enabled", firefly={"enabled": True, "fusion": True})
@@ -348,10 +390,18 @@ def _real_survey(tiny_survey, out: Path, altitudes=(35, 60)) -> pd.DataFrame:
 
 
 def test_a_mixed_sheet_plans_every_scene_the_whole_way(tmp_path, tiny_survey):
-    sheet = SHEET.splitlines()[0] + "\tdji\n" + SHEET.splitlines()[1] + "\t\n" + \
-        "field\tfield_survey\t\t0\ttest\tsummer\trural\t\ndrone\t\t\t0\tval\t\t\tdji_images\n"
-    root = make_project(tmp_path / "project", sheet,
-                        reconstruction={"modalities": ["rgb"], "reference": {"field": {"cloud": "reference.ply"}}})
+    sheet = (
+        SHEET.splitlines()[0]
+        + "\tdji\n"
+        + SHEET.splitlines()[1]
+        + "\t\n"
+        + "field\tfield_survey\t\t0\ttest\tsummer\trural\t\ndrone\t\t\t0\tval\t\t\tdji_images\n"
+    )
+    root = make_project(
+        tmp_path / "project",
+        sheet,
+        reconstruction={"modalities": ["rgb"], "reference": {"field": {"cloud": "reference.ply"}}},
+    )
     shutil.copytree(tiny_survey, root / "field_survey", ignore=shutil.ignore_patterns("truth"))
     (root / "field_survey" / "labels").mkdir()
     label = next((tiny_survey / "truth" / "labels").iterdir())
@@ -381,11 +431,15 @@ def test_a_real_scene_stops_for_labels_then_builds_and_a_label_edit_reruns_no_re
     first = snakemake(root, "-j2", "-k", "all")
     assert first.returncode != 0
     listing = pd.read_csv(root / "results" / "field" / "sources" / "annotation_list.csv")
-    assert (f"scene field: {len(listing)} frames need manual labels before lifting: "
-            "results/field/sources/annotation_list.csv lists them") in first.stderr
+    assert (
+        f"scene field: {len(listing)} frames need manual labels before lifting: "
+        "results/field/sources/annotation_list.csv lists them"
+    ) in first.stderr
     assert "into field_survey/labels/, then rerun" in first.stderr and "Traceback" not in first.stderr
-    assert "sources.altitude_m is 40 m but RGB frames were flown at [35, 60] m" in \
-        (root / "logs" / "select_sources" / "field.log").read_text()
+    assert (
+        "sources.altitude_m is 40 m but RGB frames were flown at [35, 60] m"
+        in (root / "logs" / "select_sources" / "field.log").read_text()
+    )
     assert set(listing.altitude_m) == {60}
     pack = root / "results" / "field" / "sources" / "to_label"
     assert len(list((pack / "images").iterdir())) == len(listing) and (pack / "legend.csv").exists()
@@ -417,8 +471,14 @@ def test_a_real_scene_stops_for_labels_then_builds_and_a_label_edit_reruns_no_re
     edited[:20, :20] = 4
     write_label(labels / f"{listing.frame_id[0]}.png", edited)
     plan = snakemake(root, "-n", "all").stdout
-    for rule in ("accept_labels", "lift_labels", "evaluate_held_out", "scene_summary", "dataset_statistics",
-                 "previews"):
+    for rule in (
+        "accept_labels",
+        "lift_labels",
+        "evaluate_held_out",
+        "scene_summary",
+        "dataset_statistics",
+        "previews",
+    ):
         assert re.search(rf"\n{rule}\s+1\n", plan), (rule, plan)
     assert re.search(r"\nrender_labels\s+4\n", plan) and re.search(r"\nexport_frames\s+2\n", plan), plan
     assert not re.search(r"\n(ingest|sfm|mvs|select_sources|labelling_pack)\s+\d", plan), plan

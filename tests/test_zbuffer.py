@@ -33,11 +33,11 @@ def test_occluded_points_are_not_visible():
     seen = np.zeros(len(points), bool)
     seen[visible_points(points, LOOK_DOWN, CAM, tolerance_m=0.2)] = True
     under_roof = (np.abs(ground[:, 0]) < 0.9) & (np.abs(ground[:, 1]) < 0.9)
-    assert not seen[:len(ground)][under_roof].any()
-    assert seen[len(ground):].mean() > 0.95
+    assert not seen[: len(ground)][under_roof].any()
+    assert seen[len(ground) :].mean() > 0.95
     # the roof's edge at 7 m depth hides ground out to 10/7 m, plus one pixel (0.2 m) of the window
     clear = np.maximum(np.abs(ground[:, 0]), np.abs(ground[:, 1])) > 1.7
-    assert seen[:len(ground)][clear].all()
+    assert seen[: len(ground)][clear].all()
 
 
 def test_nothing_is_visible_behind_the_camera():
@@ -69,8 +69,9 @@ def test_fused_label_zbuffer_matches_opencv_projection_and_brute_force():
     pose = Pose(axis_angle_to_matrix(rvec), [0.3, -0.2, 10.0])
     points = np.c_[rng.uniform(-9, 9, (20000, 2)), rng.uniform(-2, 2, 20000)].astype(np.float32)
     labels = rng.integers(0, 4, len(points)).astype(np.uint8)
-    reference, _ = cv2.projectPoints(points.astype(np.float64).reshape(-1, 1, 3), rvec, pose.t, cam.K,
-                                     np.array(cam.dist))
+    reference, _ = cv2.projectPoints(
+        points.astype(np.float64).reshape(-1, 1, 3), rvec, pose.t, cam.K, np.array(cam.dist)
+    )
     depth = points.astype(np.float64) @ pose.R[2] + pose.t[2]
     expected_z, expected_l = _brute_force_nearest(reference.reshape(-1, 2), depth, labels, cam)
     lmap, zmap = label_zbuffer(points, labels, pose, cam)

@@ -36,8 +36,10 @@ def bench_projection(repeats: int) -> None:
     for n in (100_000, 1_000_000, 4_000_000):
         points = np.c_[rng.uniform(-30, 30, (n, 2)), rng.uniform(-2, 5, n)]
         t = _best_of(lambda: project(points, pose, RGB), repeats)
-        print(f"project          {n:>9,d} points  {t * 1e3:8.1f} ms  {n / t / 1e6:6.1f} Mpts/s  "
-              f"{n * 24 * 2 / t / 1e9:5.2f} GB/s in+out")
+        print(
+            f"project          {n:>9,d} points  {t * 1e3:8.1f} ms  {n / t / 1e6:6.1f} Mpts/s  "
+            f"{n * 24 * 2 / t / 1e9:5.2f} GB/s in+out"
+        )
     grid = RGB.pixel_grid().reshape(-1, 2)
     t = _best_of(lambda: RGB.pixels_to_normalized(grid), repeats)
     print(f"undistort        {len(grid):>9,d} pixels  {t * 1e3:8.1f} ms  {len(grid) / t / 1e6:6.1f} Mpx/s")
@@ -58,8 +60,10 @@ def bench_render(repeats: int) -> None:
     for name, cam, shade in (("rgb", RGB, renderer.rgb), ("thermal", THERMAL, renderer.thermal)):
         renderer.cast(cam, pose)  # ray directions cached, numba compiled
         t = _best_of(lambda: shade(renderer.cast(cam, pose), rng), repeats)
-        print(f"render {name:<8} {cam.width}x{cam.height}, 1 thread  {t * 1e3:8.1f} ms  "
-              f"{cam.width * cam.height / t / 1e6:6.2f} Mrays/s (plus sun-map shadows)")
+        print(
+            f"render {name:<8} {cam.width}x{cam.height}, 1 thread  {t * 1e3:8.1f} ms  "
+            f"{cam.width * cam.height / t / 1e6:6.2f} Mrays/s (plus sun-map shadows)"
+        )
 
 
 def _one_thread() -> None:
@@ -95,8 +99,9 @@ def semantic_scene(n_points: int, width: int, height: int, order: str, seed: int
     from .camera import Camera
 
     rng = np.random.default_rng(seed)
-    camera = Camera(width, height, 0.76 * width, 0.76 * width, (width - 1) / 2, (height - 1) / 2,
-                    (-0.09, 0.05, 8e-4, -5e-4, -0.01))
+    camera = Camera(
+        width, height, 0.76 * width, 0.76 * width, (width - 1) / 2, (height - 1) / 2, (-0.09, 0.05, 8e-4, -5e-4, -0.01)
+    )
     pose = Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 40.0])  # 40 m above the ground, looking down
     half_x, half_y = 0.5 * 40 * width / camera.fx, 0.5 * 40 * height / camera.fy
     xy = rng.uniform([-half_x, -half_y], [half_x, half_y], (n_points, 2))
@@ -110,8 +115,7 @@ def semantic_scene(n_points: int, width: int, height: int, order: str, seed: int
     return points, labels, pose, camera
 
 
-def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: int = 3000,
-                          repeats: int = 3) -> dict:
+def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: int = 3000, repeats: int = 3) -> dict:
     """The four-stage renderer on one frame with ``n_points`` in view, beside open3d's (pinhole) depth
     projection of the same float32 points, one thread each, for the points in random and coherent order;
     and the renderer with the confidence map as the render rule makes it (segfly.confidence)."""
@@ -143,19 +147,27 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
         K = o3d.core.Tensor(camera.K.astype(np.float32))
         extrinsic = o3d.core.Tensor(pose.matrix().astype(np.float32))
-        theirs = _cpu_and_wall(lambda: cloud.project_to_depth_image(width, height, K, extrinsic, 1.0, 1000.0),
-                               repeats)
+        theirs = _cpu_and_wall(lambda: cloud.project_to_depth_image(width, height, K, extrinsic, 1.0, 1000.0), repeats)
         figures[order] = {
             "points_read": int((ranges[:, 1] - ranges[:, 0]).sum()),
-            "render_four_stages_s": round(full[0], 4), "project_and_zbuffer_s": round(stage1[0], 4),
+            "render_four_stages_s": round(full[0], 4),
+            "project_and_zbuffer_s": round(stage1[0], 4),
             "render_with_confidence_s": round(confident[0], 4),
             "open3d_project_to_depth_image_s": round(theirs[0], 4),
             "open3d_over_ours": round(theirs[0] / stage1[0], 2),
-            "cpu_s": {"four_stages": round(full[1], 4), "project_and_zbuffer": round(stage1[1], 4),
-                      "open3d": round(theirs[1], 4), "with_confidence": round(confident[1], 4)},
-            "confidence_over_render_cpu": round(confident[1] / full[1], 3)}
-    figures["settings"] = {"occlusion_window": settings.occlusion_window, "splat_radius": settings.splat_radius,
-                           "final_k": settings.final_k}
+            "cpu_s": {
+                "four_stages": round(full[1], 4),
+                "project_and_zbuffer": round(stage1[1], 4),
+                "open3d": round(theirs[1], 4),
+                "with_confidence": round(confident[1], 4),
+            },
+            "confidence_over_render_cpu": round(confident[1] / full[1], 3),
+        }
+    figures["settings"] = {
+        "occlusion_window": settings.occlusion_window,
+        "splat_radius": settings.splat_radius,
+        "final_k": settings.final_k,
+    }
     return figures
 
 
@@ -195,17 +207,30 @@ def bench_fullres(rgb_points: int = 15_000_000, thermal_points: int = 2_000_000)
         frames = pd.DataFrame({"frame_id": [f"{name}_0000"], "camera_id": [name]})
         settings = RenderSettings.for_modality(name, width)
         with tempfile.TemporaryDirectory() as out:
-            render_frames(points[:1000], labels[:1000], frames, {frames.frame_id[0]: pose}, {name: camera},
-                          settings, taxonomy, Path(out) / "warm-up")  # numba compiled
+            render_frames(
+                points[:1000],
+                labels[:1000],
+                frames,
+                {frames.frame_id[0]: pose},
+                {name: camera},
+                settings,
+                taxonomy,
+                Path(out) / "warm-up",
+            )  # numba compiled
             loaded, peak_known = _rss_mb("VmRSS"), _reset_peak_rss()
             start = time.perf_counter()
-            coverage = render_frames(points, labels, frames, {frames.frame_id[0]: pose}, {name: camera}, settings,
-                                     taxonomy, Path(out) / name)
+            coverage = render_frames(
+                points, labels, frames, {frames.frame_id[0]: pose}, {name: camera}, settings, taxonomy, Path(out) / name
+            )
             seconds = time.perf_counter() - start
-        figures[name] = {"size": f"{width}x{height}", "points_in_view": n, "seconds": round(seconds, 2),
-                         "labelled_fraction": round(float(coverage.labelled_fraction[0]), 4),
-                         "rss_with_cloud_mb": round(loaded),
-                         "peak_rss_mb": round(_rss_mb("VmHWM")) if peak_known else None}
+        figures[name] = {
+            "size": f"{width}x{height}",
+            "points_in_view": n,
+            "seconds": round(seconds, 2),
+            "labelled_fraction": round(float(coverage.labelled_fraction[0]), 4),
+            "rss_with_cloud_mb": round(loaded),
+            "peak_rss_mb": round(_rss_mb("VmHWM")) if peak_known else None,
+        }
         del points, labels
     return figures
 
@@ -219,11 +244,18 @@ def bench_warp(repeats: int = 3) -> dict:
     xy = np.mgrid[-40:40:0.1, -40:40:0.1].reshape(2, -1).T
     points = np.c_[xy, rng.normal(0, 0.05, len(xy))]
     tiles = PointTiles(points)
-    twin = Twin(Pose.from_center(np.diag([1.0, -1.0, -1.0]), [1.5, 0.0, 40.0]), THERMAL,
-                Pose.from_center(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 40.0]), RGB)
+    twin = Twin(
+        Pose.from_center(np.diag([1.0, -1.0, -1.0]), [1.5, 0.0, 40.0]),
+        THERMAL,
+        Pose.from_center(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 40.0]),
+        RGB,
+    )
     image = rng.integers(0, 255, (RGB.height, RGB.width, 3), dtype=np.uint8)
-    figures = {"cloud_points": len(points), "thermal": f"{THERMAL.width}x{THERMAL.height}",
-               "rgb": f"{RGB.width}x{RGB.height}"}
+    figures = {
+        "cloud_points": len(points),
+        "thermal": f"{THERMAL.width}x{THERMAL.height}",
+        "rgb": f"{RGB.width}x{RGB.height}",
+    }
     for name, maps_of in (("box", box_maps), ("depth", depth_maps)):
         maps_of(points, twin, tiles)  # compiled
         figures[f"{name}_maps_s"] = round(_best_of(lambda: maps_of(points, twin, tiles), repeats), 4)
@@ -267,8 +299,10 @@ def bench_firefly(steps: int = 2, batch: int = 2, height: int = 448, width: int 
     images = torch.randn(batch, 3, height, width, device=device)
     target = torch.randint(0, 15, (batch, height, width), device=device)
     figures = {"device": str(device), "batch": batch, "size": [height, width]}
-    for stage, trainable, forward in (("rgb_head", ("rgb_head",), model.rgb),
-                                      ("rein_thermal", ("rein", "thermal_head"), model.thermal)):
+    for stage, trainable, forward in (
+        ("rgb_head", ("rgb_head",), model.rgb),
+        ("rein_thermal", ("rein", "thermal_head"), model.thermal),
+    ):
         optimizer = torch.optim.AdamW(set_trainable(model, trainable), lr=1e-4)
         scaler = torch.amp.GradScaler("cuda", enabled=device.type == "cuda")
 
@@ -295,8 +329,11 @@ def _dry_run(project: Path) -> dict:
 
     snakefile = Path(__file__).resolve().parents[2] / "Snakefile"
     start = time.perf_counter()
-    run = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--snakefile", str(snakefile), "--directory",
-                          str(project), "all"], capture_output=True, text=True)
+    run = subprocess.run(
+        [sys.executable, "-m", "snakemake", "-n", "--snakefile", str(snakefile), "--directory", str(project), "all"],
+        capture_output=True,
+        text=True,
+    )
     seconds = time.perf_counter() - start
     if run.returncode != 0:
         raise RuntimeError(f"dry run of {project} failed:\n{run.stderr[-2000:]}")
@@ -321,10 +358,13 @@ def bench_dag(frames: int = 5000) -> dict:
     figures = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, config, sheet in (
-                ("default", defaults, (repo / "config" / "scenes.tsv").read_text()),
-                (f"one_scene_{scaled.frame_count()}_frames",
-                 {**defaults, "synthetic": {**defaults["synthetic"], "size_m": round(size), "scenes": {}}},
-                 "scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\nbig\t\trgbt\t1\ttrain\tsummer\trural\n")):
+            ("default", defaults, (repo / "config" / "scenes.tsv").read_text()),
+            (
+                f"one_scene_{scaled.frame_count()}_frames",
+                {**defaults, "synthetic": {**defaults["synthetic"], "size_m": round(size), "scenes": {}}},
+                "scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\nbig\t\trgbt\t1\ttrain\tsummer\trural\n",
+            ),
+        ):
             project = Path(tmp) / name
             (project / "config").mkdir(parents=True)
             shutil.copy(repo / "config" / "taxonomy.yaml", project / "config")
@@ -342,14 +382,19 @@ def main(argv=None) -> None:
     import json
 
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("what", nargs="?", default="all",
-                        choices=["all", "camera", "synth", "render", "fullres", "warp", "ingest", "dag", "firefly"])
+    parser.add_argument(
+        "what",
+        nargs="?",
+        default="all",
+        choices=["all", "camera", "synth", "render", "fullres", "warp", "ingest", "dag", "firefly"],
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
     parser.add_argument("--width", type=int, default=4000, help="render: image width")
     parser.add_argument("--height", type=int, default=3000, help="render: image height")
-    parser.add_argument("--fullres-points", type=int, default=15_000_000,
-                        help="fullres: points in view of the 5472x3648 frame")
+    parser.add_argument(
+        "--fullres-points", type=int, default=15_000_000, help="fullres: points in view of the 5472x3648 frame"
+    )
     parser.add_argument("--frames", type=int, default=5000, help="dag: frames of the scaled scene")
     args = parser.parse_args(argv)
     if args.what in ("all", "camera"):

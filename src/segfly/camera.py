@@ -39,8 +39,10 @@ DIST_NAMES = ("k1", "k2", "p1", "p2", "k3")
 def _distort_xy(x, y, k1, k2, p1, p2, k3):
     r2 = x * x + y * y
     radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    return (x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
-            y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y)
+    return (
+        x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
+        y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
+    )
 
 
 @njit(inline="always", cache=True)
@@ -79,8 +81,9 @@ def _distort_many(xy, dist):
 def _undistort_many(xy_d, dist, iterations, tol):
     out = np.empty_like(xy_d)
     for i in range(xy_d.shape[0]):
-        out[i, 0], out[i, 1] = _undistort_xy(xy_d[i, 0], xy_d[i, 1], dist[0], dist[1], dist[2], dist[3], dist[4],
-                                             iterations, tol)
+        out[i, 0], out[i, 1] = _undistort_xy(
+            xy_d[i, 0], xy_d[i, 1], dist[0], dist[1], dist[2], dist[3], dist[4], iterations, tol
+        )
     return out
 
 
@@ -108,8 +111,9 @@ def _project_many(points, R, t, fx, fy, cx, cy, dist, min_depth, r2_max):
     uv = np.empty((n, 2))
     depth = np.empty(n)
     for i in range(n):
-        uv[i, 0], uv[i, 1], depth[i] = project_point(points[i, 0], points[i, 1], points[i, 2], R, t, fx, fy, cx, cy,
-                                                     dist, min_depth, r2_max)
+        uv[i, 0], uv[i, 1], depth[i] = project_point(
+            points[i, 0], points[i, 1], points[i, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
+        )
     return uv, depth
 
 
@@ -123,7 +127,7 @@ def valid_radius2(dist: tuple) -> float:
     k1, k2, _, _, k3 = dist
     r = np.linspace(0.0, 5.0, 50001)
     r2 = r * r
-    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 ** 3  # d(r * radial) / dr
+    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2**3  # d(r * radial) / dr
     fold = np.flatnonzero(slope <= 0.0)
     return float(r[fold[0]] ** 2) if len(fold) else 25.0
 
@@ -153,11 +157,13 @@ def undistort(xy_d: np.ndarray, dist, iterations: int = 20, tol: float = 1e-14) 
 def quaternion_to_matrix(q) -> np.ndarray:
     """Hamilton quaternion (qw, qx, qy, qz) -> 3x3 rotation matrix (normalised first)."""
     w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
@@ -310,12 +316,27 @@ class Camera:
     @classmethod
     def from_dict(cls, d: dict, camera_id: str = "camera") -> Camera:
         dist = tuple(float(d.get(name, 0.0)) for name in DIST_NAMES)
-        return cls(int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
-                   float(d["cx"]), float(d["cy"]), dist, id=camera_id)
+        return cls(
+            int(d["width"]),
+            int(d["height"]),
+            float(d["fx"]),
+            float(d["fy"]),
+            float(d["cx"]),
+            float(d["cy"]),
+            dist,
+            id=camera_id,
+        )
 
     def to_dict(self) -> dict:
-        d = {"model": "OPENCV", "width": self.width, "height": self.height,
-             "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy}
+        d = {
+            "model": "OPENCV",
+            "width": self.width,
+            "height": self.height,
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+        }
         d.update(zip(DIST_NAMES, self.dist))
         return d
 
@@ -361,12 +382,14 @@ class Camera:
         """
         x, y = xy[:, 0], xy[:, 1]
         r2 = x * x + y * y
-        ax = np.stack([x * r2, x * r2 * r2, 2 * x * y, r2 + 2 * x * x, x * r2 ** 3], axis=1)
-        ay = np.stack([y * r2, y * r2 * r2, r2 + 2 * y * y, 2 * x * y, y * r2 ** 3], axis=1)
+        ax = np.stack([x * r2, x * r2 * r2, 2 * x * y, r2 + 2 * x * x, x * r2**3], axis=1)
+        ay = np.stack([y * r2, y * r2 * r2, r2 + 2 * y * y, 2 * x * y, y * r2**3], axis=1)
         A = np.concatenate([ax, ay])
         b = np.concatenate([xy_d[:, 0] - x, xy_d[:, 1] - y])
         k1, k2, p1, p2, k3 = np.linalg.lstsq(A, b, rcond=None)[0]
-        return (float(k1), float(k2), float(p1), float(p2), float(k3)), float(np.abs(A @ [k1, k2, p1, p2, k3] - b).max())
+        return (float(k1), float(k2), float(p1), float(p2), float(k3)), float(
+            np.abs(A @ [k1, k2, p1, p2, k3] - b).max()
+        )
 
     @property
     def K(self) -> np.ndarray:
@@ -381,8 +404,16 @@ class Camera:
         """The same lens on an image resized by ``factor`` (pixel edges, not centres, scale)."""
         w, h = round(self.width * factor), round(self.height * factor)
         sx, sy = w / self.width, h / self.height
-        return Camera(w, h, self.fx * sx, self.fy * sy, (self.cx + 0.5) * sx - 0.5,
-                      (self.cy + 0.5) * sy - 0.5, self.dist, id=self.id)
+        return Camera(
+            w,
+            h,
+            self.fx * sx,
+            self.fy * sy,
+            (self.cx + 0.5) * sx - 0.5,
+            (self.cy + 0.5) * sy - 0.5,
+            self.dist,
+            id=self.id,
+        )
 
     # ---- pixels <-> normalised coordinates
     def normalized_to_pixels(self, xy: np.ndarray) -> np.ndarray:
@@ -412,8 +443,12 @@ class Camera:
     def contains(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Mask of pixel coordinates that fall inside the image (pixel edges at -0.5, W-0.5)."""
         u, v = uv[..., 0], uv[..., 1]
-        return ((u >= -0.5 - margin) & (u < self.width - 0.5 + margin)
-                & (v >= -0.5 - margin) & (v < self.height - 0.5 + margin))
+        return (
+            (u >= -0.5 - margin)
+            & (u < self.width - 0.5 + margin)
+            & (v >= -0.5 - margin)
+            & (v < self.height - 0.5 + margin)
+        )
 
     # ---- camera frame <-> pixels
     def project_camera_points(self, points_cam: np.ndarray, min_depth: float = 1e-6):
@@ -464,8 +499,18 @@ def project(points_world: np.ndarray, pose: Pose, camera: Camera, min_depth: flo
     Points at depth <= ``min_depth`` or beyond the lens model's fold get NaN pixel coordinates.
     """
     points = np.ascontiguousarray(points_world, dtype=np.float64).reshape(-1, 3)
-    return _project_many(points, pose.R, pose.t, camera.fx, camera.fy, camera.cx, camera.cy,
-                         np.asarray(camera.dist), min_depth, valid_radius2(camera.dist))
+    return _project_many(
+        points,
+        pose.R,
+        pose.t,
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        np.asarray(camera.dist),
+        min_depth,
+        valid_radius2(camera.dist),
+    )
 
 
 def unproject(uv: np.ndarray, depth: np.ndarray, pose: Pose, camera: Camera) -> np.ndarray:

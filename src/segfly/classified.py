@@ -30,12 +30,18 @@ from .taxonomy import Taxonomy
 
 log = logging.getLogger(__name__)
 
-WORLD = "world"   # crs value: coordinates already in the survey's world frame
+WORLD = "world"  # crs value: coordinates already in the survey's world frame
 # From the CRS start the GPS georeference leaves metres (not tens) and grid north a fraction of a degree.
 # The survey's dense cloud is noisier than a classified one: on Brighton the inlier RMSE within 0.9 m
 # (3 x the 0.3 m level) is 0.24 m at fitness 0.91, for clouds that agree to a median 0.07 m.
-ICP = IcpSettings(voxels_m=(2.0, 0.8, 0.3), scale=False, min_fitness=0.6, max_rmse_m=0.35,
-                  max_translation_m=20.0, max_rotation_deg=3.0)
+ICP = IcpSettings(
+    voxels_m=(2.0, 0.8, 0.3),
+    scale=False,
+    min_fitness=0.6,
+    max_rmse_m=0.35,
+    max_translation_m=20.0,
+    max_rotation_deg=3.0,
+)
 
 
 class ClassifiedCloudError(ValueError):
@@ -47,12 +53,12 @@ class CloudSource:
     """One scene's classified cloud as config gives it (``semantic.clouds.<scene>``)."""
 
     path: str
-    classes: dict                       # class code -> taxonomy class name
-    crs: str | None = None              # None: the LAS header's; "world": the survey's own frame
-    offset: tuple = (0.0, 0.0, 0.0)     # added to the coordinates before the CRS applies
-    min_overlap: float = 0.3            # footprint overlap with the survey cloud (check_overlap)
+    classes: dict  # class code -> taxonomy class name
+    crs: str | None = None  # None: the LAS header's; "world": the survey's own frame
+    offset: tuple = (0.0, 0.0, 0.0)  # added to the coordinates before the CRS applies
+    min_overlap: float = 0.3  # footprint overlap with the survey cloud (check_overlap)
     footprint_cell_m: float = 2.0
-    icp: dict = field(default_factory=dict)   # IcpSettings overrides
+    icp: dict = field(default_factory=dict)  # IcpSettings overrides
 
     def icp_settings(self) -> IcpSettings:
         return IcpSettings(**{**ICP.__dict__, **self.icp, "voxels_m": tuple(self.icp.get("voxels_m", ICP.voxels_m))})
@@ -61,9 +67,9 @@ class CloudSource:
 @dataclass
 class ClassifiedCloud:
     path: Path
-    xyz: np.ndarray          # (N, 3) float64, in the file's coordinates
-    codes: np.ndarray        # (N,) class codes
-    crs: object | None       # pyproj.CRS from the header, or None
+    xyz: np.ndarray  # (N, 3) float64, in the file's coordinates
+    codes: np.ndarray  # (N,) class codes
+    crs: object | None  # pyproj.CRS from the header, or None
 
 
 def read_classified(path: str | Path) -> ClassifiedCloud:
@@ -79,8 +85,9 @@ def read_classified(path: str | Path) -> ClassifiedCloud:
         except CloudError as err:
             raise ClassifiedCloudError(str(err)) from err
         if "label" not in ply:
-            raise ClassifiedCloudError(f"{path}: PLY has no 'label' vertex property (properties: "
-                                       f"{sorted(k for k in ply if k != 'xyz')})")
+            raise ClassifiedCloudError(
+                f"{path}: PLY has no 'label' vertex property (properties: {sorted(k for k in ply if k != 'xyz')})"
+            )
         return ClassifiedCloud(path, ply["xyz"], np.asarray(ply["label"]).astype(np.int64), None)
     raise ClassifiedCloudError(f"{path}: not a LAS, LAZ or PLY file")
 
@@ -100,25 +107,29 @@ def _read_las(path: Path) -> ClassifiedCloud:
     return ClassifiedCloud(path, xyz, np.asarray(las.classification).astype(np.int64), crs)
 
 
-def map_classes(codes: np.ndarray, table: dict, taxonomy: Taxonomy,
-                source: str = "<cloud>") -> tuple[np.ndarray, dict[int, int]]:
+def map_classes(
+    codes: np.ndarray, table: dict, taxonomy: Taxonomy, source: str = "<cloud>"
+) -> tuple[np.ndarray, dict[int, int]]:
     """Taxonomy ids of ``codes`` through ``table`` (code -> class name); unnamed codes -> unlabeled.
 
     Returns the labels and {code: points} of the codes the table does not name."""
-    lut = np.full(int(max(codes.max(initial=0), max(map(int, table), default=0))) + 1, taxonomy.unlabeled_id,
-                  np.uint8)
+    lut = np.full(int(max(codes.max(initial=0), max(map(int, table), default=0))) + 1, taxonomy.unlabeled_id, np.uint8)
     for code, name in table.items():
         if name not in {c.name for c in taxonomy.classes}:
-            raise ClassifiedCloudError(f"{source}: the class table maps code {code} to {name!r}, which is not a class "
-                                       f"of {taxonomy.source}")
+            raise ClassifiedCloudError(
+                f"{source}: the class table maps code {code} to {name!r}, which is not a class of {taxonomy.source}"
+            )
         lut[int(code)] = taxonomy.id_of(name)
     labels = lut[codes]
     named = np.isin(codes, [int(c) for c in table])
     found, counts = np.unique(codes[~named], return_counts=True)
     unmapped = {int(c): int(n) for c, n in zip(found, counts)}
     if unmapped:
-        log.warning("%s: class codes not in the class table become unlabeled (0): %s", source,
-                    ", ".join(f"{c}: {n} points" for c, n in unmapped.items()))
+        log.warning(
+            "%s: class codes not in the class table become unlabeled (0): %s",
+            source,
+            ", ".join(f"{c}: {n} points" for c, n in unmapped.items()),
+        )
     return labels, unmapped
 
 
@@ -127,8 +138,9 @@ def survey_frame(survey_meta: dict, source: str = "survey.yaml") -> EnuFrame | N
     frame = survey_meta.get("world_frame") or {}
     if frame.get("type") != "ENU" or "origin_latitude_deg" not in frame:
         return None
-    return EnuFrame(float(frame["origin_latitude_deg"]), float(frame["origin_longitude_deg"]),
-                    float(frame["origin_height_m"]))
+    return EnuFrame(
+        float(frame["origin_latitude_deg"]), float(frame["origin_longitude_deg"]), float(frame["origin_height_m"])
+    )
 
 
 def to_world(cloud: ClassifiedCloud, source: CloudSource, frame: EnuFrame | None) -> np.ndarray:
@@ -138,13 +150,16 @@ def to_world(cloud: ClassifiedCloud, source: CloudSource, frame: EnuFrame | None
         raise ClassifiedCloudError(
             f"{cloud.path}: no CRS: the file's header has none and config gives none; set its CRS (e.g. "
             f"crs: EPSG:32615, with offset: [x, y, z] for local coordinates) or crs: {WORLD} if it already "
-            f"is in the survey's world frame")
+            f"is in the survey's world frame"
+        )
     xyz = cloud.xyz + np.asarray(source.offset, np.float64)
     if str(crs) == WORLD:
         return xyz
     if frame is None:
-        raise ClassifiedCloudError(f"{cloud.path}: CRS {crs} given, but the survey keeps no geodetic world "
-                                   f"frame (survey.yaml world_frame); only crs: {WORLD} can place it")
+        raise ClassifiedCloudError(
+            f"{cloud.path}: CRS {crs} given, but the survey keeps no geodetic world "
+            f"frame (survey.yaml world_frame); only crs: {WORLD} can place it"
+        )
     return enu_from_crs(xyz, crs, frame, str(cloud.path))
 
 
@@ -179,12 +194,12 @@ def check_overlap(world_xyz: np.ndarray, survey_xyz: np.ndarray, source: CloudSo
         raise ClassifiedCloudError(
             f"{source.path}: does not overlap the survey: {share:.1%} overlap of the two ground footprints "
             f"(at least {source.min_overlap:.0%} needed); in the survey's world frame it spans {_bounds(world_xyz)}, "
-            f"the survey cloud {_bounds(survey_xyz)} (check crs and offset)")
+            f"the survey cloud {_bounds(survey_xyz)} (check crs and offset)"
+        )
     return over
 
 
-def fit_to_survey(world_xyz: np.ndarray, survey_xyz: np.ndarray, source: CloudSource,
-                  over: np.ndarray) -> Alignment:
+def fit_to_survey(world_xyz: np.ndarray, survey_xyz: np.ndarray, source: CloudSource, over: np.ndarray) -> Alignment:
     """Rigid ICP of the cloud's overlapping points onto the survey cloud; a fit that fails is refused."""
     settings = source.icp_settings()
     try:
@@ -199,13 +214,20 @@ def fit_to_survey(world_xyz: np.ndarray, survey_xyz: np.ndarray, source: CloudSo
 
 def alignment_summary(alignment: Alignment) -> dict:
     T: Similarity = alignment.transform
-    return {"icp_fitness": alignment.fitness, "icp_rmse_m": alignment.rmse_m,
-            "shift_m": float(np.linalg.norm(T.t)), "shift_x_m": float(T.t[0]), "shift_y_m": float(T.t[1]),
-            "shift_z_m": float(T.t[2]), "rotation_deg": rotation_angle_deg(T.R)}
+    return {
+        "icp_fitness": alignment.fitness,
+        "icp_rmse_m": alignment.rmse_m,
+        "shift_m": float(np.linalg.norm(T.t)),
+        "shift_x_m": float(T.t[0]),
+        "shift_y_m": float(T.t[1]),
+        "shift_z_m": float(T.t[2]),
+        "rotation_deg": rotation_angle_deg(T.R),
+    }
 
 
-def place_classified(source: CloudSource, survey_meta: dict, survey_xyz: np.ndarray,
-                     taxonomy: Taxonomy) -> tuple[np.ndarray, np.ndarray, dict]:
+def place_classified(
+    source: CloudSource, survey_meta: dict, survey_xyz: np.ndarray, taxonomy: Taxonomy
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """(xyz in the survey's world, taxonomy labels, figures) of ``source``: every step above in order."""
     cloud = read_classified(source.path)
     labels, unmapped = map_classes(cloud.codes, source.classes, taxonomy, str(cloud.path))
@@ -213,11 +235,19 @@ def place_classified(source: CloudSource, survey_meta: dict, survey_xyz: np.ndar
     over = check_overlap(world, survey_xyz, source)
     alignment = fit_to_survey(world, survey_xyz, source, over)
     xyz = alignment.transform.apply(world)
-    figures = {"points": len(xyz), "points_over_survey": float(over.mean()), **alignment_summary(alignment),
-               "unmapped_points": int(sum(unmapped.values())),
-               "unmapped_codes": ", ".join(f"{c}: {n}" for c, n in unmapped.items())}
-    log.info("%s: %d points placed on the survey cloud: %s", cloud.path, len(xyz),
-             ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items()))
+    figures = {
+        "points": len(xyz),
+        "points_over_survey": float(over.mean()),
+        **alignment_summary(alignment),
+        "unmapped_points": int(sum(unmapped.values())),
+        "unmapped_codes": ", ".join(f"{c}: {n}" for c, n in unmapped.items()),
+    }
+    log.info(
+        "%s: %d points placed on the survey cloud: %s",
+        cloud.path,
+        len(xyz),
+        ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items()),
+    )
     return xyz, labels, figures
 
 
@@ -226,8 +256,15 @@ def write_semantic_cloud(path: str | Path, xyz: np.ndarray, labels: np.ndarray) 
     write_ply(path, xyz, label=labels)
 
 
-def build_semantic_cloud(source: CloudSource, survey_meta: dict, survey_xyz: np.ndarray, taxonomy: Taxonomy,
-                         cloud_path: str | Path, report_stem: str | Path, scene: str) -> dict:
+def build_semantic_cloud(
+    source: CloudSource,
+    survey_meta: dict,
+    survey_xyz: np.ndarray,
+    taxonomy: Taxonomy,
+    cloud_path: str | Path,
+    report_stem: str | Path,
+    scene: str,
+) -> dict:
     """Place ``source`` on the survey and write its semantic cloud and figures (nothing when it fails)."""
     xyz, labels, figures = place_classified(source, survey_meta, survey_xyz, taxonomy)
     counts = np.bincount(labels, minlength=256)

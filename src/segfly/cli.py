@@ -30,13 +30,19 @@ def _synth(args) -> None:
     for item in args.set or []:
         key, _, value = item.partition("=")
         settings[key] = yaml.safe_load(value)
-    generate_survey(args.out, args.scene, SynthConfig.from_dict(settings), Taxonomy.load(args.taxonomy),
-                    workers=args.workers)
+    generate_survey(
+        args.out, args.scene, SynthConfig.from_dict(settings), Taxonomy.load(args.taxonomy), workers=args.workers
+    )
 
 
 def _validate(args) -> None:
-    frames = scene_manifest(args.scene or Path(args.survey).name, args.survey, Taxonomy.load(args.taxonomy),
-                            split=args.split, decode_images=args.decode)
+    frames = scene_manifest(
+        args.scene or Path(args.survey).name,
+        args.survey,
+        Taxonomy.load(args.taxonomy),
+        split=args.split,
+        decode_images=args.decode,
+    )
     print(summary(frames).to_string(index=False))
     if args.out:
         write_parquet(args.out, frames)
@@ -68,6 +74,7 @@ def _firefly(args) -> None:
 
 def _bench(args) -> None:
     from . import bench
+
     bench.main(args.bench_args)
 
 
@@ -99,29 +106,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("folder", help="DJI images (searched recursively; never modified)")
     p.add_argument("out", help="survey folder to write (images are linked, not copied)")
     p.add_argument("--scene", help="scene name (default: the output folder's name)")
-    p.add_argument("--force", action="store_true", help="replace an output folder that holds something other "
-                                                        "than this ingest's earlier output")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an output folder that holds something other than this ingest's earlier output",
+    )
     p.set_defaults(func=_ingest_dji)
 
-    p = sub.add_parser("firefly", help="train or evaluate Firefly on a dataset in SegFly's layout (ours or the download)")
-    p.add_argument("stage", choices=["pretrain", "rgb", "adapt", "thermal", "fusion", "evaluate"],
-                   help="pretrain: the stand-in encoder of --cpu runs (writes <out>/encoder.pt)")
+    p = sub.add_parser(
+        "firefly", help="train or evaluate Firefly on a dataset in SegFly's layout (ours or the download)"
+    )
+    p.add_argument(
+        "stage",
+        choices=["pretrain", "rgb", "adapt", "thermal", "fusion", "evaluate"],
+        help="pretrain: the stand-in encoder of --cpu runs (writes <out>/encoder.pt)",
+    )
     p.add_argument("--dataset", required=True, help="dataset root (RGB/, thermal/, statistics/)")
     p.add_argument("--out", required=True, help="folder of this stage (resumes from its last.pt)")
     p.add_argument("--from", dest="start", nargs="+", help="previous stage's folder (evaluate: every model folder)")
     p.add_argument("--labels", default="pseudo", choices=["pseudo", "manual"], help="rgb: supervision regime")
     p.add_argument("--regime", default="adapted", choices=["scratch", "pretrained", "adapted"], help="thermal regime")
-    p.add_argument("--config", default="config/config.yaml", help="workflow config whose `firefly:` section to use "
-                                                                 "(default: %(default)s)")
+    p.add_argument(
+        "--config",
+        default="config/config.yaml",
+        help="workflow config whose `firefly:` section to use (default: %(default)s)",
+    )
     p.add_argument("--smoke", action="store_true", help="the smoke settings: tiny random ViT, a few CPU steps")
-    p.add_argument("--cpu", action="store_true", help="the cpu settings (firefly.cpu): the stand-in encoder, "
-                                                      "every regime at a small size")
+    p.add_argument(
+        "--cpu",
+        action="store_true",
+        help="the cpu settings (firefly.cpu): the stand-in encoder, every regime at a small size",
+    )
     p.add_argument("--seed", type=int, default=0, help="--cpu: the run's seed (default: %(default)s)")
     p.set_defaults(func=_firefly)
 
-    p = sub.add_parser("bench", help="benchmarks of the hot paths: segfly bench "
-                                     "[all|camera|synth|render|warp|ingest|dag] [--points N --width W --height H]",
-                                     add_help=False)
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks of the hot paths: segfly bench "
+        "[all|camera|synth|render|warp|ingest|dag] [--points N --width W --height H]",
+        add_help=False,
+    )
     p.add_argument("bench_args", nargs=argparse.REMAINDER)
     p.set_defaults(func=_bench)
     return parser

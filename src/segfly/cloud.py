@@ -14,18 +14,38 @@ import numpy as np
 
 from .io import atomic_output, write_npz
 
-_PLY_TYPES = {"char": "i1", "uchar": "u1", "int8": "i1", "uint8": "u1", "short": "i2", "ushort": "u2",
-              "int16": "i2", "uint16": "u2", "int": "i4", "uint": "u4", "int32": "i4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "uchar": "u1",
+    "int8": "i1",
+    "uint8": "u1",
+    "short": "i2",
+    "ushort": "u2",
+    "int16": "i2",
+    "uint16": "u2",
+    "int": "i4",
+    "uint": "u4",
+    "int32": "i4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 class CloudError(ValueError):
     pass
 
 
-def write_ply(path: str | Path, xyz: np.ndarray, label: np.ndarray | None = None,
-              normals: np.ndarray | None = None, colors: np.ndarray | None = None,
-              extra: dict[str, np.ndarray] | None = None) -> None:
+def write_ply(
+    path: str | Path,
+    xyz: np.ndarray,
+    label: np.ndarray | None = None,
+    normals: np.ndarray | None = None,
+    colors: np.ndarray | None = None,
+    extra: dict[str, np.ndarray] | None = None,
+) -> None:
     """``extra``: more per-point properties by name (float32, uint8 or uint16 arrays), after the label."""
     xyz = np.asarray(xyz)
     extra = extra or {}
@@ -83,8 +103,11 @@ def read_ply(path: str | Path) -> dict[str, np.ndarray]:
             elif words[0] == "end_header":
                 break
         if fmt == "binary_little_endian":
-            data = np.frombuffer(f.read(count * np.dtype([(n, "<" + t) for n, t in props]).itemsize),
-                                 dtype=[(n, "<" + t) for n, t in props], count=count)
+            data = np.frombuffer(
+                f.read(count * np.dtype([(n, "<" + t) for n, t in props]).itemsize),
+                dtype=[(n, "<" + t) for n, t in props],
+                count=count,
+            )
         elif fmt == "ascii":
             table = np.loadtxt(f, max_rows=count, ndmin=2)
             data = np.empty(count, dtype=[(n, t) for n, t in props])
@@ -139,8 +162,14 @@ def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:
     return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
 
 
-def voxel_mean(points: np.ndarray, owners: np.ndarray, voxel: float, frame_ids, min_views: int = 1,
-               weights: np.ndarray | None = None):
+def voxel_mean(
+    points: np.ndarray,
+    owners: np.ndarray,
+    voxel: float,
+    frame_ids,
+    min_views: int = 1,
+    weights: np.ndarray | None = None,
+):
     """Average samples per voxel, as MVS fusion does: (xyz (N, 3), Visibility, voxel of each sample).
 
     ``owners`` names the frame (index into ``frame_ids``) each sample came from; ``weights`` (default
@@ -158,6 +187,7 @@ def voxel_mean(points: np.ndarray, owners: np.ndarray, voxel: float, frame_ids, 
     new_index = np.where(keep, np.cumsum(keep) - 1, -1)
     rows = np.repeat(np.arange(len(unique)), views)
     pair_keep = keep[rows]
-    visibility = Visibility.from_pairs(new_index[rows[pair_keep]], visibility.indices[pair_keep], int(keep.sum()),
-                                       visibility.frame_ids)
+    visibility = Visibility.from_pairs(
+        new_index[rows[pair_keep]], visibility.indices[pair_keep], int(keep.sum()), visibility.frame_ids
+    )
     return xyz[keep], visibility, new_index[voxel_of]

@@ -48,8 +48,12 @@ DEFAULT_EDGES = {
     "edge_px": [1.5, 2.5, 3.5, 5.0, 7.0, 10.0, 15.0, 22.0],
     "depth_step_m": [0.05, 0.1, 0.2, 0.4, 0.8, 1.5, 3.0],
 }
-FEATURE_GROUPS = {"stage": ("stage",), "rendering": PIXEL_FEATURES, "lifting": POINT_FEATURES,
-                  "all": PIXEL_FEATURES + POINT_FEATURES}
+FEATURE_GROUPS = {
+    "stage": ("stage",),
+    "rendering": PIXEL_FEATURES,
+    "lifting": POINT_FEATURES,
+    "all": PIXEL_FEATURES + POINT_FEATURES,
+}
 
 
 class ConfidenceModelError(ValueError):
@@ -57,6 +61,7 @@ class ConfidenceModelError(ValueError):
 
 
 # --- point evidence, kept in the semantic cloud ---
+
 
 def point_evidence(points: np.ndarray, votes: np.ndarray, labels: np.ndarray, denoise_k: int = 8) -> dict:
     """Per point: ``votes`` (uint16), ``vote_margin``, ``knn_m`` and ``agreement`` (float32), see the module doc.
@@ -74,8 +79,12 @@ def point_evidence(points: np.ndarray, votes: np.ndarray, labels: np.ndarray, de
     k = min(max(denoise_k, 2), len(points))
     _, nn = cKDTree(points).query(points, k=k)
     agreement = (labels[nn.reshape(len(points), k)] == labels[:, None]).mean(axis=1)
-    return {"votes": np.minimum(total, np.iinfo(np.uint16).max).astype(np.uint16),
-            "vote_margin": margin.astype(np.float32), "knn_m": knn_m, "agreement": agreement.astype(np.float32)}
+    return {
+        "votes": np.minimum(total, np.iinfo(np.uint16).max).astype(np.uint16),
+        "vote_margin": margin.astype(np.float32),
+        "knn_m": knn_m,
+        "agreement": agreement.astype(np.float32),
+    }
 
 
 # --- pixel evidence, from the renderer's trace ---
@@ -88,19 +97,25 @@ class PixelEvidence:
     """A rendered frame's per-pixel features (see the module doc). ``stage`` is per pixel; the others per block
     of ``step`` x ``step`` pixels (1: per pixel), in pixels of the frame. ``point`` indexes the points as
     rendered (tile order where a tile index was used), -1 where no point stands behind the pixel."""
-    stage: np.ndarray         # (H, W) uint8, STAGES
-    source_px: np.ndarray     # (H / step, W / step) float32
-    edge_px: np.ndarray       # float32
+
+    stage: np.ndarray  # (H, W) uint8, STAGES
+    source_px: np.ndarray  # (H / step, W / step) float32
+    edge_px: np.ndarray  # float32
     depth_step_m: np.ndarray  # float32
-    point: np.ndarray         # int32
+    point: np.ndarray  # int32
     step: int = 1
 
     def at(self, flat: np.ndarray) -> dict:
         """The features of the pixels ``flat`` (indices into the raveled frame), by name."""
         i, j = np.divmod(flat, self.stage.shape[1])
         block = (i // self.step, j // self.step)
-        return {"stage": self.stage.ravel()[flat], "source_px": self.source_px[block], "edge_px": self.edge_px[block],
-                "depth_step_m": self.depth_step_m[block], "point": self.point[block]}
+        return {
+            "stage": self.stage.ravel()[flat],
+            "source_px": self.source_px[block],
+            "edge_px": self.edge_px[block],
+            "depth_step_m": self.depth_step_m[block],
+            "point": self.point[block],
+        }
 
 
 @njit(cache=True)
@@ -178,7 +193,8 @@ def pixel_evidence(trace: dict, labels: np.ndarray, zmap: np.ndarray) -> PixelEv
     step = 1 if labels.size <= FULL_RESOLUTION_PX else 2
     splatted = trace.get("splatted", trace["projected"])
     stage, unprojected, first_point, no_edge, low, high = _blocks(
-        trace["projected"], splatted, trace.get("filled", splatted), trace["index"], labels, zmap, step)
+        trace["projected"], splatted, trace.get("filled", splatted), trace["index"], labels, zmap, step
+    )
     if not unprojected.all():
         # Each block's nearest projected block (its own where projected): its distance and its point.
         dist, nearest = cv2.distanceTransformWithLabels(unprojected, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
@@ -194,18 +210,26 @@ def pixel_evidence(trace: dict, labels: np.ndarray, zmap: np.ndarray) -> PixelEv
         edge = np.minimum(step * cv2.distanceTransform(no_edge, cv2.DIST_L2, 3), EDGE_CLIP_PX)
     kernel = np.ones((3, 3), np.uint8)
     depth = np.where(high > 0, np.clip(cv2.dilate(high, kernel) - cv2.erode(low, kernel), 0, 100), 0)
-    return PixelEvidence(stage, (step * dist).astype(np.float32), edge.astype(np.float32),
-                         depth.astype(np.float32), point.astype(np.int32), step)
+    return PixelEvidence(
+        stage,
+        (step * dist).astype(np.float32),
+        edge.astype(np.float32),
+        depth.astype(np.float32),
+        point.astype(np.int32),
+        step,
+    )
 
 
 # --- the model: binned logistic score, then an isotonic map ---
 
+
 @dataclass
 class ConfidenceModel:
     """Weights per bin of each feature used, an intercept, and the calibration (isotonic) knots."""
-    features: dict           # name -> {"edges": [...] (none for stage), "weights": [...]}
+
+    features: dict  # name -> {"edges": [...] (none for stage), "weights": [...]}
     intercept: float
-    calibration: dict        # {"score": [...], "confidence": [...]}: raw probability -> calibrated, monotone
+    calibration: dict  # {"score": [...], "confidence": [...]}: raw probability -> calibrated, monotone
 
     def term(self, name: str, values: np.ndarray) -> np.ndarray:
         """Each value's weight (float32); 0 for a feature the model does not use."""
@@ -234,10 +258,14 @@ class ConfidenceModel:
         return lut, -span, (size - 1) / (2 * span)
 
     def to_dict(self) -> dict:
-        return {"intercept": float(self.intercept),
-                "features": {n: {k: [float(x) if k == "edges" else round(float(x), 5) for x in v]
-                                 for k, v in f.items()} for n, f in self.features.items()},  # edges exact
-                "calibration": {k: [round(float(x), 6) for x in v] for k, v in self.calibration.items()}}
+        return {
+            "intercept": float(self.intercept),
+            "features": {
+                n: {k: [float(x) if k == "edges" else round(float(x), 5) for x in v] for k, v in f.items()}
+                for n, f in self.features.items()
+            },  # edges exact
+            "calibration": {k: [round(float(x), 6) for x in v] for k, v in self.calibration.items()},
+        }
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "confidence model") -> ConfidenceModel:
@@ -245,20 +273,32 @@ class ConfidenceModel:
             features, intercept, calibration = d["features"], float(d["intercept"]), d["calibration"]
             for name, f in features.items():
                 if name not in PIXEL_FEATURES + POINT_FEATURES:
-                    raise ConfidenceModelError(f"{where}: unknown feature {name!r} (known: "
-                                               f"{', '.join(PIXEL_FEATURES + POINT_FEATURES)})")
+                    raise ConfidenceModelError(
+                        f"{where}: unknown feature {name!r} (known: {', '.join(PIXEL_FEATURES + POINT_FEATURES)})"
+                    )
                 bins = len(STAGES) if name == "stage" else len(f["edges"]) + 1
                 if len(f["weights"]) != bins:
-                    raise ConfidenceModelError(f"{where}: feature {name} has {len(f['weights'])} weights for "
-                                               f"{bins} bins")
+                    raise ConfidenceModelError(
+                        f"{where}: feature {name} has {len(f['weights'])} weights for {bins} bins"
+                    )
             x, y = np.asarray(calibration["score"], float), np.asarray(calibration["confidence"], float)
         except (KeyError, TypeError) as e:
-            raise ConfidenceModelError(f"{where}: needs features (edges, weights), intercept and calibration "
-                                       f"(score, confidence); {e!r} is missing or malformed") from None
-        if len(x) < 2 or len(x) != len(y) or np.any(np.diff(x) < 0) or np.any(np.diff(y) < 0) \
-                or y.min() < 0 or y.max() > 1:
-            raise ConfidenceModelError(f"{where}: calibration needs two or more non-decreasing score and "
-                                       "confidence knots, confidence within 0..1")
+            raise ConfidenceModelError(
+                f"{where}: needs features (edges, weights), intercept and calibration "
+                f"(score, confidence); {e!r} is missing or malformed"
+            ) from None
+        if (
+            len(x) < 2
+            or len(x) != len(y)
+            or np.any(np.diff(x) < 0)
+            or np.any(np.diff(y) < 0)
+            or y.min() < 0
+            or y.max() > 1
+        ):
+            raise ConfidenceModelError(
+                f"{where}: calibration needs two or more non-decreasing score and "
+                "confidence knots, confidence within 0..1"
+            )
         return cls(features, intercept, {"score": list(x), "confidence": list(y)})
 
 
@@ -324,16 +364,27 @@ def _edges_and_weights(model: ConfidenceModel, name: str):
     return np.asarray(f["edges"], np.float64), np.asarray(f["weights"], np.float64)
 
 
-def confidence_map(model: ConfidenceModel, labels: np.ndarray, e: PixelEvidence,
-                   point_term: np.ndarray | None, lut=None) -> np.ndarray:
+def confidence_map(
+    model: ConfidenceModel, labels: np.ndarray, e: PixelEvidence, point_term: np.ndarray | None, lut=None
+) -> np.ndarray:
     """8-bit confidence (v / 255) of each pixel of ``labels``; ``point_term`` in the order ``e.point`` indexes."""
     lut, lo, scale = lut if lut is not None else model.score_lut()
-    stage_w = np.asarray(model.features["stage"]["weights"], np.float64) if "stage" in model.features \
+    stage_w = (
+        np.asarray(model.features["stage"]["weights"], np.float64)
+        if "stage" in model.features
         else np.zeros(len(STAGES))
+    )
     terms = point_term if point_term is not None else np.zeros(0, np.float32)
-    blocks = _block_terms(e.source_px, e.edge_px, e.depth_step_m, e.point, terms,
-                          *_edges_and_weights(model, "source_px"), *_edges_and_weights(model, "edge_px"),
-                          *_edges_and_weights(model, "depth_step_m"))
+    blocks = _block_terms(
+        e.source_px,
+        e.edge_px,
+        e.depth_step_m,
+        e.point,
+        terms,
+        *_edges_and_weights(model, "source_px"),
+        *_edges_and_weights(model, "edge_px"),
+        *_edges_and_weights(model, "depth_step_m"),
+    )
     return _confidence_kernel(labels, e.stage, blocks, e.step, float(model.intercept), stage_w, lut, lo, scale)
 
 
@@ -353,6 +404,7 @@ def decode(stored: np.ndarray) -> np.ndarray:
 
 
 # --- fitting ---
+
 
 def pav(y: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
     """Isotonic (non-decreasing) least-squares fit of ``y`` in the given order: pool adjacent violators."""
@@ -413,14 +465,17 @@ def isotonic_knots(probability: np.ndarray, correct: np.ndarray, bins: int = 100
     return {"score": [0.0, *x, 1.0], "confidence": [float(fitted[0]), *fitted, float(fitted[-1])]}
 
 
-def fit_model(samples, names: tuple[str, ...] = FEATURE_GROUPS["all"], edges: dict = DEFAULT_EDGES,
-              l2: float = 1.0) -> ConfidenceModel:
+def fit_model(
+    samples, names: tuple[str, ...] = FEATURE_GROUPS["all"], edges: dict = DEFAULT_EDGES, l2: float = 1.0
+) -> ConfidenceModel:
     """The model on ``samples`` (a table of features and ``correct``, one row per sampled pixel)."""
     x, slices = _design(samples, names, {k: np.asarray(v) for k, v in edges.items()})
     y = np.asarray(samples["correct"], np.float64)
     beta = _logistic(x, y, l2)
-    features = {n: ({"weights": list(beta[s])} if n == "stage" else {"edges": list(edges[n]), "weights": list(beta[s])})
-                for n, s in slices.items()}
+    features = {
+        n: ({"weights": list(beta[s])} if n == "stage" else {"edges": list(edges[n]), "weights": list(beta[s])})
+        for n, s in slices.items()
+    }
     model = ConfidenceModel(features, float(beta[-1]), {"score": [0.0, 1.0], "confidence": [0.0, 1.0]})
     model.calibration = isotonic_knots(raw_probability(model, samples), y)
     return model
@@ -441,6 +496,8 @@ def modality_model(path: str | Path, modality: str) -> ConfidenceModel:
     """The model of ``modality`` in the confidence table at ``path``; a clear error where it has none."""
     models = load_models(path)
     if modality not in models:
-        raise ConfidenceModelError(f"{path}: no confidence model for {modality} (it has {', '.join(models)}); "
-                                   "refit it with `snakemake confidence_fit`")
+        raise ConfidenceModelError(
+            f"{path}: no confidence model for {modality} (it has {', '.join(models)}); "
+            "refit it with `snakemake confidence_fit`"
+        )
     return models[modality]

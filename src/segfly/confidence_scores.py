@@ -38,9 +38,21 @@ def _spread(frames: pd.DataFrame, n: int) -> pd.DataFrame:
     return frames.iloc[np.round(np.linspace(0, len(frames) - 1, n)).astype(int)]
 
 
-def frame_samples(points, labels, evidence: dict | None, frames: pd.DataFrame, poses: dict, cameras: dict,
-                  settings: RenderSettings, survey: Path, taxonomy: Taxonomy, n_frames: int = 24,
-                  n_pixels: int = 4000, seed: int = 0, threads: int = 1) -> pd.DataFrame:
+def frame_samples(
+    points,
+    labels,
+    evidence: dict | None,
+    frames: pd.DataFrame,
+    poses: dict,
+    cameras: dict,
+    settings: RenderSettings,
+    survey: Path,
+    taxonomy: Taxonomy,
+    n_frames: int = 24,
+    n_pixels: int = 4000,
+    seed: int = 0,
+    threads: int = 1,
+) -> pd.DataFrame:
     """Features and correctness of ``n_pixels`` random labelled pixels in each of ``n_frames`` frames spread
     over ``frames`` (one modality), rendered as the render rule does."""
     tiles = PointTiles(points)
@@ -49,14 +61,18 @@ def frame_samples(points, labels, evidence: dict | None, frames: pd.DataFrame, p
 
     def sample_one(k):
         row, trace = batch[k], {}
-        rendered, zmap = render_labels(points, labels, poses[row.frame_id], cameras[row.camera_id], settings,
-                                       tiles, trace)
+        rendered, zmap = render_labels(
+            points, labels, poses[row.frame_id], cameras[row.camera_id], settings, tiles, trace
+        )
         e = pixel_evidence(trace, rendered, zmap)
         true = taxonomy.to_segfly(truth.read_label(survey, row.frame_id))
         scored = np.flatnonzero(((rendered != 0) & (true != 0)).ravel())
         pick = np.random.default_rng([seed, k]).choice(scored, min(n_pixels, len(scored)), replace=False)
-        table = {"frame_id": row.frame_id, "altitude_m": row.altitude_m,
-                 "correct": taxonomy.to_segfly(rendered).ravel()[pick] == true.ravel()[pick]}
+        table = {
+            "frame_id": row.frame_id,
+            "altitude_m": row.altitude_m,
+            "correct": taxonomy.to_segfly(rendered).ravel()[pick] == true.ravel()[pick],
+        }
         features = e.at(pick)
         point = features.pop("point")
         table.update(features)
@@ -82,8 +98,12 @@ def _held_out_scores(train: pd.DataFrame, test: pd.DataFrame, names) -> dict:
     levels = np.round(confidence * (LEVELS - 1)).astype(int)
     counts = np.bincount(levels, minlength=LEVELS), np.bincount(levels, weights=correct, minlength=LEVELS)
     kept = coverage(*counts, [0.9]).iloc[0]
-    return {"log_loss": _log_loss(confidence, correct), "ece": expected_calibration_error(*counts),
-            "kept_at_0.9": kept.kept_share, "accuracy_at_0.9": kept.accuracy}
+    return {
+        "log_loss": _log_loss(confidence, correct),
+        "ece": expected_calibration_error(*counts),
+        "kept_at_0.9": kept.kept_share,
+        "accuracy_at_0.9": kept.accuracy,
+    }
 
 
 def choose_and_fit(samples: pd.DataFrame, groups: dict = FEATURE_GROUPS) -> tuple[ConfidenceModel, pd.DataFrame]:
@@ -93,8 +113,10 @@ def choose_and_fit(samples: pd.DataFrame, groups: dict = FEATURE_GROUPS) -> tupl
     fold = samples.frame_id.isin(frames[::2]).to_numpy()
     rows = []
     for group, names in groups.items():
-        halves = [_held_out_scores(samples[fold], samples[~fold], names),
-                  _held_out_scores(samples[~fold], samples[fold], names)]
+        halves = [
+            _held_out_scores(samples[fold], samples[~fold], names),
+            _held_out_scores(samples[~fold], samples[fold], names),
+        ]
         rows.append({"features": group, **{k: float(np.mean([h[k] for h in halves])) for k in halves[0]}})
     comparison = pd.DataFrame(rows)
     best = comparison.features[comparison.log_loss.idxmin()]
@@ -104,8 +126,10 @@ def choose_and_fit(samples: pd.DataFrame, groups: dict = FEATURE_GROUPS) -> tupl
 
 # --- scores of the stored maps ---
 
-def confidence_counts(rendered_dir: Path, frames: pd.DataFrame, survey: Path, taxonomy: Taxonomy,
-                      threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+
+def confidence_counts(
+    rendered_dir: Path, frames: pd.DataFrame, survey: Path, taxonomy: Taxonomy, threads: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """Labelled pixels and right ones per stored confidence value (two arrays of 256) over ``frames``
     (rendered under ``rendered_dir/<modality>/<alt>m``)."""
     batch = list(frames.itertuples(index=False))
@@ -117,8 +141,10 @@ def confidence_counts(rendered_dir: Path, frames: pd.DataFrame, survey: Path, ta
         stored = read_image(folder / "confidence" / f"{row.frame_id}.png", grayscale=True)
         true = taxonomy.to_segfly(truth.read_label(survey, row.frame_id))
         scored = (rendered != 0) & (true != 0)
-        return (np.bincount(stored[scored], minlength=LEVELS),
-                np.bincount(stored[scored], weights=(rendered == true)[scored], minlength=LEVELS))
+        return (
+            np.bincount(stored[scored], minlength=LEVELS),
+            np.bincount(stored[scored], weights=(rendered == true)[scored], minlength=LEVELS),
+        )
 
     pixels, right = np.zeros(LEVELS), np.zeros(LEVELS)
     for p, r in map_frames(count_one, range(len(batch)), threads):
@@ -138,9 +164,16 @@ def reliability(pixels: np.ndarray, right: np.ndarray, bins: int = 10) -> pd.Dat
     r = np.bincount(which, weights=right, minlength=bins)
     c = np.bincount(which, weights=pixels * values, minlength=bins)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return pd.DataFrame({"low": np.arange(bins) / bins, "high": np.arange(1, bins + 1) / bins,
-                             "share": n / max(n.sum(), 1), "accuracy": r / n, "mean_confidence": c / n,
-                             "pixels": n.astype(np.int64)})
+        return pd.DataFrame(
+            {
+                "low": np.arange(bins) / bins,
+                "high": np.arange(1, bins + 1) / bins,
+                "share": n / max(n.sum(), 1),
+                "accuracy": r / n,
+                "mean_confidence": c / n,
+                "pixels": n.astype(np.int64),
+            }
+        )
 
 
 def expected_calibration_error(pixels: np.ndarray, right: np.ndarray, bins: int = 10) -> float:
@@ -157,8 +190,13 @@ def coverage(pixels: np.ndarray, right: np.ndarray, thresholds=THRESHOLDS) -> pd
     for t in thresholds:
         keep = values >= t - 1e-9
         n = pixels[keep].sum()
-        rows.append({"threshold": float(t), "kept_share": float(n / max(pixels.sum(), 1)),
-                     "accuracy": float(right[keep].sum() / n) if n else float("nan")})
+        rows.append(
+            {
+                "threshold": float(t),
+                "kept_share": float(n / max(pixels.sum(), 1)),
+                "accuracy": float(right[keep].sum() / n) if n else float("nan"),
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -176,20 +214,31 @@ def confidence_tables(scenes, taxonomy: Taxonomy, bins: int = 10, threads: int =
     rows += [_calibration_row("all", m, f, n, r, bins) for m, (n, r, f) in pooled.items()]
     reliability_rows = [reliability(n, r, bins).assign(modality=m) for m, (n, r, _) in pooled.items()]
     coverage_rows = [coverage(n, r).assign(modality=m) for m, (n, r, _) in pooled.items()]
+
     def modality_first(parts):
         table = pd.concat(parts, ignore_index=True)
         return table[["modality", *[c for c in table.columns if c != "modality"]]]
 
-    return {"calibration": pd.DataFrame(rows), "reliability": modality_first(reliability_rows),
-            "coverage": modality_first(coverage_rows), "counts": {m: (n, r) for m, (n, r, _) in pooled.items()}}
+    return {
+        "calibration": pd.DataFrame(rows),
+        "reliability": modality_first(reliability_rows),
+        "coverage": modality_first(coverage_rows),
+        "counts": {m: (n, r) for m, (n, r, _) in pooled.items()},
+    }
 
 
 def _calibration_row(scene, modality, frames, pixels, right, bins) -> dict:
     kept = coverage(pixels, right, [0.9]).iloc[0]
-    return {"scene": scene, "modality": modality, "frames": frames, "pixels": int(pixels.sum()),
-            "accuracy": float(right.sum() / max(pixels.sum(), 1)),
-            "ece": expected_calibration_error(pixels, right, bins),
-            "kept_at_0.9": kept.kept_share, "accuracy_at_0.9": kept.accuracy}
+    return {
+        "scene": scene,
+        "modality": modality,
+        "frames": frames,
+        "pixels": int(pixels.sum()),
+        "accuracy": float(right.sum() / max(pixels.sum(), 1)),
+        "ece": expected_calibration_error(pixels, right, bins),
+        "kept_at_0.9": kept.kept_share,
+        "accuracy_at_0.9": kept.accuracy,
+    }
 
 
 def confidence_plot(tables: dict, path: str | Path) -> None:
@@ -210,8 +259,12 @@ def confidence_plot(tables: dict, path: str | Path) -> None:
         curve = coverage(pixels, good, _values()[1:])
         right.plot(curve.kept_share, curve.accuracy, label=modality)
     left.set(xlabel="confidence (bin mean)", ylabel="accuracy", title="Reliability", xlim=(0, 1), ylim=(0, 1))
-    right.set(xlabel="share of labelled pixels kept (confidence >= t)", ylabel="accuracy of those kept",
-              title="Accuracy-coverage", xlim=(0, 1))
+    right.set(
+        xlabel="share of labelled pixels kept (confidence >= t)",
+        ylabel="accuracy of those kept",
+        title="Accuracy-coverage",
+        xlim=(0, 1),
+    )
     for ax in (left, right):
         ax.grid(alpha=0.3)
         ax.legend()

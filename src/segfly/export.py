@@ -31,13 +31,31 @@ from .progress import Progress
 from .taxonomy import Taxonomy
 
 log = logging.getLogger(__name__)
-EXPORT_COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "modality", "frame_id",
-                  "label_source", "unlabeled_fraction", "confidence"]
+EXPORT_COLUMNS = [
+    "file_name",
+    "label",
+    "RGB_aligned",
+    "scene",
+    "altitude",
+    "modality",
+    "frame_id",
+    "label_source",
+    "unlabeled_fraction",
+    "confidence",
+]
 ALIGNED_JPEG_QUALITY = 95  # SegFly ships RGB_aligned as .jpg; registration writes PNG
 
 
-def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], rendered_dir: Path,
-                  aligned_dir: Path | None, taxonomy: Taxonomy, out_dir: str | Path, threads: int = 1) -> pd.DataFrame:
+def export_frames(
+    frames: pd.DataFrame,
+    modality: str,
+    manual: dict[str, Path],
+    rendered_dir: Path,
+    aligned_dir: Path | None,
+    taxonomy: Taxonomy,
+    out_dir: str | Path,
+    threads: int = 1,
+) -> pd.DataFrame:
     """One scene and modality: images, SegFly labels (manual where given), for thermal RGB_aligned, and
     each altitude folder's metadata.csv; ``threads`` frames at a time.
 
@@ -58,21 +76,30 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
             link(Path(row.image_path), out_dir / image)
             ids = taxonomy.to_segfly(read_image(source, grayscale=True))
             write_label(out_dir / label, ids)
-            confidence = _export_confidence(row.frame_id in manual, ids, rendered_dir / alt, row.frame_id,
-                                            out_dir / alt)
+            confidence = _export_confidence(
+                row.frame_id in manual, ids, rendered_dir / alt, row.frame_id, out_dir / alt
+            )
             aligned = ""
             if aligned_dir is not None:
                 aligned_source = aligned_dir / alt / f"{row.frame_id}.png"
                 if aligned_source.exists():
                     aligned = Path(alt) / "RGB_aligned" / f"{row.frame_id}.jpg"
-                    write_image(out_dir / aligned, read_image(aligned_source),
-                                [cv2.IMWRITE_JPEG_QUALITY, ALIGNED_JPEG_QUALITY])
+                    write_image(
+                        out_dir / aligned, read_image(aligned_source), [cv2.IMWRITE_JPEG_QUALITY, ALIGNED_JPEG_QUALITY]
+                    )
                     aligned = f"{scene}/{aligned.as_posix()}"
-        return {"file_name": f"{scene}/{image.as_posix()}", "label": f"{scene}/{label.as_posix()}",
-                "RGB_aligned": aligned, "scene": scene, "altitude": alt, "modality": modality,
-                "frame_id": row.frame_id, "label_source": "manual" if row.frame_id in manual else "pseudo",
-                "unlabeled_fraction": float((ids == 0).mean()),
-                "confidence": f"{scene}/{confidence.as_posix()}" if confidence else ""}
+        return {
+            "file_name": f"{scene}/{image.as_posix()}",
+            "label": f"{scene}/{label.as_posix()}",
+            "RGB_aligned": aligned,
+            "scene": scene,
+            "altitude": alt,
+            "modality": modality,
+            "frame_id": row.frame_id,
+            "label_source": "manual" if row.frame_id in manual else "pseudo",
+            "unlabeled_fraction": float((ids == 0).mean()),
+            "confidence": f"{scene}/{confidence.as_posix()}" if confidence else "",
+        }
 
     rows, progress = [], Progress(f"export {scene} {modality}", len(batch), log)
     for row in map_frames(export_one, range(len(batch)), threads):
@@ -83,8 +110,9 @@ def export_frames(frames: pd.DataFrame, modality: str, manual: dict[str, Path], 
     return table
 
 
-def _export_confidence(is_manual: bool, ids: np.ndarray, rendered_dir: Path, frame_id: str,
-                       alt_dir: Path) -> Path | None:
+def _export_confidence(
+    is_manual: bool, ids: np.ndarray, rendered_dir: Path, frame_id: str, alt_dir: Path
+) -> Path | None:
     """The frame's ``confidence/<frame>.png`` (relative to the scene folder): 255 on a manual label's classes, the
     rendered map beside a pseudo label; None where a pseudo label has no map (rendered before there were any)."""
     relative = Path(alt_dir.name) / "confidence" / f"{frame_id}.png"
@@ -96,8 +124,10 @@ def _export_confidence(is_manual: bool, ids: np.ndarray, rendered_dir: Path, fra
         return None
     stored = read_image(source, grayscale=True)
     if stored.shape != ids.shape:
-        raise ValueError(f"{source}: confidence map {stored.shape[1]}x{stored.shape[0]} px but its label "
-                         f"{ids.shape[1]}x{ids.shape[0]} px")
+        raise ValueError(
+            f"{source}: confidence map {stored.shape[1]}x{stored.shape[0]} px but its label "
+            f"{ids.shape[1]}x{ids.shape[0]} px"
+        )
     link(source, alt_dir.parent / relative)
     return relative
 

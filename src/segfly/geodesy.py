@@ -10,16 +10,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-A = 6378137.0                 # WGS84 semi-major axis (m)
-F = 1 / 298.257223563         # flattening
-E2 = F * (2 - F)              # first eccentricity squared
+A = 6378137.0  # WGS84 semi-major axis (m)
+F = 1 / 298.257223563  # flattening
+E2 = F * (2 - F)  # first eccentricity squared
 
 
 def geodetic_to_ecef(lat_deg, lon_deg, h_m) -> np.ndarray:
     lat, lon = np.radians(lat_deg), np.radians(lon_deg)
     n = A / np.sqrt(1 - E2 * np.sin(lat) ** 2)
-    return np.stack([(n + h_m) * np.cos(lat) * np.cos(lon), (n + h_m) * np.cos(lat) * np.sin(lon),
-                     (n * (1 - E2) + h_m) * np.sin(lat)], axis=-1)
+    return np.stack(
+        [
+            (n + h_m) * np.cos(lat) * np.cos(lon),
+            (n + h_m) * np.cos(lat) * np.sin(lon),
+            (n * (1 - E2) + h_m) * np.sin(lat),
+        ],
+        axis=-1,
+    )
 
 
 def ecef_to_geodetic(xyz: np.ndarray, iterations: int = 6):
@@ -46,9 +52,13 @@ class EnuFrame:
     def _rotation(self) -> np.ndarray:
         """Rows: east, north, up in ECEF."""
         lat, lon = np.radians(self.latitude), np.radians(self.longitude)
-        return np.array([[-np.sin(lon), np.cos(lon), 0.0],
-                         [-np.sin(lat) * np.cos(lon), -np.sin(lat) * np.sin(lon), np.cos(lat)],
-                         [np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)]])
+        return np.array(
+            [
+                [-np.sin(lon), np.cos(lon), 0.0],
+                [-np.sin(lat) * np.cos(lon), -np.sin(lat) * np.sin(lon), np.cos(lat)],
+                [np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)],
+            ]
+        )
 
     def from_geodetic(self, lat_deg, lon_deg, h_m) -> np.ndarray:
         origin = geodetic_to_ecef(self.latitude, self.longitude, self.height_m)
@@ -59,5 +69,10 @@ class EnuFrame:
         return ecef_to_geodetic(np.asarray(enu, np.float64) @ self._rotation + origin)
 
     def to_dict(self) -> dict:
-        return {"type": "ENU", "datum": "WGS84", "origin_latitude_deg": self.latitude,
-                "origin_longitude_deg": self.longitude, "origin_height_m": self.height_m}
+        return {
+            "type": "ENU",
+            "datum": "WGS84",
+            "origin_latitude_deg": self.latitude,
+            "origin_longitude_deg": self.longitude,
+            "origin_height_m": self.height_m,
+        }

@@ -70,8 +70,10 @@ def atomic_output(path: str | Path):
         os.replace(tmp, path)
     except OSError as err:
         if err.errno in _DISK_FULL:  # the writers' own messages (pyarrow, numpy) name no file
-            raise DiskFullError(err.errno, f"{path}: disk full ({os.strerror(err.errno)}): nothing was "
-                                "written to it; free space and rerun") from err
+            raise DiskFullError(
+                err.errno,
+                f"{path}: disk full ({os.strerror(err.errno)}): nothing was written to it; free space and rerun",
+            ) from err
         raise
     finally:
         tmp.unlink(missing_ok=True)
@@ -133,8 +135,10 @@ def link(source: str | Path, target: str | Path, symbolic: bool = False) -> None
     if target.exists() and os.path.samefile(source, target):
         entry = target.parent.resolve() / target.name
         if entry in (source.parent.resolve() / source.name, source.resolve()):
-            raise SourceOverwriteError(f"{target}: is the input file {source} itself; linking or copying "
-                                       "it onto itself would replace the input: refused (write elsewhere)")
+            raise SourceOverwriteError(
+                f"{target}: is the input file {source} itself; linking or copying "
+                "it onto itself would replace the input: refused (write elsewhere)"
+            )
         return
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(f".{target.name}.tmp-link")
@@ -151,8 +155,11 @@ def link(source: str | Path, target: str | Path, symbolic: bool = False) -> None
     except OSError as err:
         tmp.unlink(missing_ok=True)  # a copy cut short (disk full) leaves nothing behind
         if err.errno in _DISK_FULL:
-            raise DiskFullError(err.errno, f"{target}: disk full ({os.strerror(err.errno)}) copying {source}: "
-                                "nothing was written to it; free space and rerun") from err
+            raise DiskFullError(
+                err.errno,
+                f"{target}: disk full ({os.strerror(err.errno)}) copying {source}: "
+                "nothing was written to it; free space and rerun",
+            ) from err
         raise
 
 
@@ -251,8 +258,10 @@ def unchanged_during(paths):
         changed = [p for p in paths if _fingerprint(p) != before[p]]
         if changed:
             more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
-            raise InputChangedError(f"{changed[0]}{more}: changed while this job was reading it; nothing was "
-                                    "written from it: rerun to use the new version")
+            raise InputChangedError(
+                f"{changed[0]}{more}: changed while this job was reading it; nothing was "
+                "written from it: rerun to use the new version"
+            )
 
 
 def write_label(path: str | Path, labels: np.ndarray) -> None:
@@ -293,6 +302,7 @@ def write_npz(path: str | Path, **arrays) -> None:
 
 def markdown_table(frame: pd.DataFrame, floatfmt: str = "{:.3f}") -> str:
     """A GitHub-flavoured Markdown table of ``frame`` (floats formatted with ``floatfmt``)."""
+
     def cell(value):
         if isinstance(value, (float, np.floating)):
             return floatfmt.format(value)
@@ -306,8 +316,11 @@ def markdown_table(frame: pd.DataFrame, floatfmt: str = "{:.3f}") -> str:
 
 def write_html_tables(path: str | Path, title: str, tables: dict[str, pd.DataFrame]) -> None:
     """One HTML page of headed tables (what ``snakemake --report`` shows of the Markdown tables)."""
-    parts = [f"<h2>{html.escape(name)}</h2>\n" + table.to_html(index=False, float_format="{:.3f}".format, border=0)
-             for name, table in tables.items() if table is not None and not table.empty]
+    parts = [
+        f"<h2>{html.escape(name)}</h2>\n" + table.to_html(index=False, float_format="{:.3f}".format, border=0)
+        for name, table in tables.items()
+        if table is not None and not table.empty
+    ]
     style = "table{border-collapse:collapse;font:13px sans-serif}td,th{padding:2px 8px;border-bottom:1px solid #ddd}"
     head = f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{style}</style>"
     write_text(path, f"{head}</head><body><h1>{html.escape(title)}</h1>\n" + "\n".join(parts) + "</body></html>\n")

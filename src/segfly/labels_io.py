@@ -58,8 +58,10 @@ def _decode(path: Path, image: Image.Image, taxonomy: Taxonomy) -> np.ndarray:
         transparent = pixels[..., 3] == 0 if image.mode == "RGBA" else None
         return _colours_to_ids(path, pixels[..., :3], transparent, taxonomy)
     depth = "16-bit grey" if image.mode.startswith("I") else f"PNG mode {image.mode}"
-    raise LabelFileError(f"{path}: a label must be 8-bit class ids (single channel) or colours of the taxonomy's "
-                         f"palette (RGB, RGBA or indexed), got {depth}")
+    raise LabelFileError(
+        f"{path}: a label must be 8-bit class ids (single channel) or colours of the taxonomy's "
+        f"palette (RGB, RGBA or indexed), got {depth}"
+    )
 
 
 def _indexed(path: Path, image: Image.Image, taxonomy: Taxonomy) -> np.ndarray:
@@ -69,7 +71,7 @@ def _indexed(path: Path, image: Image.Image, taxonomy: Taxonomy) -> np.ndarray:
     used = np.flatnonzero(counts)
     palette = np.zeros((256, 3), np.uint8)
     entries = np.asarray(image.getpalette() or [], np.uint8).reshape(-1, 3)[:256]
-    palette[:len(entries)] = entries
+    palette[: len(entries)] = entries
     if (palette[used] == used[:, None]).all():
         return index.copy()
     alpha = np.full(256, 255, np.uint8)
@@ -77,15 +79,16 @@ def _indexed(path: Path, image: Image.Image, taxonomy: Taxonomy) -> np.ndarray:
     if isinstance(transparency, int):
         alpha[transparency] = 0
     elif isinstance(transparency, bytes):
-        alpha[:len(transparency)] = np.frombuffer(transparency, np.uint8)[:256]
+        alpha[: len(transparency)] = np.frombuffer(transparency, np.uint8)[:256]
     entry_ids = _colours_to_ids(path, palette[None, used], alpha[None, used] == 0, taxonomy, counts[used][None])
     lut = np.zeros(256, np.uint8)
     lut[used] = entry_ids[0]
     return lut[index]
 
 
-def _colours_to_ids(path: Path, rgb: np.ndarray, transparent: np.ndarray | None, taxonomy: Taxonomy,
-                    weights: np.ndarray | None = None) -> np.ndarray:
+def _colours_to_ids(
+    path: Path, rgb: np.ndarray, transparent: np.ndarray | None, taxonomy: Taxonomy, weights: np.ndarray | None = None
+) -> np.ndarray:
     """(..., 3) colours -> ids; colours outside the palette are named with their pixel counts.
 
     ``weights``: how many pixels each entry stands for (an indexed image's palette entries).
@@ -96,8 +99,9 @@ def _colours_to_ids(path: Path, rgb: np.ndarray, transparent: np.ndarray | None,
     if transparent is not None:
         known |= transparent
     if not known.all():
-        raise LabelFileError(_unknown_colours(path, packed[~known], weights[~known] if weights is not None else None,
-                                              taxonomy))
+        raise LabelFileError(
+            _unknown_colours(path, packed[~known], weights[~known] if weights is not None else None, taxonomy)
+        )
     out = found.astype(np.uint8)
     if transparent is not None:
         out[transparent] = taxonomy.unlabeled_id
@@ -119,8 +123,11 @@ def _unknown_colours(path: Path, unknown: np.ndarray, weights: np.ndarray | None
     named = ", ".join(f"({r}, {g}, {b}) in {n} px" for (r, g, b), n in zip(rgb[order].tolist(), totals[order]))
     more = f" and {len(colours) - MAX_COLOURS_NAMED} more" if len(colours) > MAX_COLOURS_NAMED else ""
     grey = bool(((rgb[:, 0] == rgb[:, 1]) & (rgb[:, 1] == rgb[:, 2])).all())
-    hint = ("; these look like class ids saved as a colour image: save them as a single-channel 8-bit PNG"
-            if grey else "; every pixel must be exactly a class colour (no anti-aliasing or blending)")
+    hint = (
+        "; these look like class ids saved as a colour image: save them as a single-channel 8-bit PNG"
+        if grey
+        else "; every pixel must be exactly a class colour (no anti-aliasing or blending)"
+    )
     return f"{path}: {len(colours)} colour(s) not in the taxonomy's palette ({taxonomy.source}): {named}{more}{hint}"
 
 
@@ -137,8 +144,10 @@ def _colour_lut(taxonomy: Taxonomy) -> np.ndarray:
         for class_id, name, colour in palette:
             key = int(_packed(np.array(colour, np.uint8)))
             if key in owner:
-                raise LabelFileError(f"{taxonomy.source}: classes {owner[key]!r} and {name!r} share colour {colour}, "
-                                     "so colour labels cannot be read")
+                raise LabelFileError(
+                    f"{taxonomy.source}: classes {owner[key]!r} and {name!r} share colour {colour}, "
+                    "so colour labels cannot be read"
+                )
             owner[key], lut[key] = name, class_id
         _LUTS[palette] = lut
     return _LUTS[palette]

@@ -35,10 +35,20 @@ METADATA_COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "m
 OUR_COLUMNS = ["confidence"]  # after SegFly's, where the table has it
 PATH_COLUMNS = ["file_name", "label", "RGB_aligned", "confidence"]
 INDEX_NAME = "metadata.parquet"
-INDEX_COLUMNS = {"file_name": "file_name", "label": "label_file_name", "RGB_aligned": "RGB_aligned_file_name",
-                 "confidence": "confidence_file_name"}
-CARD_FEATURES = [("image", "image"), ("label", "image"), ("RGB_aligned", "image"), ("scene", "string"),
-                 ("altitude", "string"), ("modality", "string")]
+INDEX_COLUMNS = {
+    "file_name": "file_name",
+    "label": "label_file_name",
+    "RGB_aligned": "RGB_aligned_file_name",
+    "confidence": "confidence_file_name",
+}
+CARD_FEATURES = [
+    ("image", "image"),
+    ("label", "image"),
+    ("RGB_aligned", "image"),
+    ("scene", "string"),
+    ("altitude", "string"),
+    ("modality", "string"),
+]
 OUR_CARD_FEATURES = [("confidence", "image")]
 
 
@@ -67,8 +77,9 @@ def read_metadata(modality_dir: str | Path) -> pd.DataFrame:
     modality_dir = Path(modality_dir)
     paths = sorted(modality_dir.glob("*/*/metadata.csv"))
     if not paths:
-        raise FileNotFoundError(f"{modality_dir}: no <scene>/<alt>m/metadata.csv; is {modality_dir.parent} a "
-                                "dataset in SegFly's layout?")
+        raise FileNotFoundError(
+            f"{modality_dir}: no <scene>/<alt>m/metadata.csv; is {modality_dir.parent} a dataset in SegFly's layout?"
+        )
     tables = []
     for path in paths:
         table = pd.read_csv(path, keep_default_na=False, dtype=str)
@@ -102,16 +113,24 @@ def dataset_card(table: pd.DataFrame) -> str:
     configs.sort(key=lambda c: list(MODALITY_DIRS.values()).index(c[0]))
     yaml = ["---", "configs:"]
     for i, (name, _) in enumerate(configs):
-        yaml += [f"- config_name: {name}", "  data_files:", "  - split: train", "    path:",
-                 f"    - {name}/{INDEX_NAME}", f"    - {name}/*/*/images/*"] + (["  default: true"] if i == 0 else [])
+        yaml += [
+            f"- config_name: {name}",
+            "  data_files:",
+            "  - split: train",
+            "    path:",
+            f"    - {name}/{INDEX_NAME}",
+            f"    - {name}/*/*/images/*",
+        ] + (["  default: true"] if i == 0 else [])
     yaml.append("dataset_info:")
     for name, _ in configs:  # features only: `datasets` wants splits with num_bytes, known after loading
         yaml += [f"- config_name: {name}", "  features:"]
         features = CARD_FEATURES + (OUR_CARD_FEATURES if "confidence" in table.columns else [])
         yaml += [line for feature, dtype in features for line in (f"  - name: {feature}", f"    dtype: {dtype}")]
     yaml.append("---")
-    counts = "\n".join(f"| {name} | {', '.join(sorted(rows.scene.unique()))} | {', '.join(_altitudes(rows))} | "
-                       f"{len(rows)} |" for name, rows in configs)
+    counts = "\n".join(
+        f"| {name} | {', '.join(sorted(rows.scene.unique()))} | {', '.join(_altitudes(rows))} | {len(rows)} |"
+        for name, rows in configs
+    )
     body = f"""
 # Dataset in SegFly's layout
 

@@ -30,6 +30,7 @@ log = logging.getLogger(__name__)
 
 class LabelledView(NamedTuple):
     """A frame with a label map: where it was taken from, through which camera, and its class ids."""
+
     pose: Pose
     camera: Camera
     labels: np.ndarray  # (H, W) uint8 class ids
@@ -37,11 +38,11 @@ class LabelledView(NamedTuple):
 
 @dataclass(frozen=True)
 class LiftSettings:
-    tolerance_m: float = 0.2      # z-buffer visibility depth tolerance
-    window: int = 3               # z-buffer visibility window (pixels)
-    fill_k: int = 8               # IDW kNN for points without votes
-    denoise_k: int = 8            # second, majority kNN pass
-    visibility: str = "zbuffer"   # which views vote for a point: see VISIBILITY_MODES
+    tolerance_m: float = 0.2  # z-buffer visibility depth tolerance
+    window: int = 3  # z-buffer visibility window (pixels)
+    fill_k: int = 8  # IDW kNN for points without votes
+    denoise_k: int = 8  # second, majority kNN pass
+    visibility: str = "zbuffer"  # which views vote for a point: see VISIBILITY_MODES
 
 
 # zbuffer: every view in whose z-buffer the point is (measured best); auto: the reconstruction's correspondences
@@ -68,8 +69,9 @@ def class_prior(setting, taxonomy, sources: list[LabelledView]) -> list[int]:
     return sorted(ids, key=lambda i: (-pixels[i], -occufly.get(i, 0.0), i))
 
 
-def voting_views(mode: str, visibility_path: str | Path | None, correspondences: bool, source_ids: list[str],
-                 n_points: int):
+def voting_views(
+    mode: str, visibility_path: str | Path | None, correspondences: bool, source_ids: list[str], n_points: int
+):
     """Per source, the indices of the points it votes for (None: by z-buffer), and the choice in words.
 
     ``visibility_path`` is the geometry's visibility.npz; ``correspondences`` whether it records which views
@@ -82,8 +84,10 @@ def voting_views(mode: str, visibility_path: str | Path | None, correspondences:
         why = "lift.visibility: zbuffer" if mode == "zbuffer" else "the geometry records no correspondences"
         return None, f"votes through the z-buffer test: {why}"
     if visibility_path is None or not Path(visibility_path).is_file():
-        raise ValueError(f"lift.visibility: correspondences, but the geometry has no visibility.npz "
-                         f"({visibility_path}); use auto or zbuffer")
+        raise ValueError(
+            f"lift.visibility: correspondences, but the geometry has no visibility.npz "
+            f"({visibility_path}); use auto or zbuffer"
+        )
     visibility = Visibility.load(visibility_path)
     if len(visibility.indptr) - 1 != n_points:
         why = f"{visibility_path} is of another cloud ({len(visibility.indptr) - 1} points, {n_points} here)"
@@ -116,8 +120,13 @@ def prior_rank(class_ids: np.ndarray, prior: list[int]) -> np.ndarray:
     return 0.5 * (1.0 - (order + 1) / (len(prior) + 2))
 
 
-def vote(points: np.ndarray, sources: list[LabelledView], class_ids: np.ndarray,
-         settings: LiftSettings, seen: list[np.ndarray] | None = None) -> np.ndarray:
+def vote(
+    points: np.ndarray,
+    sources: list[LabelledView],
+    class_ids: np.ndarray,
+    settings: LiftSettings,
+    seen: list[np.ndarray] | None = None,
+) -> np.ndarray:
     """(N, C) vote counts of the labelled ``sources``; ``seen``: per source the points it votes for (see
     :func:`voting_views`), where None or None for a source, those its z-buffer test finds visible."""
     column = np.full(256, -1, np.int64)
@@ -125,8 +134,11 @@ def vote(points: np.ndarray, sources: list[LabelledView], class_ids: np.ndarray,
     votes = np.zeros((len(points), len(class_ids)), np.uint16)
     progress = Progress("lift votes", len(sources), log)
     for k, (pose, camera, labels) in enumerate(sources):
-        idx = seen[k] if seen is not None and seen[k] is not None else visible_points(
-            points, pose, camera, settings.tolerance_m, settings.window)
+        idx = (
+            seen[k]
+            if seen is not None and seen[k] is not None
+            else visible_points(points, pose, camera, settings.tolerance_m, settings.window)
+        )
         uv, _ = project(points[idx], pose, camera)
         inside = camera.contains(uv)
         idx, uv = idx[inside], uv[inside]
@@ -155,21 +167,27 @@ def knn_majority(neighbour_classes: np.ndarray, dist: np.ndarray | None, n_class
     return scores.argmax(axis=1)
 
 
-def _knn_vote(tree: cKDTree, labelled_classes: np.ndarray, queries: np.ndarray, k: int, n_classes: int,
-              weighted: bool) -> np.ndarray:
+def _knn_vote(
+    tree: cKDTree, labelled_classes: np.ndarray, queries: np.ndarray, k: int, n_classes: int, weighted: bool
+) -> np.ndarray:
     dist, nn = knn(tree, queries, k)
     return knn_majority(labelled_classes[nn], dist if weighted else None, n_classes)
 
 
-def lift(points: np.ndarray, sources, class_ids, prior: list[int], settings: LiftSettings = LiftSettings(),
-         seen=None):
+def lift(points: np.ndarray, sources, class_ids, prior: list[int], settings: LiftSettings = LiftSettings(), seen=None):
     """Labels (uint8 class ids) of every point, and statistics of how they were decided."""
     class_ids = np.asarray(class_ids, dtype=np.int64)
     return labels_from_votes(points, vote(points, sources, class_ids, settings, seen), class_ids, prior, settings)
 
 
-def labels_from_votes(points: np.ndarray, votes: np.ndarray, class_ids, prior: list[int],
-                      settings: LiftSettings = LiftSettings(), all_points_tree: cKDTree | None = None):
+def labels_from_votes(
+    points: np.ndarray,
+    votes: np.ndarray,
+    class_ids,
+    prior: list[int],
+    settings: LiftSettings = LiftSettings(),
+    all_points_tree: cKDTree | None = None,
+):
     """:func:`lift` from its (N, C) vote counts (the self-check reuses it on votes less one source's);
     ``all_points_tree``, a cKDTree of ``points``, saves rebuilding it for the denoising pass."""
     class_ids = np.asarray(class_ids, dtype=np.int64)
@@ -179,8 +197,12 @@ def labels_from_votes(points: np.ndarray, votes: np.ndarray, class_ids, prior: l
     column = score.argmax(axis=1)
     top = np.sort(votes, axis=1)
     ties = voted & (top[:, -1] == top[:, -2]) if votes.shape[1] > 1 else np.zeros(len(points), bool)
-    stats = {"points": len(points), "voted": int(voted.sum()), "ties": int(ties.sum()),
-             "filled_by_knn": int((~voted).sum())}
+    stats = {
+        "points": len(points),
+        "voted": int(voted.sum()),
+        "ties": int(ties.sum()),
+        "filled_by_knn": int((~voted).sum()),
+    }
     if not voted.any():
         raise ValueError("no point is seen by any labelled source view: nothing to lift")
     tree = cKDTree(points[voted])

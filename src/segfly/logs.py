@@ -33,8 +33,7 @@ class _FileOnly(logging.Filter):
 
 
 @contextlib.contextmanager
-def logging_to(path: str | Path | None = None, level: int = logging.INFO,
-               expected: tuple[type[Exception], ...] = ()):
+def logging_to(path: str | Path | None = None, level: int = logging.INFO, expected: tuple[type[Exception], ...] = ()):
     """Send log records and Python warnings to stderr and, if given, to ``path``. An exception is logged before
     it propagates: its message first (a FrameError names the frame), then, in the file only, its traceback.
     ``expected`` errors are stops their message explains (labels to make, a geometry to improve, bad input

@@ -17,28 +17,70 @@ import pandas as pd
 from .survey import pose_of, validate_survey
 from .taxonomy import Taxonomy
 
-COLUMNS = ["scene", "split", "season", "environment", "modality", "altitude_m", "frame_id", "survey",
-           "image_path", "label_path", "is_manual", "width", "height", "camera_id", "timestamp_s",
-           "qw", "qx", "qy", "qz", "tx", "ty", "tz", "cx_w", "cy_w", "cz_w", "pair_id"]
+COLUMNS = [
+    "scene",
+    "split",
+    "season",
+    "environment",
+    "modality",
+    "altitude_m",
+    "frame_id",
+    "survey",
+    "image_path",
+    "label_path",
+    "is_manual",
+    "width",
+    "height",
+    "camera_id",
+    "timestamp_s",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "tx",
+    "ty",
+    "tz",
+    "cx_w",
+    "cy_w",
+    "cz_w",
+    "pair_id",
+]
 POSE_TABLE_COLUMNS = ["frame_id", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]  # a geometry stage's refined poses
 
 
-def scene_manifest(scene: str, survey: str | Path, taxonomy: Taxonomy, split: str, season: str = "",
-                   environment: str = "", decode_images: bool = False, threads: int = 4) -> pd.DataFrame:
+def scene_manifest(
+    scene: str,
+    survey: str | Path,
+    taxonomy: Taxonomy,
+    split: str,
+    season: str = "",
+    environment: str = "",
+    decode_images: bool = False,
+    threads: int = 4,
+) -> pd.DataFrame:
     """Validate one scene's survey and return its manifest rows (raises SurveyError on bad input)."""
     survey = Path(survey)
     _, _, frames = validate_survey(survey, taxonomy, decode_images=decode_images, threads=threads)
     centres = np.array([pose_of(r).center for r in frames.itertuples(index=False)]).reshape(-1, 3)
-    out = pd.DataFrame({
-        "scene": scene, "split": split, "season": season, "environment": environment,
-        "modality": frames.modality, "altitude_m": frames.altitude_m.astype("int32"),
-        "frame_id": frames.frame_id, "survey": str(survey),
-        "image_path": [str(survey / p) for p in frames.image],
-        "label_path": [str(survey / p) if isinstance(p, str) else None for p in frames.label],
-        "is_manual": frames.label.notna(),
-        "width": frames.width.astype("int32"), "height": frames.height.astype("int32"),
-        "camera_id": frames.camera_id, "timestamp_s": frames.timestamp_s.astype(float),
-    })
+    out = pd.DataFrame(
+        {
+            "scene": scene,
+            "split": split,
+            "season": season,
+            "environment": environment,
+            "modality": frames.modality,
+            "altitude_m": frames.altitude_m.astype("int32"),
+            "frame_id": frames.frame_id,
+            "survey": str(survey),
+            "image_path": [str(survey / p) for p in frames.image],
+            "label_path": [str(survey / p) if isinstance(p, str) else None for p in frames.label],
+            "is_manual": frames.label.notna(),
+            "width": frames.width.astype("int32"),
+            "height": frames.height.astype("int32"),
+            "camera_id": frames.camera_id,
+            "timestamp_s": frames.timestamp_s.astype(float),
+        }
+    )
     for c in ("qw", "qx", "qy", "qz", "tx", "ty", "tz"):
         out[c] = frames[c].astype(float)
     out["cx_w"], out["cy_w"], out["cz_w"] = centres[:, 0], centres[:, 1], centres[:, 2]
@@ -53,8 +95,9 @@ def combine(manifests: list[pd.DataFrame]) -> pd.DataFrame:
 
 def summary(frames: pd.DataFrame) -> pd.DataFrame:
     """Frame counts per scene, modality and altitude, with the number of manual labels."""
-    return (frames.groupby(["scene", "split", "modality", "altitude_m"], as_index=False)
-            .agg(frames=("frame_id", "size"), manual=("is_manual", "sum")))
+    return frames.groupby(["scene", "split", "modality", "altitude_m"], as_index=False).agg(
+        frames=("frame_id", "size"), manual=("is_manual", "sum")
+    )
 
 
 def pose_table(poses: dict) -> pd.DataFrame:

@@ -19,8 +19,8 @@ import numpy as np
 class Scores:
     accuracy: float
     fwmiou: float
-    iou: dict[int, float]          # class id -> IoU (NaN where the class is absent from truth and prediction)
-    frequency: dict[int, float]    # class id -> share of evaluated ground-truth pixels
+    iou: dict[int, float]  # class id -> IoU (NaN where the class is absent from truth and prediction)
+    frequency: dict[int, float]  # class id -> share of evaluated ground-truth pixels
     pixels: int
 
 
@@ -47,8 +47,8 @@ def scores(matrix: np.ndarray, class_ids) -> Scores:
     matrix = np.asarray(matrix, dtype=np.float64)
     n = matrix.shape[1]
     tp = np.diag(matrix[:n])
-    true_total = matrix.sum(axis=0)           # per class: TP + FN
-    pred_total = matrix[:n].sum(axis=1)       # per class: TP + FP
+    true_total = matrix.sum(axis=0)  # per class: TP + FN
+    pred_total = matrix[:n].sum(axis=1)  # per class: TP + FP
     union = true_total + pred_total - tp
     with np.errstate(invalid="ignore", divide="ignore"):
         iou = np.where(union > 0, tp / union, np.nan)
@@ -57,5 +57,6 @@ def scores(matrix: np.ndarray, class_ids) -> Scores:
     accuracy = tp.sum() / pixels if pixels else np.nan
     fwmiou = float(np.nansum(frequency * np.nan_to_num(iou))) if pixels else np.nan
     ids = [int(i) for i in class_ids]
-    return Scores(float(accuracy), fwmiou, dict(zip(ids, iou.tolist())), dict(zip(ids, frequency.tolist())),
-                  int(pixels))
+    return Scores(
+        float(accuracy), fwmiou, dict(zip(ids, iou.tolist())), dict(zip(ids, frequency.tolist())), int(pixels)
+    )

@@ -26,8 +26,7 @@ from .synth import truth
 log = logging.getLogger(__name__)
 
 
-def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1, stride: int = 3,
-                 min_views: int = 1):
+def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1, stride: int = 3, min_views: int = 1):
     """Back-project the true depth of ``frames`` (every ``stride``-th pixel) and average per voxel.
 
     Returns (xyz (N, 3) float64, Visibility over the frames in ``frames`` order, true labels (N,):
@@ -52,8 +51,13 @@ def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1,
     xyz, visibility, voxel_of = voxel_mean(sums, owners, voxel_m, frames.frame_id.to_numpy(), min_views)
     kept = voxel_of >= 0
     labels = _majority(voxel_of[kept], classes[kept], len(xyz))
-    log.info("oracle cloud: %d points from %d frames (voxel %.2f m, seen by >= %d frames)", len(xyz), len(frames),
-             voxel_m, min_views)
+    log.info(
+        "oracle cloud: %d points from %d frames (voxel %.2f m, seen by >= %d frames)",
+        len(xyz),
+        len(frames),
+        voxel_m,
+        min_views,
+    )
     return xyz, visibility, labels
 
 
@@ -69,8 +73,14 @@ def _majority(group: np.ndarray, value: np.ndarray, n_groups: int) -> np.ndarray
     return out
 
 
-def write_oracle_geometry(survey: str | Path, frames: pd.DataFrame, out_dir: str | Path, voxel_m: float = 0.1,
-                          stride: int = 3, min_views: int = 1) -> dict:
+def write_oracle_geometry(
+    survey: str | Path,
+    frames: pd.DataFrame,
+    out_dir: str | Path,
+    voxel_m: float = 0.1,
+    stride: int = 3,
+    min_views: int = 1,
+) -> dict:
     """The geometry stage's outputs from truth: ``points.ply`` (xyz), ``visibility.npz``, ``poses.parquet``
     (the RGB frames' true poses, standing in for refined ones) and, for evaluation only,
     ``truth_labels.npy`` (the true class of each point); ``cameras.yaml`` is the survey's (exact)."""
@@ -86,9 +96,9 @@ def write_oracle_geometry(survey: str | Path, frames: pd.DataFrame, out_dir: str
     return {"points": len(xyz), "frames": len(rgb)}
 
 
-
-def transfer_labels(points: np.ndarray, oracle_xyz: np.ndarray, oracle_labels: np.ndarray,
-                    max_distance_m: float) -> np.ndarray:
+def transfer_labels(
+    points: np.ndarray, oracle_xyz: np.ndarray, oracle_labels: np.ndarray, max_distance_m: float
+) -> np.ndarray:
     """Each point's true class: its nearest oracle point's, or 0 (unknown) beyond ``max_distance_m``."""
     distance, nearest = cKDTree(oracle_xyz).query(points, distance_upper_bound=max_distance_m, workers=-1)
     found = np.isfinite(distance)

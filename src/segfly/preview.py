@@ -82,7 +82,9 @@ def flight_plan(frames: pd.DataFrame, path: Path, title: str) -> None:
         ax.scatter(group.cx_w, group.cy_w, s=10, marker=marker, label=f"{modality} {alt} m ({len(group)})")
     manual = frames[frames.is_manual]
     if len(manual):
-        ax.scatter(manual.cx_w, manual.cy_w, s=60, facecolors="none", edgecolors="k", label=f"manual labels ({len(manual)})")
+        ax.scatter(
+            manual.cx_w, manual.cy_w, s=60, facecolors="none", edgecolors="k", label=f"manual labels ({len(manual)})"
+        )
     ax.set_aspect("equal"), ax.set_xlabel("x east [m]"), ax.set_ylabel("y north [m]"), ax.set_title(title)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     save_figure(fig, path)

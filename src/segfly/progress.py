@@ -23,11 +23,22 @@ class Progress:
     def step(self, n: int = 1) -> None:
         self.done += n
         now = time.monotonic()
-        if (self.done == self.total or now - self._last_time >= self.every_s
-                or self.done - self._last_done >= self.every_n):
+        if (
+            self.done == self.total
+            or now - self._last_time >= self.every_s
+            or self.done - self._last_done >= self.every_n
+        ):
             elapsed = now - self.start
             rate = self.done / elapsed if elapsed > 0 else float("inf")
             eta = (self.total - self.done) / rate if rate > 0 else 0.0
-            self.log.info("%s: %d/%d (%.0f%%), %.1f/s, %s elapsed, eta %s", self.what, self.done, self.total,
-                          100.0 * self.done / max(1, self.total), rate, _duration(elapsed), _duration(eta))
+            self.log.info(
+                "%s: %d/%d (%.0f%%), %.1f/s, %s elapsed, eta %s",
+                self.what,
+                self.done,
+                self.total,
+                100.0 * self.done / max(1, self.total),
+                rate,
+                _duration(elapsed),
+                _duration(eta),
+            )
             self._last_time, self._last_done = now, self.done

@@ -19,13 +19,16 @@ SOURCES = ("survey", "synthetic", "dji")  # where a scene's survey comes from: e
 
 def _read(path: str) -> pd.DataFrame:
     if not Path(path).is_file():
-        raise ConfigError(f"{path}: no such scene sheet (looked for {Path(path).resolve()}; the config's scenes "
-                          "key names it, relative to the working directory)")
+        raise ConfigError(
+            f"{path}: no such scene sheet (looked for {Path(path).resolve()}; the config's scenes "
+            "key names it, relative to the working directory)"
+        )
     try:
         return pd.read_csv(path, sep="\t", dtype=str, comment="#", keep_default_na=False)
     except pd.errors.EmptyDataError:
-        raise ConfigError(f"{path}: the scene sheet is empty (it needs a tab-separated header line and a row "
-                          "per scene)") from None
+        raise ConfigError(
+            f"{path}: the scene sheet is empty (it needs a tab-separated header line and a row per scene)"
+        ) from None
     except pd.errors.ParserError as err:
         raise ConfigError(f"{path}: not a tab-separated sheet: {str(err).strip()}") from None
     except UnicodeDecodeError:
@@ -35,8 +38,10 @@ def _read(path: str) -> pd.DataFrame:
 def _check_columns(sheet: pd.DataFrame, schema: dict, path: str) -> None:
     columns, known = list(sheet.columns), list(schema["properties"])
     if any(re.search(r"\s", c.strip()) for c in columns):
-        raise ConfigError(f"{path}: the scene sheet must be tab-separated; its header was read as {len(columns)} "
-                          f"column(s): {columns} (separate the columns with tabs, not spaces)")
+        raise ConfigError(
+            f"{path}: the scene sheet must be tab-separated; its header was read as {len(columns)} "
+            f"column(s): {columns} (separate the columns with tabs, not spaces)"
+        )
     problems = []
     for column in (c for c in columns if c not in known):
         close = difflib.get_close_matches(column, known, n=1)
@@ -45,8 +50,10 @@ def _check_columns(sheet: pd.DataFrame, schema: dict, path: str) -> None:
     if missing:
         problems.append(f"missing column(s) {', '.join(missing)}")
     if problems:
-        raise ConfigError(f"{path}: " + "; ".join(problems) + f"; the columns are: {', '.join(known)} "
-                          f"(required: {', '.join(schema.get('required', []))})")
+        raise ConfigError(
+            f"{path}: " + "; ".join(problems) + f"; the columns are: {', '.join(known)} "
+            f"(required: {', '.join(schema.get('required', []))})"
+        )
 
 
 def _row_problems(sheet: pd.DataFrame, schema: dict) -> list[str]:
@@ -68,16 +75,21 @@ def _source_problems(sheet: pd.DataFrame, generated_root: str) -> list[str]:
         if not sources:
             problems.append(f"scene {row.scene}: give a survey folder, a dji image folder, or synthetic: rgb|rgbt")
         if len(sources) > 1:
-            problems.append(f"scene {row.scene}: give one of survey, dji, synthetic (got {sources}); synthetic and "
-                            f"dji scenes are written into {generated_root}/{row.scene}")
+            problems.append(
+                f"scene {row.scene}: give one of survey, dji, synthetic (got {sources}); synthetic and "
+                f"dji scenes are written into {generated_root}/{row.scene}"
+            )
         if row.format and not row.synthetic:
-            problems.append(f"scene {row.scene}: format {row.format} is how a synthetic scene is written; leave it "
-                            "empty for a survey or dji folder")
+            problems.append(
+                f"scene {row.scene}: format {row.format} is how a synthetic scene is written; leave it "
+                "empty for a survey or dji folder"
+            )
     return problems
 
 
-def read_scene_sheet(path: str, schema_path: str | Path, generated_root: str,
-                     dji_root: str = "resources/dji") -> pd.DataFrame:
+def read_scene_sheet(
+    path: str, schema_path: str | Path, generated_root: str, dji_root: str = "resources/dji"
+) -> pd.DataFrame:
     """The sheet indexed by scene, missing columns at the schema's defaults; ``survey`` is where each scene's
     survey lies (``generated_root``/<scene> for synthetic and DJI scenes). A synthetic scene of format dji gets
     ``dji`` = ``dji_root``/<scene>, the folder it is written as (it keeps ``synthetic``, which says what to

@@ -38,8 +38,13 @@ def source_altitude(frames: pd.DataFrame, altitude_m: int) -> int:
         raise ValueError("no RGB frames to choose sources from")
     if altitude_m in flown:
         return altitude_m
-    log.warning("sources.altitude_m is %d m but RGB frames were flown at %s m: sources are chosen at %d m, the "
-                "highest level flown", altitude_m, flown, flown[-1])
+    log.warning(
+        "sources.altitude_m is %d m but RGB frames were flown at %s m: sources are chosen at %d m, the "
+        "highest level flown",
+        altitude_m,
+        flown,
+        flown[-1],
+    )
     return flown[-1]
 
 
@@ -58,8 +63,9 @@ def _occupied(ground_xy: np.ndarray, lo: np.ndarray, n: np.ndarray, cell_m: floa
     return np.bincount(ij[inside, 0] * n[1] + ij[inside, 1], minlength=n[0] * n[1]) > 0
 
 
-def select_sources(frames: pd.DataFrame, cell_m: float = 25.0, altitude_m: int = 50,
-                   ground_xy: np.ndarray | None = None) -> pd.DataFrame:
+def select_sources(
+    frames: pd.DataFrame, cell_m: float = 25.0, altitude_m: int = 50, ground_xy: np.ndarray | None = None
+) -> pd.DataFrame:
     """One frame per cell: columns cell_x, cell_y (cell centre), frame_id, distance_m, cx_w, cy_w, ...
 
     ``ground_xy`` (the cloud's x, y): cells tile the cloud's footprint (0.1 to 99.9 percentile, so a
@@ -67,8 +73,10 @@ def select_sources(frames: pd.DataFrame, cell_m: float = 25.0, altitude_m: int =
     """
     candidates = frames[(frames.modality == "rgb") & (frames.altitude_m == altitude_m)]
     if candidates.empty:
-        raise ValueError(f"no RGB frames at {altitude_m} m to choose sources from "
-                         f"(altitudes present: {sorted(frames.altitude_m.unique())})")
+        raise ValueError(
+            f"no RGB frames at {altitude_m} m to choose sources from "
+            f"(altitudes present: {sorted(frames.altitude_m.unique())})"
+        )
     xy = candidates[["cx_w", "cy_w"]].to_numpy()
     if ground_xy is None:
         centres, _ = _cell_centres(xy.min(axis=0), xy.max(axis=0), cell_m)
@@ -79,15 +87,36 @@ def select_sources(frames: pd.DataFrame, cell_m: float = 25.0, altitude_m: int =
         centres, n = _cell_centres(lo, hi, cell_m)
         centres = centres[_occupied(ground_xy, lo, n, cell_m)]
     distance, best = cKDTree(xy).query(centres)
-    chosen = pd.DataFrame({"cell_x": centres[:, 0], "cell_y": centres[:, 1],
-                           "frame_id": candidates.frame_id.to_numpy()[best], "distance_m": distance})
+    chosen = pd.DataFrame(
+        {
+            "cell_x": centres[:, 0],
+            "cell_y": centres[:, 1],
+            "frame_id": candidates.frame_id.to_numpy()[best],
+            "distance_m": distance,
+        }
+    )
     chosen = chosen.drop_duplicates("frame_id", ignore_index=True)
-    keep = ["frame_id", "altitude_m", "camera_id", "image_path", "cx_w", "cy_w", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]
+    keep = [
+        "frame_id",
+        "altitude_m",
+        "camera_id",
+        "image_path",
+        "cx_w",
+        "cy_w",
+        "qw",
+        "qx",
+        "qy",
+        "qz",
+        "tx",
+        "ty",
+        "tz",
+    ]
     return chosen.merge(candidates[keep], on="frame_id")
 
 
-def coverage(points: np.ndarray, sources: pd.DataFrame, cameras: dict, tolerance_m: float = 0.2,
-             occlusion: bool = True) -> float:
+def coverage(
+    points: np.ndarray, sources: pd.DataFrame, cameras: dict, tolerance_m: float = 0.2, occlusion: bool = True
+) -> float:
     """Share of ``points`` that at least one source frame sees: z-buffer visibility, or (``occlusion``
     False) projection into the image, the paper's definition."""
     seen = np.zeros(len(points), bool)
@@ -100,8 +129,15 @@ def coverage(points: np.ndarray, sources: pd.DataFrame, cameras: dict, tolerance
     return float(seen.mean()) if len(points) else 0.0
 
 
-def write_selection(frames: pd.DataFrame, points: np.ndarray, cameras: dict, out_dir, cell_m: float = 25.0,
-                    altitude_m: int = 50, cells_over: str = "cloud") -> pd.DataFrame:
+def write_selection(
+    frames: pd.DataFrame,
+    points: np.ndarray,
+    cameras: dict,
+    out_dir,
+    cell_m: float = 25.0,
+    altitude_m: int = 50,
+    cells_over: str = "cloud",
+) -> pd.DataFrame:
     """``annotation_list.{parquet,csv}`` (frames to label) and ``coverage.{parquet,md}``."""
     if cells_over not in CELL_EXTENTS:
         raise ValueError(f"sources.cells_over is {cells_over!r}; expected one of {CELL_EXTENTS}")
@@ -112,10 +148,21 @@ def write_selection(frames: pd.DataFrame, points: np.ndarray, cameras: dict, out
     write_parquet(out_dir / "annotation_list.parquet", listing)
     write_csv(out_dir / "annotation_list.csv", listing)
     n_rgb = int((frames.modality == "rgb").sum())
-    summary = pd.DataFrame([{"scene": frames.scene.iloc[0], "sources": len(chosen), "rgb_frames": n_rgb,
-                             "manual_share": len(chosen) / n_rgb, "cell_m": cell_m, "altitude_m": altitude_m,
-                             "cells_over": cells_over, "points": len(points),
-                             "coverage": coverage(points, chosen, cameras, occlusion=False),
-                             "coverage_zbuffer": coverage(points, chosen, cameras)}])
+    summary = pd.DataFrame(
+        [
+            {
+                "scene": frames.scene.iloc[0],
+                "sources": len(chosen),
+                "rgb_frames": n_rgb,
+                "manual_share": len(chosen) / n_rgb,
+                "cell_m": cell_m,
+                "altitude_m": altitude_m,
+                "cells_over": cells_over,
+                "points": len(points),
+                "coverage": coverage(points, chosen, cameras, occlusion=False),
+                "coverage_zbuffer": coverage(points, chosen, cameras),
+            }
+        ]
+    )
     write_table(out_dir / "coverage", summary)
     return summary

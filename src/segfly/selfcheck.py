@@ -44,10 +44,10 @@ METHOD = "percentile bootstrap over held-out source frames"
 @dataclass(frozen=True)
 class SelfcheckSettings:
     enabled: bool = True
-    max_sources: int | None = 30   # held-out sources, spread over the annotation list (None: all)
-    resamples: int = 2000          # bootstrap resamples of the held-out frames
-    confidence: float = 0.95       # two-sided level of the interval
-    seed: int = 0                  # of the bootstrap's resampling
+    max_sources: int | None = 30  # held-out sources, spread over the annotation list (None: all)
+    resamples: int = 2000  # bootstrap resamples of the held-out frames
+    confidence: float = 0.95  # two-sided level of the interval
+    seed: int = 0  # of the bootstrap's resampling
 
 
 def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSettings, seen=None) -> list[tuple]:
@@ -61,8 +61,9 @@ def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSet
     return per_source
 
 
-def leave_one_out(points: np.ndarray, sources: list, class_ids, prior: list[int], settings: LiftSettings,
-                  held_out, seen=None):
+def leave_one_out(
+    points: np.ndarray, sources: list, class_ids, prior: list[int], settings: LiftSettings, held_out, seen=None
+):
     """Yield (k, labels of every point lifted from all sources but source k) for k in ``held_out``."""
     lifted = AllButOne(points, sources, class_ids, prior, settings, seen)
     for k in held_out:
@@ -97,8 +98,9 @@ class AllButOne:
         self.fill_dist, self.fill_nn = knn(cKDTree(points[self.voted]), points[~self.voted], settings.fill_k)
         self.filled = self.decided.copy()
         self.filled[~self.voted] = self._fill_majority(self.decided, self.voted, self.fill_nn, self.fill_dist)
-        self.denoise_nn = (knn(cKDTree(points), points, settings.denoise_k)[1].astype(np.int32)
-                           if settings.denoise_k > 1 else None)
+        self.denoise_nn = (
+            knn(cKDTree(points), points, settings.denoise_k)[1].astype(np.int32) if settings.denoise_k > 1 else None
+        )
         self.denoised = self._denoised(self.filled, None)
 
     def _fill_majority(self, decided, voted, nn, dist):
@@ -136,8 +138,7 @@ class AllButOne:
             changed = (decided != self.decided)[voted]
             again = np.flatnonzero(changed[self.fill_nn].any(axis=1))
             if len(again):
-                column[unvoted[again]] = self._fill_majority(decided, voted, self.fill_nn[again],
-                                                             self.fill_dist[again])
+                column[unvoted[again]] = self._fill_majority(decided, voted, self.fill_nn[again], self.fill_dist[again])
         labels = self.class_ids[self._denoised(column, column != self.filled)].astype(np.uint8)
         return labels, self.voted & ~voted
 
@@ -148,9 +149,18 @@ def spread(n_items: int, k: int | None) -> np.ndarray:
     return np.unique(np.linspace(0, n_items - 1, k).round().astype(int))
 
 
-def held_out_scores(points: np.ndarray, sources: list, source_ids: list[str], modality_of: dict,
-                    render: dict[str, RenderSettings], taxonomy: Taxonomy, prior: list[int], lift: LiftSettings,
-                    max_sources: int | None = None, seen=None) -> tuple[pd.DataFrame, list[np.ndarray]]:
+def held_out_scores(
+    points: np.ndarray,
+    sources: list,
+    source_ids: list[str],
+    modality_of: dict,
+    render: dict[str, RenderSettings],
+    taxonomy: Taxonomy,
+    prior: list[int],
+    lift: LiftSettings,
+    max_sources: int | None = None,
+    seen=None,
+) -> tuple[pd.DataFrame, list[np.ndarray]]:
     """Per held-out source frame: accuracy, FWmIoU and pixels scored on its manual label where a label is rendered,
     the share of its labelled pixels left out as no label is rendered there (uncovered); and its confusion."""
     ids = taxonomy.segfly_ids
@@ -168,15 +178,23 @@ def held_out_scores(points: np.ndarray, sources: list, source_ids: list[str], mo
         m = confusion(taxonomy.to_segfly(manual)[covered], taxonomy.to_segfly(rendered)[covered], ids)
         s = scores(m, ids)
         uncovered = float(((~covered) & (manual != 0)).sum() / max(1, int((manual != 0).sum())))
-        rows.append({"frame_id": source_ids[k], "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels,
-                     "uncovered": uncovered})
+        rows.append(
+            {
+                "frame_id": source_ids[k],
+                "accuracy": s.accuracy,
+                "fwmiou": s.fwmiou,
+                "pixels": s.pixels,
+                "uncovered": uncovered,
+            }
+        )
         matrices.append(m)
         progress.step()
     return pd.DataFrame(rows), matrices
 
 
-def bootstrap_interval(matrices: list[np.ndarray], ids, resamples: int = 2000, confidence: float = 0.95,
-                       seed: int = 0) -> dict[str, float]:
+def bootstrap_interval(
+    matrices: list[np.ndarray], ids, resamples: int = 2000, confidence: float = 0.95, seed: int = 0
+) -> dict[str, float]:
     """Pooled accuracy / FWmIoU of the frames' confusion matrices and their percentile bootstrap interval."""
     stack = np.asarray(matrices, np.float64)
     pooled = scores(stack.sum(axis=0), ids)
@@ -186,20 +204,40 @@ def bootstrap_interval(matrices: list[np.ndarray], ids, resamples: int = 2000, c
     tail = 100 * (1 - confidence) / 2
     acc_lo, acc_hi = np.nanpercentile([b.accuracy for b in boot], [tail, 100 - tail])
     fw_lo, fw_hi = np.nanpercentile([b.fwmiou for b in boot], [tail, 100 - tail])
-    return {"accuracy": pooled.accuracy, "accuracy_low": float(acc_lo), "accuracy_high": float(acc_hi),
-            "fwmiou": pooled.fwmiou, "fwmiou_low": float(fw_lo), "fwmiou_high": float(fw_hi)}
+    return {
+        "accuracy": pooled.accuracy,
+        "accuracy_low": float(acc_lo),
+        "accuracy_high": float(acc_hi),
+        "fwmiou": pooled.fwmiou,
+        "fwmiou_low": float(fw_lo),
+        "fwmiou_high": float(fw_hi),
+    }
 
 
-def selfcheck_summary(scene: str, per_frame: pd.DataFrame, matrices: list[np.ndarray], n_sources: int, ids,
-                      settings: SelfcheckSettings) -> pd.DataFrame:
+def selfcheck_summary(
+    scene: str, per_frame: pd.DataFrame, matrices: list[np.ndarray], n_sources: int, ids, settings: SelfcheckSettings
+) -> pd.DataFrame:
     """One row: the scene's estimated accuracy / FWmIoU with the interval, and what it was computed from
     (NaN where no frame was held out: an annotation list of one frame)."""
     keys = ("accuracy", "accuracy_low", "accuracy_high", "fwmiou", "fwmiou_low", "fwmiou_high")
-    estimate = (bootstrap_interval(matrices, ids, settings.resamples, settings.confidence, settings.seed)
-                if matrices else dict.fromkeys(keys, np.nan))
-    return pd.DataFrame([{"scene": scene, "sources": n_sources, "held_out": len(per_frame), **estimate,
-                          "confidence": settings.confidence, "interval": METHOD,
-                          "pixels": int(per_frame.pixels.sum()) if len(per_frame) else 0}])
+    estimate = (
+        bootstrap_interval(matrices, ids, settings.resamples, settings.confidence, settings.seed)
+        if matrices
+        else dict.fromkeys(keys, np.nan)
+    )
+    return pd.DataFrame(
+        [
+            {
+                "scene": scene,
+                "sources": n_sources,
+                "held_out": len(per_frame),
+                **estimate,
+                "confidence": settings.confidence,
+                "interval": METHOD,
+                "pixels": int(per_frame.pixels.sum()) if len(per_frame) else 0,
+            }
+        ]
+    )
 
 
 def with_truth(summary: pd.DataFrame, truth: pd.DataFrame | None) -> pd.DataFrame:

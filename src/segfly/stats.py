@@ -50,20 +50,30 @@ def class_frequencies(frames: pd.DataFrame, root: Path, taxonomy: Taxonomy) -> p
     for (split, modality), group in frames.groupby(["split", "modality"]):
         counts = np.zeros(256, np.int64)
         for label in group.label:
-            counts += np.bincount(read_image(root / MODALITY_DIRS[modality] / label, grayscale=True).ravel(),
-                                  minlength=256)
+            counts += np.bincount(
+                read_image(root / MODALITY_DIRS[modality] / label, grayscale=True).ravel(), minlength=256
+            )
         total = counts.sum()
         for class_id in [0, *ids]:
-            rows.append({"split": split, "modality": modality, "class": taxonomy.name_of(class_id) if class_id else "unlabeled",
-                         "pixels": int(counts[class_id]), "share_pct": 100 * counts[class_id] / max(total, 1)})
+            rows.append(
+                {
+                    "split": split,
+                    "modality": modality,
+                    "class": taxonomy.name_of(class_id) if class_id else "unlabeled",
+                    "pixels": int(counts[class_id]),
+                    "share_pct": 100 * counts[class_id] / max(total, 1),
+                }
+            )
     return pd.DataFrame(rows)
 
 
 def sample_counts(frames: pd.DataFrame) -> pd.DataFrame:
-    return (frames.groupby(["scene", "split", "modality", "altitude"], as_index=False)
-            .agg(frames=("frame_id", "size"), manual=("label_source", lambda s: int((s == "manual").sum())),
-                 pseudo=("label_source", lambda s: int((s == "pseudo").sum())),
-                 unlabeled_pct=("unlabeled_fraction", lambda s: 100 * float(s.mean()))))
+    return frames.groupby(["scene", "split", "modality", "altitude"], as_index=False).agg(
+        frames=("frame_id", "size"),
+        manual=("label_source", lambda s: int((s == "manual").sum())),
+        pseudo=("label_source", lambda s: int((s == "pseudo").sum())),
+        unlabeled_pct=("unlabeled_fraction", lambda s: 100 * float(s.mean())),
+    )
 
 
 def thermal_normalisation(frames: pd.DataFrame, root: Path) -> dict:
@@ -75,12 +85,17 @@ def thermal_normalisation(frames: pd.DataFrame, root: Path) -> dict:
     total = total2 = count = 0.0
     for name in used.file_name:
         pixels = read_thermal(root / "thermal" / name).astype(np.float64) / 255.0
-        total, total2, count = total + pixels.sum(), total2 + (pixels ** 2).sum(), count + pixels.size
+        total, total2, count = total + pixels.sum(), total2 + (pixels**2).sum(), count + pixels.size
     if not count:
         return {"frames": 0, "source": "no thermal frames"}
     mean = total / count
-    return {"mean": float(mean), "std": float(np.sqrt(max(total2 / count - mean ** 2, 0.0))), "scale": "pixel / 255",
-            "frames": int(len(used)), "source": source}
+    return {
+        "mean": float(mean),
+        "std": float(np.sqrt(max(total2 / count - mean**2, 0.0))),
+        "scale": "pixel / 255",
+        "frames": int(len(used)),
+        "source": source,
+    }
 
 
 def frequency_chart(table: pd.DataFrame, path: Path) -> None:
@@ -90,8 +105,9 @@ def frequency_chart(table: pd.DataFrame, path: Path) -> None:
     modalities = sorted(labelled.modality.unique())
     fig, axes = plt.subplots(1, len(modalities), figsize=(6 * len(modalities), 4), squeeze=False)
     for ax, modality in zip(axes[0], modalities):
-        data = labelled[labelled.modality == modality].pivot_table(index="class", columns="split", values="share_pct",
-                                                                   sort=False)
+        data = labelled[labelled.modality == modality].pivot_table(
+            index="class", columns="split", values="share_pct", sort=False
+        )
         data.plot.bar(ax=ax, width=0.8)
         ax.set_title(f"{modality}: class pixel share per split")
         ax.set_ylabel("% of pixels")
@@ -99,8 +115,9 @@ def frequency_chart(table: pd.DataFrame, path: Path) -> None:
     save_figure(fig, path)
 
 
-def write_statistics(exported: pd.DataFrame, manifests: pd.DataFrame, root: str | Path, taxonomy: Taxonomy,
-                     out_dir: str | Path) -> dict:
+def write_statistics(
+    exported: pd.DataFrame, manifests: pd.DataFrame, root: str | Path, taxonomy: Taxonomy, out_dir: str | Path
+) -> dict:
     root, out_dir = Path(root), Path(out_dir)
     frames = dataset_frames(exported, manifests)
     write_parquet(out_dir / "frames.parquet", frames)
@@ -111,8 +128,9 @@ def write_statistics(exported: pd.DataFrame, manifests: pd.DataFrame, root: str 
     frequency_chart(frequencies, out_dir / "class_frequencies.png")
     counts = sample_counts(frames)
     write_table(out_dir / "sample_counts", counts)
-    write_html_tables(out_dir / "tables.html", "Dataset statistics",
-                      {"sample counts": counts, "class frequencies (%)": frequencies})
+    write_html_tables(
+        out_dir / "tables.html", "Dataset statistics", {"sample counts": counts, "class frequencies (%)": frequencies}
+    )
     normalisation = thermal_normalisation(frames, root)
     write_yaml(out_dir / "thermal_normalisation.yaml", normalisation)
     log.info("dataset: %d frames; thermal normalisation %s", len(frames), normalisation)

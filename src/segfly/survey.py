@@ -38,8 +38,21 @@ from .taxonomy import Taxonomy
 FORMAT = "segfly-survey/1"
 MODALITIES = ("rgb", "thermal")
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
-POSE_COLUMNS = ["frame_id", "modality", "altitude_m", "image", "camera_id", "timestamp_s",
-                "qw", "qx", "qy", "qz", "tx", "ty", "tz"]
+POSE_COLUMNS = [
+    "frame_id",
+    "modality",
+    "altitude_m",
+    "image",
+    "camera_id",
+    "timestamp_s",
+    "qw",
+    "qx",
+    "qy",
+    "qz",
+    "tx",
+    "ty",
+    "tz",
+]
 OPTIONAL_POSE_COLUMNS = ["pair_id"]  # thermal frame <-> its RGB twin (RGB-T surveys)
 NUMERIC_POSE_COLUMNS = ["altitude_m", "timestamp_s", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]
 QUATERNION_TOLERANCE = 0.01
@@ -91,12 +104,23 @@ def pose_accuracy(root: str | Path) -> dict | None:
     stated = (read_yaml(path) or {}).get("pose_accuracy")
     if stated is None:
         return None
-    if not isinstance(stated, dict) or stated.get("source") not in POSE_SOURCES or not all(
-            isinstance(stated.get(k), (int, float)) and stated[k] >= 0 for k in ("position_m", "attitude_deg")):
-        raise SurveyError(Path(root), [f"{path}: pose_accuracy must be {{source: {' | '.join(POSE_SOURCES)}, "
-                                       f"position_m: metres >= 0, attitude_deg: degrees >= 0}}, got {stated!r}"])
-    return {"source": stated["source"], "position_m": float(stated["position_m"]),
-            "attitude_deg": float(stated["attitude_deg"])}
+    if (
+        not isinstance(stated, dict)
+        or stated.get("source") not in POSE_SOURCES
+        or not all(isinstance(stated.get(k), (int, float)) and stated[k] >= 0 for k in ("position_m", "attitude_deg"))
+    ):
+        raise SurveyError(
+            Path(root),
+            [
+                f"{path}: pose_accuracy must be {{source: {' | '.join(POSE_SOURCES)}, "
+                f"position_m: metres >= 0, attitude_deg: degrees >= 0}}, got {stated!r}"
+            ],
+        )
+    return {
+        "source": stated["source"],
+        "position_m": float(stated["position_m"]),
+        "attitude_deg": float(stated["attitude_deg"]),
+    }
 
 
 def _number(value) -> float | None:
@@ -133,8 +157,10 @@ def read_cameras(path: Path) -> tuple[dict[str, Camera], list[str]]:
     if data is None:
         return {}, [f"{path}: file is empty; expected one calibration per camera id"]
     if not isinstance(data, dict):
-        return {}, [f"{path}: must map camera ids to calibrations (<camera id>: {{width: ..., fx: ...}}), "
-                    f"got a {type(data).__name__}: {str(data)[:60]}"]
+        return {}, [
+            f"{path}: must map camera ids to calibrations (<camera id>: {{width: ..., fx: ...}}), "
+            f"got a {type(data).__name__}: {str(data)[:60]}"
+        ]
     cameras, problems = {}, []
     for camera_id, spec in data.items():
         found = _camera_problems(spec)
@@ -157,11 +183,14 @@ def write_cameras(path: Path, cameras: dict[str, Camera]) -> None:
 
 def load_poses(path: Path) -> pd.DataFrame:
     try:
-        poses = pd.read_csv(path, dtype={"frame_id": str, "modality": str, "image": str,
-                                         "camera_id": str, "pair_id": str})
+        poses = pd.read_csv(
+            path, dtype={"frame_id": str, "modality": str, "image": str, "camera_id": str, "pair_id": str}
+        )
     except pd.errors.EmptyDataError as err:
-        raise ValueError(f"{path}: file is empty; expected a header line with the columns "
-                         f"{','.join(POSE_COLUMNS)} and one row per frame") from err
+        raise ValueError(
+            f"{path}: file is empty; expected a header line with the columns "
+            f"{','.join(POSE_COLUMNS)} and one row per frame"
+        ) from err
     except (pd.errors.ParserError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: not a readable CSV table ({str(err).strip()})") from err
     missing = [c for c in POSE_COLUMNS if c not in poses.columns]
@@ -236,11 +265,15 @@ def _pose_problems(row) -> list[str]:
         if norm < 1e-9:
             problems.append("quaternion is zero (not a rotation)")
         elif abs(norm - 1.0) > QUATERNION_TOLERANCE:
-            problems.append(f"quaternion ({', '.join(f'{v:g}' for v in values)}) has norm {norm:.4g}, a rotation's "
-                            f"is 1 (within {QUATERNION_TOLERANCE}): check the values and the column order qw,qx,qy,qz")
+            problems.append(
+                f"quaternion ({', '.join(f'{v:g}' for v in values)}) has norm {norm:.4g}, a rotation's "
+                f"is 1 (within {QUATERNION_TOLERANCE}): check the values and the column order qw,qx,qy,qz"
+            )
     if math.isfinite(row.altitude_m) and (row.altitude_m <= 0 or not float(row.altitude_m).is_integer()):
-        problems.append(f"altitude_m {row.altitude_m:g} must be a positive whole number of metres: altitude levels "
-                        "name the images/<modality>/<alt>m/ folders and every output (round it)")
+        problems.append(
+            f"altitude_m {row.altitude_m:g} must be a positive whole number of metres: altitude levels "
+            "name the images/<modality>/<alt>m/ folders and every output (round it)"
+        )
     return problems
 
 
@@ -286,8 +319,9 @@ def _image_size(path: Path, decode: bool) -> tuple[int, int]:
     return size
 
 
-def _check_images(poses: pd.DataFrame, cameras: dict[str, Camera], root: Path, decode: bool,
-                  threads: int) -> tuple[list[str], dict[str, tuple[int, int]]]:
+def _check_images(
+    poses: pd.DataFrame, cameras: dict[str, Camera], root: Path, decode: bool, threads: int
+) -> tuple[list[str], dict[str, tuple[int, int]]]:
     """``poses``: the rows whose image path may be opened."""
     problems, sizes = [], {}
     csv = root / "poses.csv"
@@ -312,8 +346,10 @@ def _check_images(poses: pd.DataFrame, cameras: dict[str, Camera], root: Path, d
             sizes[row.frame_id] = size
             camera = cameras.get(row.camera_id)
             if camera is not None and size != camera.size:
-                problems.append(f"{root / row.image}: image is {size[0]}x{size[1]} but camera "
-                                f"{row.camera_id} is {camera.width}x{camera.height}")
+                problems.append(
+                    f"{root / row.image}: image is {size[0]}x{size[1]} but camera "
+                    f"{row.camera_id} is {camera.width}x{camera.height}"
+                )
 
     referenced = {(root / p).resolve() for p in poses.image}
     images_dir = root / "images"
@@ -356,8 +392,9 @@ def _normalised_quaternions(poses: pd.DataFrame) -> pd.DataFrame:
     return poses
 
 
-def validate_survey(root: str | Path, taxonomy: Taxonomy, decode_images: bool = False,
-                    threads: int = 4) -> tuple[dict, dict[str, Camera], pd.DataFrame]:
+def validate_survey(
+    root: str | Path, taxonomy: Taxonomy, decode_images: bool = False, threads: int = 4
+) -> tuple[dict, dict[str, Camera], pd.DataFrame]:
     """Check a survey folder; return (metadata, cameras, frames) or raise :class:`SurveyError`.
 
     ``frames`` is poses.csv (unit quaternions, numeric columns as floats) plus ``width``, ``height``

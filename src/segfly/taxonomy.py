@@ -26,8 +26,15 @@ class SemanticClass:
 
 
 class Taxonomy:
-    def __init__(self, classes: list[SemanticClass], unlabeled: str, merge: dict[str, str],
-                 ignore: list[str], source: str = "<taxonomy>", occufly_frequency_pct: dict[str, float] | None = None):
+    def __init__(
+        self,
+        classes: list[SemanticClass],
+        unlabeled: str,
+        merge: dict[str, str],
+        ignore: list[str],
+        source: str = "<taxonomy>",
+        occufly_frequency_pct: dict[str, float] | None = None,
+    ):
         self.source = source
         self.classes = sorted(classes, key=lambda c: c.id)
         self._by_name = {c.name: c for c in self.classes}
@@ -62,8 +69,9 @@ class Taxonomy:
         path = Path(path)
         try:
             data = yaml.safe_load(path.read_text())
-            classes = [SemanticClass(int(c["id"]), str(c["name"]), tuple(int(v) for v in c["color"]))
-                       for c in data["classes"]]
+            classes = [
+                SemanticClass(int(c["id"]), str(c["name"]), tuple(int(v) for v in c["color"])) for c in data["classes"]
+            ]
             segfly = data.get("segfly", {})
             frequency = {str(n): float(v) for n, v in (data.get("occufly_frequency_pct") or {}).items()}
         except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError) as err:
@@ -71,9 +79,14 @@ class Taxonomy:
         for c in classes:
             if not 0 <= c.id <= 255 or len(c.color) != 3 or not all(0 <= v <= 255 for v in c.color):
                 raise TaxonomyError(f"{path}: class {c.name!r}: id must be 0..255 and color three 0..255 values")
-        return cls(classes, data.get("unlabeled", "unlabeled"), dict(segfly.get("merge", {})),
-                   list(segfly.get("ignore", [])), source=str(path),
-                   occufly_frequency_pct=frequency)
+        return cls(
+            classes,
+            data.get("unlabeled", "unlabeled"),
+            dict(segfly.get("merge", {})),
+            list(segfly.get("ignore", [])),
+            source=str(path),
+            occufly_frequency_pct=frequency,
+        )
 
     # ---- lookups
     def id_of(self, name: str) -> int:

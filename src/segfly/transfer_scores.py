@@ -40,12 +40,12 @@ class SceneData:
     sources: list[LabelledView]  # the manual label of every annotated frame
     source_ids: list[str]
     points: np.ndarray
-    labels: np.ndarray       # lifted class per point
-    poses: dict              # the pipeline's poses (refined RGB, recorded thermal)
+    labels: np.ndarray  # lifted class per point
+    poses: dict  # the pipeline's poses (refined RGB, recorded thermal)
     cameras: dict
-    rendered_dir: Path       # results/<scene>/labels: <modality>/<alt>m/<frame_id>.png
+    rendered_dir: Path  # results/<scene>/labels: <modality>/<alt>m/<frame_id>.png
     taxonomy: Taxonomy
-    render: dict             # modality -> RenderSettings (the modalities the scene has)
+    render: dict  # modality -> RenderSettings (the modalities the scene has)
     lift: LiftSettings
     prior: list[int]
     seen: list | None = None  # per source, the points it votes for (segfly.lift.voting_views; None: z-buffer)
@@ -93,8 +93,9 @@ def transfer(d: SceneData) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _render_confusion(d: SceneData, row, pose, labels: np.ndarray, settings: RenderSettings, truth_labels,
-                      scale: float = 1.0):
+def _render_confusion(
+    d: SceneData, row, pose, labels: np.ndarray, settings: RenderSettings, truth_labels, scale: float = 1.0
+):
     """Rendered vs true labels of one frame; at ``scale`` != 1 both at that multiple of the frame's size
     (the truth resized by nearest neighbour, the render settings rescaled as for such frames)."""
     camera = d.cameras[row.camera_id]
@@ -107,14 +108,16 @@ def _render_confusion(d: SceneData, row, pose, labels: np.ndarray, settings: Ren
     return confusion(d.taxonomy.to_segfly(truth_labels), d.taxonomy.to_segfly(rendered), ids)
 
 
-def render_and_score(d: SceneData, frames: pd.DataFrame, poses: dict, labels: np.ndarray, what: str,
-                     scale: float = 1.0) -> np.ndarray:
+def render_and_score(
+    d: SceneData, frames: pd.DataFrame, poses: dict, labels: np.ndarray, what: str, scale: float = 1.0
+) -> np.ndarray:
     """Render ``labels`` into ``frames`` at ``poses``; the summed confusion matrix against truth."""
     m = 0
     progress = Progress(what, len(frames), log)
     for row in frames.itertuples(index=False):
-        m = m + _render_confusion(d, row, poses[row.frame_id], labels, d.render[row.modality],
-                                  truth.read_label(d.survey, row.frame_id), scale)
+        m = m + _render_confusion(
+            d, row, poses[row.frame_id], labels, d.render[row.modality], truth.read_label(d.survey, row.frame_id), scale
+        )
         progress.step()
     return m
 
@@ -130,14 +133,19 @@ def thermal_true_poses(d: SceneData) -> pd.DataFrame:
 
     def frame_confusion(row):
         progress.step()
-        return _render_confusion(d, row, true[row.frame_id], d.labels, d.render["thermal"],
-                                 truth.read_label(d.survey, row.frame_id))
+        return _render_confusion(
+            d, row, true[row.frame_id], d.labels, d.render["thermal"], truth.read_label(d.survey, row.frame_id)
+        )
 
     return pd.DataFrame(_per_altitude(thermal, frame_confusion, ids, poses="true"))
 
 
-ABLATION = {"A (no occlusion filtering)": dict(occlusion=False), "B (no splatting)": dict(splat=False),
-            "C (no depth-guided distribution)": dict(fill=False), "D (all stages)": {}}
+ABLATION = {
+    "A (no occlusion filtering)": dict(occlusion=False),
+    "B (no splatting)": dict(splat=False),
+    "C (no depth-guided distribution)": dict(fill=False),
+    "D (all stages)": {},
+}
 
 
 def ablation(d: SceneData, scales=(1,), n_frames: int | None = None) -> pd.DataFrame:
@@ -177,13 +185,30 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
     for fraction in fractions:
         k = max(1, round(fraction * len(d.sources)))
         keep = _spread(len(d.sources), k)
-        labels = d.labels if k == len(d.sources) else lift(
-            d.points, [d.sources[i] for i in keep], d.taxonomy.ids[1:], d.prior, d.lift,
-            None if d.seen is None else [d.seen[i] for i in keep])[0]
+        labels = (
+            d.labels
+            if k == len(d.sources)
+            else lift(
+                d.points,
+                [d.sources[i] for i in keep],
+                d.taxonomy.ids[1:],
+                d.prior,
+                d.lift,
+                None if d.seen is None else [d.seen[i] for i in keep],
+            )[0]
+        )
         for modality, sample in samples.items():
             m = render_and_score(d, sample, d.poses, labels, f"trade-off {len(keep)} sources, {modality}")
-            rows.append(_score_row(m, ids, sources=len(keep), modality=modality, frames=len(sample),
-                                   manual_share=len(keep) / n_rgb if modality == "rgb" else 0.0))
+            rows.append(
+                _score_row(
+                    m,
+                    ids,
+                    sources=len(keep),
+                    modality=modality,
+                    frames=len(sample),
+                    manual_share=len(keep) / n_rgb if modality == "rgb" else 0.0,
+                )
+            )
     return pd.DataFrame(rows)
 
 
@@ -204,8 +229,9 @@ def resolution(d: SceneData, n_frames: int = 20, factor: float = 0.5) -> pd.Data
     ids = d.taxonomy.segfly_ids
     targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
     sample = _sample(targets, n_frames)
-    reduced = lift(d.points, [scaled_view(v, factor) for v in d.sources], d.taxonomy.ids[1:], d.prior, d.lift,
-                   d.seen)[0]
+    reduced = lift(d.points, [scaled_view(v, factor) for v in d.sources], d.taxonomy.ids[1:], d.prior, d.lift, d.seen)[
+        0
+    ]
     rows = []
     for name, labels, scale in (("full", d.labels, 1.0), ("quarter", reduced, factor)):
         m = render_and_score(d, sample, d.poses, labels, f"resolution: {name}", scale)
@@ -228,12 +254,14 @@ def with_geometry(d: SceneData, points: np.ndarray, poses: dict, cameras: dict) 
     camera_of = dict(zip(d.frames.frame_id, d.frames.camera_id))
     sources = [LabelledView(poses[f], cameras[camera_of[f]], view.labels) for f, view in zip(d.source_ids, d.sources)]
     labels = lift(points, sources, d.taxonomy.ids[1:], d.prior, d.lift)[0]
-    return dataclasses.replace(d, points=points, labels=labels, poses=poses, cameras=cameras, sources=sources,
-                               seen=None)
+    return dataclasses.replace(
+        d, points=points, labels=labels, poses=poses, cameras=cameras, sources=sources, seen=None
+    )
 
 
-def geometry_comparison(d: SceneData, other: SceneData, n_per_altitude: int = 10,
-                        names=("reconstruction", "oracle")) -> pd.DataFrame:
+def geometry_comparison(
+    d: SceneData, other: SceneData, n_per_altitude: int = 10, names=("reconstruction", "oracle")
+) -> pd.DataFrame:
     """RGB label transfer of the same target frames with the pipeline's geometry and with ``other``."""
     ids = d.taxonomy.segfly_ids
     targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
@@ -244,13 +272,21 @@ def geometry_comparison(d: SceneData, other: SceneData, n_per_altitude: int = 10
 
         def frame_confusion(row, data=data, progress=progress):
             progress.step()
-            return _render_confusion(data, row, data.poses[row.frame_id], data.labels, data.render["rgb"],
-                                     truth.read_label(data.survey, row.frame_id))
+            return _render_confusion(
+                data,
+                row,
+                data.poses[row.frame_id],
+                data.labels,
+                data.render["rgb"],
+                truth.read_label(data.survey, row.frame_id),
+            )
 
         rows += _per_altitude(sample, frame_confusion, ids, geometry=name)
     table = pd.DataFrame(rows)
     first = table[table.geometry == names[0]].set_index("altitude").accuracy
-    table["accuracy_minus_" + names[1]] = table.altitude.map(first - table[table.geometry == names[1]].set_index("altitude").accuracy)
+    table["accuracy_minus_" + names[1]] = table.altitude.map(
+        first - table[table.geometry == names[1]].set_index("altitude").accuracy
+    )
     return table
 
 
@@ -265,8 +301,14 @@ def class_frequency(d: SceneData) -> pd.DataFrame:
         pseudo += np.bincount(d.taxonomy.to_segfly(read_image(path, True)).ravel(), minlength=256)
     manual_pct = 100 * manual[ids] / max(manual[ids].sum(), 1)
     pseudo_pct = 100 * pseudo[ids] / max(pseudo[ids].sum(), 1)
-    table = pd.DataFrame({"class": [d.taxonomy.name_of(i) for i in ids], "manual_pct": manual_pct,
-                          "pseudo_pct": pseudo_pct, "abs_diff_pct": np.abs(manual_pct - pseudo_pct)})
+    table = pd.DataFrame(
+        {
+            "class": [d.taxonomy.name_of(i) for i in ids],
+            "manual_pct": manual_pct,
+            "pseudo_pct": pseudo_pct,
+            "abs_diff_pct": np.abs(manual_pct - pseudo_pct),
+        }
+    )
     mean = {"class": "mean", "manual_pct": np.nan, "pseudo_pct": np.nan, "abs_diff_pct": table.abs_diff_pct.mean()}
     return pd.concat([table, pd.DataFrame([mean])], ignore_index=True)
 
@@ -284,7 +326,9 @@ def manual_vs_pseudo_panel(d: SceneData, path: Path, n: int = 3) -> None:
     """One row per source frame (up to ``n``, spread over the list): image, manual label, the pseudo
     label rendered into that view, and where they disagree."""
     by_id = d.frames.set_index("frame_id")
-    picks = [d.source_ids[i] for i in np.linspace(0, len(d.source_ids) - 1, min(n, len(d.source_ids))).round().astype(int)]
+    picks = [
+        d.source_ids[i] for i in np.linspace(0, len(d.source_ids) - 1, min(n, len(d.source_ids))).round().astype(int)
+    ]
     rows = []
     for frame_id, (_, _, manual) in zip(d.source_ids, d.sources):
         if frame_id not in picks:
@@ -292,28 +336,50 @@ def manual_vs_pseudo_panel(d: SceneData, path: Path, n: int = 3) -> None:
         row = by_id.loc[frame_id]
         pseudo = read_image(d.rendered_dir / row.modality / f"{row.altitude_m}m" / f"{frame_id}.png", True)
         manual_s, pseudo_s = d.taxonomy.to_segfly(manual), d.taxonomy.to_segfly(pseudo)
-        rows.append([read_image(row.image_path), d.taxonomy.colorize(manual), d.taxonomy.colorize(pseudo),
-                     disagreement(manual_s, pseudo_s)])
+        rows.append(
+            [
+                read_image(row.image_path),
+                d.taxonomy.colorize(manual),
+                d.taxonomy.colorize(pseudo),
+                disagreement(manual_s, pseudo_s),
+            ]
+        )
     if rows:
         write_image(path, panel(rows))
 
 
-def evaluate_scene(d: SceneData, out_dir: str | Path, truth_point_labels: np.ndarray | None = None,
-                   tradeoff_fractions=(1 / 3, 2 / 3, 1.0), tradeoff_frames: int = 20,
-                   oracle: SceneData | None = None, ablation_scales=(1,),
-                   ablation_frames: int | None = None) -> dict[str, pd.DataFrame]:
+def evaluate_scene(
+    d: SceneData,
+    out_dir: str | Path,
+    truth_point_labels: np.ndarray | None = None,
+    tradeoff_fractions=(1 / 3, 2 / 3, 1.0),
+    tradeoff_frames: int = 20,
+    oracle: SceneData | None = None,
+    ablation_scales=(1,),
+    ablation_frames: int | None = None,
+) -> dict[str, pd.DataFrame]:
     """Every table of the scene; ``oracle`` (see :func:`with_geometry`) adds the geometry comparison."""
     out_dir = Path(out_dir)
     scene = d.frames.scene.iloc[0]
-    tables = {"transfer": transfer(d), "thermal_true_poses": thermal_true_poses(d),
-              "ablation": ablation(d, ablation_scales, ablation_frames),
-              "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames),
-              "resolution": resolution(d, tradeoff_frames), "class_frequency": class_frequency(d)}
+    tables = {
+        "transfer": transfer(d),
+        "thermal_true_poses": thermal_true_poses(d),
+        "ablation": ablation(d, ablation_scales, ablation_frames),
+        "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames),
+        "resolution": resolution(d, tradeoff_frames),
+        "class_frequency": class_frequency(d),
+    }
     if oracle is not None:
         tables["geometry_comparison"] = geometry_comparison(d, oracle, max(1, tradeoff_frames // 2))
     if truth_point_labels is not None:
-        tables["lifting"] = pd.DataFrame([{"points": len(d.labels),
-                                           "agreement_with_true_point_labels": float(np.mean(d.labels == truth_point_labels))}])
+        tables["lifting"] = pd.DataFrame(
+            [
+                {
+                    "points": len(d.labels),
+                    "agreement_with_true_point_labels": float(np.mean(d.labels == truth_point_labels)),
+                }
+            ]
+        )
     for name, table in tables.items():
         if not table.empty:
             write_table(out_dir / name, table.assign(scene=scene)[["scene", *table.columns]])

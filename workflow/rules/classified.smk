@@ -14,17 +14,17 @@ rule classified_cloud:
     output:
         cloud="results/{scene}/classified/semantic.ply",
         report="results/{scene}/classified/cloud_source.md",
+    log:
+        "logs/classified_cloud/{scene}.log",
+    wildcard_constraints:
+        scene=CLASSIFIED_SCENES,
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=4000,
     params:
         source=classified_settings,
         taxonomy=config["taxonomy"],
-    wildcard_constraints:
-        scene=CLASSIFIED_SCENES,
-    resources:
-        mem_mb=4000,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/classified_cloud/{scene}.log",
     script:
         "../scripts/classified_cloud.py"
 
@@ -39,18 +39,18 @@ rule classified_labels:
         cameras=geometry("cameras"),
     output:
         directory("results/{scene}/classified/labels"),
-    params:
-        settings=config["render"]["rgb"],
-        taxonomy=config["taxonomy"],
+    log:
+        "logs/classified_labels/{scene}.log",
     wildcard_constraints:
         scene=CLASSIFIED_SCENES,
+    conda:
+        CONDA_ENV
     threads: 2  # frames rendered in parallel (segfly.parallel)
     resources:
         mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, "rgb", input.cloud, threads),
         runtime=30,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/classified_labels/{scene}.log",
+    params:
+        settings=config["render"]["rgb"],
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/classified_labels.py"

@@ -29,8 +29,9 @@ SYNTHETIC_ROOT = "resources/surveys"
 SYNTHETIC_DJI_ROOT = "resources/dji"  # synthetic scenes written as DJI folders (sheet format: dji), truth beside
 
 try:  # the sheet's columns and rows checked, named by column and row
-    SCENES = read_scene_sheet(config["scenes"], workflow.source_path("../schemas/scenes.schema.yaml"), SYNTHETIC_ROOT,
-                              SYNTHETIC_DJI_ROOT)
+    SCENES = read_scene_sheet(
+        config["scenes"], workflow.source_path("../schemas/scenes.schema.yaml"), SYNTHETIC_ROOT, SYNTHETIC_DJI_ROOT
+    )
 except ConfigError as err:
     raise WorkflowError(str(err)) from None
 # Synthetic scenes in survey format (their truth inside the survey); those of format dji are DJI folders to the
@@ -156,7 +157,7 @@ def mvs_mem_mb(frames_path, modality, threads):
     pixels = (frames.width * frames.height)[frames.modality == modality]
     stride = config["reconstruction"]["mvs"].get("fusion_stride", 2)
     per_thread = 60 * (pixels.max() if len(pixels) else 0) / 1e6
-    return int(2000 + threads * per_thread + 75 * pixels.sum() / stride ** 2 / 1e6)
+    return int(2000 + threads * per_thread + 75 * pixels.sum() / stride**2 / 1e6)
 
 
 def render_mem_mb(frames_path, modality, cloud_path, threads=1):
@@ -170,8 +171,12 @@ def render_mem_mb(frames_path, modality, cloud_path, threads=1):
     return int(1000 + 40 * threads * (pixels.max() if len(pixels) else 0) / 1e6 + 3 * cloud_mb)
 
 
-GEOMETRY_FILES = {"points": "points.ply", "visibility": "visibility.npz", "poses": "poses.parquet",
-                  "cameras": "cameras.yaml"}
+GEOMETRY_FILES = {
+    "points": "points.ply",
+    "visibility": "visibility.npz",
+    "poses": "poses.parquet",
+    "cameras": "cameras.yaml",
+}
 
 
 def imported(key, default=None):
@@ -192,13 +197,17 @@ def reference_cloud(wildcards):
 
 def geometry(name):
     """Input function: the geometry stage's ``name`` (points, visibility, poses, cameras) of a scene."""
+
     def path(wildcards):
-        folder = {"oracle": f"results/{wildcards.scene}/oracle",
-                  "import": f"results/{wildcards.scene}/reconstruction/rgb/import"}.get(GEOMETRY)
+        folder = {
+            "oracle": f"results/{wildcards.scene}/oracle",
+            "import": f"results/{wildcards.scene}/reconstruction/rgb/import",
+        }.get(GEOMETRY)
         if folder is None:  # reconstruction: the cloud from the dense stage, poses and cameras from SfM
             stage = "dense" if name in ("points", "visibility") else "sparse"
             folder = f"results/{wildcards.scene}/reconstruction/rgb/{stage}"
         return f"{folder}/{GEOMETRY_FILES[name]}"
+
     return path
 
 
@@ -214,10 +223,12 @@ def geometry_correspondences(wildcards):
 def reconstruction_gate(modality):
     """Input function: the quality gate a scene's {modality} reconstruction must pass before labels are made
     from it (rule reconstruction_gate); none when the geometry is not our reconstruction."""
+
     def path(wildcards):
         if modality == "rgb" and GEOMETRY != "reconstruction":
             return []
         return f"results/{wildcards.scene}/reconstruction/{modality}/gate.yaml"
+
     return path
 
 
@@ -235,12 +246,17 @@ def reconstruction_targets():
     # Real scenes: the RGB reconstruction, and its comparison where a reference cloud is configured.
     real = [s for s in SCENES.index if s not in SYNTHETIC.index]
     targets = expand("results/{scene}/reconstruction/rgb/dense/points.ply", scene=real)
-    targets += expand("results/{scene}/reconstruction/rgb/reference.md", scene=[
-        s for s in real if s in config["reconstruction"]["reference"]])
+    targets += expand(
+        "results/{scene}/reconstruction/rgb/reference.md",
+        scene=[s for s in real if s in config["reconstruction"]["reference"]],
+    )
     for scene in SYNTHETIC.index:
         modalities, _ = scene_layout(scene)
-        targets += expand("results/{scene}/reconstruction/{modality}/evaluation.md", scene=scene,
-                          modality=[m for m in modalities if m in RECON_MODALITIES])
+        targets += expand(
+            "results/{scene}/reconstruction/{modality}/evaluation.md",
+            scene=scene,
+            modality=[m for m in modalities if m in RECON_MODALITIES],
+        )
     return targets
 
 
@@ -252,16 +268,17 @@ def reconstruction_tables():
 # ---- RGB-thermal registration
 def registers(scene):
     """A thermal scene is registered when its thermal frames are reconstructed."""
-    return (config["registration"]["enabled"] and "thermal" in RECON_MODALITIES
-            and "thermal" in scene_layout(scene)[0])
+    return config["registration"]["enabled"] and "thermal" in RECON_MODALITIES and "thermal" in scene_layout(scene)[0]
 
 
 def view_geometry(name):
     """Input function: the poses or cameras a {modality} render uses; thermal ones registered."""
+
     def path(wildcards):
         if wildcards.modality == "thermal" and registers(wildcards.scene):
             return f"results/{wildcards.scene}/registration/{GEOMETRY_FILES[name]}"
         return geometry(name)(wildcards)
+
     return path
 
 
@@ -315,19 +332,26 @@ def scene_layout(scene):
 
 # Classified point clouds as a label source (workflow/rules/classified.smk, segfly.classified).
 SEMANTIC = config["semantic"]
-CLASSIFIED = [s for s in SEMANTIC["clouds"] if s in SCENES.index]   # scenes with a classified cloud
+CLASSIFIED = [s for s in SEMANTIC["clouds"] if s in SCENES.index]  # scenes with a classified cloud
 CLASSIFIED_SCENES = one_of(CLASSIFIED)  # wildcard constraint of their rules
-CLOUD_LABELLED = CLASSIFIED if SEMANTIC["source"] == "cloud" else []   # their semantic cloud: the classified one
-CLOUD_MANUAL = [s for s in CLASSIFIED if SEMANTIC["clouds"][s].get("manual_labels")]   # its renders: manual labels
+CLOUD_LABELLED = CLASSIFIED if SEMANTIC["source"] == "cloud" else []  # their semantic cloud: the classified one
+CLOUD_MANUAL = [s for s in CLASSIFIED if SEMANTIC["clouds"][s].get("manual_labels")]  # its renders: manual labels
 
 
 def _check_classified():
-    problems = [f"semantic.clouds.{s}: manual_labels is for lifting, but semantic.source is cloud (no lifting)"
-                for s in CLOUD_MANUAL if s in CLOUD_LABELLED]
-    problems += [f"semantic.clouds.{s}: manual_labels needs a real scene (a synthetic one's come from its truth)"
-                 for s in CLOUD_MANUAL if s in SYNTHETIC.index]
-    problems += [f"semantic.clouds.{s}: no scene {s} in {config['scenes']}" for s in SEMANTIC["clouds"]
-                 if s not in SCENES.index]
+    problems = [
+        f"semantic.clouds.{s}: manual_labels is for lifting, but semantic.source is cloud (no lifting)"
+        for s in CLOUD_MANUAL
+        if s in CLOUD_LABELLED
+    ]
+    problems += [
+        f"semantic.clouds.{s}: manual_labels needs a real scene (a synthetic one's come from its truth)"
+        for s in CLOUD_MANUAL
+        if s in SYNTHETIC.index
+    ]
+    problems += [
+        f"semantic.clouds.{s}: no scene {s} in {config['scenes']}" for s in SEMANTIC["clouds"] if s not in SCENES.index
+    ]
     if problems:
         raise WorkflowError("; ".join(problems))
 
@@ -428,18 +452,24 @@ def preview_labels(wildcards):
 
 def evaluation_targets():
     """Against truth: a synthetic scene's full evaluation; a real scene's held-out manual labels."""
-    return (expand("results/{scene}/evaluation", scene=SYNTHETIC.index)
-            + expand("results/{scene}/held_out", scene=REAL.index)
-            + (["results/evaluation/held_out.parquet"] if len(REAL) else [])
-            + (["results/evaluation/transfer.md"] if len(SYNTHETIC) else []))
+    return (
+        expand("results/{scene}/evaluation", scene=SYNTHETIC.index)
+        + expand("results/{scene}/held_out", scene=REAL.index)
+        + (["results/evaluation/held_out.parquet"] if len(REAL) else [])
+        + (["results/evaluation/transfer.md"] if len(SYNTHETIC) else [])
+    )
 
 
 def scene_products(wildcards):
     """A real scene's layout-dependent products (its manifest is a checkpoint): labels, RGB_aligned and export
     per modality and altitude, the held-out scores; gathered by scene_summary, so only that job waits for it."""
     scene = wildcards.scene
-    return {"rendered": rendered_targets(wildcards), "aligned": rgb_aligned_targets(scene),
-            "exports": export_dirs([scene]), "held_out": f"results/{scene}/held_out"}
+    return {
+        "rendered": rendered_targets(wildcards),
+        "aligned": rgb_aligned_targets(scene),
+        "exports": export_dirs([scene]),
+        "held_out": f"results/{scene}/held_out",
+    }
 
 
 def core_targets():
@@ -459,7 +489,8 @@ def selfcheck_targets():
     if not SELFCHECK_SCENES:
         return []
     return expand("results/{scene}/selfcheck/selfcheck.parquet", scene=SELFCHECK_SCENES) + [
-        "results/evaluation/selfcheck.parquet"]
+        "results/evaluation/selfcheck.parquet"
+    ]
 
 
 # ---- the dataset export
@@ -470,22 +501,36 @@ def export_inputs(wildcards):
     """Rendered labels (and, for registered thermal scenes, RGB_aligned) of one scene and modality."""
     modality = EXPORT_DIRS[wildcards.mdir]
     _, altitudes = scene_layout(wildcards.scene)
-    inputs = {"rendered": expand("results/{scene}/labels/{modality}/{alt}m", scene=wildcards.scene,
-                                 modality=modality, alt=altitudes)}
+    inputs = {
+        "rendered": expand(
+            "results/{scene}/labels/{modality}/{alt}m", scene=wildcards.scene, modality=modality, alt=altitudes
+        )
+    }
     if modality == "thermal" and registers(wildcards.scene):
-        inputs["aligned"] = expand("results/{scene}/registration/rgb_aligned/{alt}m", scene=wildcards.scene,
-                                   alt=altitudes)
+        inputs["aligned"] = expand(
+            "results/{scene}/registration/rgb_aligned/{alt}m", scene=wildcards.scene, alt=altitudes
+        )
     # The gates of the geometry the labels came from: the export marks frames of a poor one (accept_poor).
-    inputs["gates"] = [g for g in (reconstruction_gate("rgb")(wildcards), modality == "thermal"
-                                   and registers(wildcards.scene) and reconstruction_gate("thermal")(wildcards)) if g]
+    inputs["gates"] = [
+        g
+        for g in (
+            reconstruction_gate("rgb")(wildcards),
+            modality == "thermal" and registers(wildcards.scene) and reconstruction_gate("thermal")(wildcards),
+        )
+        if g
+    ]
     return inputs
 
 
 def export_dirs(scenes=None):
     """results/dataset/<RGB|thermal>/<scene> of every modality each scene (default: all) has; for a real
     scene only inside an input function (its layout comes from its manifest)."""
-    return [f"results/dataset/{mdir}/{scene}" for scene in (CORE.index if scenes is None else scenes)
-            for mdir, modality in EXPORT_DIRS.items() if modality in scene_layout(scene)[0]]
+    return [
+        f"results/dataset/{mdir}/{scene}"
+        for scene in (CORE.index if scenes is None else scenes)
+        for mdir, modality in EXPORT_DIRS.items()
+        if modality in scene_layout(scene)[0]
+    ]
 
 
 def export_tables():
@@ -512,14 +557,18 @@ FIREFLY_DATASET = {"statistics": "results/dataset/statistics", "metadata": DATAS
 def firefly_dataset(wildcards, input):
     """The exported dataset's folder, which the stages train on: the one holding its statistics."""
     return os.path.dirname(input.statistics)
+
+
 # A GPU for full runs (the SLURM profile names the partition); smoke and cpu runs are CPU-only.
 def firefly_on_cpu(wildcards):
     return wildcards.run == "smoke" or wildcards.run.startswith("cpu")
 
 
-FIREFLY_RESOURCES = {"gpu": lambda wc: 0 if firefly_on_cpu(wc) else 1,
-                     "mem_mb": lambda wc: 4000 if firefly_on_cpu(wc) else 64000,
-                     "runtime": lambda wc: 30 if firefly_on_cpu(wc) else 1440}
+FIREFLY_RESOURCES = {
+    "gpu": lambda wc: 0 if firefly_on_cpu(wc) else 1,
+    "mem_mb": lambda wc: 4000 if firefly_on_cpu(wc) else 64000,
+    "runtime": lambda wc: 30 if firefly_on_cpu(wc) else 1440,
+}
 # cpu runs: one thread a job, so that `-j2` trains two stages (or seeds) at once on two cores
 FIREFLY_THREADS = lambda wc: 1 if wc.run.startswith("cpu") else 4
 FIREFLY_CPU_SEEDS = config["firefly"].get("cpu", {}).get("seeds", [0, 1])

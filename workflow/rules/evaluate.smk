@@ -18,8 +18,22 @@ rule evaluate_scene:
         rendered=rendered_targets,
         survey=survey_folder,
     output:
-        report(directory("results/{scene}/evaluation"), patterns=["{name}.html", "{name}.jpg"],
-               caption="../report/evaluation.rst", category="Evaluation", subcategory="{scene}"),
+        report(
+            directory("results/{scene}/evaluation"),
+            patterns=["{name}.html", "{name}.jpg"],
+            caption="../report/evaluation.rst",
+            category="Evaluation",
+            subcategory="{scene}",
+        ),
+    log:
+        "logs/evaluate/{scene}.log",
+    benchmark:
+        "benchmarks/evaluate/{scene}.tsv"
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=6000,
+        runtime=30,
     params:
         labels_dir=labels_dir,
         labels_root=rendered_root,
@@ -32,15 +46,6 @@ rule evaluate_scene:
         ablation_scales=config["evaluation"]["ablation_scales"],
         ablation_frames=config["evaluation"]["ablation_frames"],
         taxonomy=config["taxonomy"],
-    resources:
-        mem_mb=6000,
-        runtime=30,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/evaluate/{scene}.log",
-    benchmark:
-        "benchmarks/evaluate/{scene}.tsv"
     script:
         "../scripts/evaluate_scene.py"
 
@@ -48,13 +53,13 @@ rule evaluate_scene:
 use rule evaluate_scene as rendering_ablation_scene with:
     output:
         directory("results/{scene}/ablation"),
-    params:
-        ablation_scales=config["evaluation"]["ablation_target_scales"],
-        ablation_only=True,
     log:
         "logs/ablation/{scene}.log",
     benchmark:
         "benchmarks/ablation/{scene}.tsv"
+    params:
+        ablation_scales=config["evaluation"]["ablation_target_scales"],
+        ablation_only=True,
 
 
 rule rendering_ablation:
@@ -74,9 +79,9 @@ rule evaluation_summary:
         "results/evaluation/transfer.md",
         "results/evaluation/transfer.parquet",
         html=report("results/evaluation/summary.html", caption="../report/summary.rst", category="Evaluation"),
-    conda:
-        CONDA_ENV
     log:
         "logs/evaluation_summary.log",
+    conda:
+        CONDA_ENV
     script:
         "../scripts/evaluation_summary.py"

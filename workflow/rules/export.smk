@@ -1,6 +1,7 @@
 # The dataset in SegFly's published layout (results/dataset/), its manifests and statistics.
 # Per scene and modality, so a label edit re-exports that scene only; the dataset-wide tables follow.
 
+
 rule export_frames:
     """Images, SegFly labels (manual where given) and RGB_aligned of one scene and modality."""
     input:
@@ -11,20 +12,20 @@ rule export_frames:
     output:
         folder=directory("results/dataset/{mdir}/{scene}"),
         table="results/{scene}/export/{mdir}.parquet",
-    params:
-        modality=lambda wc: EXPORT_DIRS[wc.mdir],
-        labels_dir=labels_dir,
-        taxonomy=config["taxonomy"],
-    threads: 2  # frames exported in parallel (segfly.parallel): one frame's label and RGB_aligned per worker
-    resources:
-        mem_mb=lambda wc, threads: 1500 + 500 * threads,
-        runtime=30,
-    conda:
-        CONDA_ENV
     log:
         "logs/export/{scene}_{mdir}.log",
     benchmark:
         "benchmarks/export/{scene}_{mdir}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2  # frames exported in parallel (segfly.parallel): one frame's label and RGB_aligned per worker
+    resources:
+        mem_mb=lambda wc, threads: 1500 + 500 * threads,
+        runtime=30,
+    params:
+        modality=lambda wc: EXPORT_DIRS[wc.mdir],
+        labels_dir=labels_dir,
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/export_frames.py"
 
@@ -35,12 +36,12 @@ rule export_cloud:
         semantic_cloud,
     output:
         "results/dataset/pointclouds/{scene}.ply",
-    params:
-        taxonomy=config["taxonomy"],
-    conda:
-        CONDA_ENV
     log:
         "logs/export/{scene}_cloud.log",
+    conda:
+        CONDA_ENV
+    params:
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/export_cloud.py"
 
@@ -53,20 +54,24 @@ rule dataset_statistics:
         exports=lambda wc: export_dirs(),
         tables=lambda wc: export_tables(),
     output:
-        statistics=report(directory("results/dataset/statistics"), patterns=["{name}.html", "{name}.png"],
-                          caption="../report/statistics.rst", category="Dataset"),
+        statistics=report(
+            directory("results/dataset/statistics"),
+            patterns=["{name}.html", "{name}.png"],
+            caption="../report/statistics.rst",
+            category="Dataset",
+        ),
         metadata=DATASET_METADATA,
         card="results/dataset/README.md",
-    params:
-        taxonomy=config["taxonomy"],
-    resources:
-        mem_mb=2000,
-        runtime=30,
-    conda:
-        CONDA_ENV
     log:
         "logs/export/statistics.log",
     benchmark:
         "benchmarks/export/statistics.tsv"
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/dataset_statistics.py"

@@ -13,22 +13,22 @@ rule pretrain_firefly_encoder:
         **FIREFLY_DATASET,
     output:
         directory(FIREFLY_CPU_ENCODER),
-    params:
-        stage="pretrain",
-        dataset=firefly_dataset,
-        settings={"section": config["firefly"], "run": "cpu"},
-        taxonomy=config["taxonomy"],
+    log:
+        "logs/firefly/cpu/encoder.log",
+    benchmark:
+        "benchmarks/firefly/cpu/encoder.tsv"
+    conda:
+        FIREFLY_ENV
     threads: 2
     resources:
         gpu=0,
         mem_mb=4000,
         runtime=60,
-    conda:
-        FIREFLY_ENV
-    log:
-        "logs/firefly/cpu/encoder.log",
-    benchmark:
-        "benchmarks/firefly/cpu/encoder.tsv"
+    params:
+        stage="pretrain",
+        dataset=firefly_dataset,
+        settings={"section": config["firefly"], "run": "cpu"},
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/firefly.py"
 
@@ -40,20 +40,20 @@ rule train_firefly_rgb:
         encoder=firefly_encoder,
     output:
         directory("results/firefly/{run}/rgb_{labels}"),
+    log:
+        "logs/firefly/{run}/rgb_{labels}.log",
+    benchmark:
+        "benchmarks/firefly/{run}/rgb_{labels}.tsv"
+    conda:
+        FIREFLY_ENV
+    threads: FIREFLY_THREADS
+    resources:
+        **FIREFLY_RESOURCES,
     params:
         stage="rgb",
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: FIREFLY_THREADS
-    resources:
-        **FIREFLY_RESOURCES,
-    conda:
-        FIREFLY_ENV
-    log:
-        "logs/firefly/{run}/rgb_{labels}.log",
-    benchmark:
-        "benchmarks/firefly/{run}/rgb_{labels}.tsv"
     script:
         "../scripts/firefly.py"
 
@@ -65,20 +65,20 @@ rule adapt_firefly_rgbt:
         previous="results/firefly/{run}/rgb_pseudo",
     output:
         directory("results/firefly/{run}/adapt"),
+    log:
+        "logs/firefly/{run}/adapt.log",
+    benchmark:
+        "benchmarks/firefly/{run}/adapt.tsv"
+    conda:
+        FIREFLY_ENV
+    threads: FIREFLY_THREADS
+    resources:
+        **FIREFLY_RESOURCES,
     params:
         stage="adapt",
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: FIREFLY_THREADS
-    resources:
-        **FIREFLY_RESOURCES,
-    conda:
-        FIREFLY_ENV
-    log:
-        "logs/firefly/{run}/adapt.log",
-    benchmark:
-        "benchmarks/firefly/{run}/adapt.tsv"
     script:
         "../scripts/firefly.py"
 
@@ -90,20 +90,20 @@ rule finetune_firefly_thermal:
         previous=firefly_thermal_start,
     output:
         directory("results/firefly/{run}/thermal_{regime}"),
+    log:
+        "logs/firefly/{run}/thermal_{regime}.log",
+    benchmark:
+        "benchmarks/firefly/{run}/thermal_{regime}.tsv"
+    conda:
+        FIREFLY_ENV
+    threads: FIREFLY_THREADS
+    resources:
+        **FIREFLY_RESOURCES,
     params:
         stage=firefly_thermal_stage,
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: FIREFLY_THREADS
-    resources:
-        **FIREFLY_RESOURCES,
-    conda:
-        FIREFLY_ENV
-    log:
-        "logs/firefly/{run}/thermal_{regime}.log",
-    benchmark:
-        "benchmarks/firefly/{run}/thermal_{regime}.tsv"
     script:
         "../scripts/firefly.py"
 
@@ -116,18 +116,18 @@ rule evaluate_firefly:
         thermal=firefly_thermal_models,
     output:
         report(directory("results/firefly/{run}/evaluation"), patterns=["{name}.md"], category="Firefly"),
+    log:
+        "logs/firefly/{run}/evaluation.log",
+    conda:
+        FIREFLY_ENV
+    threads: FIREFLY_THREADS
+    resources:
+        **FIREFLY_RESOURCES,
     params:
         stage="evaluate",
         dataset=firefly_dataset,
         settings=firefly_settings,
         taxonomy=config["taxonomy"],
-    threads: FIREFLY_THREADS
-    resources:
-        **FIREFLY_RESOURCES,
-    conda:
-        FIREFLY_ENV
-    log:
-        "logs/firefly/{run}/evaluation.log",
     script:
         "../scripts/firefly.py"
 
@@ -144,12 +144,12 @@ rule firefly_cpu_tables:
         expand("results/firefly/cpu-seed{seed}/evaluation", seed=FIREFLY_CPU_SEEDS),
     output:
         report("results/firefly/cpu/tables.md", category="Firefly"),
-    params:
-        seeds=FIREFLY_CPU_SEEDS,
-    conda:
-        FIREFLY_ENV
     log:
         "logs/firefly/cpu/tables.log",
+    conda:
+        FIREFLY_ENV
+    params:
+        seeds=FIREFLY_CPU_SEEDS,
     script:
         "../scripts/firefly_seeds.py"
 

@@ -7,6 +7,16 @@ checkpoint ingest:
         unpack(survey_inputs),
     output:
         "results/{scene}/frames.parquet",
+    log:
+        "logs/ingest/{scene}.log",
+    benchmark:
+        "benchmarks/ingest/{scene}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 4
+    resources:
+        mem_mb=1000,
+        runtime=30,
     params:
         survey=survey_dir,
         taxonomy=config["taxonomy"],
@@ -14,16 +24,6 @@ checkpoint ingest:
         season=sheet_column("season"),
         environment=sheet_column("environment"),
         decode_images=config["ingest"]["decode_images"],
-    threads: 4
-    resources:
-        mem_mb=1000,
-        runtime=30,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/ingest/{scene}.log",
-    benchmark:
-        "benchmarks/ingest/{scene}.tsv"
     script:
         "../scripts/ingest.py"
 
@@ -34,10 +34,10 @@ rule manifest:
     output:
         frames="results/frames.parquet",
         summary="results/frames_summary.md",
-    conda:
-        CONDA_ENV
     log:
         "logs/manifest.log",
+    conda:
+        CONDA_ENV
     script:
         "../scripts/manifest.py"
 
@@ -48,16 +48,16 @@ rule ingest_dji:
         dji_folder,
     output:
         directory(f"{SYNTHETIC_ROOT}/{{scene}}"),
-    wildcard_constraints:
-        scene=DJI_SCENES,
-    resources:
-        mem_mb=1000,
-        runtime=30,
-    conda:
-        CONDA_ENV
     log:
         "logs/ingest_dji/{scene}.log",
     benchmark:
         "benchmarks/ingest_dji/{scene}.tsv"
+    wildcard_constraints:
+        scene=DJI_SCENES,
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=1000,
+        runtime=30,
     script:
         "../scripts/ingest_dji.py"

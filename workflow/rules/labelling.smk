@@ -13,15 +13,15 @@ rule labelling_pack:
         listing="results/{scene}/sources/annotation_list.parquet",
     output:
         directory("results/{scene}/sources/to_label"),
-    params:
-        labels_dir=given_labels_param,
-        taxonomy=config["taxonomy"],
+    log:
+        "logs/labelling_pack/{scene}.log",
     wildcard_constraints:
         scene=REAL_SCENES,
     conda:
         CONDA_ENV
-    log:
-        "logs/labelling_pack/{scene}.log",
+    params:
+        labels_dir=given_labels_param,
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/labelling_pack.py"
 
@@ -37,19 +37,19 @@ rule accept_labels:
         labels=given_labels,
     output:
         directory("results/{scene}/manual"),
+    log:
+        "logs/accept_labels/{scene}.log",
+    wildcard_constraints:
+        scene=REAL_SCENES,
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=2000,
     params:
         labels_dir=given_labels_param,
         listing_csv="results/{scene}/sources/annotation_list.csv",
         taxonomy=config["taxonomy"],
         lifted=lambda wc: wc.scene not in CLOUD_LABELLED,
-    wildcard_constraints:
-        scene=REAL_SCENES,
-    resources:
-        mem_mb=2000,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/accept_labels/{scene}.log",
     script:
         "../scripts/accept_labels.py"
 
@@ -61,17 +61,17 @@ rule evaluate_held_out:
         rendered=rendered_targets,
     output:
         directory("results/{scene}/held_out"),
+    log:
+        "logs/evaluate_held_out/{scene}.log",
+    wildcard_constraints:
+        scene=REAL_SCENES,
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=2000,
     params:
         rendered_dir="results/{scene}/labels",
         taxonomy=config["taxonomy"],
-    wildcard_constraints:
-        scene=REAL_SCENES,
-    resources:
-        mem_mb=2000,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/evaluate_held_out/{scene}.log",
     script:
         "../scripts/evaluate_held_out.py"
 
@@ -83,10 +83,10 @@ rule held_out_summary:
     output:
         "results/evaluation/held_out.parquet",
         "results/evaluation/held_out.md",
-    conda:
-        CONDA_ENV
     log:
         "logs/held_out_summary.log",
+    conda:
+        CONDA_ENV
     script:
         "../scripts/held_out_summary.py"
 
@@ -101,11 +101,11 @@ rule scene_summary:
     output:
         "results/{scene}/summary.md",
         "results/{scene}/summary.parquet",
+    log:
+        "logs/scene_summary/{scene}.log",
     wildcard_constraints:
         scene=REAL_SCENES,
     conda:
         CONDA_ENV
-    log:
-        "logs/scene_summary/{scene}.log",
     script:
         "../scripts/scene_summary.py"

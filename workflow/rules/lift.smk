@@ -18,21 +18,21 @@ rule lift_labels:
     output:
         cloud="results/{scene}/semantic/semantic.ply",
         stats="results/{scene}/semantic/lift_stats.md",
+    log:
+        "logs/lift/{scene}.log",
+    benchmark:
+        "benchmarks/lift/{scene}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2
+    resources:
+        mem_mb=6000,
+        runtime=30,
     params:
         labels_dir=labels_dir,
         settings=LIFT_SETTINGS,
         prior=config["lift"]["class_prior"],
         correspondences=geometry_correspondences,
         taxonomy=config["taxonomy"],
-    threads: 2
-    resources:
-        mem_mb=6000,
-        runtime=30,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/lift/{scene}.log",
-    benchmark:
-        "benchmarks/lift/{scene}.tsv"
     script:
         "../scripts/lift_labels.py"

@@ -14,19 +14,19 @@ rule geometry_oracle:
         poses="results/{scene}/oracle/poses.parquet",
         cameras="results/{scene}/oracle/cameras.yaml",
         truth_labels="results/{scene}/oracle/truth_labels.npy",
-    params:
-        **config["geometry"]["oracle"],
-    wildcard_constraints:
-        scene=SYNTHETIC_SCENES,
-    resources:
-        mem_mb=6000,
-        runtime=20,
-    conda:
-        CONDA_ENV
     log:
         "logs/geometry_oracle/{scene}.log",
     benchmark:
         "benchmarks/geometry_oracle/{scene}.tsv"
+    wildcard_constraints:
+        scene=SYNTHETIC_SCENES,
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=6000,
+        runtime=20,
+    params:
+        **config["geometry"]["oracle"],
     script:
         "../scripts/geometry_oracle.py"
 
@@ -40,13 +40,13 @@ rule point_truth:
         oracle_labels="results/{scene}/oracle/truth_labels.npy",
     output:
         "results/{scene}/semantic/truth_labels.npy",
-    params:
-        max_distance_m=2 * config["geometry"]["oracle"]["voxel_m"],
+    log:
+        "logs/point_truth/{scene}.log",
     wildcard_constraints:
         scene=SYNTHETIC_SCENES,
     conda:
         CONDA_ENV
-    log:
-        "logs/point_truth/{scene}.log",
+    params:
+        max_distance_m=2 * config["geometry"]["oracle"]["voxel_m"],
     script:
         "../scripts/point_truth.py"

@@ -6,15 +6,20 @@ rule previews:
         unpack(preview_labels),
         frames="results/{scene}/frames.parquet",
     output:
-        report(directory("results/{scene}/previews"), patterns=["{name}.png", "{name}.jpg"],
-               caption="../report/previews.rst", category="Scenes", subcategory="{scene}"),
+        report(
+            directory("results/{scene}/previews"),
+            patterns=["{name}.png", "{name}.jpg"],
+            caption="../report/previews.rst",
+            category="Scenes",
+            subcategory="{scene}",
+        ),
+    log:
+        "logs/previews/{scene}.log",
+    conda:
+        CONDA_ENV
     params:
         labels_dir=lambda wc: given_labels_dir(wc.scene) if preview_labels(wc) else "",
         taxonomy=config["taxonomy"],
         frames_per_altitude=config["previews"]["frames_per_altitude"],
-    conda:
-        CONDA_ENV
-    log:
-        "logs/previews/{scene}.log",
     script:
         "../scripts/previews.py"

@@ -15,19 +15,19 @@ rule sfm:
         cameras="results/{scene}/reconstruction/{modality}/sparse/cameras.yaml",
         report="results/{scene}/reconstruction/{modality}/sparse/report.md",
         summary="results/{scene}/reconstruction/{modality}/sparse/summary.yaml",
-    params:
-        settings=lookup(dpath="reconstruction/sfm/{modality}", within=config),
-        work="results/{scene}/reconstruction/{modality}/work/sfm",
-    threads: 8
-    resources:
-        mem_mb=lambda wc, input: 1500 + 6 * modality_frames(input.frames, wc.modality),
-        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 20,
-    conda:
-        CONDA_ENV
     log:
         "logs/sfm/{scene}/{modality}.log",
     benchmark:
         "benchmarks/sfm/{scene}/{modality}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 8
+    resources:
+        mem_mb=lambda wc, input: 1500 + 6 * modality_frames(input.frames, wc.modality),
+        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 20,
+    params:
+        settings=lookup(dpath="reconstruction/sfm/{modality}", within=config),
+        work="results/{scene}/reconstruction/{modality}/work/sfm",
     script:
         "../scripts/sfm.py"
 
@@ -42,20 +42,20 @@ rule mvs:
         points="results/{scene}/reconstruction/{modality}/dense/points.ply",
         visibility="results/{scene}/reconstruction/{modality}/dense/visibility.npz",
         report="results/{scene}/reconstruction/{modality}/dense/report.md",
-    params:
-        method=config["reconstruction"]["dense"],
-        settings=config["reconstruction"]["mvs"],
-        work="results/{scene}/reconstruction/{modality}/work",
-    threads: 8
-    resources:
-        mem_mb=lambda wc, input, threads: mvs_mem_mb(input.frames, wc.modality, threads),
-        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
-    conda:
-        CONDA_ENV
     log:
         "logs/mvs/{scene}/{modality}.log",
     benchmark:
         "benchmarks/mvs/{scene}/{modality}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 8
+    resources:
+        mem_mb=lambda wc, input, threads: mvs_mem_mb(input.frames, wc.modality, threads),
+        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
+    params:
+        method=config["reconstruction"]["dense"],
+        settings=config["reconstruction"]["mvs"],
+        work="results/{scene}/reconstruction/{modality}/work",
     script:
         "../scripts/mvs.py"
 
@@ -73,17 +73,17 @@ rule import_reconstruction:
         visibility="results/{scene}/reconstruction/rgb/import/visibility.npz",
         poses="results/{scene}/reconstruction/rgb/import/poses.parquet",
         cameras="results/{scene}/reconstruction/rgb/import/cameras.yaml",
+    log:
+        "logs/import/{scene}.log",
+    conda:
+        CONDA_ENV
+    threads: 8
+    resources:
+        mem_mb=8000,
     params:
         voxel_m=imported("voxel_m", default=0.1),
         mvs=config["reconstruction"]["mvs"],
         work="results/{scene}/reconstruction/rgb/import_work",
-    threads: 8
-    resources:
-        mem_mb=8000,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/import/{scene}.log",
     script:
         "../scripts/import_reconstruction.py"
 
@@ -102,14 +102,14 @@ rule evaluate_reconstruction:
     output:
         "results/{scene}/reconstruction/{modality}/evaluation.md",
         "results/{scene}/reconstruction/{modality}/evaluation.parquet",
-    wildcard_constraints:
-        scene=SYNTHETIC_SCENES,
-    resources:
-        mem_mb=6000,
-    conda:
-        CONDA_ENV
     log:
         "logs/evaluate_reconstruction/{scene}/{modality}.log",
+    wildcard_constraints:
+        scene=SYNTHETIC_SCENES,
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=6000,
     script:
         "../scripts/evaluate_reconstruction.py"
 
@@ -125,12 +125,12 @@ rule compare_reference:
     output:
         "results/{scene}/reconstruction/rgb/reference.md",
         "results/{scene}/reconstruction/rgb/reference.parquet",
-    resources:
-        mem_mb=6000,
-    conda:
-        CONDA_ENV
     log:
         "logs/compare_reference/{scene}.log",
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=6000,
     script:
         "../scripts/compare_reference.py"
 
@@ -145,14 +145,14 @@ rule reconstruction_gate:
         points="results/{scene}/reconstruction/{modality}/dense/points.ply",
     output:
         "results/{scene}/reconstruction/{modality}/gate.yaml",
+    log:
+        "logs/reconstruction_gate/{scene}/{modality}.log",
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=2000,
     params:
         settings=config["reconstruction"]["gates"],
         accept_poor=config["reconstruction"]["accept_poor"],
-    resources:
-        mem_mb=2000,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/reconstruction_gate/{scene}/{modality}.log",
     script:
         "../scripts/reconstruction_gate.py"

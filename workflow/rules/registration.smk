@@ -20,18 +20,18 @@ rule register_thermal:
         poses="results/{scene}/registration/poses.parquet",
         cameras="results/{scene}/registration/cameras.yaml",
         report="results/{scene}/registration/report.md",
-    params:
-        settings=config["registration"]["icp"],
-    threads: 2
-    resources:
-        mem_mb=8000,
-        runtime=30,
-    conda:
-        CONDA_ENV
     log:
         "logs/register/{scene}.log",
     benchmark:
         "benchmarks/register/{scene}.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=30,
+    params:
+        settings=config["registration"]["icp"],
     script:
         "../scripts/register_thermal.py"
 
@@ -47,18 +47,18 @@ rule rgb_aligned:
         survey=survey_folder,
     output:
         directory("results/{scene}/registration/rgb_aligned/{alt}m"),
-    params:
-        warp=config["registration"]["warp"],
-    threads: 2  # frames aligned in parallel (segfly.parallel): one RGB frame and its maps per worker
-    resources:
-        mem_mb=lambda wc, threads: 3000 + 1000 * threads,
-        runtime=30,
-    conda:
-        CONDA_ENV
     log:
         "logs/rgb_aligned/{scene}/{alt}m.log",
     benchmark:
         "benchmarks/rgb_aligned/{scene}/{alt}m.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2  # frames aligned in parallel (segfly.parallel): one RGB frame and its maps per worker
+    resources:
+        mem_mb=lambda wc, threads: 3000 + 1000 * threads,
+        runtime=30,
+    params:
+        warp=config["registration"]["warp"],
     script:
         "../scripts/rgb_aligned.py"
 
@@ -74,23 +74,28 @@ rule evaluate_registration:
         cameras="results/{scene}/registration/cameras.yaml",
         survey=survey_folder,
     output:
-        report(directory("results/{scene}/registration/evaluation"), patterns=["checks/{name}.png"],
-               caption="../report/registration.rst", category="Registration", subcategory="{scene}"),
-    params:
-        frames_per_altitude=config["registration"]["evaluation_frames"],
-        check_frames=config["registration"]["check_frames"],
-        taxonomy=config["taxonomy"],
-    wildcard_constraints:
-        scene=SYNTHETIC_SCENES,
-    resources:
-        mem_mb=4000,
-        runtime=30,
-    conda:
-        CONDA_ENV
+        report(
+            directory("results/{scene}/registration/evaluation"),
+            patterns=["checks/{name}.png"],
+            caption="../report/registration.rst",
+            category="Registration",
+            subcategory="{scene}",
+        ),
     log:
         "logs/evaluate_registration/{scene}.log",
     benchmark:
         "benchmarks/evaluate_registration/{scene}.tsv"
+    wildcard_constraints:
+        scene=SYNTHETIC_SCENES,
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    params:
+        frames_per_altitude=config["registration"]["evaluation_frames"],
+        check_frames=config["registration"]["check_frames"],
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/evaluate_registration.py"
 
@@ -106,22 +111,22 @@ rule warp_sweep_case:
     """One lens and tilt: a small synthetic RGB-T survey generated in a temporary folder, both warps scored."""
     output:
         "results/evaluation/warp_sweep/{case}.parquet",
+    log:
+        "logs/warp_sweep/{case}.log",
+    benchmark:
+        "benchmarks/warp_sweep/{case}.tsv"
+    wildcard_constraints:
+        case="|".join(map(re.escape, WARP_SWEEP_CASES)),
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=3000,
+        runtime=20,
     params:
         case=lambda wc: WARP_SWEEP_CASES[wc.case],
         settings=config["registration"]["warp_sweep"],
         synthetic=config["synthetic"],
         taxonomy=config["taxonomy"],
-    wildcard_constraints:
-        case="|".join(map(re.escape, WARP_SWEEP_CASES)),
-    resources:
-        mem_mb=3000,
-        runtime=20,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/warp_sweep/{case}.log",
-    benchmark:
-        "benchmarks/warp_sweep/{case}.tsv"
     script:
         "../scripts/warp_sweep_case.py"
 
@@ -133,9 +138,9 @@ rule warp_sweep:
     output:
         table="results/evaluation/warp_sweep.parquet",
         markdown="results/evaluation/warp_sweep.md",
-    conda:
-        CONDA_ENV
     log:
         "logs/warp_sweep.log",
+    conda:
+        CONDA_ENV
     script:
         "../scripts/warp_sweep.py"

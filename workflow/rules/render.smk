@@ -19,18 +19,18 @@ rule render_labels:
         confidence=CONFIDENCE_TABLE,
     output:
         directory("results/{scene}/labels/{modality}/{alt}m"),
-    params:
-        settings=lookup(dpath="render/{modality}", within=config),
-        taxonomy=config["taxonomy"],
-    threads: 2  # frames rendered in parallel (segfly.parallel)
-    resources:
-        mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, wc.modality, input.cloud, threads),
-        runtime=30,
-    conda:
-        CONDA_ENV
     log:
         "logs/render/{scene}/{modality}_{alt}m.log",
     benchmark:
         "benchmarks/render/{scene}/{modality}_{alt}m.tsv"
+    conda:
+        CONDA_ENV
+    threads: 2  # frames rendered in parallel (segfly.parallel)
+    resources:
+        mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, wc.modality, input.cloud, threads),
+        runtime=30,
+    params:
+        settings=lookup(dpath="render/{modality}", within=config),
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/render_labels.py"

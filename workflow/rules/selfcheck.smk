@@ -1,6 +1,7 @@
 # Leave-one-source-out self-check (segfly.selfcheck): every lifted scene's label accuracy estimated from its
 # manual labels alone, with an interval over the held-out sources; real scenes too (no truth needed).
 
+
 rule selfcheck:
     """Lift all sources but one (exactly: its votes subtracted), render into it as the render rule does, score
     against its manual label; per scene the pooled accuracy / FWmIoU with a bootstrap interval over frames."""
@@ -18,8 +19,23 @@ rule selfcheck:
         summary_md="results/{scene}/selfcheck/selfcheck.md",
         frames="results/{scene}/selfcheck/frames.parquet",
         frames_md="results/{scene}/selfcheck/frames.md",
-        html=report("results/{scene}/selfcheck/selfcheck.html", caption="../report/selfcheck.rst",
-                    category="Evaluation", subcategory="{scene}"),
+        html=report(
+            "results/{scene}/selfcheck/selfcheck.html",
+            caption="../report/selfcheck.rst",
+            category="Evaluation",
+            subcategory="{scene}",
+        ),
+    log:
+        "logs/selfcheck/{scene}.log",
+    benchmark:
+        "benchmarks/selfcheck/{scene}.tsv"
+    wildcard_constraints:
+        scene=one_of(SELFCHECK_SCENES),
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=6000,
+        runtime=30,
     params:
         labels_dir=labels_dir,
         lift=LIFT_SETTINGS,
@@ -28,17 +44,6 @@ rule selfcheck:
         render=config["render"],
         settings=SELFCHECK,
         taxonomy=config["taxonomy"],
-    wildcard_constraints:
-        scene=one_of(SELFCHECK_SCENES),
-    resources:
-        mem_mb=6000,
-        runtime=30,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/selfcheck/{scene}.log",
-    benchmark:
-        "benchmarks/selfcheck/{scene}.tsv"
     script:
         "../scripts/selfcheck.py"
 
@@ -53,11 +58,12 @@ rule selfcheck_summary:
     output:
         table="results/evaluation/selfcheck.parquet",
         md="results/evaluation/selfcheck.md",
-        html=report("results/evaluation/selfcheck.html", caption="../report/selfcheck_summary.rst",
-                    category="Evaluation"),
-    conda:
-        CONDA_ENV
+        html=report(
+            "results/evaluation/selfcheck.html", caption="../report/selfcheck_summary.rst", category="Evaluation"
+        ),
     log:
         "logs/selfcheck_summary.log",
+    conda:
+        CONDA_ENV
     script:
         "../scripts/selfcheck_summary.py"

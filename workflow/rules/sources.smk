@@ -13,16 +13,16 @@ checkpoint select_sources:
         listing="results/{scene}/sources/annotation_list.parquet",
         csv="results/{scene}/sources/annotation_list.csv",
         coverage="results/{scene}/sources/coverage.md",
+    log:
+        "logs/select_sources/{scene}.log",
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=3000,
     params:
         cell_m=config["sources"]["cell_m"],
         altitude_m=config["sources"]["altitude_m"],
         cells_over=config["sources"]["cells_over"],
-    resources:
-        mem_mb=3000,
-    conda:
-        CONDA_ENV
-    log:
-        "logs/select_sources/{scene}.log",
     script:
         "../scripts/select_sources.py"
 
@@ -34,13 +34,13 @@ rule annotate_synthetic:
         listing="results/{scene}/sources/annotation_list.parquet",
     output:
         "resources/annotations/{scene}/{frame}.png",
+    log:
+        "logs/annotate/{scene}/{frame}.log",
     wildcard_constraints:
         scene=SYNTHETIC_SCENES,
     group:
         "annotate"
     conda:
         CONDA_ENV
-    log:
-        "logs/annotate/{scene}/{frame}.log",
     script:
         "../scripts/annotate.py"

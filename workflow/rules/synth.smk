@@ -4,21 +4,21 @@
 rule synth_survey:
     output:
         directory(f"{SYNTHETIC_ROOT}/{{scene}}"),
-    params:
-        settings=synth_settings,
-        taxonomy=config["taxonomy"],
-    wildcard_constraints:
-        scene=SYNTHETIC_SCENES,
-    threads: 8
-    resources:
-        mem_mb=synth_mem_mb,
-        runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
-    conda:
-        CONDA_ENV
     log:
         "logs/synth/{scene}.log",
     benchmark:
         "benchmarks/synth/{scene}.tsv"
+    wildcard_constraints:
+        scene=SYNTHETIC_SCENES,
+    conda:
+        CONDA_ENV
+    threads: 8
+    resources:
+        mem_mb=synth_mem_mb,
+        runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
+    params:
+        settings=synth_settings,
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/synth_survey.py"
 
@@ -30,13 +30,13 @@ rule synth_check:
         frames="results/{scene}/frames.parquet",
     output:
         directory("results/{scene}/synth_check"),
+    log:
+        "logs/synth_check/{scene}.log",
+    conda:
+        CONDA_ENV
     params:
         taxonomy=config["taxonomy"],
         frames_per_altitude=config["previews"]["frames_per_altitude"],
-    conda:
-        CONDA_ENV
-    log:
-        "logs/synth_check/{scene}.log",
     script:
         "../scripts/synth_check.py"
 
@@ -47,20 +47,20 @@ rule synth_dji:
     output:
         images=directory(f"{SYNTHETIC_DJI_ROOT}/{{scene}}"),
         truth=directory(f"{SYNTHETIC_DJI_ROOT}/{{scene}}_truth"),
-    params:
-        settings=synth_settings,
-        taxonomy=config["taxonomy"],
-    wildcard_constraints:
-        scene=SYNTHETIC_DJI_SCENES,
-    threads: 8
-    resources:
-        mem_mb=synth_mem_mb,
-        runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
-    conda:
-        CONDA_ENV
     log:
         "logs/synth_dji/{scene}.log",
     benchmark:
         "benchmarks/synth_dji/{scene}.tsv"
+    wildcard_constraints:
+        scene=SYNTHETIC_DJI_SCENES,
+    conda:
+        CONDA_ENV
+    threads: 8
+    resources:
+        mem_mb=synth_mem_mb,
+        runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
+    params:
+        settings=synth_settings,
+        taxonomy=config["taxonomy"],
     script:
         "../scripts/synth_dji.py"

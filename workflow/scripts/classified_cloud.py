@@ -8,6 +8,12 @@ from segfly.taxonomy import Taxonomy
 
 i, o, p = snakemake.input, snakemake.output, snakemake.params
 with logging_to(snakemake.log[0], expected=(ClassifiedCloudError,)):
-    build_semantic_cloud(CloudSource(**p.source), read_yaml(Path(i.survey) / "survey.yaml"),
-                         read_ply(i.points)["xyz"], Taxonomy.load(p.taxonomy), o.cloud,
-                         Path(o.report).with_suffix(""), snakemake.wildcards.scene)
+    build_semantic_cloud(
+        CloudSource(**p.source),
+        read_yaml(Path(i.survey) / "survey.yaml"),
+        read_ply(i.points)["xyz"],
+        Taxonomy.load(p.taxonomy),
+        o.cloud,
+        Path(o.report).with_suffix(""),
+        snakemake.wildcards.scene,
+    )

@@ -16,5 +16,14 @@ with logging_to(snakemake.log[0]):
     cameras = load_cameras(i.cameras)
     # reference labels: the tight fill of RenderSettings.for_reference, so they stay where the classified cloud is
     settings = RenderSettings.for_reference(cameras[rgb.camera_id.iloc[0]].width, **snakemake.params.settings)
-    render_frames(cloud["xyz"], cloud["label"], rgb, frame_poses(frames, pd.read_parquet(i.poses)), cameras,
-                  settings, Taxonomy.load(snakemake.params.taxonomy), snakemake.output[0], snakemake.threads)
+    render_frames(
+        cloud["xyz"],
+        cloud["label"],
+        rgb,
+        frame_poses(frames, pd.read_parquet(i.poses)),
+        cameras,
+        settings,
+        Taxonomy.load(snakemake.params.taxonomy),
+        snakemake.output[0],
+        snakemake.threads,
+    )

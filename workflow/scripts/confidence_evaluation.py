@@ -14,8 +14,9 @@ with logging_to(snakemake.log[0]):
         frames = pd.read_parquet(frames_path)
         scene = frames.scene.iloc[0]
         sources = set(pd.read_parquet(listing_path).frame_id)
-        scenes.append((scene, frames[~frames.frame_id.isin(sources)], Path(frames_path).parent / "labels",
-                       Path(p.surveys[scene])))
+        scenes.append(
+            (scene, frames[~frames.frame_id.isin(sources)], Path(frames_path).parent / "labels", Path(p.surveys[scene]))
+        )
     tables = confidence_tables(scenes, Taxonomy.load(p.taxonomy), p.bins, snakemake.threads)
     for name in ("calibration", "reliability", "coverage"):
         write_table(Path(o[name]).with_suffix(""), tables[name])

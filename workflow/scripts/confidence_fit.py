@@ -14,11 +14,16 @@ with logging_to(snakemake.log[0]) as log:
         comparisons.append(comparison.assign(modality=modality))
         log.info("%s: %s", modality, comparison.to_dict("records"))
     scenes = ", ".join(sorted(samples.scene.unique()))
-    header = (f"# Confidence model per modality (segfly.confidence), fitted by `snakemake confidence_fit` on\n"
-              f"# {len(samples)} sampled labelled pixels of the synthetic scenes {scenes} (non-source frames):\n"
-              "# the feature group of least held-out log loss (fit.md), its bins' logistic weights, then an\n"
-              "# isotonic (PAV) map of the logistic probability to the measured accuracy.\n")
+    header = (
+        f"# Confidence model per modality (segfly.confidence), fitted by `snakemake confidence_fit` on\n"
+        f"# {len(samples)} sampled labelled pixels of the synthetic scenes {scenes} (non-source frames):\n"
+        "# the feature group of least held-out log loss (fit.md), its bins' logistic weights, then an\n"
+        "# isotonic (PAV) map of the logistic probability to the measured accuracy.\n"
+    )
     table = yaml.safe_dump(models, sort_keys=False, width=116, default_flow_style=None)
     write_text(snakemake.output.table, header + table)
-    write_text(snakemake.output.comparison, "Held-out (two-fold by frame) scores of each feature group; the chosen "
-               "one is refitted on all samples.\n\n" + markdown_table(pd.concat(comparisons, ignore_index=True)))
+    write_text(
+        snakemake.output.comparison,
+        "Held-out (two-fold by frame) scores of each feature group; the chosen "
+        "one is refitted on all samples.\n\n" + markdown_table(pd.concat(comparisons, ignore_index=True)),
+    )

@@ -21,8 +21,18 @@ with logging_to(snakemake.log[0]):
     cameras = load_cameras(i.cameras)
     settings = RenderSettings.for_modality(w.modality, cameras[batch.camera_id.iloc[0]].width, **p.settings)
     evidence = {k: cloud[k] for k in POINT_FEATURES} if all(k in cloud for k in POINT_FEATURES) else None
-    samples = frame_samples(cloud["xyz"], cloud["label"], evidence, batch,
-                            frame_poses(frames, pd.read_parquet(i.poses)), cameras, settings, Path(i.survey),
-                            Taxonomy.load(p.taxonomy), p.fit["fit_frames"], p.fit["fit_pixels"],
-                            threads=snakemake.threads)
+    samples = frame_samples(
+        cloud["xyz"],
+        cloud["label"],
+        evidence,
+        batch,
+        frame_poses(frames, pd.read_parquet(i.poses)),
+        cameras,
+        settings,
+        Path(i.survey),
+        Taxonomy.load(p.taxonomy),
+        p.fit["fit_frames"],
+        p.fit["fit_pixels"],
+        threads=snakemake.threads,
+    )
     write_parquet(snakemake.output[0], samples.assign(scene=w.scene, modality=w.modality))

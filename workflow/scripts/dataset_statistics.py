@@ -15,5 +15,10 @@ with logging_to(snakemake.log[0]):
     for path in o.metadata:
         write_index(exported[exported.modality == modality_of[Path(path).parent.name]], Path(path).parent)
     write_card(exported, root)
-    write_statistics(exported, pd.concat(map(pd.read_parquet, i.frames)), root,
-                     Taxonomy.load(snakemake.params.taxonomy), o.statistics)
+    write_statistics(
+        exported,
+        pd.concat(map(pd.read_parquet, i.frames)),
+        root,
+        Taxonomy.load(snakemake.params.taxonomy),
+        o.statistics,
+    )

@@ -13,9 +13,21 @@ i, p = snakemake.input, snakemake.params
 with logging_to(snakemake.log[0]):
     frames = pd.read_parquet(i.frames)
     thermal = frames[frames.modality == "thermal"]
-    stages = {"recorded": frame_poses(thermal), "sfm": frame_poses(thermal, pd.read_parquet(i.sfm_poses)),
-              "registered": frame_poses(thermal, pd.read_parquet(i.thermal_poses))}
+    stages = {
+        "recorded": frame_poses(thermal),
+        "sfm": frame_poses(thermal, pd.read_parquet(i.sfm_poses)),
+        "registered": frame_poses(thermal, pd.read_parquet(i.thermal_poses)),
+    }
     poses = frame_poses(frames, pd.concat([pd.read_parquet(i.rgb_poses), pd.read_parquet(i.thermal_poses)]))
-    evaluate_registration(read_ply(i.points)["xyz"], frames, poses, load_cameras(i.cameras), stages,
-                          Path(i.survey), Taxonomy.load(p.taxonomy), snakemake.output[0],
-                          p.frames_per_altitude, p.check_frames)
+    evaluate_registration(
+        read_ply(i.points)["xyz"],
+        frames,
+        poses,
+        load_cameras(i.cameras),
+        stages,
+        Path(i.survey),
+        Taxonomy.load(p.taxonomy),
+        snakemake.output[0],
+        p.frames_per_altitude,
+        p.check_frames,
+    )

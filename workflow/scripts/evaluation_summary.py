@@ -18,12 +18,14 @@ with logging_to(snakemake.log[0]):
     write_table(out / "transfer", tables["transfer"])
     # Written beside transfer when the scenes have them (compare_oracle, reconstruction, registration).
     registrations = [Path(d) for d in snakemake.input.registrations]
-    for name, table in (("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
-                        ("tradeoff", gather([d / "tradeoff.parquet" for d in evaluations])),
-                        ("resolution", gather([d / "resolution.parquet" for d in evaluations])),
-                        ("reconstruction", gather(snakemake.input.reconstructions)),
-                        ("registration_warps", gather([d / "warps.parquet" for d in registrations])),
-                        ("registration_poses", gather([d / "poses.parquet" for d in registrations]))):
+    for name, table in (
+        ("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
+        ("tradeoff", gather([d / "tradeoff.parquet" for d in evaluations])),
+        ("resolution", gather([d / "resolution.parquet" for d in evaluations])),
+        ("reconstruction", gather(snakemake.input.reconstructions)),
+        ("registration_warps", gather([d / "warps.parquet" for d in registrations])),
+        ("registration_poses", gather([d / "poses.parquet" for d in registrations])),
+    ):
         if table is not None:
             write_table(out / name, table)
             tables[name] = table

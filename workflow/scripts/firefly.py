@@ -10,10 +10,12 @@ with logging_to(snakemake.log[0]):
 
     torch.set_num_threads(snakemake.threads)
     taxonomy = Taxonomy.load(snakemake.params.taxonomy)
-    cfg = pipeline.FireflyConfig.from_workflow(snakemake.params.settings["section"], snakemake.params.settings["run"],
-                                               taxonomy)
+    cfg = pipeline.FireflyConfig.from_workflow(
+        snakemake.params.settings["section"], snakemake.params.settings["run"], taxonomy
+    )
     root, stage, w = Path(snakemake.params.dataset), snakemake.params.stage, snakemake.wildcards
     start = snakemake.input.get("previous")
     previous = [*snakemake.input.rgb, *snakemake.input.thermal] if stage == "evaluate" else [start] if start else []
-    pipeline.run_named(stage, root, snakemake.output[0], cfg, taxonomy, previous, w.get("labels", "pseudo"),
-                       w.get("regime", "adapted"))
+    pipeline.run_named(
+        stage, root, snakemake.output[0], cfg, taxonomy, previous, w.get("labels", "pseudo"), w.get("regime", "adapted")
+    )

@@ -10,6 +10,17 @@ from segfly.survey import load_cameras
 i = snakemake.input
 with logging_to(snakemake.log[0]) as log:
     p = snakemake.params
-    log.info("%s", write_import(pd.read_parquet(i.frames), load_cameras(Path(i.survey) / "cameras.yaml"),
-                                i.cloud or None, i.poses, Path(snakemake.output.points).parent, p.voxel_m,
-                                MvsSettings(**p.mvs), p.work, snakemake.threads))
+    log.info(
+        "%s",
+        write_import(
+            pd.read_parquet(i.frames),
+            load_cameras(Path(i.survey) / "cameras.yaml"),
+            i.cloud or None,
+            i.poses,
+            Path(snakemake.output.points).parent,
+            p.voxel_m,
+            MvsSettings(**p.mvs),
+            p.work,
+            snakemake.threads,
+        ),
+    )

@@ -6,6 +6,11 @@ from segfly.taxonomy import Taxonomy
 
 i, p = snakemake.input, snakemake.params
 with logging_to(snakemake.log[0]) as log:
-    n = write_pack(pd.read_parquet(i.frames), pd.read_parquet(i.listing), p.labels_dir, Taxonomy.load(p.taxonomy),
-                   snakemake.output[0])
+    n = write_pack(
+        pd.read_parquet(i.frames),
+        pd.read_parquet(i.listing),
+        p.labels_dir,
+        Taxonomy.load(p.taxonomy),
+        snakemake.output[0],
+    )
     log.info("%s: %d frames to label in %s", snakemake.wildcards.scene, n, snakemake.output[0])

@@ -22,19 +22,28 @@ with logging_to(snakemake.log[0]) as log:
     listing = pd.read_parquet(snakemake.input.listing)
     # A label edited mid-job fails it, so the next run lifts the new version (see io.unchanged_during).
     with unchanged_during(Path(p.labels_dir) / f"{f}.png" for f in listing.frame_id):
-        sources = load_sources(listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)),
-                               taxonomy)
+        sources = load_sources(
+            listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)), taxonomy
+        )
         settings = LiftSettings(**p.settings)
-        seen, how = voting_views(settings.visibility, snakemake.input.visibility, p.correspondences,
-                                 list(listing.frame_id), len(points))
+        seen, how = voting_views(
+            settings.visibility, snakemake.input.visibility, p.correspondences, list(listing.frame_id), len(points)
+        )
         log.info("lift: %s; ties by the class prior %s", how, p.prior)
         class_ids = np.asarray(taxonomy.ids[1:], np.int64)  # lift() in two steps: the votes feed the confidence
         votes = vote(points, sources, class_ids, settings, seen)
         labels, stats = labels_from_votes(points, votes, class_ids, class_prior(p.prior, taxonomy, sources), settings)
-        stats = {"votes_through": "zbuffer" if seen is None else "correspondences",
-                 "class_prior": p.prior if isinstance(p.prior, str) else "list", **stats}
+        stats = {
+            "votes_through": "zbuffer" if seen is None else "correspondences",
+            "class_prior": p.prior if isinstance(p.prior, str) else "list",
+            **stats,
+        }
     # Per point what segfly.confidence reads: votes, vote margin, kNN distance, neighbour agreement.
-    write_ply(snakemake.output.cloud, points, label=labels,
-              extra=point_evidence(points, votes, labels, settings.denoise_k))
-    write_table(Path(snakemake.output.stats).with_suffix(""), pd.DataFrame([{"scene": snakemake.wildcards.scene, "sources": len(sources), **stats}]))
+    write_ply(
+        snakemake.output.cloud, points, label=labels, extra=point_evidence(points, votes, labels, settings.denoise_k)
+    )
+    write_table(
+        Path(snakemake.output.stats).with_suffix(""),
+        pd.DataFrame([{"scene": snakemake.wildcards.scene, "sources": len(sources), **stats}]),
+    )
     log.info("lifted %s", stats)

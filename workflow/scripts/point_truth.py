@@ -6,7 +6,11 @@ from segfly.logs import logging_to
 from segfly.oracle import transfer_labels
 
 with logging_to(snakemake.log[0]) as log:
-    labels = transfer_labels(read_ply(snakemake.input.points)["xyz"], read_ply(snakemake.input.oracle)["xyz"],
-                             np.load(snakemake.input.oracle_labels), snakemake.params.max_distance_m)
+    labels = transfer_labels(
+        read_ply(snakemake.input.points)["xyz"],
+        read_ply(snakemake.input.oracle)["xyz"],
+        np.load(snakemake.input.oracle_labels),
+        snakemake.params.max_distance_m,
+    )
     write_npy(snakemake.output[0], labels)
     log.info("%d points, %.1f %% with a true class", len(labels), 100 * (labels > 0).mean())

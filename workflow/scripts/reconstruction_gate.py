@@ -6,5 +6,11 @@ from segfly.recon.gates import GateError, GateSettings, write_gate
 
 i = snakemake.input
 with logging_to(snakemake.log[0], expected=(GateError,)):
-    write_gate(i.summary, read_ply(i.points)["xyz"], pd.read_parquet(i.poses), snakemake.output[0],
-               GateSettings(**snakemake.params.settings), snakemake.params.accept_poor)
+    write_gate(
+        i.summary,
+        read_ply(i.points)["xyz"],
+        pd.read_parquet(i.poses),
+        snakemake.output[0],
+        GateSettings(**snakemake.params.settings),
+        snakemake.params.accept_poor,
+    )

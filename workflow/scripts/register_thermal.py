@@ -14,6 +14,13 @@ with logging_to(snakemake.log[0]):
     frames = pd.read_parquet(i.frames)
     cameras = merged_cameras(frames, load_cameras(i.rgb_cameras), load_cameras(i.thermal_cameras))
     tie_points = load_sparse(frames, Path(i.thermal_model).parent, "thermal")[3].points()[0]
-    register_scene(snakemake.wildcards.scene, read_ply(i.thermal_points)["xyz"], read_ply(i.rgb_points)["xyz"],
-                   pd.read_parquet(i.thermal_poses), cameras, Path(snakemake.output.poses).parent,
-                   IcpSettings(**snakemake.params.settings), tie_points)
+    register_scene(
+        snakemake.wildcards.scene,
+        read_ply(i.thermal_points)["xyz"],
+        read_ply(i.rgb_points)["xyz"],
+        pd.read_parquet(i.thermal_poses),
+        cameras,
+        Path(snakemake.output.poses).parent,
+        IcpSettings(**snakemake.params.settings),
+        tie_points,
+    )

@@ -16,8 +16,16 @@ with logging_to(snakemake.log[0], expected=(ConfidenceModelError,)):
     batch = frames[(frames.modality == w.modality) & (frames.altitude_m == int(w.alt))]
     cameras = load_cameras(snakemake.input.cameras)
     width = cameras[batch.camera_id.iloc[0]].width
-    render_frames(cloud["xyz"], cloud["label"], batch, frame_poses(frames, pd.read_parquet(snakemake.input.poses)),
-                  cameras, RenderSettings.for_modality(w.modality, width, **snakemake.params.settings),
-                  Taxonomy.load(snakemake.params.taxonomy), snakemake.output[0], snakemake.threads,
-                  modality_model(snakemake.input.confidence, w.modality),
-                  {k: cloud[k] for k in POINT_FEATURES if k in cloud})
+    render_frames(
+        cloud["xyz"],
+        cloud["label"],
+        batch,
+        frame_poses(frames, pd.read_parquet(snakemake.input.poses)),
+        cameras,
+        RenderSettings.for_modality(w.modality, width, **snakemake.params.settings),
+        Taxonomy.load(snakemake.params.taxonomy),
+        snakemake.output[0],
+        snakemake.threads,
+        modality_model(snakemake.input.confidence, w.modality),
+        {k: cloud[k] for k in POINT_FEATURES if k in cloud},
+    )

@@ -8,8 +8,13 @@ from segfly.select import write_selection
 from segfly.survey import load_cameras
 
 with logging_to(snakemake.log[0]) as log:
-    summary = write_selection(pd.read_parquet(snakemake.input.frames), read_ply(snakemake.input.points)["xyz"],
-                              load_cameras(snakemake.input.cameras),
-                              Path(snakemake.output.listing).parent, snakemake.params.cell_m, snakemake.params.altitude_m,
-                              snakemake.params.cells_over)
+    summary = write_selection(
+        pd.read_parquet(snakemake.input.frames),
+        read_ply(snakemake.input.points)["xyz"],
+        load_cameras(snakemake.input.cameras),
+        Path(snakemake.output.listing).parent,
+        snakemake.params.cell_m,
+        snakemake.params.altitude_m,
+        snakemake.params.cells_over,
+    )
     log.info("%s", summary.to_dict("records"))

@@ -24,27 +24,45 @@ with logging_to(snakemake.log[0]) as log:
     listing = pd.read_parquet(i.listing)
     # The sources as the lift rule reads them; a label edited mid-job fails it (see io.unchanged_during).
     with unchanged_during(Path(p.labels_dir) / f"{f}.png" for f in listing.frame_id):
-        sources = load_sources(listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)),
-                               taxonomy)
+        sources = load_sources(
+            listing, p.labels_dir, poses, cameras, dict(zip(frames.frame_id, frames.camera_id)), taxonomy
+        )
     modality_of = dict(zip(frames.frame_id, frames.modality))
-    render = {m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
-              for m, g in frames.groupby("modality")}
+    render = {
+        m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
+        for m, g in frames.groupby("modality")
+    }
     per_frame, matrices = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"]), []
     if len(sources) < 2:
-        log.warning("scene %s: the self-check needs at least 2 source frames, the annotation list has %d; "
-                    "its estimate is left empty", scene, len(sources))
+        log.warning(
+            "scene %s: the self-check needs at least 2 source frames, the annotation list has %d; "
+            "its estimate is left empty",
+            scene,
+            len(sources),
+        )
     else:
         lift = LiftSettings(**p.lift)  # votes and tie-break as the lift rule's
         seen, how = voting_views(lift.visibility, i.visibility, p.correspondences, list(listing.frame_id), len(points))
         log.info("lift: %s", how)
-        per_frame, matrices = held_out_scores(points, sources, list(listing.frame_id), modality_of, render, taxonomy,
-                                              class_prior(p.prior, taxonomy, sources), lift, settings.max_sources,
-                                              seen)
-    summary = selfcheck_summary(scene, per_frame, matrices, len(sources), taxonomy.segfly_ids,
-                                settings)
+        per_frame, matrices = held_out_scores(
+            points,
+            sources,
+            list(listing.frame_id),
+            modality_of,
+            render,
+            taxonomy,
+            class_prior(p.prior, taxonomy, sources),
+            lift,
+            settings.max_sources,
+            seen,
+        )
+    summary = selfcheck_summary(scene, per_frame, matrices, len(sources), taxonomy.segfly_ids, settings)
     out = Path(snakemake.output.summary).parent
     write_table(out / "frames", per_frame.assign(scene=scene)[["scene", *per_frame.columns]])
     write_table(out / "selfcheck", summary)
-    write_html_tables(snakemake.output.html, f"{scene}: leave-one-source-out self-check",
-                      {"estimate": summary, "held-out source frames": per_frame})
+    write_html_tables(
+        snakemake.output.html,
+        f"{scene}: leave-one-source-out self-check",
+        {"estimate": summary, "held-out source frames": per_frame},
+    )
     log.info("self-check of %s: %s", scene, summary.iloc[0].to_dict())

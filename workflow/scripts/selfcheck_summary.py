@@ -11,8 +11,7 @@ with logging_to(snakemake.log[0]):
     summary = pd.concat([pd.read_parquet(p) for p in i.selfchecks], ignore_index=True)
     # What each scene's estimate is compared with: a synthetic scene's truth, a real scene's held-out labels.
     truths = [pd.read_parquet(Path(d) / "transfer.parquet").assign(truth="synthetic truth") for d in i.evaluations]
-    truths += [pd.read_parquet(Path(d) / "held_out.parquet").assign(truth="held-out manual labels")
-               for d in i.held_out]
+    truths += [pd.read_parquet(Path(d) / "held_out.parquet").assign(truth="held-out manual labels") for d in i.held_out]
     table = with_truth(summary, pd.concat(truths, ignore_index=True) if truths else None)
     write_table(Path(snakemake.output.table).with_suffix(""), table)
     write_html_tables(snakemake.output.html, "Leave-one-source-out self-check: all scenes", {"selfcheck": table})

@@ -8,6 +8,13 @@ from segfly.survey import load_cameras, pose_accuracy
 
 with logging_to(snakemake.log[0]):
     survey = Path(snakemake.input.survey)
-    write_sparse(pd.read_parquet(snakemake.input.frames), load_cameras(survey / "cameras.yaml"),
-                 snakemake.wildcards.modality, Path(snakemake.output.poses).parent, snakemake.params.work,
-                 SfmSettings(**snakemake.params.settings), snakemake.threads, accuracy=pose_accuracy(survey))
+    write_sparse(
+        pd.read_parquet(snakemake.input.frames),
+        load_cameras(survey / "cameras.yaml"),
+        snakemake.wildcards.modality,
+        Path(snakemake.output.poses).parent,
+        snakemake.params.work,
+        SfmSettings(**snakemake.params.settings),
+        snakemake.threads,
+        accuracy=pose_accuracy(survey),
+    )

@@ -5,5 +5,10 @@ from segfly.synth.check import synth_check
 from segfly.taxonomy import Taxonomy
 
 with logging_to(snakemake.log[0]):
-    synth_check(snakemake.input.survey, pd.read_parquet(snakemake.input.frames),
-                Taxonomy.load(snakemake.params.taxonomy), snakemake.output[0], snakemake.params.frames_per_altitude)
+    synth_check(
+        snakemake.input.survey,
+        pd.read_parquet(snakemake.input.frames),
+        Taxonomy.load(snakemake.params.taxonomy),
+        snakemake.output[0],
+        snakemake.params.frames_per_altitude,
+    )

@@ -4,6 +4,11 @@ from segfly.synth.dji_folder import generate_dji_folder
 from segfly.taxonomy import Taxonomy
 
 with logging_to(snakemake.log[0]):
-    generate_dji_folder(snakemake.output.images, snakemake.output.truth, snakemake.wildcards.scene,
-                        SynthConfig.from_dict(snakemake.params.settings), Taxonomy.load(snakemake.params.taxonomy),
-                        workers=snakemake.threads)
+    generate_dji_folder(
+        snakemake.output.images,
+        snakemake.output.truth,
+        snakemake.wildcards.scene,
+        SynthConfig.from_dict(snakemake.params.settings),
+        Taxonomy.load(snakemake.params.taxonomy),
+        workers=snakemake.threads,
+    )

@@ -3,6 +3,10 @@ from segfly.synth import SynthConfig, generate_survey
 from segfly.taxonomy import Taxonomy
 
 with logging_to(snakemake.log[0]):
-    generate_survey(snakemake.output[0], snakemake.wildcards.scene,
-                    SynthConfig.from_dict(snakemake.params.settings),
-                    Taxonomy.load(snakemake.params.taxonomy), workers=snakemake.threads)
+    generate_survey(
+        snakemake.output[0],
+        snakemake.wildcards.scene,
+        SynthConfig.from_dict(snakemake.params.settings),
+        Taxonomy.load(snakemake.params.taxonomy),
+        workers=snakemake.threads,
+    )

@@ -6,6 +6,12 @@ from segfly.taxonomy import Taxonomy
 p = snakemake.params
 with logging_to(snakemake.log[0]):
     k1, tilt_deg = p.case
-    table = measure_case(p.synthetic, k1, tilt_deg, SweepSettings.from_dict(p.settings), Taxonomy.load(p.taxonomy),
-                         workers=snakemake.threads)
+    table = measure_case(
+        p.synthetic,
+        k1,
+        tilt_deg,
+        SweepSettings.from_dict(p.settings),
+        Taxonomy.load(p.taxonomy),
+        workers=snakemake.threads,
+    )
     write_parquet(snakemake.output[0], table)

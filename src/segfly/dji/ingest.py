@@ -48,8 +48,15 @@ log = logging.getLogger(__name__)
 _SUFFIX = re.compile(r"^(?P<stem>.+?)_(?P<kind>[A-Z])$")
 RGB_KINDS, THERMAL_KINDS = ("W", "V"), ("T",)
 # What an ingest writes into its output folder (and Snakemake's stamp of a directory output).
-WRITTEN = {"images", "poses.csv", "cameras.yaml", "survey.yaml", "ingest_report.md", "ingest_report.parquet",
-           ".snakemake_timestamp"}
+WRITTEN = {
+    "images",
+    "poses.csv",
+    "cameras.yaml",
+    "survey.yaml",
+    "ingest_report.md",
+    "ingest_report.parquet",
+    ".snakemake_timestamp",
+}
 
 
 class IngestError(ValueError):
@@ -107,8 +114,11 @@ def _usable(meta: ImageMetadata) -> str | None:
         return f"not a DJI camera (Make {meta.make!r}, Model {meta.model!r}): no gimbal attitude to pose it"
     if not meta.xmp:
         return "no DJI XMP metadata (gimbal attitude, relative altitude): was it stripped by an editor?"
-    missing = [n for n in ("GimbalYawDegree", "GimbalPitchDegree", "GimbalRollDegree", "RelativeAltitude")
-               if meta.xmp_float(n) is None]
+    missing = [
+        n
+        for n in ("GimbalYawDegree", "GimbalPitchDegree", "GimbalRollDegree", "RelativeAltitude")
+        if meta.xmp_float(n) is None
+    ]
     return f"DJI XMP lacks {missing}" if missing else None
 
 
@@ -140,8 +150,14 @@ def _image_files(folder: Path, skip: set[Path]) -> list[Path]:
     found = []
     for root, dirs, files in os.walk(folder):
         root = Path(root)
-        dirs[:] = sorted(d for d in dirs if (root / d).resolve() not in skip and ".tmp-folder-" not in d
-                         and not d.endswith(".replaced") and ingested_from(root / d) is None)
+        dirs[:] = sorted(
+            d
+            for d in dirs
+            if (root / d).resolve() not in skip
+            and ".tmp-folder-" not in d
+            and not d.endswith(".replaced")
+            and ingested_from(root / d) is None
+        )
         found += [root / f for f in files if Path(f).suffix.lower() in IMAGE_SUFFIXES and (root / f).is_file()]
     return sorted(found)
 
@@ -185,8 +201,11 @@ def _not_ours(out_dir: Path, source: Path) -> str | None:
         return f"already holds the survey ingested from another folder ({recorded})"
     foreign = [e for e in entries if e not in WRITTEN]
     if (out_dir / "images").is_dir():
-        foreign += [str(p.relative_to(out_dir)) for p in sorted((out_dir / "images").rglob("*"))
-                    if not p.is_symlink() and not p.is_dir()]
+        foreign += [
+            str(p.relative_to(out_dir))
+            for p in sorted((out_dir / "images").rglob("*"))
+            if not p.is_symlink() and not p.is_dir()
+        ]
     if foreign:
         return f"holds files the ingest did not write ({_some(foreign)}), which replacing the survey would delete"
     return None
@@ -201,8 +220,11 @@ def check_output_folder(folder: Path, out_dir: Path, force: bool = False) -> Non
     source, out = folder.resolve(), out_dir.resolve()
     if out == source or out in source.parents:
         what = "is the DJI folder" if out == source else f"contains the DJI folder {folder}"
-        raise IngestError(out_dir, f"the output folder {what}: writing the survey there would replace the "
-                                   "photos (refused, also with --force); choose an output folder outside it")
+        raise IngestError(
+            out_dir,
+            f"the output folder {what}: writing the survey there would replace the "
+            "photos (refused, also with --force); choose an output folder outside it",
+        )
     if not (out_dir.exists() or out_dir.is_symlink()):
         return
     if not out_dir.is_dir():
@@ -210,8 +232,11 @@ def check_output_folder(folder: Path, out_dir: Path, force: bool = False) -> Non
     else:
         why = _not_ours(out_dir, source)
     if why and not force:
-        raise IngestError(out_dir, f"{why}: refusing to replace it (choose another output folder, or pass "
-                                   "--force to replace the folder and everything in it)")
+        raise IngestError(
+            out_dir,
+            f"{why}: refusing to replace it (choose another output folder, or pass "
+            "--force to replace the folder and everything in it)",
+        )
     if why:
         log.warning("%s: %s; replacing it (--force)", out_dir, why)
 
@@ -232,8 +257,11 @@ def _pairs(rows: list[dict], window_s: float) -> None:
 def _frames(metas: list[ImageMetadata], settings: IngestSettings) -> tuple[EnuFrame, dict, list[dict]]:
     """The ENU frame, the cameras and one pose row per image (``capture`` kept for pairing)."""
     frame = EnuFrame(metas[0].latitude, metas[0].longitude, metas[0].altitude_m)
-    centres = frame.from_geodetic(np.array([m.latitude for m in metas]), np.array([m.longitude for m in metas]),
-                                  np.array([m.altitude_m for m in metas]))
+    centres = frame.from_geodetic(
+        np.array([m.latitude for m in metas]),
+        np.array([m.longitude for m in metas]),
+        np.array([m.altitude_m for m in metas]),
+    )
     levels = altitude_levels(np.array([m.xmp_float("RelativeAltitude") for m in metas]), settings.level_gap_m)
     start = min((m.time for m in metas if m.time), default=None)
     cameras, rows = {}, []
@@ -242,19 +270,34 @@ def _frames(metas: list[ImageMetadata], settings: IngestSettings) -> tuple[EnuFr
         camera_id = f"{modality}_{meta.camera_key}"
         if camera_id not in cameras:
             cameras[camera_id] = camera_from_metadata(meta, camera_id)
-        R = rotation_from_gimbal(meta.xmp_float("GimbalYawDegree"), meta.xmp_float("GimbalPitchDegree"),
-                                 meta.xmp_float("GimbalRollDegree"))
-        rows.append(dict(frame_id=meta.path.stem, modality=modality, altitude_m=int(level),
-                         image=str(Path("images") / modality / f"{level}m" / meta.path.name),
-                         camera_id=camera_id, capture=capture, pair_id="",
-                         timestamp_s=(meta.time - start).total_seconds() if meta.time and start else 0.0,
-                         pose=Pose.from_center(R, centre), source=meta.path))
+        R = rotation_from_gimbal(
+            meta.xmp_float("GimbalYawDegree"), meta.xmp_float("GimbalPitchDegree"), meta.xmp_float("GimbalRollDegree")
+        )
+        rows.append(
+            dict(
+                frame_id=meta.path.stem,
+                modality=modality,
+                altitude_m=int(level),
+                image=str(Path("images") / modality / f"{level}m" / meta.path.name),
+                camera_id=camera_id,
+                capture=capture,
+                pair_id="",
+                timestamp_s=(meta.time - start).total_seconds() if meta.time and start else 0.0,
+                pose=Pose.from_center(R, centre),
+                source=meta.path,
+            )
+        )
     _pairs(rows, settings.pair_window_s)
     return frame, cameras, rows
 
 
-def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
-                  settings: IngestSettings = IngestSettings(), force: bool = False) -> pd.DataFrame:
+def ingest_folder(
+    folder: str | Path,
+    out_dir: str | Path,
+    scene: str,
+    settings: IngestSettings = IngestSettings(),
+    force: bool = False,
+) -> pd.DataFrame:
     """Write the survey (images linked, not copied); returns the report of skipped images.
 
     ``out_dir`` is replaced as a whole, atomically; ``force`` replaces one that holds something else."""
@@ -263,8 +306,11 @@ def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
     metas, skipped = scan(folder, skip={out_dir.resolve()})
     inside = [m.path for m in metas if out_dir.resolve() in m.path.resolve().parents]
     if inside:  # links in the DJI folder to photos kept in the output folder
-        raise IngestError(out_dir, f"holds the photos that {_some([str(p) for p in inside], 3)} link to: "
-                                   "replacing it would delete them (refused, also with --force)")
+        raise IngestError(
+            out_dir,
+            f"holds the photos that {_some([str(p) for p in inside], 3)} link to: "
+            "replacing it would delete them (refused, also with --force)",
+        )
     for s in skipped:
         log.warning("%s: %s (skipped)", s["file"], s["problem"])
     if not metas:
@@ -273,8 +319,14 @@ def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
     for modality in {r["modality"] for r in rows}:
         used = sorted({r["camera_id"] for r in rows if r["modality"] == modality})
         if len(used) > 1:  # kept apart, never merged into one calibration
-            log.warning("%s: %s frames come from %d cameras %s; each keeps its own calibration, and the "
-                        "reconstruction needs them in separate scenes", folder, modality, len(used), used)
+            log.warning(
+                "%s: %s frames come from %d cameras %s; each keeps its own calibration, and the "
+                "reconstruction needs them in separate scenes",
+                folder,
+                modality,
+                len(used),
+                used,
+            )
     table = poses_table([{k: v for k, v in r.items() if k not in ("capture", "source")} for r in rows])
     report = pd.DataFrame(skipped, columns=["file", "problem"])
     with atomic_folder(out_dir.resolve()) as staging:  # resolved: a symlinked output folder stays a link
@@ -282,13 +334,29 @@ def ingest_folder(folder: str | Path, out_dir: str | Path, scene: str,
             link(r["source"], staging / r["image"], symbolic=True)  # inputs are never copied or changed
         write_csv(staging / "poses.csv", table)
         write_cameras(staging / "cameras.yaml", cameras)
-        write_yaml(staging / "survey.yaml", {
-            "format": FORMAT, "scene": scene, "modalities": sorted(set(table.modality)),
-            "altitudes_m": sorted(int(a) for a in set(table.altitude_m)), "pose_accuracy": pose_accuracy(metas),
-            "world_frame": frame.to_dict(),
-            "source": {"dji_folder": str(folder.resolve()), "images": len(metas), "skipped": len(skipped),
-                       "cameras": {cid: sum(r["camera_id"] == cid for r in rows) for cid in cameras}}})
+        write_yaml(
+            staging / "survey.yaml",
+            {
+                "format": FORMAT,
+                "scene": scene,
+                "modalities": sorted(set(table.modality)),
+                "altitudes_m": sorted(int(a) for a in set(table.altitude_m)),
+                "pose_accuracy": pose_accuracy(metas),
+                "world_frame": frame.to_dict(),
+                "source": {
+                    "dji_folder": str(folder.resolve()),
+                    "images": len(metas),
+                    "skipped": len(skipped),
+                    "cameras": {cid: sum(r["camera_id"] == cid for r in rows) for cid in cameras},
+                },
+            },
+        )
         write_table(staging / "ingest_report", report)
-    log.info("%s: %d images ingested (%s), %d skipped", folder, len(metas),
-             ", ".join(f"{cid}: {n}" for cid, n in table.camera_id.value_counts().items()), len(skipped))
+    log.info(
+        "%s: %d images ingested (%s), %d skipped",
+        folder,
+        len(metas),
+        ", ".join(f"{cid}: {n}" for cid, n in table.camera_id.value_counts().items()),
+        len(skipped),
+    )
     return report

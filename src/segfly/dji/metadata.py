@@ -38,11 +38,11 @@ class ImageMetadata:
     height: int
     latitude: float
     longitude: float
-    altitude_m: float                  # EXIF GPS altitude (ellipsoidal or MSL, as the drone wrote it)
+    altitude_m: float  # EXIF GPS altitude (ellipsoidal or MSL, as the drone wrote it)
     time: datetime | None
     focal_mm: float | None
     focal_35mm: float | None
-    xmp: dict = field(default_factory=dict)   # drone-dji:* values (strings)
+    xmp: dict = field(default_factory=dict)  # drone-dji:* values (strings)
 
     def xmp_float(self, name: str) -> float | None:
         value = self.xmp.get(name)
@@ -57,8 +57,8 @@ class ImageMetadata:
         return f"{self.model}_{self.width}x{self.height}"
 
 
-RTK_FIXED = 50                  # DJI XMP RtkFlag: 0 none, 16 single point, 34 float, 50 fixed
-RTK_ATTITUDE_DEG = 0.3          # assumed for an RTK drone's gimbal (DJI writes no attitude accuracy)
+RTK_FIXED = 50  # DJI XMP RtkFlag: 0 none, 16 single point, 34 float, 50 fixed
+RTK_ATTITUDE_DEG = 0.3  # assumed for an RTK drone's gimbal (DJI writes no attitude accuracy)
 CONSUMER_GNSS = {"source": "gnss", "position_m": 3.0, "attitude_deg": 2.0}  # no RTK fix: metres, degrees
 
 
@@ -127,6 +127,17 @@ def read_metadata(path: str | Path) -> ImageMetadata:
         time = None
     focal = sub.get(ExifTags.Base.FocalLength)
     focal35 = sub.get(ExifTags.Base.FocalLengthIn35mmFilm)
-    return ImageMetadata(path, _text(exif.get(ExifTags.Base.Make)), _text(exif.get(ExifTags.Base.Model)),
-                         width, height, latitude, longitude, altitude, time,
-                         _rational(focal) if focal else None, float(focal35) if focal35 else None, read_xmp(header))
+    return ImageMetadata(
+        path,
+        _text(exif.get(ExifTags.Base.Make)),
+        _text(exif.get(ExifTags.Base.Model)),
+        width,
+        height,
+        latitude,
+        longitude,
+        altitude,
+        time,
+        _rational(focal) if focal else None,
+        float(focal35) if focal35 else None,
+        read_xmp(header),
+    )

@@ -19,10 +19,10 @@ from PIL.TiffImagePlugin import IFDRational
 
 from ..camera import Camera
 
-SECONDS_DENOMINATOR = 10000    # DJI's GPSLatitude/GPSLongitude seconds: 1/10000 arcsecond
-ALTITUDE_DENOMINATOR = 1000    # GPSAltitude in millimetres
+SECONDS_DENOMINATOR = 10000  # DJI's GPSLatitude/GPSLongitude seconds: 1/10000 arcsecond
+ALTITUDE_DENOMINATOR = 1000  # GPSAltitude in millimetres
 _XMP_HEADER = b"http://ns.adobe.com/xap/1.0/\x00"
-_EXIF_APP1, _OTHER_APP = b"\xff\xe1", (b"\xff\xe0", b"\xff\xe1")   # APP0 (JFIF) and APP1 are replaced
+_EXIF_APP1, _OTHER_APP = b"\xff\xe1", (b"\xff\xe0", b"\xff\xe1")  # APP0 (JFIF) and APP1 are replaced
 _ENU_FROM_NED = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])
 _BODY_FROM_CAMERA = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])  # as segfly.dji.ingest.rotation_from_gimbal
 
@@ -36,15 +36,15 @@ class DjiShot:
     time: datetime
     latitude: float
     longitude: float
-    altitude_m: float              # EXIF GPS altitude and XMP AbsoluteAltitude
-    relative_altitude_m: float     # XMP RelativeAltitude (above take-off, barometric)
-    gimbal_deg: tuple              # yaw, pitch, roll (DJI: NED, yaw from north clockwise, pitch -90 nadir)
-    flight_deg: tuple              # the aircraft's yaw, pitch, roll
-    camera: Camera                 # image size and calibrated lens (XMP DewarpData)
+    altitude_m: float  # EXIF GPS altitude and XMP AbsoluteAltitude
+    relative_altitude_m: float  # XMP RelativeAltitude (above take-off, barometric)
+    gimbal_deg: tuple  # yaw, pitch, roll (DJI: NED, yaw from north clockwise, pitch -90 nadir)
+    flight_deg: tuple  # the aircraft's yaw, pitch, roll
+    camera: Camera  # image size and calibrated lens (XMP DewarpData)
     focal_35mm: int
     focal_mm: float
-    image_source: str              # XMP ImageSource: WideCamera, InfraredCamera
-    rtk_flag: int = 0              # XMP RtkFlag: 0 no RTK (50 fixed)
+    image_source: str  # XMP ImageSource: WideCamera, InfraredCamera
+    rtk_flag: int = 0  # XMP RtkFlag: 0 no RTK (50 fixed)
 
 
 def _wrap(deg: float) -> float:
@@ -55,8 +55,8 @@ def gimbal_from_rotation(R: np.ndarray) -> tuple[float, float, float]:
     """DJI gimbal (yaw, pitch, roll) in degrees of a world(ENU)-to-camera rotation: the inverse of
     :func:`segfly.dji.ingest.rotation_from_gimbal`. Of the two Z-Y-X solutions the one with |roll| <= 90
     is taken (a nadir camera tilted just past -90 keeps roll near 0, as a gimbal reports it)."""
-    m = _ENU_FROM_NED.T @ np.asarray(R, float).T @ _BODY_FROM_CAMERA.T   # Rz(yaw) Ry(pitch) Rx(roll)
-    pitch = math.atan2(-m[2, 0], math.hypot(m[0, 0], m[1, 0]))   # atan2: exact near -90, unlike asin
+    m = _ENU_FROM_NED.T @ np.asarray(R, float).T @ _BODY_FROM_CAMERA.T  # Rz(yaw) Ry(pitch) Rx(roll)
+    pitch = math.atan2(-m[2, 0], math.hypot(m[0, 0], m[1, 0]))  # atan2: exact near -90, unlike asin
     yaw, roll = math.atan2(m[1, 0], m[0, 0]), math.atan2(m[2, 1], m[2, 2])
     yaw, pitch, roll = (math.degrees(a) for a in (yaw, pitch, roll))
     if abs(roll) > 90:
@@ -90,8 +90,9 @@ def exif_bytes(shot: DjiShot) -> bytes:
     gps[ExifTags.GPS.GPSLongitudeRef] = "E" if shot.longitude >= 0 else "W"
     gps[ExifTags.GPS.GPSLongitude] = _dms(shot.longitude)
     gps[ExifTags.GPS.GPSAltitudeRef] = b"\x00" if shot.altitude_m >= 0 else b"\x01"
-    gps[ExifTags.GPS.GPSAltitude] = IFDRational(round(abs(shot.altitude_m) * ALTITUDE_DENOMINATOR),
-                                                ALTITUDE_DENOMINATOR)
+    gps[ExifTags.GPS.GPSAltitude] = IFDRational(
+        round(abs(shot.altitude_m) * ALTITUDE_DENOMINATOR), ALTITUDE_DENOMINATOR
+    )
     return exif.tobytes()
 
 
@@ -102,21 +103,39 @@ def _signed(value: float) -> str:
 def dewarp_data(camera: Camera, date: datetime) -> str:
     """DJI's DewarpData: calibration date; fx, fy, principal point offset from the centre, k1, k2, p1, p2, k3
     (the centre as :func:`segfly.dji.ingest.camera_from_metadata` reads it: (size - 1) / 2)."""
-    values = (camera.fx, camera.fy, camera.cx - (camera.width - 1) / 2, camera.cy - (camera.height - 1) / 2,
-              *camera.dist)
+    values = (
+        camera.fx,
+        camera.fy,
+        camera.cx - (camera.width - 1) / 2,
+        camera.cy - (camera.height - 1) / 2,
+        *camera.dist,
+    )
     return f"{date:%Y-%m-%d};" + ",".join(f"{v:.12f}" for v in values)
 
 
 def xmp_fields(shot: DjiShot) -> dict[str, str]:
     """The drone-dji:* fields a Mavic 3 Thermal writes that segfly reads or a user would look for."""
     (gy, gp, gr), (fy, fp, fr) = shot.gimbal_deg, shot.flight_deg
-    return {"GpsStatus": "Normal", "AltitudeType": "GpsFusionAlt", "GpsLatitude": f"{shot.latitude:.10f}",
-            "GpsLongitude": f"{shot.longitude:.10f}", "AbsoluteAltitude": f"{shot.altitude_m:+.3f}",
-            "RelativeAltitude": _signed(shot.relative_altitude_m), "GimbalRollDegree": _signed(gr),
-            "GimbalYawDegree": _signed(gy), "GimbalPitchDegree": _signed(gp), "FlightRollDegree": _signed(fr),
-            "FlightYawDegree": _signed(fy), "FlightPitchDegree": _signed(fp), "CamReverse": "0",
-            "GimbalReverse": "0", "RtkFlag": str(int(shot.rtk_flag)), "DewarpFlag": "0",
-            "DewarpData": dewarp_data(shot.camera, shot.time), "ImageSource": shot.image_source}
+    return {
+        "GpsStatus": "Normal",
+        "AltitudeType": "GpsFusionAlt",
+        "GpsLatitude": f"{shot.latitude:.10f}",
+        "GpsLongitude": f"{shot.longitude:.10f}",
+        "AbsoluteAltitude": f"{shot.altitude_m:+.3f}",
+        "RelativeAltitude": _signed(shot.relative_altitude_m),
+        "GimbalRollDegree": _signed(gr),
+        "GimbalYawDegree": _signed(gy),
+        "GimbalPitchDegree": _signed(gp),
+        "FlightRollDegree": _signed(fr),
+        "FlightYawDegree": _signed(fy),
+        "FlightPitchDegree": _signed(fp),
+        "CamReverse": "0",
+        "GimbalReverse": "0",
+        "RtkFlag": str(int(shot.rtk_flag)),
+        "DewarpFlag": "0",
+        "DewarpData": dewarp_data(shot.camera, shot.time),
+        "ImageSource": shot.image_source,
+    }
 
 
 def xmp_bytes(shot: DjiShot) -> bytes:
@@ -128,7 +147,8 @@ def xmp_bytes(shot: DjiShot) -> bytes:
         '  <rdf:Description rdf:about="DJI Meta Data"\n    xmlns:tiff="http://ns.adobe.com/tiff/1.0/"\n'
         '    xmlns:drone-dji="http://www.dji.com/drone-dji/1.0/"\n'
         f'   tiff:Make="{shot.make}"\n   tiff:Model="{shot.model}"\n{attributes}>\n  </rdf:Description>\n'
-        ' </rdf:RDF>\n</x:xmpmeta>\n<?xpacket end="w"?>')
+        ' </rdf:RDF>\n</x:xmpmeta>\n<?xpacket end="w"?>'
+    )
     return packet.encode("utf-8")
 
 
@@ -143,8 +163,8 @@ def with_metadata(jpeg: bytes, exif: bytes, xmp: bytes) -> bytes:
     if jpeg[:2] != b"\xff\xd8":
         raise ValueError("not a JPEG (no start-of-image marker)")
     at = 2
-    while jpeg[at:at + 2] in _OTHER_APP:
-        at += 2 + int.from_bytes(jpeg[at + 2:at + 4], "big")
+    while jpeg[at : at + 2] in _OTHER_APP:
+        at += 2 + int.from_bytes(jpeg[at + 2 : at + 4], "big")
     return jpeg[:2] + _segment(_EXIF_APP1, exif) + _segment(_EXIF_APP1, _XMP_HEADER + xmp) + jpeg[at:]
 
 

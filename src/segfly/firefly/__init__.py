@@ -8,5 +8,7 @@ optional extra: ``pip install -r envs/firefly.txt`` (PyTorch).
 try:
     import torch  # noqa: F401
 except ImportError as err:  # pragma: no cover - exercised only without the extra
-    raise ImportError("segfly.firefly needs PyTorch: pip install -r envs/firefly.txt "
-                      "(the CPU build; on a GPU machine install a CUDA build of the same version)") from err
+    raise ImportError(
+        "segfly.firefly needs PyTorch: pip install -r envs/firefly.txt "
+        "(the CPU build; on a GPU machine install a CUDA build of the same version)"
+    ) from err

@@ -36,8 +36,10 @@ def _split_files(root: Path, modality: str, split: str, metadata: pd.DataFrame) 
         return set(listing.read_text().split())
     if "split" in metadata:
         return set(metadata.file_name[metadata.split == split])
-    raise FileNotFoundError(f"{listing}: no split list (and the metadata.csv files of {root / MODALITY_DIRS[modality]} "
-                            f"have no split column); the dataset_statistics rule writes these lists")
+    raise FileNotFoundError(
+        f"{listing}: no split list (and the metadata.csv files of {root / MODALITY_DIRS[modality]} "
+        f"have no split column); the dataset_statistics rule writes these lists"
+    )
 
 
 def dataset_frames(root: str | Path, modality: str, split: str, labels: str = "pseudo") -> pd.DataFrame:
@@ -61,7 +63,9 @@ def thermal_normalisation(root: str | Path) -> tuple[float, float]:
     """Mean and std (of pixel / 255) from the statistics stage."""
     path = Path(root) / "statistics" / "thermal_normalisation.yaml"
     if not path.exists():
-        raise FileNotFoundError(f"{path}: thermal inputs are normalised by the dataset's mean/std; run dataset_statistics")
+        raise FileNotFoundError(
+            f"{path}: thermal inputs are normalised by the dataset's mean/std; run dataset_statistics"
+        )
     values = yaml.safe_load(path.read_text())
     return float(values["mean"]), max(float(values["std"]), 1e-6)
 
@@ -90,9 +94,19 @@ class SegFlyFrames(Dataset):
     """``{"image", "target", "full_target", "aligned"?, "name"}`` per frame of one modality and split;
     ``select(frames)`` (a boolean Series over the metadata rows) keeps some of them."""
 
-    def __init__(self, root: str | Path, modality: str, split: str, size: tuple[int, int], class_ids,
-                 labels: str = "pseudo", with_aligned: bool = False, limit: int | None = None,
-                 confidence: bool = False, select=None):
+    def __init__(
+        self,
+        root: str | Path,
+        modality: str,
+        split: str,
+        size: tuple[int, int],
+        class_ids,
+        labels: str = "pseudo",
+        with_aligned: bool = False,
+        limit: int | None = None,
+        confidence: bool = False,
+        select=None,
+    ):
         self.root, self.modality, self.size = Path(root), modality, tuple(size)
         self.lut = class_lut(class_ids)
         self.frames = dataset_frames(root, modality, split, labels)
@@ -105,15 +119,19 @@ class SegFlyFrames(Dataset):
         self.with_aligned = with_aligned
         if with_aligned and (self.frames.RGB_aligned == "").any():
             names = self.frames.file_name[self.frames.RGB_aligned == ""].tolist()
-            raise ValueError(f"{self.folder}: {len(names)} thermal frames have no RGB_aligned "
-                             f"image (e.g. {names[:3]}); registration did not run for their scene")
+            raise ValueError(
+                f"{self.folder}: {len(names)} thermal frames have no RGB_aligned "
+                f"image (e.g. {names[:3]}); registration did not run for their scene"
+            )
         self.confidence = confidence
         if confidence and ("confidence" not in self.frames or (self.frames.confidence == "").any()):
             names = self.frames.file_name[self.frames.get("confidence", pd.Series("", self.frames.index)) == ""]
-            raise ValueError(f"{self.folder}: {len(names)} frames have no confidence map (e.g. "
-                             f"{names.tolist()[:3]}); label_confidence needs a dataset exported by segfly with "
-                             "confidence/ maps")
-        self.mean, self.std = (thermal_normalisation(root) if modality == "thermal" else (IMAGENET_MEAN, IMAGENET_STD))
+            raise ValueError(
+                f"{self.folder}: {len(names)} frames have no confidence map (e.g. "
+                f"{names.tolist()[:3]}); label_confidence needs a dataset exported by segfly with "
+                "confidence/ maps"
+            )
+        self.mean, self.std = thermal_normalisation(root) if modality == "thermal" else (IMAGENET_MEAN, IMAGENET_STD)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -123,16 +141,24 @@ class SegFlyFrames(Dataset):
         image = (read_thermal if self.modality == "thermal" else read_image)(self.folder / row.file_name)
         label = read_image(self.folder / row.label, grayscale=True)
         if label.shape[:2] != image.shape[:2]:
-            raise ValueError(f"{self.folder / row.label}: label {label.shape[1]}x{label.shape[0]} px but its image "
-                             f"{row.file_name} is {image.shape[1]}x{image.shape[0]} px")
+            raise ValueError(
+                f"{self.folder / row.label}: label {label.shape[1]}x{label.shape[0]} px but its image "
+                f"{row.file_name} is {image.shape[1]}x{image.shape[0]} px"
+            )
         small = cv2.resize(label, (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)
-        sample = {"image": to_tensor(image, self.size, self.mean, self.std), "target": torch.from_numpy(self.lut[small]),
-                  "full_target": torch.from_numpy(self.lut[label]), "name": row.file_name}
+        sample = {
+            "image": to_tensor(image, self.size, self.mean, self.std),
+            "target": torch.from_numpy(self.lut[small]),
+            "full_target": torch.from_numpy(self.lut[label]),
+            "name": row.file_name,
+        }
         if self.confidence:
             stored = read_image(self.folder / row.confidence, grayscale=True)
             if stored.shape != label.shape:
-                raise ValueError(f"{self.folder / row.confidence}: confidence map {stored.shape[1]}x{stored.shape[0]} "
-                                 f"px but its label is {label.shape[1]}x{label.shape[0]} px")
+                raise ValueError(
+                    f"{self.folder / row.confidence}: confidence map {stored.shape[1]}x{stored.shape[0]} "
+                    f"px but its label is {label.shape[1]}x{label.shape[0]} px"
+                )
             small = cv2.resize(stored, (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)
             sample["confidence"] = torch.from_numpy(small.astype(np.float32) / 255)
         if self.with_aligned:
@@ -147,7 +173,7 @@ def label_counts(frames: SegFlyFrames) -> np.ndarray:
     for name in frames.frames.label:
         label = read_image(frames.folder / name, grayscale=True)
         counts += np.bincount(frames.lut[label].ravel(), minlength=IGNORE + 1)
-    return counts[:IGNORE][:int(frames.lut[frames.lut != IGNORE].max()) + 1]
+    return counts[:IGNORE][: int(frames.lut[frames.lut != IGNORE].max()) + 1]
 
 
 class InMemory(Dataset):

@@ -28,8 +28,13 @@ class MlpHead(nn.Module):
     def __init__(self, in_dim: int, hidden: tuple[int, int] = (1536, 768), classes: int = NUM_CLASSES):
         super().__init__()
         a, b = hidden
-        self.layers = nn.Sequential(nn.Conv2d(in_dim, a, 1), nn.ReLU(inplace=True), nn.Conv2d(a, b, 1),
-                                    nn.ReLU(inplace=True), nn.Conv2d(b, classes, 1))
+        self.layers = nn.Sequential(
+            nn.Conv2d(in_dim, a, 1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(a, b, 1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(b, classes, 1),
+        )
 
     def forward(self, features: Tensor, size: tuple[int, int]) -> Tensor:
         return F.interpolate(self.layers(features), size=size, mode="bilinear", align_corners=False)
@@ -86,8 +91,16 @@ def save_model(model: Firefly, path: str | Path, encoder_checkpoint: str | None)
     pretrained file ``encoder_checkpoint`` (random or tiny encoders: tests, smoke runs)."""
     state = {k: v for k, v in model.state_dict().items() if encoder_checkpoint is None or not k.startswith("encoder.")}
     with atomic_output(path) as tmp:
-        torch.save({"vit": dataclasses.asdict(model.encoder.cfg), "encoder_checkpoint": encoder_checkpoint,
-                    "thermal_rein": model.thermal_rein, "fusion": model.fusion, "state": state}, tmp)
+        torch.save(
+            {
+                "vit": dataclasses.asdict(model.encoder.cfg),
+                "encoder_checkpoint": encoder_checkpoint,
+                "thermal_rein": model.thermal_rein,
+                "fusion": model.fusion,
+                "state": state,
+            },
+            tmp,
+        )
 
 
 def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
@@ -99,11 +112,14 @@ def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
         refused = [line.strip() for line in str(err).splitlines() if "GLOBAL" in line]
         if not refused:
             raise ValueError(f"{path}: not a readable PyTorch checkpoint ({err})") from None
-        raise ValueError(f"{path}: refused: the checkpoint holds pickled objects beyond tensors, dicts and numbers "
-                         f"(loading them could run code; segfly's checkpoints never do): {refused[0]}") from None
+        raise ValueError(
+            f"{path}: refused: the checkpoint holds pickled objects beyond tensors, dicts and numbers "
+            f"(loading them could run code; segfly's checkpoints never do): {refused[0]}"
+        ) from None
     except (RuntimeError, EOFError, KeyError):
-        raise ValueError(f"{path}: not a readable PyTorch checkpoint (truncated, corrupt, or not written by "
-                         "torch.save)") from None
+        raise ValueError(
+            f"{path}: not a readable PyTorch checkpoint (truncated, corrupt, or not written by torch.save)"
+        ) from None
 
 
 def load_model(path: str | Path, **changes) -> Firefly:
@@ -115,8 +131,10 @@ def load_model(path: str | Path, **changes) -> Firefly:
     cfg = VitConfig(**saved["vit"])
     weights = saved["encoder_checkpoint"]
     if weights is not None and not Path(weights).expanduser().is_file():
-        raise FileNotFoundError(f"{path}: its encoder's weights {weights} are not there (a relative path is relative "
-                                "to the folder the run started in: run from there, or put the file back)")
+        raise FileNotFoundError(
+            f"{path}: its encoder's weights {weights} are not there (a relative path is relative "
+            "to the folder the run started in: run from there, or put the file back)"
+        )
     encoder = load_encoder(cfg, weights, pretrained=weights is not None)
     options = {"thermal_rein": saved["thermal_rein"], "fusion": saved["fusion"], **changes}
     model = Firefly(encoder, **options)

@@ -33,8 +33,16 @@ from .vit import VitConfig, find_checkpoint, load_encoder
 THERMAL_REGIMES = ("scratch", "pretrained", "adapted")  # "fusion" (train_fusion) is evaluated beside them
 # The workflow config's firefly section: FireflyConfig's fields, and what the workflow itself reads.
 WORKFLOW_KEYS = ("enabled", "rgb_regimes", "thermal_regimes", "smoke", "cpu")
-SECTION_FIELDS = ("encoder", "encoder_checkpoint", "image_size", "thermal_train_split", "fusion", "evaluation_frames",
-                  "thermal_test_altitude", "cache_inputs")
+SECTION_FIELDS = (
+    "encoder",
+    "encoder_checkpoint",
+    "image_size",
+    "thermal_train_split",
+    "fusion",
+    "evaluation_frames",
+    "thermal_test_altitude",
+    "cache_inputs",
+)
 RUN_OVERRIDES = ("smoke", "cpu")  # runs whose firefly.<run> section goes over the firefly section
 ENCODERS = ("dinov3_vitb16", "standin", "tiny")
 MAJORITY = "majority class"
@@ -42,17 +50,17 @@ MAJORITY = "majority class"
 
 @dataclasses.dataclass
 class FireflyConfig:
-    class_ids: tuple[int, ...]               # the SegFly class ids, in order (taxonomy.segfly_classes)
-    encoder: str = "dinov3_vitb16"          # "standin" (segfly.firefly.standin's, CPU runs) or "tiny" (random)
-    encoder_checkpoint: str | None = None   # None: torch.hub's cache (see vit.find_checkpoint)
+    class_ids: tuple[int, ...]  # the SegFly class ids, in order (taxonomy.segfly_classes)
+    encoder: str = "dinov3_vitb16"  # "standin" (segfly.firefly.standin's, CPU runs) or "tiny" (random)
+    encoder_checkpoint: str | None = None  # None: torch.hub's cache (see vit.find_checkpoint)
     image_size: tuple[int, int] = (448, 592)  # (h, w) of training inputs, multiples of 16
     thermal_train_split: str = "train"
     fusion: bool = False
-    evaluation_frames: int | None = None    # validation and test frames (None: all; smoke and cpu runs use a few)
+    evaluation_frames: int | None = None  # validation and test frames (None: all; smoke and cpu runs use a few)
     # Where the thermal training split is the test split (the demo: its one RGB-T scene is a test scene), the
     # frames at this altitude (e.g. "40m") are held out: validation and test use only them, training never.
     thermal_test_altitude: str | None = None
-    cache_inputs: bool = False              # keep the training inputs in memory (small runs; data.InMemory)
+    cache_inputs: bool = False  # keep the training inputs in memory (small runs; data.InMemory)
     train: TrainSettings = dataclasses.field(default_factory=TrainSettings)
     pretrain: PretrainSettings = dataclasses.field(default_factory=PretrainSettings)  # the stand-in encoder's
 
@@ -74,15 +82,19 @@ class FireflyConfig:
         reads it alone, so unknown keys are refused here too."""
         train_fields = [f.name for f in dataclasses.fields(TrainSettings)]
         pretrain_fields = [f.name for f in dataclasses.fields(PretrainSettings)]
-        problems = (unknown_keys(section, [*SECTION_FIELDS, *WORKFLOW_KEYS, "train", "pretrain"], ["firefly"])
-                    + unknown_keys(section.get("train", {}), train_fields, ["firefly", "train"])
-                    + unknown_keys(section.get("pretrain", {}), pretrain_fields, ["firefly", "pretrain"]))
+        problems = (
+            unknown_keys(section, [*SECTION_FIELDS, *WORKFLOW_KEYS, "train", "pretrain"], ["firefly"])
+            + unknown_keys(section.get("train", {}), train_fields, ["firefly", "train"])
+            + unknown_keys(section.get("pretrain", {}), pretrain_fields, ["firefly", "pretrain"])
+        )
         for name in RUN_OVERRIDES:
             part = section.get(name, {})
             extra = ["seeds"] if name == "cpu" else []
-            problems += (unknown_keys(part, [*SECTION_FIELDS, "train", "pretrain", *extra], ["firefly", name])
-                         + unknown_keys(part.get("train", {}), train_fields, ["firefly", name, "train"])
-                         + unknown_keys(part.get("pretrain", {}), pretrain_fields, ["firefly", name, "pretrain"]))
+            problems += (
+                unknown_keys(part, [*SECTION_FIELDS, "train", "pretrain", *extra], ["firefly", name])
+                + unknown_keys(part.get("train", {}), train_fields, ["firefly", name, "train"])
+                + unknown_keys(part.get("pretrain", {}), pretrain_fields, ["firefly", name, "pretrain"])
+            )
         if problems:
             raise ConfigError("; ".join(problems))
         values = {k: section[k] for k in SECTION_FIELDS if k in section}
@@ -115,16 +127,26 @@ class FireflyConfig:
         return None if self.encoder == "tiny" else str(self.encoder_checkpoint or find_checkpoint(None))
 
 
-def _frames(root, modality, split, cfg: FireflyConfig, labels="pseudo", aligned=False, limit=None,
-            training=False) -> SegFlyFrames:
+def _frames(
+    root, modality, split, cfg: FireflyConfig, labels="pseudo", aligned=False, limit=None, training=False
+) -> SegFlyFrames:
     """A split's frames; a ``training`` split with the labels' confidence where train.label_confidence uses it,
     kept in memory where cfg.cache_inputs; thermal frames less (training) or only (else) cfg.thermal_test_altitude;
     validation and test frames at most cfg.evaluation_frames unless ``limit`` says."""
     if not training and limit is None:
         limit = cfg.evaluation_frames
-    frames = SegFlyFrames(root, modality, split, cfg.image_size, cfg.class_ids, labels, with_aligned=aligned,
-                          limit=limit, confidence=training and cfg.train.label_confidence != "off",
-                          select=_held_out(cfg, training) if modality == "thermal" else None)
+    frames = SegFlyFrames(
+        root,
+        modality,
+        split,
+        cfg.image_size,
+        cfg.class_ids,
+        labels,
+        with_aligned=aligned,
+        limit=limit,
+        confidence=training and cfg.train.label_confidence != "off",
+        select=_held_out(cfg, training) if modality == "thermal" else None,
+    )
     return InMemory(frames) if training and cfg.cache_inputs else frames
 
 
@@ -148,8 +170,15 @@ def train_rgb(root, out_dir, cfg: FireflyConfig, labels: str = "pseudo") -> dict
     validation frames with the same labels (the manual regime never sees a pseudo label, as in Table 5)."""
     out_dir = Path(out_dir)
     model = cfg.new_model()
-    best = run_stage(model, "rgb", _frames(root, "rgb", "train", cfg, labels, training=True),
-                     _frames(root, "rgb", "val", cfg, labels), cfg.train, out_dir, cfg.class_ids)
+    best = run_stage(
+        model,
+        "rgb",
+        _frames(root, "rgb", "train", cfg, labels, training=True),
+        _frames(root, "rgb", "val", cfg, labels),
+        cfg.train,
+        out_dir,
+        cfg.class_ids,
+    )
     return _finish(model, f"rgb ({labels} labels)", best, cfg, out_dir)
 
 
@@ -182,8 +211,9 @@ def train_fusion(root, adapt_dir, out_dir, cfg: FireflyConfig) -> dict:
     out_dir = Path(out_dir)
     model = load_model(Path(adapt_dir) / "model.pt", thermal_rein=True, fusion=True)
     train = _frames(root, "thermal", cfg.thermal_train_split, cfg, aligned=True, training=True)
-    best = run_stage(model, "fusion", train, _frames(root, "thermal", "val", cfg, aligned=True), cfg.train, out_dir,
-                     cfg.class_ids)
+    best = run_stage(
+        model, "fusion", train, _frames(root, "thermal", "val", cfg, aligned=True), cfg.train, out_dir, cfg.class_ids
+    )
     return _finish(model, "thermal (fusion)", best, cfg, out_dir)
 
 
@@ -220,8 +250,9 @@ def _with_majority(rows: list[dict], matrix, frames, index, cfg, taxonomy, **key
     return rows + [_row(majority_matrix(matrix, index), frames, cfg, taxonomy, **keys)]
 
 
-def evaluate_firefly(root, rgb_dirs: dict, thermal_dirs: dict, out_dir, cfg: FireflyConfig,
-                     taxonomy: Taxonomy) -> dict[str, pd.DataFrame]:
+def evaluate_firefly(
+    root, rgb_dirs: dict, thermal_dirs: dict, out_dir, cfg: FireflyConfig, taxonomy: Taxonomy
+) -> dict[str, pd.DataFrame]:
     """``rgb.{parquet,md}`` (Table 5: train regime x evaluation labels) and ``thermal.{parquet,md}``
     (Table 6: thermal regimes) on the test split."""
     out_dir = Path(out_dir)
@@ -255,8 +286,16 @@ def evaluate_firefly(root, rgb_dirs: dict, thermal_dirs: dict, out_dir, cfg: Fir
 STAGE_NAMES = ("pretrain", "rgb", "adapt", "thermal", "fusion", "evaluate")
 
 
-def run_named(stage: str, root, out_dir, cfg: FireflyConfig, taxonomy: Taxonomy, previous=(),
-              labels: str = "pseudo", regime: str = "adapted"):
+def run_named(
+    stage: str,
+    root,
+    out_dir,
+    cfg: FireflyConfig,
+    taxonomy: Taxonomy,
+    previous=(),
+    labels: str = "pseudo",
+    regime: str = "adapted",
+):
     """One stage by name, as the CLI and the workflow call it. ``previous``: the folder the stage
     starts from, or for ``evaluate`` every model folder (``rgb_<labels>``, ``thermal_<regime>``)."""
     if stage == "pretrain":

@@ -18,8 +18,15 @@ from torch import Tensor, nn
 
 
 class Rein(nn.Module):
-    def __init__(self, num_layers: int, embed_dim: int, patch_size: int = 16, token_length: int = 100,
-                 query_dims: int = 256, scale_init: float = 1e-3):
+    def __init__(
+        self,
+        num_layers: int,
+        embed_dim: int,
+        patch_size: int = 16,
+        token_length: int = 100,
+        query_dims: int = 256,
+        scale_init: float = 1e-3,
+    ):
         super().__init__()
         self.embed_dim = embed_dim
         self.learnable_tokens = nn.Parameter(torch.empty(num_layers, token_length, embed_dim))
@@ -36,6 +43,6 @@ class Rein(nn.Module):
     def forward(self, feats: Tensor, layer: int) -> Tensor:
         """``feats`` (B, N, C) patch tokens after block ``layer`` -> refined tokens."""
         tokens = self.learnable_tokens[layer]
-        attn = torch.softmax(torch.einsum("bnc,mc->bnm", feats, tokens) * self.embed_dim ** -0.5, dim=-1)
+        attn = torch.softmax(torch.einsum("bnc,mc->bnm", feats, tokens) * self.embed_dim**-0.5, dim=-1)
         delta = torch.einsum("bnm,mc->bnc", attn[:, :, 1:], self.mlp_token2feat(tokens[1:]))
         return feats + self.scale * self.mlp_delta_f(delta + feats)

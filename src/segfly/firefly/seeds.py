@@ -48,19 +48,28 @@ def directions(rgb: pd.DataFrame, thermal: pd.DataFrame) -> pd.DataFrame:
     everything = rgb[rgb.evaluated_on == "SegFly-RGB"].set_index("train_labels")
     if "pseudo" in everything.index:
         head, base = everything.loc["pseudo"], everything.loc[MAJORITY]
-        checks.append({"check": f"RGB head (pseudo labels) accuracy >= {RGB_ACCURACY:.2f}",
-                       "figures": f"{head.accuracy:.4f} (spread {head.accuracy_spread:.4f}); majority class "
-                                  f"{base.accuracy:.4f}", "holds": bool(head.accuracy >= RGB_ACCURACY)})
+        checks.append(
+            {
+                "check": f"RGB head (pseudo labels) accuracy >= {RGB_ACCURACY:.2f}",
+                "figures": f"{head.accuracy:.4f} (spread {head.accuracy_spread:.4f}); majority class "
+                f"{base.accuracy:.4f}",
+                "holds": bool(head.accuracy >= RGB_ACCURACY),
+            }
+        )
     regimes = thermal.set_index("regime")
     if {"adapted", "scratch"} <= set(regimes.index):
         adapted, scratch = regimes.loc["adapted"], regimes.loc["scratch"]
         for figure in FIGURES:
             margin = adapted[figure] - scratch[figure]
             spread = max(adapted[f"{figure}_spread"], scratch[f"{figure}_spread"])
-            checks.append({"check": f"thermal adapted - scratch {figure} > run-to-run spread",
-                           "figures": f"{adapted[figure]:.4f} - {scratch[figure]:.4f} = {margin:+.4f}; spread "
-                                      f"{spread:.4f}; majority class {regimes.loc[MAJORITY, figure]:.4f}",
-                           "holds": bool(margin > spread)})
+            checks.append(
+                {
+                    "check": f"thermal adapted - scratch {figure} > run-to-run spread",
+                    "figures": f"{adapted[figure]:.4f} - {scratch[figure]:.4f} = {margin:+.4f}; spread "
+                    f"{spread:.4f}; majority class {regimes.loc[MAJORITY, figure]:.4f}",
+                    "holds": bool(margin > spread),
+                }
+            )
     return pd.DataFrame(checks)
 
 
@@ -71,9 +80,11 @@ def write_summary(folders: dict[int, str | Path], out: str | Path) -> dict[str, 
     thermal = over_seeds(tables["thermal"], ["regime"])
     checks = directions(rgb, thermal)
     seeds = ", ".join(str(s) for s in folders)
-    text = (f"# Firefly over seeds {seeds}: mean and spread (max - min)\n\n"
-            f"## Table 5: RGB, manual vs pseudo training labels\n\n{markdown_table(rgb, '{:.4f}')}\n\n"
-            f"## Table 6: thermal regimes\n\n{markdown_table(thermal, '{:.4f}')}\n\n"
-            f"## The paper's directions\n\n{markdown_table(checks)}\n")
+    text = (
+        f"# Firefly over seeds {seeds}: mean and spread (max - min)\n\n"
+        f"## Table 5: RGB, manual vs pseudo training labels\n\n{markdown_table(rgb, '{:.4f}')}\n\n"
+        f"## Table 6: thermal regimes\n\n{markdown_table(thermal, '{:.4f}')}\n\n"
+        f"## The paper's directions\n\n{markdown_table(checks)}\n"
+    )
     write_text(out, text)
     return {"rgb": rgb, "thermal": thermal, "checks": checks}

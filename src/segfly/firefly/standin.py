@@ -45,19 +45,25 @@ class PretrainSettings:
     depth: int = 4
     num_heads: int = 4
     patch_size: int = 8
-    image_size: tuple[int, int] = (192, 256)   # (h, w), multiples of patch_size * mask_block
+    image_size: tuple[int, int] = (192, 256)  # (h, w), multiples of patch_size * mask_block
     epochs: int = 30
     batch_size: int = 16
     lr: float = 1e-3
     weight_decay: float = 0.05
     mask_ratio: float = 0.6
-    mask_block: int = 4                        # masked squares of mask_block x mask_block tokens
+    mask_block: int = 4  # masked squares of mask_block x mask_block tokens
     visible_weight: float = 0.2
     seed: int = 0
 
     def vit(self) -> VitConfig:
-        return VitConfig(embed_dim=self.embed_dim, depth=self.depth, num_heads=self.num_heads,
-                         patch_size=self.patch_size, storage_tokens=2, layerscale_init=0.1)
+        return VitConfig(
+            embed_dim=self.embed_dim,
+            depth=self.depth,
+            num_heads=self.num_heads,
+            patch_size=self.patch_size,
+            storage_tokens=2,
+            layerscale_init=0.1,
+        )
 
 
 def rgb_train_images(root: str | Path, size: tuple[int, int]) -> torch.Tensor:
@@ -100,7 +106,7 @@ def masked_features(encoder: DinoV3, images: Tensor, mask: Tensor) -> Tensor:
     rope = encoder.rope_embed(h, w)
     for block in encoder.blocks:
         x = block(x, rope)
-    return encoder.norm(x)[:, encoder.prefix_tokens:]
+    return encoder.norm(x)[:, encoder.prefix_tokens :]
 
 
 def reconstruction_loss(prediction: Tensor, target: Tensor, mask: Tensor, visible_weight: float) -> Tensor:
@@ -123,26 +129,29 @@ def pretrain_encoder(root: str | Path, out_dir: str | Path, settings: PretrainSe
     cfg = settings.vit()
     grid = (settings.image_size[0] // cfg.patch_size, settings.image_size[1] // cfg.patch_size)
     if any(n % settings.mask_block or n * cfg.patch_size != s for n, s in zip(grid, settings.image_size)):
-        raise ValueError(f"stand-in image size {settings.image_size} must be a multiple of patch_size x mask_block "
-                         f"= {cfg.patch_size * settings.mask_block} px")
+        raise ValueError(
+            f"stand-in image size {settings.image_size} must be a multiple of patch_size x mask_block "
+            f"= {cfg.patch_size * settings.mask_block} px"
+        )
     torch.manual_seed(settings.seed)
     generator = torch.Generator().manual_seed(settings.seed)
     images = rgb_train_images(root, settings.image_size)
     encoder = DinoV3(cfg)
-    predictor = nn.Linear(cfg.embed_dim, cfg.patch_size ** 2 * 3)
+    predictor = nn.Linear(cfg.embed_dim, cfg.patch_size**2 * 3)
     params = [*encoder.parameters(), *predictor.parameters()]
     optimizer = torch.optim.AdamW(params, lr=settings.lr, betas=(0.9, 0.95), weight_decay=settings.weight_decay)
     steps_per_epoch = math.ceil(len(images) / settings.batch_size)
     total = settings.epochs * steps_per_epoch
     warmup = max(1, total // 10)
     schedule = torch.optim.lr_scheduler.LambdaLR(  # linear warm-up, then cosine to zero
-        optimizer, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(s, total) / total)))
+        optimizer, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(s, total) / total))
+    )
     history = []
     for epoch in range(settings.epochs):
         begin, losses = time.perf_counter(), []
         order = torch.randperm(len(images), generator=generator)
         for start in range(0, len(images), settings.batch_size):
-            batch = _normalise(images[order[start:start + settings.batch_size]])
+            batch = _normalise(images[order[start : start + settings.batch_size]])
             flips = torch.rand(2, generator=generator) < 0.5
             dims = [d for d, flip in ((-1, flips[0]), (-2, flips[1])) if flip]
             batch = batch.flip(dims) if dims else batch
@@ -156,11 +165,25 @@ def pretrain_encoder(root: str | Path, out_dir: str | Path, settings: PretrainSe
             schedule.step()
             losses.append(float(loss.detach()))
         history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "seconds": time.perf_counter() - begin})
-        log.info("stand-in encoder epoch %d/%d: reconstruction loss %.4f (%.0f s)", epoch + 1, settings.epochs,
-                 history[-1]["loss"], history[-1]["seconds"])
+        log.info(
+            "stand-in encoder epoch %d/%d: reconstruction loss %.4f (%.0f s)",
+            epoch + 1,
+            settings.epochs,
+            history[-1]["loss"],
+            history[-1]["seconds"],
+        )
     with atomic_output(out_dir / "encoder.pt") as tmp:
-        torch.save({"model": encoder.state_dict(), "vit": dataclasses.asdict(cfg), "objective": OBJECTIVE,
-                    "images": len(images), "settings": _plain(dataclasses.asdict(settings)), "history": history}, tmp)
+        torch.save(
+            {
+                "model": encoder.state_dict(),
+                "vit": dataclasses.asdict(cfg),
+                "objective": OBJECTIVE,
+                "images": len(images),
+                "settings": _plain(dataclasses.asdict(settings)),
+                "history": history,
+            },
+            tmp,
+        )
     write_csv(out_dir / "metrics.csv", pd.DataFrame(history))
     return history[-1]
 
@@ -172,12 +195,16 @@ def _plain(values: dict) -> dict:
 def load_standin(path: str | Path | None) -> DinoV3:
     """The stand-in encoder that :func:`pretrain_encoder` wrote to ``path``."""
     if not path:
-        raise ValueError("firefly.encoder standin needs firefly.encoder_checkpoint: the encoder.pt of the pretrain "
-                         "stage (`snakemake -j2 firefly_cpu` or `segfly firefly pretrain` writes it)")
+        raise ValueError(
+            "firefly.encoder standin needs firefly.encoder_checkpoint: the encoder.pt of the pretrain "
+            "stage (`snakemake -j2 firefly_cpu` or `segfly firefly pretrain` writes it)"
+        )
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no stand-in encoder; `snakemake -j2 firefly_cpu` or "
-                                "`segfly firefly pretrain --dataset ... --out <folder>` writes <folder>/encoder.pt")
+        raise FileNotFoundError(
+            f"{path}: no stand-in encoder; `snakemake -j2 firefly_cpu` or "
+            "`segfly firefly pretrain --dataset ... --out <folder>` writes <folder>/encoder.pt"
+        )
     saved = read_checkpoint(path)
     if not isinstance(saved, dict) or not {"model", "vit"} <= saved.keys():
         raise ValueError(f"{path}: not a stand-in encoder (segfly.firefly.standin writes 'model' and 'vit' entries)")

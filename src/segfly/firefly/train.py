@@ -42,19 +42,20 @@ class TrainSettings:
     batch_size: int = 16
     lr: float = 1e-4
     betas: tuple[float, float] = (0.9, 0.99)
-    weight_decay: float = 0.01           # AdamW's default
-    amp: bool = True                     # fp16 mixed precision where a CUDA device is used
+    weight_decay: float = 0.01  # AdamW's default
+    amp: bool = True  # fp16 mixed precision where a CUDA device is used
     max_steps_per_epoch: int | None = None  # smoke runs: stop an epoch early
     workers: int = 2
     seed: int = 0
     device: str = "auto"
-    label_confidence: str = "off"        # weight: Dice counts each pixel by its confidence; threshold: drops
-    min_confidence: float = 0.5          # pixels of confidence below min_confidence; off: the labels as they are
+    label_confidence: str = "off"  # weight: Dice counts each pixel by its confidence; threshold: drops
+    min_confidence: float = 0.5  # pixels of confidence below min_confidence; off: the labels as they are
 
     def __post_init__(self):
         if self.label_confidence not in ("off", "weight", "threshold"):
-            raise ValueError(f"firefly train.label_confidence must be off, weight or threshold, "
-                             f"not {self.label_confidence!r}")
+            raise ValueError(
+                f"firefly train.label_confidence must be off, weight or threshold, not {self.label_confidence!r}"
+            )
 
     def torch_device(self) -> torch.device:
         if self.device == "auto":
@@ -119,8 +120,15 @@ def _autocast(device, amp: bool):
 
 def _loader(dataset, settings: TrainSettings, shuffle: bool, seed: int = 0) -> DataLoader:
     generator = torch.Generator().manual_seed(seed)
-    return DataLoader(dataset, batch_size=settings.batch_size, shuffle=shuffle, num_workers=settings.workers,
-                      generator=generator, drop_last=False, pin_memory=torch.cuda.is_available())
+    return DataLoader(
+        dataset,
+        batch_size=settings.batch_size,
+        shuffle=shuffle,
+        num_workers=settings.workers,
+        generator=generator,
+        drop_last=False,
+        pin_memory=torch.cuda.is_available(),
+    )
 
 
 def _labels_by_confidence(batch: dict, settings: TrainSettings | None, device):
@@ -147,8 +155,9 @@ def _loss(model: Firefly, stage: str, batch: dict, device, settings: TrainSettin
     return dice_loss(logits, target, weight=weight)
 
 
-def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSettings, out_dir: str | Path,
-              class_ids) -> dict:
+def run_stage(
+    model: Firefly, stage: str, train_set, val_set, settings: TrainSettings, out_dir: str | Path, class_ids
+) -> dict:
     """Train one stage into ``out_dir`` (resumable); returns its best validation scores."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -191,8 +200,13 @@ def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSet
             images += len(batch["image"])
             progress.step()
         seconds = time.perf_counter() - begin
-        row = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "images_per_s": images / max(seconds, 1e-9),
-               "seconds": seconds, "steps": steps}
+        row = {
+            "epoch": epoch + 1,
+            "train_loss": float(np.mean(losses)),
+            "images_per_s": images / max(seconds, 1e-9),
+            "seconds": seconds,
+            "steps": steps,
+        }
         if val_set is not None and len(val_set):
             matrix, _ = evaluate(model, _loader(val_set, settings, shuffle=False), check, device, class_ids)
             s = scores(matrix, class_ids)
@@ -200,13 +214,29 @@ def run_stage(model: Firefly, stage: str, train_set, val_set, settings: TrainSet
         else:
             row.update(val_accuracy=float("nan"), val_fwmiou=float("nan"))
         history.append(row)
-        log.info("%s epoch %d: loss %.4f, val accuracy %.4f, val FWmIoU %.4f, %.1f images/s", stage, epoch + 1,
-                 row["train_loss"], row["val_accuracy"], row["val_fwmiou"], row["images_per_s"])
+        log.info(
+            "%s epoch %d: loss %.4f, val accuracy %.4f, val FWmIoU %.4f, %.1f images/s",
+            stage,
+            epoch + 1,
+            row["train_loss"],
+            row["val_accuracy"],
+            row["val_fwmiou"],
+            row["images_per_s"],
+        )
         if not (row["val_fwmiou"] <= best["fwmiou"]):  # better, or no validation frames: the last epoch is kept
             best = {"fwmiou": row["val_fwmiou"], "accuracy": row["val_accuracy"], "epoch": epoch + 1}
             _save(out_dir / "best.pt", {"trainable": trainable_state(model, names), "best": best, "stage": stage})
-        _save(last, {"trainable": trainable_state(model, names), "optimizer": optimizer.state_dict(),
-                     "scaler": scaler.state_dict(), "epoch": epoch, "history": history, "best": best})
+        _save(
+            last,
+            {
+                "trainable": trainable_state(model, names),
+                "optimizer": optimizer.state_dict(),
+                "scaler": scaler.state_dict(),
+                "epoch": epoch,
+                "history": history,
+                "best": best,
+            },
+        )
         write_csv(out_dir / "metrics.csv", pd.DataFrame(history))
     load_trainable(model, out_dir / "best.pt")
     return best

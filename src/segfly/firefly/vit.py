@@ -75,7 +75,7 @@ class MaskedBiasLinear(nn.Linear):
     def __init__(self, in_features: int, out_features: int):
         super().__init__(in_features, out_features, bias=True)
         mask = torch.ones(out_features)
-        mask[out_features // 3: 2 * out_features // 3] = 0.0
+        mask[out_features // 3 : 2 * out_features // 3] = 0.0
         self.register_buffer("bias_mask", mask)
 
     def forward(self, x: Tensor) -> Tensor:
@@ -186,9 +186,9 @@ class DinoV3(nn.Module):
         for i, block in enumerate(self.blocks):
             x = block(x, rope)
             if adapter is not None:
-                x = torch.cat([x[:, :self.prefix_tokens], adapter(x[:, self.prefix_tokens:], i)], dim=1)
-            layers.append(x[:, self.prefix_tokens:])
-        patches = self.norm(x)[:, self.prefix_tokens:]
+                x = torch.cat([x[:, : self.prefix_tokens], adapter(x[:, self.prefix_tokens :], i)], dim=1)
+            layers.append(x[:, self.prefix_tokens :])
+        patches = self.norm(x)[:, self.prefix_tokens :]
         return patches.transpose(1, 2).reshape(b, -1, h, w), layers
 
 
@@ -203,7 +203,8 @@ def find_checkpoint(path: str | Path | None) -> Path:
             f"DINOv3 ViT-B/16 weights not found at {candidate}. Download {DINOV3_VITB16_CHECKPOINT} from Meta's "
             f"DINOv3 release (github.com/facebookresearch/dinov3, after accepting its licence) and either put it at "
             f"{Path(torch.hub.get_dir()) / 'checkpoints'}/ or set firefly.encoder_checkpoint to its path. "
-            f"No download happens at run time.")
+            f"No download happens at run time."
+        )
     return candidate
 
 
@@ -217,6 +218,8 @@ def load_encoder(cfg: VitConfig, checkpoint: str | Path | None = None, pretraine
         missing, unexpected = encoder.load_state_dict(state, strict=False)
         missing = [k for k in missing if not k.endswith("bias_mask")]  # older releases do not store it
         if missing or unexpected:
-            raise ValueError(f"{path}: not weights of this encoder (a ViT of {cfg.embed_dim} channels and {cfg.depth} "
-                             f"blocks; missing {missing[:5]}, unexpected {unexpected[:5]})")
+            raise ValueError(
+                f"{path}: not weights of this encoder (a ViT of {cfg.embed_dim} channels and {cfg.depth} "
+                f"blocks; missing {missing[:5]}, unexpected {unexpected[:5]})"
+            )
     return encoder

@@ -25,23 +25,32 @@ ICP = IcpSettings(voxels_m=(2.0, 0.8, 0.3), scale=False, max_translation_m=50.0)
 
 def footprint_mask(points: np.ndarray, reference: np.ndarray, cell_m: float = 1.0) -> np.ndarray:
     """Reference points in ground cells that ``points`` occupy."""
+
     def cells(xyz):
         return voxel_keys(np.c_[xyz[:, :2], np.zeros(len(xyz))], cell_m)
+
     return np.isin(cells(reference), cells(points))
 
 
-def compare_clouds(ours: np.ndarray, reference: np.ndarray, within_m: float = 0.5, cell_m: float = 1.0,
-                   settings: IcpSettings = ICP) -> dict:
+def compare_clouds(
+    ours: np.ndarray, reference: np.ndarray, within_m: float = 0.5, cell_m: float = 1.0, settings: IcpSettings = ICP
+) -> dict:
     """Alignment and distance figures of ``reference`` against ``ours``."""
     start = reference + (np.median(ours, axis=0) - np.median(reference, axis=0))
     alignment = align(start, ours, settings)
     moved = alignment.transform.apply(start)
     inside = footprint_mask(ours, moved, cell_m)
     distance, _ = cKDTree(ours).query(moved[inside], workers=-1)
-    return {"points": len(ours), "reference_points": len(reference), "common_footprint_points": int(inside.sum()),
-            "icp_fitness": alignment.fitness, "icp_rmse_m": alignment.rmse_m,
-            "median_m": float(np.median(distance)), "p90_m": float(np.percentile(distance, 90)),
-            f"within_{within_m:g}m": float(np.mean(distance <= within_m))}
+    return {
+        "points": len(ours),
+        "reference_points": len(reference),
+        "common_footprint_points": int(inside.sum()),
+        "icp_fitness": alignment.fitness,
+        "icp_rmse_m": alignment.rmse_m,
+        "median_m": float(np.median(distance)),
+        "p90_m": float(np.percentile(distance, 90)),
+        f"within_{within_m:g}m": float(np.mean(distance <= within_m)),
+    }
 
 
 def camera_residuals(frames: pd.DataFrame, refined_poses: str | Path) -> np.ndarray:

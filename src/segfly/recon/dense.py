@@ -41,14 +41,25 @@ def cpu_mvs(frames, camera, poses, model, work_dir: Path, settings: mvs_cpu.MvsS
     ids = list(frames.frame_id)
     xyz, seen = model.points()
     centres = np.array([poses[f].center for f in ids])
-    neighbours = mvs_cpu.choose_neighbours(ids, centres, xyz, seen, settings.consistency_neighbours,
-                                           settings.min_angle_deg)
+    neighbours = mvs_cpu.choose_neighbours(
+        ids, centres, xyz, seen, settings.consistency_neighbours, settings.min_angle_deg
+    )
     lonely = [f for f in ids if not neighbours[f]]
     if lonely:
         log.warning("%d frames share too few points with any other frame for stereo: %s", len(lonely), lonely[:10])
     cache = mvs_cpu.DepthCache(work_dir / "depth", camera, settings)
-    paths = mvs_cpu.compute_depth_maps(ids, dict(zip(frames.frame_id, frames.image_path)), camera, poses, xyz,
-                                       seen, neighbours, cache, settings, threads)
+    paths = mvs_cpu.compute_depth_maps(
+        ids,
+        dict(zip(frames.frame_id, frames.image_path)),
+        camera,
+        poses,
+        xyz,
+        seen,
+        neighbours,
+        cache,
+        settings,
+        threads,
+    )
     return mvs_cpu.fuse(ids, camera, poses, paths, neighbours, settings)
 
 
@@ -57,7 +68,8 @@ def colmap_mvs(frames, sparse_dir: Path, work_dir: Path, voxel_m: float, min_vie
     if not pycolmap.has_cuda:
         raise ReconstructionError(
             "reconstruction.dense: colmap needs pycolmap built with CUDA, and this pycolmap has none "
-            "(pycolmap.has_cuda is False); use reconstruction.dense: cpu here")
+            "(pycolmap.has_cuda is False); use reconstruction.dense: cpu here"
+        )
     root, _ = image_names(frames)
     mvs_dir = work_dir / "colmap_mvs"
     pycolmap.undistort_images(mvs_dir, sparse_dir / "model", root)
@@ -84,8 +96,16 @@ def colmap_mvs(frames, sparse_dir: Path, work_dir: Path, voxel_m: float, min_vie
     return points, mvs_cpu.estimate_normals(points, voxel_m), visibility
 
 
-def write_dense(frames: pd.DataFrame, sparse_dir: str | Path, modality: str, out_dir: str | Path,
-                work_dir: str | Path, method: str, settings: mvs_cpu.MvsSettings, threads: int = 2) -> dict:
+def write_dense(
+    frames: pd.DataFrame,
+    sparse_dir: str | Path,
+    modality: str,
+    out_dir: str | Path,
+    work_dir: str | Path,
+    method: str,
+    settings: mvs_cpu.MvsSettings,
+    threads: int = 2,
+) -> dict:
     """``points.ply`` (xyz + normals), ``visibility.npz`` and ``report`` (.parquet/.md) of one modality."""
     if method not in METHODS:
         raise ReconstructionError(f"reconstruction.dense: {method!r} is not one of {METHODS}")
@@ -101,7 +121,13 @@ def write_dense(frames: pd.DataFrame, sparse_dir: str | Path, modality: str, out
     write_ply(out_dir / "points.ply", xyz, normals=normals)
     visibility.save(out_dir / "visibility.npz")
     views = np.diff(visibility.indptr)
-    report = {"modality": modality, "method": method, "frames": len(frames), "points": len(xyz),
-              "median_views": float(np.median(views)), "seconds": round(time.perf_counter() - start, 1)}
+    report = {
+        "modality": modality,
+        "method": method,
+        "frames": len(frames),
+        "points": len(xyz),
+        "median_views": float(np.median(views)),
+        "seconds": round(time.perf_counter() - start, 1),
+    }
     write_table(out_dir / "report", pd.DataFrame([report]))
     return report

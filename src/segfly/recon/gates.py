@@ -31,10 +31,10 @@ class GateSettings:
 
     max_reprojection_error_px: float = 1.0
     min_triangulated_share: float = 0.2  # of each frame's features observing a 3D point (points per frame
-                                         # in proportion to the features the frame has)
+    # in proportion to the features the frame has)
     min_registered_share: float = 0.8
-    max_pose_residual_m: float = 5.0     # refined centres from the recorded, median, after a similarity
-    min_cloud_coverage: float = 0.8      # share of the camera centres' footprint cells holding dense points
+    max_pose_residual_m: float = 5.0  # refined centres from the recorded, median, after a similarity
+    min_cloud_coverage: float = 0.8  # share of the camera centres' footprint cells holding dense points
     coverage_cell_m: float = 2.0
 
 
@@ -64,18 +64,37 @@ def cloud_coverage(points: np.ndarray, centres: np.ndarray, cell_m: float) -> fl
 def failures(figures: dict, settings: GateSettings) -> list[str]:
     """Each threshold the figures miss, as 'what measured vs the bound (the setting)'."""
     checks = [
-        ("mean_reprojection_error_px", lambda v: v <= settings.max_reprojection_error_px,
-         "mean reprojection error {v:.2f} px > {b:g} px (max_reprojection_error_px)",
-         settings.max_reprojection_error_px),
-        ("triangulated_share", lambda v: v >= settings.min_triangulated_share,
-         "{v:.0%} of the features triangulated < {b:.0%} (min_triangulated_share)", settings.min_triangulated_share),
-        ("registered_share", lambda v: v >= settings.min_registered_share,
-         "{v:.0%} of the frames registered < {b:.0%} (min_registered_share)", settings.min_registered_share),
-        ("pose_residual_m", lambda v: v <= settings.max_pose_residual_m,
-         "refined camera centres {v:.2f} m (median) from the recorded after a similarity > {b:g} m "
-         "(max_pose_residual_m)", settings.max_pose_residual_m),
-        ("cloud_coverage", lambda v: v >= settings.min_cloud_coverage,
-         "dense cloud covers {v:.0%} of the flown area < {b:.0%} (min_cloud_coverage)", settings.min_cloud_coverage),
+        (
+            "mean_reprojection_error_px",
+            lambda v: v <= settings.max_reprojection_error_px,
+            "mean reprojection error {v:.2f} px > {b:g} px (max_reprojection_error_px)",
+            settings.max_reprojection_error_px,
+        ),
+        (
+            "triangulated_share",
+            lambda v: v >= settings.min_triangulated_share,
+            "{v:.0%} of the features triangulated < {b:.0%} (min_triangulated_share)",
+            settings.min_triangulated_share,
+        ),
+        (
+            "registered_share",
+            lambda v: v >= settings.min_registered_share,
+            "{v:.0%} of the frames registered < {b:.0%} (min_registered_share)",
+            settings.min_registered_share,
+        ),
+        (
+            "pose_residual_m",
+            lambda v: v <= settings.max_pose_residual_m,
+            "refined camera centres {v:.2f} m (median) from the recorded after a similarity > {b:g} m "
+            "(max_pose_residual_m)",
+            settings.max_pose_residual_m,
+        ),
+        (
+            "cloud_coverage",
+            lambda v: v >= settings.min_cloud_coverage,
+            "dense cloud covers {v:.0%} of the flown area < {b:.0%} (min_cloud_coverage)",
+            settings.min_cloud_coverage,
+        ),
     ]
     missed = []
     for key, ok, text, bound in checks:
@@ -89,32 +108,62 @@ def advice(summary: dict, modality: str) -> str:
     """The setting to try for a failed geometry, from how its SfM started."""
     key = f"reconstruction.sfm.{modality}"
     if summary.get("start") == "recorded":
-        return (f"The SfM started from the recorded poses ({summary.get('reason')}): try {key}.start: incremental "
-                "(or auto), which maps the images first and fits them to the recorded positions")
-    return (f"The SfM started from incremental mapping ({summary.get('reason')}): check the overlap and texture of "
-            f"the frames, or try more features ({key}.max_features, first_octave: -1, a lower peak_threshold)")
+        return (
+            f"The SfM started from the recorded poses ({summary.get('reason')}): try {key}.start: incremental "
+            "(or auto), which maps the images first and fits them to the recorded positions"
+        )
+    return (
+        f"The SfM started from incremental mapping ({summary.get('reason')}): check the overlap and texture of "
+        f"the frames, or try more features ({key}.max_features, first_octave: -1, a lower peak_threshold)"
+    )
 
 
-def judge(summary_path: str | Path, points: np.ndarray, poses: pd.DataFrame, settings: GateSettings,
-          accept_poor: bool, where: str) -> dict:
+def judge(
+    summary_path: str | Path,
+    points: np.ndarray,
+    poses: pd.DataFrame,
+    settings: GateSettings,
+    accept_poor: bool,
+    where: str,
+) -> dict:
     """The gate record of one scene and modality, or GateError naming the figures and the setting to try
     (unless ``accept_poor``: then the record says accepted_poor and lists what failed)."""
     summary = yaml.safe_load(Path(summary_path).read_text())
     centres = _centres(poses)
-    figures = {k: summary.get(k) for k in ("mean_reprojection_error_px", "triangulated_share", "points_per_frame",
-                                           "registered_share", "pose_residual_m")}
+    figures = {
+        k: summary.get(k)
+        for k in (
+            "mean_reprojection_error_px",
+            "triangulated_share",
+            "points_per_frame",
+            "registered_share",
+            "pose_residual_m",
+        )
+    }
     figures["cloud_coverage"] = round(cloud_coverage(points, centres, settings.coverage_cell_m), 4)
     missed = failures(figures, settings)
-    record = {"passed": not missed, "accepted_poor": bool(missed), "start": summary.get("start"),
-              "reason": summary.get("reason"), "figures": figures, "failed": missed, "thresholds": asdict(settings)}
+    record = {
+        "passed": not missed,
+        "accepted_poor": bool(missed),
+        "start": summary.get("start"),
+        "reason": summary.get("reason"),
+        "figures": figures,
+        "failed": missed,
+        "thresholds": asdict(settings),
+    }
     if missed and not accept_poor:
-        raise GateError(f"{where}: the {summary.get('modality', '')} reconstruction failed its quality gates, so no "
-                        f"labels are made from it: {'; '.join(missed)}. {advice(summary, summary.get('modality', ''))}."
-                        " To make labels from it anyway set reconstruction.accept_poor: true (the dataset manifest "
-                        "then marks its frames).")
+        raise GateError(
+            f"{where}: the {summary.get('modality', '')} reconstruction failed its quality gates, so no "
+            f"labels are made from it: {'; '.join(missed)}. {advice(summary, summary.get('modality', ''))}."
+            " To make labels from it anyway set reconstruction.accept_poor: true (the dataset manifest "
+            "then marks its frames)."
+        )
     if missed:
-        log.warning("%s: accepted although it failed its quality gates (reconstruction.accept_poor): %s", where,
-                    "; ".join(missed))
+        log.warning(
+            "%s: accepted although it failed its quality gates (reconstruction.accept_poor): %s",
+            where,
+            "; ".join(missed),
+        )
     else:
         log.info("%s: quality gates passed: %s", where, figures)
     return record
@@ -124,8 +173,14 @@ def _centres(poses: pd.DataFrame) -> np.ndarray:
     return np.array([pose_of(r).center for r in poses.itertuples(index=False)]).reshape(-1, 3)
 
 
-def write_gate(summary_path: str | Path, points: np.ndarray, poses: pd.DataFrame, out_path: str | Path,
-               settings: GateSettings, accept_poor: bool = False) -> dict:
+def write_gate(
+    summary_path: str | Path,
+    points: np.ndarray,
+    poses: pd.DataFrame,
+    out_path: str | Path,
+    settings: GateSettings,
+    accept_poor: bool = False,
+) -> dict:
     """Judge one geometry and write ``out_path`` (atomically) when it may be labelled from."""
     record = judge(summary_path, points, poses, settings, accept_poor, str(Path(out_path).parent))
     write_yaml(out_path, record)

@@ -60,23 +60,43 @@ def calibration_error_px(refined: Camera, true: Camera, samples: int = 41) -> fl
     return float(np.linalg.norm(uv_refined - uv, axis=1).max())
 
 
-def evaluate(modality: str, frames: pd.DataFrame, points: np.ndarray, refined_poses: pd.DataFrame,
-             refined_camera: Camera, true_camera: Camera, oracle_xyz: np.ndarray, survey: Path,
-             radius_m: float = 0.2) -> pd.DataFrame:
+def evaluate(
+    modality: str,
+    frames: pd.DataFrame,
+    points: np.ndarray,
+    refined_poses: pd.DataFrame,
+    refined_camera: Camera,
+    true_camera: Camera,
+    oracle_xyz: np.ndarray,
+    survey: Path,
+    radius_m: float = 0.2,
+) -> pd.DataFrame:
     """One row per altitude plus an ``all`` row: cloud accuracy, completeness (share of the oracle
     cloud, the true surface seen by enough RGB frames, within ``radius_m``) and pose errors."""
     distance = surface_distance(points, survey)
     errors = refined_pose_errors(frames[frames.modality == modality], refined_poses, survey)
-    cloud = {"points": len(points), "median_distance_m": float(np.median(distance)),
-             "p90_distance_m": float(np.percentile(distance, 90)),
-             "completeness": completeness(points, oracle_xyz, radius_m),
-             "calibration_error_px": calibration_error_px(refined_camera, true_camera)}
+    cloud = {
+        "points": len(points),
+        "median_distance_m": float(np.median(distance)),
+        "p90_distance_m": float(np.percentile(distance, 90)),
+        "completeness": completeness(points, oracle_xyz, radius_m),
+        "calibration_error_px": calibration_error_px(refined_camera, true_camera),
+    }
     rows = []
     for altitude, group in [*errors.groupby("altitude_m"), ("all", errors)]:
-        rows.append({"modality": modality, "altitude_m": str(altitude), "frames": len(group),
-                     "registered": int(group.refined_m.notna().sum()),
-                     "recorded_median_m": group.recorded_m.median(), "recorded_median_deg": group.recorded_deg.median(),
-                     "refined_median_m": group.refined_m.median(), "refined_p90_m": group.refined_m.quantile(0.9),
-                     "refined_median_deg": group.refined_deg.median(), "refined_p90_deg": group.refined_deg.quantile(0.9),
-                     **(cloud if altitude == "all" else {})})
+        rows.append(
+            {
+                "modality": modality,
+                "altitude_m": str(altitude),
+                "frames": len(group),
+                "registered": int(group.refined_m.notna().sum()),
+                "recorded_median_m": group.recorded_m.median(),
+                "recorded_median_deg": group.recorded_deg.median(),
+                "refined_median_m": group.refined_m.median(),
+                "refined_p90_m": group.refined_m.quantile(0.9),
+                "refined_median_deg": group.refined_deg.median(),
+                "refined_p90_deg": group.refined_deg.quantile(0.9),
+                **(cloud if altitude == "all" else {}),
+            }
+        )
     return pd.DataFrame(rows)

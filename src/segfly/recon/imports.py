@@ -50,7 +50,9 @@ def read_poses(path: str | Path, frames: pd.DataFrame) -> tuple[pd.DataFrame, di
         model.frame_of_name = {img.name: by_name.get(Path(img.name).name) for img in rec.images.values()}
         unknown = sorted(n for n, f in model.frame_of_name.items() if f is None)
         if unknown:
-            log.warning("%s: %d model images match no frame of the survey (skipped): %s", path, len(unknown), unknown[:5])
+            log.warning(
+                "%s: %d model images match no frame of the survey (skipped): %s", path, len(unknown), unknown[:5]
+            )
             for name in unknown:
                 rec.deregister_frame(rec.find_image_with_name(name).frame_id)
         table = model.pose_table()
@@ -75,12 +77,21 @@ def check_frame(xyz: np.ndarray, centres: np.ndarray, cloud_path: Path) -> None:
         raise ReconstructionError(
             f"{cloud_path}: the cloud is not in the survey's world frame: its centre is {np.linalg.norm(offset):.0f} m "
             f"from the cameras' (allowed {extent:.0f} m) and {height:.0f} m below them; export it in the "
-            "survey's frame (see the survey's metadata) or transform it first")
+            "survey's frame (see the survey's metadata) or transform it first"
+        )
 
 
-def write_import(frames: pd.DataFrame, cameras: dict[str, Camera], cloud_path: str | Path | None,
-                 poses_path: str | Path, out_dir: str | Path, voxel_m: float = 0.1,
-                 mvs: MvsSettings | None = None, work_dir: str | Path | None = None, threads: int = 2) -> dict:
+def write_import(
+    frames: pd.DataFrame,
+    cameras: dict[str, Camera],
+    cloud_path: str | Path | None,
+    poses_path: str | Path,
+    out_dir: str | Path,
+    voxel_m: float = 0.1,
+    mvs: MvsSettings | None = None,
+    work_dir: str | Path | None = None,
+    threads: int = 2,
+) -> dict:
     """points.ply, visibility.npz (by z-buffer), poses.parquet and cameras.yaml of an imported reconstruction.
 
     Without ``cloud_path`` the COLMAP model at ``poses_path`` is densified (``mvs`` settings, depth maps
@@ -94,10 +105,21 @@ def write_import(frames: pd.DataFrame, cameras: dict[str, Camera], cloud_path: s
     poses = {row.frame_id: pose_of(row) for row in table.itertuples(index=False)}
     if cloud_path is None:
         if model is None:
-            raise ReconstructionError(f"{poses_path}: a pose table needs a dense cloud (cloud:); only a COLMAP "
-                                      "model, whose tie points choose the stereo pairs, can be densified here")
-        return _densify(rgb[rgb.frame_id.isin(poses)], table, model, model_cameras, cameras, out_dir,
-                        mvs or MvsSettings(), Path(work_dir or out_dir / "work"), threads)
+            raise ReconstructionError(
+                f"{poses_path}: a pose table needs a dense cloud (cloud:); only a COLMAP "
+                "model, whose tie points choose the stereo pairs, can be densified here"
+            )
+        return _densify(
+            rgb[rgb.frame_id.isin(poses)],
+            table,
+            model,
+            model_cameras,
+            cameras,
+            out_dir,
+            mvs or MvsSettings(),
+            Path(work_dir or out_dir / "work"),
+            threads,
+        )
     cloud_path = Path(cloud_path)
     raw = read_cloud(cloud_path)
     check_frame(raw, np.array([p.center for p in poses.values()]), cloud_path)
@@ -120,8 +142,17 @@ def write_import(frames: pd.DataFrame, cameras: dict[str, Camera], cloud_path: s
     return {"points": len(xyz), "frames": len(ids), "raw_points": len(raw)}
 
 
-def _densify(frames: pd.DataFrame, table: pd.DataFrame, model: SparseModel, model_cameras: dict, cameras: dict,
-             out_dir: Path, settings: MvsSettings, work_dir: Path, threads: int) -> dict:
+def _densify(
+    frames: pd.DataFrame,
+    table: pd.DataFrame,
+    model: SparseModel,
+    model_cameras: dict,
+    cameras: dict,
+    out_dir: Path,
+    settings: MvsSettings,
+    work_dir: Path,
+    threads: int,
+) -> dict:
     camera_id = frames.camera_id.iloc[0]
     camera = model_cameras.get(camera_id, cameras[camera_id])
     poses = {row.frame_id: pose_of(row) for row in table.itertuples(index=False)}

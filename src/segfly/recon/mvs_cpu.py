@@ -36,22 +36,28 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class MvsSettings:
-    stereo_neighbours: int = 2        # pairs matched per reference view
-    consistency_neighbours: int = 6   # views a depth is checked against
-    min_consistent: int = 1           # ... of which this many must agree (pairs already agree in 3 views)
-    depth_tolerance: float = 0.01     # relative depth agreement (between pairs and across views)
-    min_angle_deg: float = 5.0        # neighbours below this triangulation angle are down-weighted
-    scale: float = 1.0                # image scale for matching (0.5: 4x faster, coarser depth)
-    block_size: int = 5               # SGBM matching window
-    max_disparities: int = 320        # SGBM search range cap (pixels)
-    fusion_stride: int = 2            # every n-th depth pixel enters fusion
+    stereo_neighbours: int = 2  # pairs matched per reference view
+    consistency_neighbours: int = 6  # views a depth is checked against
+    min_consistent: int = 1  # ... of which this many must agree (pairs already agree in 3 views)
+    depth_tolerance: float = 0.01  # relative depth agreement (between pairs and across views)
+    min_angle_deg: float = 5.0  # neighbours below this triangulation angle are down-weighted
+    scale: float = 1.0  # image scale for matching (0.5: 4x faster, coarser depth)
+    block_size: int = 5  # SGBM matching window
+    max_disparities: int = 320  # SGBM search range cap (pixels)
+    fusion_stride: int = 2  # every n-th depth pixel enters fusion
     voxel_m: float = 0.1
-    min_views: int = 2                # a voxel needs depths from this many views
+    min_views: int = 2  # a voxel needs depths from this many views
 
 
 # --------------------------------------------------------------------------- view selection
-def choose_neighbours(frame_ids: list[str], centres: np.ndarray, sparse_xyz: np.ndarray,
-                      seen: dict[str, np.ndarray], count: int, min_angle_deg: float) -> dict[str, list[str]]:
+def choose_neighbours(
+    frame_ids: list[str],
+    centres: np.ndarray,
+    sparse_xyz: np.ndarray,
+    seen: dict[str, np.ndarray],
+    count: int,
+    min_angle_deg: float,
+) -> dict[str, list[str]]:
     """Per frame, up to ``count`` neighbours ranked by shared sparse points weighted by the median
     triangulation angle (small angles give poor depth) and the scale ratio (similar distance)."""
     index = {f: k for k, f in enumerate(frame_ids)}
@@ -63,7 +69,7 @@ def choose_neighbours(frame_ids: list[str], centres: np.ndarray, sparse_xyz: np.
     out = {}
     for f in frame_ids:
         mine = seen.get(f, np.zeros(0, np.int64))
-        others = np.concatenate([owners[starts[p]:starts[p + 1]] for p in mine]) if len(mine) else mine
+        others = np.concatenate([owners[starts[p] : starts[p + 1]] for p in mine]) if len(mine) else mine
         shared = np.bincount(others, minlength=len(frame_ids))
         shared[index[f]] = 0
         candidates = np.flatnonzero(shared >= 20)
@@ -82,17 +88,26 @@ def choose_neighbours(frame_ids: list[str], centres: np.ndarray, sparse_xyz: np.
 
 # --------------------------------------------------------------------------- pair stereo
 def _sgbm(left: np.ndarray, right: np.ndarray, min_disp: int, num_disp: int, block: int) -> np.ndarray:
-    matcher = cv2.StereoSGBM_create(minDisparity=min_disp, numDisparities=num_disp, blockSize=block,
-                                    P1=8 * block * block, P2=32 * block * block, disp12MaxDiff=1,
-                                    uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
-                                    mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    matcher = cv2.StereoSGBM_create(
+        minDisparity=min_disp,
+        numDisparities=num_disp,
+        blockSize=block,
+        P1=8 * block * block,
+        P2=32 * block * block,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
     raw = matcher.compute(left, right).astype(np.float32) / 16.0
     raw[raw < min_disp] = np.nan
     return raw
 
 
-def refine_subpixel(left: np.ndarray, right: np.ndarray, disp: np.ndarray, window: int = 7,
-                    iterations: int = 3) -> np.ndarray:
+def refine_subpixel(
+    left: np.ndarray, right: np.ndarray, disp: np.ndarray, window: int = 7, iterations: int = 3
+) -> np.ndarray:
     """Lucas-Kanade refinement of disparities along x: SGBM's sub-pixel interpolation locks onto
     whole pixels (a true 80.25 px reads 80.06), which is a depth bias of several cm at survey altitude.
     Each step solves min sum_window (L(x) - R(x - d - delta))^2 linearised in delta."""
@@ -111,14 +126,20 @@ def refine_subpixel(left: np.ndarray, right: np.ndarray, disp: np.ndarray, windo
     return np.where(np.isfinite(disp), d, np.nan)
 
 
-def pair_points(camera: Camera, pose_r: Pose, pose_n: Pose, image_r: np.ndarray, image_n: np.ndarray,
-                depth_range: tuple[float, float], settings: MvsSettings) -> np.ndarray:
+def pair_points(
+    camera: Camera,
+    pose_r: Pose,
+    pose_n: Pose,
+    image_r: np.ndarray,
+    image_n: np.ndarray,
+    depth_range: tuple[float, float],
+    settings: MvsSettings,
+) -> np.ndarray:
     """World points (M, 3) matched between reference and neighbour by rectified SGBM."""
     K, D, size = camera.K, np.asarray(camera.dist, np.float64), camera.size
     R_rel = pose_n.R @ pose_r.R.T
     t_rel = (pose_n.t - R_rel @ pose_r.t).reshape(3, 1)
-    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(K, D, K, D, size, R_rel, t_rel, flags=cv2.CALIB_ZERO_DISPARITY,
-                                                alpha=0)
+    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(K, D, K, D, size, R_rel, t_rel, flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
     horizontal = abs(P2[0, 3]) >= abs(P2[1, 3])
     shift = P2[0, 3] if horizontal else P2[1, 3]
     focal, baseline = P1[0, 0], abs(shift) / P1[0, 0]
@@ -180,8 +201,14 @@ class DepthCache:
         self.common = json.dumps([camera.to_dict(), stereo], sort_keys=True, default=float)
 
     def path(self, frame_id: str, pose: Pose, neighbours: list[str], neighbour_poses: list[Pose]) -> Path:
-        key = json.dumps([self.common, pose.matrix().round(9).tolist(), neighbours,
-                          [p.matrix().round(9).tolist() for p in neighbour_poses]])
+        key = json.dumps(
+            [
+                self.common,
+                pose.matrix().round(9).tolist(),
+                neighbours,
+                [p.matrix().round(9).tolist() for p in neighbour_poses],
+            ]
+        )
         return self.root / f"{frame_id}-{hashlib.sha1(key.encode()).hexdigest()[:12]}.npy"
 
 
@@ -192,14 +219,23 @@ def _depth_range(camera: Camera, pose: Pose, sparse_xyz: np.ndarray) -> tuple[fl
     return 0.8 * lo, 1.2 * hi
 
 
-def compute_depth_maps(frame_ids, images: dict[str, str], camera: Camera, poses: dict[str, Pose],
-                       sparse_xyz: np.ndarray, seen: dict[str, np.ndarray], neighbours: dict[str, list[str]],
-                       cache: DepthCache, settings: MvsSettings, threads: int = 2) -> dict[str, Path]:
+def compute_depth_maps(
+    frame_ids,
+    images: dict[str, str],
+    camera: Camera,
+    poses: dict[str, Pose],
+    sparse_xyz: np.ndarray,
+    seen: dict[str, np.ndarray],
+    neighbours: dict[str, list[str]],
+    cache: DepthCache,
+    settings: MvsSettings,
+    threads: int = 2,
+) -> dict[str, Path]:
     """Depth map files of every frame (computed in parallel where not cached)."""
     cam = camera.scaled(settings.scale)
     paths, todo = {}, []
     for f in frame_ids:
-        stereo = neighbours[f][:settings.stereo_neighbours]
+        stereo = neighbours[f][: settings.stereo_neighbours]
         paths[f] = cache.path(f, poses[f], stereo, [poses[n] for n in stereo])
         if not paths[f].exists():
             todo.append(f)
@@ -213,9 +249,14 @@ def compute_depth_maps(frame_ids, images: dict[str, str], camera: Camera, poses:
     def one(f):
         ref = load(f)
         depth_range = _depth_range(cam, poses[f], sparse_xyz[seen[f]]) if len(seen.get(f, [])) else None
-        sets = [] if depth_range is None else [
-            pair_points(cam, poses[f], poses[n], ref, load(n), depth_range, settings)
-            for n in neighbours[f][:settings.stereo_neighbours]]
+        sets = (
+            []
+            if depth_range is None
+            else [
+                pair_points(cam, poses[f], poses[n], ref, load(n), depth_range, settings)
+                for n in neighbours[f][: settings.stereo_neighbours]
+            ]
+        )
         depth = depth_map(cam, poses[f], sets, settings.depth_tolerance)
         tmp = paths[f].with_suffix(".tmp.npy")
         np.save(tmp, depth)
@@ -228,8 +269,9 @@ def compute_depth_maps(frame_ids, images: dict[str, str], camera: Camera, poses:
     return paths
 
 
-def consistent_points(frame_id: str, camera: Camera, poses: dict[str, Pose], depth_of, others: list[str],
-                      settings: MvsSettings) -> np.ndarray:
+def consistent_points(
+    frame_id: str, camera: Camera, poses: dict[str, Pose], depth_of, others: list[str], settings: MvsSettings
+) -> np.ndarray:
     """World points of ``frame_id``'s depth map confirmed by ``min_consistent`` of ``others``."""
     depth = depth_of(frame_id)
     s = settings.fusion_stride
@@ -260,8 +302,14 @@ def _frame_voxels(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
     return means / np.maximum(counts, 1)[:, None], counts
 
 
-def fuse(frame_ids, camera: Camera, poses: dict[str, Pose], depth_paths: dict[str, Path],
-         neighbours: dict[str, list[str]], settings: MvsSettings):
+def fuse(
+    frame_ids,
+    camera: Camera,
+    poses: dict[str, Pose],
+    depth_paths: dict[str, Path],
+    neighbours: dict[str, list[str]],
+    settings: MvsSettings,
+):
     """(xyz, normals, Visibility) of the fused cloud."""
     cam = camera.scaled(settings.scale)
     cache: dict[str, np.ndarray] = {}
@@ -276,18 +324,24 @@ def fuse(frame_ids, camera: Camera, poses: dict[str, Pose], depth_paths: dict[st
     progress = Progress("fusion", len(frame_ids), log)
     means, counts, owners = [], [], []
     for k, f in enumerate(frame_ids):
-        kept = consistent_points(f, cam, poses, depth_of, neighbours[f][:settings.consistency_neighbours], settings)
+        kept = consistent_points(f, cam, poses, depth_of, neighbours[f][: settings.consistency_neighbours], settings)
         mean, count = _frame_voxels(kept, settings.voxel_m)
         means.append(mean)
         counts.append(count)
         owners.append(np.full(len(mean), k, np.int32))
         progress.step()
     means, counts, owners = np.concatenate(means), np.concatenate(counts), np.concatenate(owners)
-    xyz, visibility, _ = voxel_mean(means, owners, settings.voxel_m, np.asarray(frame_ids), settings.min_views,
-                                    weights=counts)
+    xyz, visibility, _ = voxel_mean(
+        means, owners, settings.voxel_m, np.asarray(frame_ids), settings.min_views, weights=counts
+    )
     normals = estimate_normals(xyz, settings.voxel_m)
-    log.info("fused cloud: %d points (voxel %.2f m, from >= %d views) from %d consistent depths", len(xyz),
-             settings.voxel_m, settings.min_views, int(counts.sum()))
+    log.info(
+        "fused cloud: %d points (voxel %.2f m, from >= %d views) from %d consistent depths",
+        len(xyz),
+        settings.voxel_m,
+        settings.min_views,
+        int(counts.sum()),
+    )
     return xyz, normals, visibility
 
 

@@ -38,35 +38,35 @@ pycolmap.logging.minloglevel = pycolmap.logging.WARNING  # COLMAP's per-image IN
 
 @dataclass(frozen=True)
 class SfmSettings:
-    max_features: int = 3000          # SIFT keypoints per image (matching cost grows with its square)
-    first_octave: int = 0             # -1 upsamples 2x first: 3-4x slower, more features in small/blurry frames
-    peak_threshold: float = 0.0067    # SIFT contrast threshold (COLMAP's); lower for flat thermal frames
-    neighbours: int = 6               # image pairs per frame, nearest footprints in turn from 4 directions
+    max_features: int = 3000  # SIFT keypoints per image (matching cost grows with its square)
+    first_octave: int = 0  # -1 upsamples 2x first: 3-4x slower, more features in small/blurry frames
+    peak_threshold: float = 0.0067  # SIFT contrast threshold (COLMAP's); lower for flat thermal frames
+    neighbours: int = 6  # image pairs per frame, nearest footprints in turn from 4 directions
     min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
     prior_position_std_m: float | None = None  # position prior (std); None: from the survey's pose_accuracy
-    refine_distortion: bool = True    # the paper estimates the RGB distortion here
-    refine_focal: bool = False        # a free focal drifts on flat nadir blocks (see Brighton Beach README)
-    rounds: int = 2                   # triangulate -> bundle-adjust rounds
-    ba_iterations: int = 15           # per adjustment; starting from GNSS poses it converges early
-    min_observations: int = 30        # a frame with fewer 3D observations failed to register
-    start: str = "auto"               # recorded: triangulate from the recorded poses (RTK);
-                                      # incremental: COLMAP's incremental mapping first, then fitted to
-                                      # the recorded positions (consumer GNSS, gimbal angles degrees off);
-                                      # auto: choose_start, from the survey's stated pose accuracy
-    recorded_max_position_m: float = 0.3   # auto: recorded when the stated accuracy is within both
+    refine_distortion: bool = True  # the paper estimates the RGB distortion here
+    refine_focal: bool = False  # a free focal drifts on flat nadir blocks (see Brighton Beach README)
+    rounds: int = 2  # triangulate -> bundle-adjust rounds
+    ba_iterations: int = 15  # per adjustment; starting from GNSS poses it converges early
+    min_observations: int = 30  # a frame with fewer 3D observations failed to register
+    start: str = "auto"  # recorded: triangulate from the recorded poses (RTK);
+    # incremental: COLMAP's incremental mapping first, then fitted to
+    # the recorded positions (consumer GNSS, gimbal angles degrees off);
+    # auto: choose_start, from the survey's stated pose accuracy
+    recorded_max_position_m: float = 0.3  # auto: recorded when the stated accuracy is within both
     recorded_max_attitude_deg: float = 0.5
-    switch_error_px: float = 1.0      # auto: the last round's triangulation from the recorded poses above this
+    switch_error_px: float = 1.0  # auto: the last round's triangulation from the recorded poses above this
     switch_triangulated_share: float = 0.1  # mean reprojection error, or triangulating less of the features
-                                            # (triangulated_share), switches to incremental mapping
+    # (triangulated_share), switches to incremental mapping
 
 
-MIN_PRIOR_STD_M = 0.05        # RTK fixes state a centimetre or two; tighter priors fight the images
-UNSTATED_PRIOR_STD_M = 3.0    # a survey that states no accuracy: what consumer GNSS is off by
+MIN_PRIOR_STD_M = 0.05  # RTK fixes state a centimetre or two; tighter priors fight the images
+UNSTATED_PRIOR_STD_M = 3.0  # a survey that states no accuracy: what consumer GNSS is off by
 
 
 @dataclass(frozen=True)
 class StartChoice:
-    start: str          # recorded | incremental
+    start: str  # recorded | incremental
     reason: str
     prior_std_m: float  # the position prior's standard deviation
 
@@ -79,19 +79,25 @@ def choose_start(settings: SfmSettings, accuracy: dict | None) -> StartChoice:
     if accuracy is None:
         stated, std = "the survey states no pose_accuracy", UNSTATED_PRIOR_STD_M
     else:
-        stated = (f"the survey states {accuracy['source']} poses within {accuracy['position_m']:g} m and "
-                  f"{accuracy['attitude_deg']:g} deg")
+        stated = (
+            f"the survey states {accuracy['source']} poses within {accuracy['position_m']:g} m and "
+            f"{accuracy['attitude_deg']:g} deg"
+        )
         std = max(accuracy["position_m"], MIN_PRIOR_STD_M)
     std = settings.prior_position_std_m if settings.prior_position_std_m is not None else std
     if settings.start != "auto":
         return StartChoice(settings.start, f"start: {settings.start} is set in the config", std)
-    good = (accuracy is not None and accuracy["position_m"] <= settings.recorded_max_position_m
-            and accuracy["attitude_deg"] <= settings.recorded_max_attitude_deg)
+    good = (
+        accuracy is not None
+        and accuracy["position_m"] <= settings.recorded_max_position_m
+        and accuracy["attitude_deg"] <= settings.recorded_max_attitude_deg
+    )
     limits = f"{settings.recorded_max_position_m:g} m and {settings.recorded_max_attitude_deg:g} deg"
     if good:
         return StartChoice("recorded", f"auto: {stated}, within {limits}", std)
-    return StartChoice("incremental", f"auto: {stated}, {'not within ' + limits if accuracy else 'so GNSS is assumed'}",
-                       std)
+    return StartChoice(
+        "incremental", f"auto: {stated}, {'not within ' + limits if accuracy else 'so GNSS is assumed'}", std
+    )
 
 
 def footprint_centres(frames: pd.DataFrame, camera_of) -> tuple[np.ndarray, np.ndarray]:
@@ -120,8 +126,11 @@ def image_pairs(frames: pd.DataFrame, camera_of, neighbours: int, min_overlap: f
     tree = cKDTree(xy)
     pairs = set()
     for i in range(len(frames)):
-        near = [j for j in tree.query_ball_point(xy[i], 2.0 * (1.0 - min_overlap) * half.max())
-                if j != i and np.linalg.norm(xy[j] - xy[i]) < (1.0 - min_overlap) * (half[i] + half[j])]
+        near = [
+            j
+            for j in tree.query_ball_point(xy[i], 2.0 * (1.0 - min_overlap) * half.max())
+            if j != i and np.linalg.norm(xy[j] - xy[i]) < (1.0 - min_overlap) * (half[i] + half[j])
+        ]
         offsets = xy[near] - xy[i]
         sector = (np.floor((np.arctan2(offsets[:, 1], offsets[:, 0]) + np.pi / 4) / (np.pi / 2)) % 4).astype(int)
         rank = np.zeros(len(near), int)  # position within the frame's own sector, nearest first
@@ -153,8 +162,10 @@ def _five_term(cam: pycolmap.Camera, camera_id: str = "camera") -> Camera:
     xy_d = (uv - params[2:4]) / params[0:2]
     ok = np.isfinite(xy).all(axis=1)
     if ok.mean() < 0.9:
-        raise ReconstructionError(f"the refined lens of camera {camera_id} is implausible (it cannot undistort "
-                                  f"{100 * (1 - ok.mean()):.0f} % of the image); set refine_distortion: false")
+        raise ReconstructionError(
+            f"the refined lens of camera {camera_id} is implausible (it cannot undistort "
+            f"{100 * (1 - ok.mean()):.0f} % of the image); set refine_distortion: false"
+        )
     dist, residual = Camera.fit_distortion(xy[ok], xy_d[ok])
     log.info("lens: rational terms fitted by k1..k3, p1, p2 (largest residual %.4f px)", residual * params[0])
     base = Camera.from_colmap_params("OPENCV", cam.width, cam.height, params[:8], camera_id)
@@ -182,8 +193,11 @@ class SparseModel:
         return _five_term(next(iter(self.reconstruction.cameras.values())), camera_id)
 
     def poses(self) -> dict[str, Pose]:
-        return {self.frame_of_name[img.name]: _pose(img.cam_from_world())
-                for img in self.reconstruction.images.values() if img.has_pose}
+        return {
+            self.frame_of_name[img.name]: _pose(img.cam_from_world())
+            for img in self.reconstruction.images.values()
+            if img.has_pose
+        }
 
     def pose_table(self) -> pd.DataFrame:
         return pose_table(self.poses())
@@ -194,8 +208,13 @@ class SparseModel:
         for img in rec.images.values():
             ids = [p.point3D_id for p in img.points2D if p.has_point3D()]
             errors = [rec.points3D[i].error for i in ids]
-            rows.append(dict(frame_id=self.frame_of_name[img.name], observations=len(ids),
-                             mean_error_px=float(np.mean(errors)) if errors else float("nan")))
+            rows.append(
+                dict(
+                    frame_id=self.frame_of_name[img.name],
+                    observations=len(ids),
+                    mean_error_px=float(np.mean(errors)) if errors else float("nan"),
+                )
+            )
         return pd.DataFrame(rows).sort_values("frame_id", ignore_index=True)
 
     def points(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -207,7 +226,8 @@ class SparseModel:
         seen = {}
         for img in rec.images.values():
             seen[self.frame_of_name[img.name]] = np.array(
-                [index[p.point3D_id] for p in img.points2D if p.has_point3D()], dtype=np.int64)
+                [index[p.point3D_id] for p in img.points2D if p.has_point3D()], dtype=np.int64
+            )
         return xyz, seen
 
 
@@ -218,8 +238,9 @@ def image_names(frames: pd.DataFrame) -> tuple[Path, list[str]]:
     return root, [os.path.relpath(p, root) for p in paths]
 
 
-def _extract_and_match(db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int,
-                       settings: SfmSettings) -> None:
+def _extract_and_match(
+    db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int, settings: SfmSettings
+) -> None:
     model, params = camera.to_colmap_params()
     reader = pycolmap.ImageReaderOptions(camera_model=model, camera_params=",".join(f"{p:.12g}" for p in params))
     extraction = pycolmap.FeatureExtractionOptions(num_threads=threads)
@@ -227,14 +248,24 @@ def _extract_and_match(db_path: Path, root: Path, names: list[str], camera: Came
     extraction.sift.first_octave = settings.first_octave
     extraction.sift.peak_threshold = settings.peak_threshold
     log.info("SIFT features of %d images (%d threads)", len(names), threads)
-    pycolmap.extract_features(db_path, root, image_names=names, camera_mode=pycolmap.CameraMode.SINGLE,
-                              reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
+    pycolmap.extract_features(
+        db_path,
+        root,
+        image_names=names,
+        camera_mode=pycolmap.CameraMode.SINGLE,
+        reader_options=reader,
+        extraction_options=extraction,
+        device=pycolmap.Device.cpu,
+    )
     pairs_path = db_path.with_name("pairs.txt")
     pairs_path.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
     log.info("matching %d image pairs chosen from the pose priors", len(pairs))
-    pycolmap.match_image_pairs(db_path, pycolmap.FeatureMatchingOptions(num_threads=threads),
-                               pycolmap.ImportedPairingOptions(match_list_path=str(pairs_path)),
-                               device=pycolmap.Device.cpu)
+    pycolmap.match_image_pairs(
+        db_path,
+        pycolmap.FeatureMatchingOptions(num_threads=threads),
+        pycolmap.ImportedPairingOptions(match_list_path=str(pairs_path)),
+        device=pycolmap.Device.cpu,
+    )
 
 
 def _posed_reconstruction(db_path: Path, poses: dict[str, Pose], camera_params=None):
@@ -252,8 +283,12 @@ def _posed_reconstruction(db_path: Path, poses: dict[str, Pose], camera_params=N
             cam.params = camera_params
         rec.add_camera_with_trivial_rig(cam)
     for img in images:
-        image = pycolmap.Image(name=img.name, keypoints=keypoints[img.image_id].astype(np.float64),
-                               camera_id=img.camera_id, image_id=img.image_id)
+        image = pycolmap.Image(
+            name=img.name,
+            keypoints=keypoints[img.image_id].astype(np.float64),
+            camera_id=img.camera_id,
+            image_id=img.image_id,
+        )
         rec.add_image_with_trivial_frame(image, _rigid(poses[img.name]))
     return rec
 
@@ -261,16 +296,24 @@ def _posed_reconstruction(db_path: Path, poses: dict[str, Pose], camera_params=N
 def _pose_priors(rec: pycolmap.Reconstruction, centres: dict[str, np.ndarray], std_m: float):
     priors = []
     for img in rec.images.values():
-        priors.append(pycolmap.PosePrior(
-            position=centres[img.name], position_covariance=np.eye(3) * std_m ** 2,
-            coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN, corr_data_id=img.data_id))
+        priors.append(
+            pycolmap.PosePrior(
+                position=centres[img.name],
+                position_covariance=np.eye(3) * std_m**2,
+                coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN,
+                corr_data_id=img.data_id,
+            )
+        )
     return priors
 
 
 def _adjust(rec: pycolmap.Reconstruction, priors, settings: SfmSettings, threads: int) -> None:
     options = pycolmap.BundleAdjustmentOptions(
-        refine_focal_length=settings.refine_focal, refine_principal_point=False,
-        refine_extra_params=settings.refine_distortion, print_summary=False)
+        refine_focal_length=settings.refine_focal,
+        refine_principal_point=False,
+        refine_extra_params=settings.refine_distortion,
+        print_summary=False,
+    )
     options.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY  # robust to remaining false matches
     options.ceres.solver_options.max_num_iterations = settings.ba_iterations
     options.ceres.solver_options.function_tolerance = 1e-7  # starts near the optimum: stop when flat
@@ -278,8 +321,9 @@ def _adjust(rec: pycolmap.Reconstruction, priors, settings: SfmSettings, threads
     config = pycolmap.BundleAdjustmentConfig()
     for image_id in rec.reg_image_ids():
         config.add_image(image_id)
-    adjuster = pycolmap.create_pose_prior_bundle_adjuster(options, pycolmap.PosePriorBundleAdjustmentOptions(),
-                                                          config, priors, rec)
+    adjuster = pycolmap.create_pose_prior_bundle_adjuster(
+        options, pycolmap.PosePriorBundleAdjustmentOptions(), config, priors, rec
+    )
     summary = adjuster.solve()
     log.info("bundle adjustment: %s", summary.brief_report())
 
@@ -296,8 +340,14 @@ def _database(workdir: Path, key: list) -> Path:
     return workdir / "database.db"
 
 
-def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path, settings: SfmSettings,
-                       threads: int = 2, accuracy: dict | None = None) -> tuple[SparseModel, StartChoice]:
+def reconstruct_sparse(
+    frames: pd.DataFrame,
+    camera: Camera,
+    workdir: str | Path,
+    settings: SfmSettings,
+    threads: int = 2,
+    accuracy: dict | None = None,
+) -> tuple[SparseModel, StartChoice]:
     """SfM of ``frames`` (one camera) from their recorded poses (``accuracy``: the survey's stated pose
     accuracy); ``workdir`` holds the database. Returns the model and how it was started."""
     workdir = Path(workdir)
@@ -307,8 +357,16 @@ def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path
     pairs = image_pairs(frames, lambda row: camera, settings.neighbours, settings.min_footprint_overlap)
     if not pairs:
         raise ValueError(f"no overlapping image pairs among {len(frames)} frames: check the poses in the survey")
-    db_path = _database(workdir, [str(root), names, camera.to_colmap_params(), pairs,
-                                  [settings.max_features, settings.first_octave, settings.peak_threshold]])
+    db_path = _database(
+        workdir,
+        [
+            str(root),
+            names,
+            camera.to_colmap_params(),
+            pairs,
+            [settings.max_features, settings.first_octave, settings.peak_threshold],
+        ],
+    )
     _extract_and_match(db_path, root, names, camera, pairs, threads, settings)
     recorded = {name_of_frame[row.frame_id]: pose_of(row) for row in frames.itertuples(index=False)}
     priors_at = {name: pose.center for name, pose in recorded.items()}
@@ -324,34 +382,56 @@ def reconstruct_sparse(frames: pd.DataFrame, camera: Camera, workdir: str | Path
     return model, choice
 
 
-def _rounds(db_path: Path, root: Path, workdir: Path, poses: dict[str, Pose], priors_at: dict[str, np.ndarray],
-            choice: StartChoice, settings: SfmSettings, threads: int) -> tuple[pycolmap.Reconstruction | None, str]:
+def _rounds(
+    db_path: Path,
+    root: Path,
+    workdir: Path,
+    poses: dict[str, Pose],
+    priors_at: dict[str, np.ndarray],
+    choice: StartChoice,
+    settings: SfmSettings,
+    threads: int,
+) -> tuple[pycolmap.Reconstruction | None, str]:
     """Triangulate -> adjust ``settings.rounds`` times from ``poses`` (or incremental mapping's); (None,
     why) when auto's safeguard finds the recorded poses still fitting poorly by the last round."""
     if choice.start == "incremental":
         poses = {**poses, **_incremental_poses(db_path, root, workdir, priors_at, threads)}
     guarded = settings.start == "auto" and choice.start == "recorded"
     # The triangulator's own point-only adjustment: one pass is enough before the full adjustment.
-    options = pycolmap.IncrementalPipelineOptions(num_threads=threads, ba_global_max_refinements=1,
-                                                  ba_global_function_tolerance=1e-6)
+    options = pycolmap.IncrementalPipelineOptions(
+        num_threads=threads, ba_global_max_refinements=1, ba_global_function_tolerance=1e-6
+    )
     camera_params = None
     for round_ in range(settings.rounds):
         # Each round triangulates afresh from the latest poses (COLMAP's retriangulation step).
-        rec = pycolmap.triangulate_points(_posed_reconstruction(db_path, poses, camera_params), db_path, root,
-                                          workdir / "triangulated", clear_points=True, options=options,
-                                          refine_intrinsics=False)
+        rec = pycolmap.triangulate_points(
+            _posed_reconstruction(db_path, poses, camera_params),
+            db_path,
+            root,
+            workdir / "triangulated",
+            clear_points=True,
+            options=options,
+            refine_intrinsics=False,
+        )
         error, share = rec.compute_mean_reprojection_error(), triangulated_share(rec)
-        log.info("round %d: %d points triangulated (mean reprojection error %.3f px, %.1f %% of the features); "
-                 "adjusting", round_ + 1, rec.num_points3D(), error, 100 * share)
+        log.info(
+            "round %d: %d points triangulated (mean reprojection error %.3f px, %.1f %% of the features); adjusting",
+            round_ + 1,
+            rec.num_points3D(),
+            error,
+            100 * share,
+        )
         # The safeguard judges the last round's triangulation, from the recorded poses adjusted rounds - 1
         # times: priors metres off but as loose as the survey states converge by then (the synthetic thermal
         # frames, 1.5 m off: 2.0, 0.85, 0.43 px in three rounds), priors held too tight do not (1.46 px).
         checked = guarded and round_ == settings.rounds - 1
         if checked and (error > settings.switch_error_px or share < settings.switch_triangulated_share):
-            why = (f"auto: {choice.reason.removeprefix('auto: ')}, but the recorded poses still fit poorly "
-                   f"by round {round_ + 1} ({error:.2f} px mean reprojection error, limit "
-                   f"{settings.switch_error_px:g}; {100 * share:.1f} % of the features triangulated, limit "
-                   f"{100 * settings.switch_triangulated_share:g} %): switched to incremental mapping")
+            why = (
+                f"auto: {choice.reason.removeprefix('auto: ')}, but the recorded poses still fit poorly "
+                f"by round {round_ + 1} ({error:.2f} px mean reprojection error, limit "
+                f"{settings.switch_error_px:g}; {100 * share:.1f} % of the features triangulated, limit "
+                f"{100 * settings.switch_triangulated_share:g} %): switched to incremental mapping"
+            )
             log.warning("%s", why)
             return None, why
         start = _snapshot(rec)
@@ -372,8 +452,9 @@ def _rounds(db_path: Path, root: Path, workdir: Path, poses: dict[str, Pose], pr
     return rec, ""
 
 
-def _incremental_poses(db_path: Path, root: Path, workdir: Path, centres: dict[str, np.ndarray],
-                       threads: int) -> dict[str, Pose]:
+def _incremental_poses(
+    db_path: Path, root: Path, workdir: Path, centres: dict[str, np.ndarray], threads: int
+) -> dict[str, Pose]:
     """Poses of COLMAP's incremental mapping (largest model), moved onto the recorded camera centres by a
     similarity: the rounds that follow then adjust them with the position priors as usual."""
     options = pycolmap.IncrementalPipelineOptions(num_threads=threads)
@@ -392,16 +473,23 @@ def _incremental_poses(db_path: Path, root: Path, workdir: Path, centres: dict[s
     source, target = np.array([mapped[n].center for n in names]), np.array([centres[n] for n in names])
     to_gnss = Similarity.fit(source, target)
     residual = np.linalg.norm(to_gnss.apply(source) - target, axis=1)
-    log.info("incremental mapping: %d images registered; fitted to the recorded positions (scale %.4f, "
-             "median residual %.2f m)", len(names), to_gnss.scale, float(np.median(residual)))
+    log.info(
+        "incremental mapping: %d images registered; fitted to the recorded positions (scale %.4f, "
+        "median residual %.2f m)",
+        len(names),
+        to_gnss.scale,
+        float(np.median(residual)),
+    )
     return {n: to_gnss.move(p) for n, p in mapped.items()}
 
 
 def _snapshot(rec: pycolmap.Reconstruction) -> tuple:
     """Camera parameters, poses and points before an adjustment, to return to if it diverges."""
-    return (np.array(next(iter(rec.cameras.values())).params, copy=True),
-            {i: img.cam_from_world() for i, img in rec.images.items()},
-            {i: np.array(p.xyz, copy=True) for i, p in rec.points3D.items()})
+    return (
+        np.array(next(iter(rec.cameras.values())).params, copy=True),
+        {i: img.cam_from_world() for i, img in rec.images.items()},
+        {i: np.array(p.xyz, copy=True) for i, p in rec.points3D.items()},
+    )
 
 
 def _restore(rec: pycolmap.Reconstruction, snapshot: tuple) -> None:
@@ -423,15 +511,20 @@ def _drop_unregistered(model: SparseModel, min_observations: int) -> None:
     for frame_id in failed.frame_id:
         image = rec.find_image_with_name(name_of[frame_id])
         rec.deregister_frame(image.frame_id)
-        log.warning("frame %s failed to register (%d observations < %d); it is left out", frame_id,
-                    int(obs.set_index("frame_id").observations[frame_id]), min_observations)
+        log.warning(
+            "frame %s failed to register (%d observations < %d); it is left out",
+            frame_id,
+            int(obs.set_index("frame_id").observations[frame_id]),
+            min_observations,
+        )
 
 
 def triangulated_share(rec: pycolmap.Reconstruction) -> float:
     """Share of the registered frames' features that observe a 3D point (mean over frames): points per
     frame in proportion to what the frame offers, so small and large images compare."""
-    shares = [img.num_points3D / img.num_points2D() for img in rec.images.values()
-              if img.has_pose and img.num_points2D()]
+    shares = [
+        img.num_points3D / img.num_points2D() for img in rec.images.values() if img.has_pose and img.num_points2D()
+    ]
     return float(np.mean(shares)) if shares else 0.0
 
 
@@ -444,18 +537,29 @@ def sparse_quality(model: SparseModel, frames: pd.DataFrame, report: pd.DataFram
     if len(ids) >= 3:  # how far the refined block departs from the recorded one beyond a similarity
         source, target = np.array([refined[f].center for f in ids]), np.array([recorded[f] for f in ids])
         residual = float(np.median(np.linalg.norm(Similarity.fit(source, target).apply(source) - target, axis=1)))
-    return {"frames": int(len(report)), "registered": int(report.registered.sum()),
-            "registered_share": round(float(report.registered.mean()) if len(report) else 0.0, 4),
-            "points": int(rec.num_points3D()),
-            "points_per_frame": round(rec.num_points3D() / max(int(report.registered.sum()), 1), 1),
-            "triangulated_share": round(triangulated_share(rec), 4),
-            "mean_reprojection_error_px": round(float(rec.compute_mean_reprojection_error()), 4),
-            "pose_residual_m": round(residual, 4)}
+    return {
+        "frames": int(len(report)),
+        "registered": int(report.registered.sum()),
+        "registered_share": round(float(report.registered.mean()) if len(report) else 0.0, 4),
+        "points": int(rec.num_points3D()),
+        "points_per_frame": round(rec.num_points3D() / max(int(report.registered.sum()), 1), 1),
+        "triangulated_share": round(triangulated_share(rec), 4),
+        "mean_reprojection_error_px": round(float(rec.compute_mean_reprojection_error()), 4),
+        "pose_residual_m": round(residual, 4),
+    }
 
 
-def write_sparse(frames: pd.DataFrame, cameras: dict[str, Camera], modality: str, out_dir: str | Path,
-                 work_dir: str | Path, settings: SfmSettings, threads: int = 2,
-                 min_registered: float = 0.5, accuracy: dict | None = None) -> pd.DataFrame:
+def write_sparse(
+    frames: pd.DataFrame,
+    cameras: dict[str, Camera],
+    modality: str,
+    out_dir: str | Path,
+    work_dir: str | Path,
+    settings: SfmSettings,
+    threads: int = 2,
+    min_registered: float = 0.5,
+    accuracy: dict | None = None,
+) -> pd.DataFrame:
     """The sparse stage's outputs for one modality of a scene: ``model/`` (COLMAP binary),
     ``poses.parquet`` (refined, registered frames only), ``cameras.yaml`` (the survey's cameras with
     this modality's refined), ``report`` (.parquet/.md: how SfM started and why, observations per
@@ -469,28 +573,45 @@ def write_sparse(frames: pd.DataFrame, cameras: dict[str, Camera], modality: str
     frames = frames[frames.modality == modality].reset_index(drop=True)
     camera_ids = sorted(set(frames.camera_id))
     if len(camera_ids) != 1:
-        raise ReconstructionError(f"{modality} frames use {len(camera_ids)} cameras {camera_ids}; "
-                                  "the sparse stage reconstructs one camera per modality")
+        raise ReconstructionError(
+            f"{modality} frames use {len(camera_ids)} cameras {camera_ids}; "
+            "the sparse stage reconstructs one camera per modality"
+        )
     model, choice = reconstruct_sparse(frames, cameras[camera_ids[0]], work_dir, settings, threads, accuracy)
     report = model.observations()
     report["registered"] = report.observations >= settings.min_observations
     share = report.registered.mean() if len(report) else 0.0
     if share < min_registered:
         failed = list(report.frame_id[~report.registered])
-        raise ReconstructionError(f"{modality}: only {report.registered.sum()} of {len(report)} frames registered "
-                                  f"(failed: {failed[:10]}{' ...' if len(failed) > 10 else ''}); too few matches: "
-                                  "check image overlap, texture and the recorded poses")
+        raise ReconstructionError(
+            f"{modality}: only {report.registered.sum()} of {len(report)} frames registered "
+            f"(failed: {failed[:10]}{' ...' if len(failed) > 10 else ''}); too few matches: "
+            "check image overlap, texture and the recorded poses"
+        )
     refined = dict(cameras)
     refined[camera_ids[0]] = model.camera(camera_ids[0])
     write_parquet(out_dir / "poses.parquet", model.pose_table())
     write_cameras(out_dir / "cameras.yaml", refined)
     quality = sparse_quality(model, frames, report)
-    write_yaml(out_dir / "summary.yaml", {"modality": modality, "start": choice.start, "reason": choice.reason,
-                                          "prior_position_std_m": choice.prior_std_m, **quality})
+    write_yaml(
+        out_dir / "summary.yaml",
+        {
+            "modality": modality,
+            "start": choice.start,
+            "reason": choice.reason,
+            "prior_position_std_m": choice.prior_std_m,
+            **quality,
+        },
+    )
     write_parquet(out_dir / "report.parquet", report)
-    write_text(out_dir / "report.md", f"SfM start: {choice.start} ({choice.reason}); position priors "
-                                      f"{choice.prior_std_m:g} m.\n\n" + "".join(
-                                          f"- {k}: {v}\n" for k, v in quality.items()) + "\n" + markdown_table(report))
+    write_text(
+        out_dir / "report.md",
+        f"SfM start: {choice.start} ({choice.reason}); position priors "
+        f"{choice.prior_std_m:g} m.\n\n"
+        + "".join(f"- {k}: {v}\n" for k, v in quality.items())
+        + "\n"
+        + markdown_table(report),
+    )
     model_dir = out_dir / "model"
     staging = out_dir / ".model.partial"
     shutil.rmtree(staging, ignore_errors=True)
@@ -498,10 +619,17 @@ def write_sparse(frames: pd.DataFrame, cameras: dict[str, Camera], modality: str
     model.reconstruction.write(staging)
     shutil.rmtree(model_dir, ignore_errors=True)
     staging.rename(model_dir)
-    log.info("%s: %d of %d frames registered, %d points (%.0f per frame), mean reprojection error %.3f px, "
-             "refined centres %.3f m (median) from the recorded after a similarity", modality,
-             quality["registered"], quality["frames"], quality["points"], quality["points_per_frame"],
-             quality["mean_reprojection_error_px"], quality["pose_residual_m"])
+    log.info(
+        "%s: %d of %d frames registered, %d points (%.0f per frame), mean reprojection error %.3f px, "
+        "refined centres %.3f m (median) from the recorded after a similarity",
+        modality,
+        quality["registered"],
+        quality["frames"],
+        quality["points"],
+        quality["points_per_frame"],
+        quality["mean_reprojection_error_px"],
+        quality["pose_residual_m"],
+    )
     return report
 
 

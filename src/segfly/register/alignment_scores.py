@@ -27,9 +27,11 @@ from ..taxonomy import Taxonomy
 from .scene import twins
 from .warp import Twin, apply, box_maps, depth_maps
 
-VARIANTS = {"box": lambda p, t, tiles: box_maps(p, t, tiles),
-            "box, no distortion transfer": lambda p, t, tiles: box_maps(p, t, tiles, distortion_transfer=False),
-            "depth": lambda p, t, tiles: depth_maps(p, t, tiles)}
+VARIANTS = {
+    "box": lambda p, t, tiles: box_maps(p, t, tiles),
+    "box, no distortion transfer": lambda p, t, tiles: box_maps(p, t, tiles, distortion_transfer=False),
+    "depth": lambda p, t, tiles: depth_maps(p, t, tiles),
+}
 
 
 def thermal_pose_errors(thermal: pd.DataFrame, stages: dict[str, dict[str, Pose]], survey: Path) -> pd.DataFrame:
@@ -40,14 +42,23 @@ def thermal_pose_errors(thermal: pd.DataFrame, stages: dict[str, dict[str, Pose]
         for altitude, group in [*thermal.groupby("altitude_m"), ("all", thermal)]:
             ids = [f for f in group.frame_id if f in poses]
             m, d = np.array([pose_error(poses[f], true[f]) for f in ids]).reshape(-1, 2).T
-            rows.append(dict(poses=stage, altitude_m=str(altitude), frames=len(ids),
-                             median_m=np.median(m), p90_m=np.percentile(m, 90),
-                             median_deg=np.median(d), p90_deg=np.percentile(d, 90)))
+            rows.append(
+                dict(
+                    poses=stage,
+                    altitude_m=str(altitude),
+                    frames=len(ids),
+                    median_m=np.median(m),
+                    p90_m=np.percentile(m, 90),
+                    median_deg=np.median(d),
+                    p90_deg=np.percentile(d, 90),
+                )
+            )
     return pd.DataFrame(rows)
 
 
-def warp_scores(points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame, survey: Path,
-                taxonomy: Taxonomy) -> pd.DataFrame:
+def warp_scores(
+    points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame, survey: Path, taxonomy: Taxonomy
+) -> pd.DataFrame:
     """Warped RGB truth vs thermal truth per warp variant and altitude (accuracy, FWmIoU, filled share)."""
     ids = taxonomy.segfly_ids
     tiles = PointTiles(points)
@@ -65,9 +76,16 @@ def warp_scores(points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame
         keys = [k for k in totals if k[0] == name]
         for label, selected in [*[(f"{k[1]}m", [k]) for k in sorted(keys)], ("combined", keys)]:
             s = scores(sum(totals[k] for k in selected), ids)
-            rows.append(dict(warp=name, altitude=label, frames=sum(len(filled[k]) for k in selected),
-                             accuracy=s.accuracy, fwmiou=s.fwmiou,
-                             filled_fraction=float(np.mean([v for k in selected for v in filled[k]]))))
+            rows.append(
+                dict(
+                    warp=name,
+                    altitude=label,
+                    frames=sum(len(filled[k]) for k in selected),
+                    accuracy=s.accuracy,
+                    fwmiou=s.fwmiou,
+                    filled_fraction=float(np.mean([v for k in selected for v in filled[k]])),
+                )
+            )
     return pd.DataFrame(rows)
 
 
@@ -89,8 +107,9 @@ def check_image(thermal: np.ndarray, aligned: dict[str, np.ndarray], tile_px: in
     return panel([tiles], height=grey.shape[0])
 
 
-def write_checks(points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame, frames: pd.DataFrame,
-                 out_dir: Path) -> None:
+def write_checks(
+    points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame, frames: pd.DataFrame, out_dir: Path
+) -> None:
     image_of = dict(zip(frames.frame_id, frames.image_path))
     tiles = PointTiles(points)
     for row in sample.itertuples(index=False):
@@ -99,15 +118,27 @@ def write_checks(points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFram
         write_image(out_dir / f"{row.frame_id}.png", check_image(read_image(image_of[row.frame_id]), aligned))
 
 
-def evaluate_registration(points: np.ndarray, frames: pd.DataFrame, poses: dict[str, Pose], cameras: dict,
-                          stages: dict[str, dict[str, Pose]], survey: Path, taxonomy: Taxonomy, out_dir: str | Path,
-                          frames_per_altitude: int = 10, check_frames: int = 2) -> dict[str, pd.DataFrame]:
+def evaluate_registration(
+    points: np.ndarray,
+    frames: pd.DataFrame,
+    poses: dict[str, Pose],
+    cameras: dict,
+    stages: dict[str, dict[str, Pose]],
+    survey: Path,
+    taxonomy: Taxonomy,
+    out_dir: str | Path,
+    frames_per_altitude: int = 10,
+    check_frames: int = 2,
+) -> dict[str, pd.DataFrame]:
     """``poses`` and ``warps`` tables (Parquet + Markdown) and ``checks/<frame_id>.png``."""
     out_dir, scene = Path(out_dir), frames.scene.iloc[0]
     thermal = frames[frames.modality == "thermal"]
     pairs = twins(frames, poses, cameras)
     sample = sample_frames(thermal[thermal.frame_id.isin(pairs)], frames_per_altitude)
-    tables = {"poses": thermal_pose_errors(thermal, stages, survey), "warps": warp_scores(points, pairs, sample, survey, taxonomy)}
+    tables = {
+        "poses": thermal_pose_errors(thermal, stages, survey),
+        "warps": warp_scores(points, pairs, sample, survey, taxonomy),
+    }
     for name, table in tables.items():
         write_table(out_dir / name, table.assign(scene=scene)[["scene", *table.columns]])
     write_checks(points, pairs, sample_frames(sample, check_frames), frames, out_dir / "checks")

@@ -39,22 +39,22 @@ class RegistrationError(RuntimeError):
 
 @dataclass(frozen=True)
 class IcpSettings:
-    voxels_m: tuple = (1.0, 0.4, 0.15)   # coarse to fine; each level starts from the last
-    distance_factor: float = 3.0         # correspondences within factor x voxel
+    voxels_m: tuple = (1.0, 0.4, 0.15)  # coarse to fine; each level starts from the last
+    distance_factor: float = 3.0  # correspondences within factor x voxel
     max_iterations: int = 60
-    min_fitness: float = 0.5             # share of thermal points with an RGB partner, finest level
-    max_rmse_m: float = 0.25             # inlier RMSE at the finest level (thermal clouds are noisy)
-    max_translation_m: float = 10.0      # the recorded thermal poses are metres off, not tens
+    min_fitness: float = 0.5  # share of thermal points with an RGB partner, finest level
+    max_rmse_m: float = 0.25  # inlier RMSE at the finest level (thermal clouds are noisy)
+    max_translation_m: float = 10.0  # the recorded thermal poses are metres off, not tens
     max_rotation_deg: float = 5.0
     max_scale_change: float = 0.02
-    scale: bool = True                   # a similarity at the finest level (see module docstring)
-    scale_samples: int = 200_000         # thermal points the similarity fit uses
+    scale: bool = True  # a similarity at the finest level (see module docstring)
+    scale_samples: int = 200_000  # thermal points the similarity fit uses
 
 
 @dataclass
 class Alignment:
-    transform: Similarity   # T_reg: thermal reconstruction -> RGB world
-    levels: list       # per voxel level: voxel_m, fitness, inlier_rmse_m
+    transform: Similarity  # T_reg: thermal reconstruction -> RGB world
+    levels: list  # per voxel level: voxel_m, fitness, inlier_rmse_m
 
     @property
     def fitness(self) -> float:
@@ -67,12 +67,16 @@ class Alignment:
     def problems(self, s: IcpSettings) -> list[str]:
         """Why this alignment cannot be trusted (empty when it can)."""
         shift, turn = float(np.linalg.norm(self.transform.t)), rotation_angle_deg(self.transform.R)
-        checks = [(self.fitness < s.min_fitness, f"fitness {self.fitness:.3f} < {s.min_fitness} (too little overlap)"),
-                  (self.rmse_m > s.max_rmse_m, f"inlier RMSE {self.rmse_m:.3f} m > {s.max_rmse_m} m"),
-                  (shift > s.max_translation_m, f"translation {shift:.2f} m > {s.max_translation_m} m (diverged)"),
-                  (turn > s.max_rotation_deg, f"rotation {turn:.2f} deg > {s.max_rotation_deg} deg (diverged)"),
-                  (abs(self.transform.scale - 1) > s.max_scale_change,
-                   f"scale {self.transform.scale:.4f} off 1 by more than {s.max_scale_change} (diverged)")]
+        checks = [
+            (self.fitness < s.min_fitness, f"fitness {self.fitness:.3f} < {s.min_fitness} (too little overlap)"),
+            (self.rmse_m > s.max_rmse_m, f"inlier RMSE {self.rmse_m:.3f} m > {s.max_rmse_m} m"),
+            (shift > s.max_translation_m, f"translation {shift:.2f} m > {s.max_translation_m} m (diverged)"),
+            (turn > s.max_rotation_deg, f"rotation {turn:.2f} deg > {s.max_rotation_deg} deg (diverged)"),
+            (
+                abs(self.transform.scale - 1) > s.max_scale_change,
+                f"scale {self.transform.scale:.4f} off 1 by more than {s.max_scale_change} (diverged)",
+            ),
+        ]
         return [message for failed, message in checks if failed]
 
 
@@ -84,8 +88,12 @@ def _level_cloud(xyz: np.ndarray, voxel: float, normals: bool) -> o3d.geometry.P
     return cloud
 
 
-def align(thermal_xyz: np.ndarray, rgb_xyz: np.ndarray, settings: IcpSettings = IcpSettings(),
-          tie_points: np.ndarray | None = None) -> Alignment:
+def align(
+    thermal_xyz: np.ndarray,
+    rgb_xyz: np.ndarray,
+    settings: IcpSettings = IcpSettings(),
+    tie_points: np.ndarray | None = None,
+) -> Alignment:
     """``T_reg`` taking the thermal cloud onto the RGB cloud: rigid levels coarse to fine; the finest a
     similarity when ``settings.scale``, fitted to ``tie_points`` (the thermal SfM's) when given."""
     if len(thermal_xyz) == 0 or len(rgb_xyz) == 0:
@@ -97,36 +105,66 @@ def align(thermal_xyz: np.ndarray, rgb_xyz: np.ndarray, settings: IcpSettings = 
         if similarity:
             source = tie_points if tie_points is not None and len(tie_points) else thermal_xyz
             source = np.asarray(_level_cloud(source, voxel, normals=False).points)
-            T, level = fit_similarity(source, np.asarray(target.points), np.asarray(target.normals), T,
-                                      settings.distance_factor * voxel, voxel, settings.scale_samples)
+            T, level = fit_similarity(
+                source,
+                np.asarray(target.points),
+                np.asarray(target.normals),
+                T,
+                settings.distance_factor * voxel,
+                voxel,
+                settings.scale_samples,
+            )
         else:
             source = np.asarray(_level_cloud(thermal_xyz, voxel, normals=False).points)
             T, level = _rigid_icp(source, target, T, voxel, settings)
-        fit = ("similarity" if similarity else "rigid") + (", tie points" if similarity and tie_points is not None else "")
+        fit = ("similarity" if similarity else "rigid") + (
+            ", tie points" if similarity and tie_points is not None else ""
+        )
         levels.append(dict(voxel_m=voxel, fit=fit, **level))
-        log.info("%s ICP at %.2f m voxels: fitness %.3f, inlier RMSE %.3f m, scale %.5f", fit, voxel,
-                 level["fitness"], level["inlier_rmse_m"], T.scale)
+        log.info(
+            "%s ICP at %.2f m voxels: fitness %.3f, inlier RMSE %.3f m, scale %.5f",
+            fit,
+            voxel,
+            level["fitness"],
+            level["inlier_rmse_m"],
+            T.scale,
+        )
     return Alignment(T, levels)
 
 
-def _rigid_icp(source: np.ndarray, target: o3d.geometry.PointCloud, start: Similarity, voxel: float,
-               settings: IcpSettings) -> tuple[Similarity, dict]:
+def _rigid_icp(
+    source: np.ndarray, target: o3d.geometry.PointCloud, start: Similarity, voxel: float, settings: IcpSettings
+) -> tuple[Similarity, dict]:
     """open3d's point-to-plane ICP with a Tukey kernel (the start's scale is applied to the source first)."""
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(start.scale * source))
     rigid = np.eye(4)
     rigid[:3, :3], rigid[:3, 3] = start.R, start.t
     result = o3d.pipelines.registration.registration_icp(
-        cloud, target, settings.distance_factor * voxel, rigid,
+        cloud,
+        target,
+        settings.distance_factor * voxel,
+        rigid,
         o3d.pipelines.registration.TransformationEstimationPointToPlane(o3d.pipelines.registration.TukeyLoss(k=voxel)),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=settings.max_iterations))
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=settings.max_iterations),
+    )
     M = np.asarray(result.transformation)
-    return (Similarity(start.scale, M[:3, :3], M[:3, 3]),
-            dict(fitness=float(result.fitness), inlier_rmse_m=float(result.inlier_rmse)))
+    return (
+        Similarity(start.scale, M[:3, :3], M[:3, 3]),
+        dict(fitness=float(result.fitness), inlier_rmse_m=float(result.inlier_rmse)),
+    )
 
 
-def fit_similarity(source: np.ndarray, target: np.ndarray, normals: np.ndarray, start: Similarity,
-                   max_distance: float, tukey_k: float, samples: int = 200_000, iterations: int = 30,
-                   seed: int = 0) -> tuple[Similarity, dict]:
+def fit_similarity(
+    source: np.ndarray,
+    target: np.ndarray,
+    normals: np.ndarray,
+    start: Similarity,
+    max_distance: float,
+    tukey_k: float,
+    samples: int = 200_000,
+    iterations: int = 30,
+    seed: int = 0,
+) -> tuple[Similarity, dict]:
     """Point-to-plane ICP over (scale, rotation, translation): Gauss-Newton with Tukey weights.
 
     Each step linearises ``n . ((1 + ds)(I + [w]x)(p - c) + c + dt - q)`` about the current points
@@ -157,7 +195,9 @@ def fit_similarity(source: np.ndarray, target: np.ndarray, normals: np.ndarray, 
             break
     dist, _ = tree.query(T.apply(source), distance_upper_bound=max_distance, workers=-1)
     near = np.isfinite(dist)
-    return T, dict(fitness=float(near.mean()), inlier_rmse_m=float(np.sqrt(np.mean(dist[near] ** 2))) if near.any() else np.inf)
+    return T, dict(
+        fitness=float(near.mean()), inlier_rmse_m=float(np.sqrt(np.mean(dist[near] ** 2))) if near.any() else np.inf
+    )
 
 
 def registered_poses(poses: dict[str, Pose], transform: Similarity) -> dict[str, Pose]:

@@ -25,8 +25,12 @@ log = logging.getLogger(__name__)
 
 def report(alignment: Alignment, frames: int) -> pd.DataFrame:
     T = alignment.transform
-    summary = dict(thermal_frames=frames, translation_m=float(np.linalg.norm(T.t)),
-                   rotation_deg=rotation_angle_deg(T.R), scale=T.scale)
+    summary = dict(
+        thermal_frames=frames,
+        translation_m=float(np.linalg.norm(T.t)),
+        rotation_deg=rotation_angle_deg(T.R),
+        scale=T.scale,
+    )
     return pd.DataFrame([{**level, **summary} for level in alignment.levels])
 
 
@@ -36,9 +40,16 @@ def merged_cameras(frames: pd.DataFrame, rgb: dict[str, Camera], thermal: dict[s
     return {**rgb, **{cid: cam for cid, cam in thermal.items() if cid in thermal_ids}}
 
 
-def register_scene(scene: str, thermal_xyz: np.ndarray, rgb_xyz: np.ndarray, thermal_poses: pd.DataFrame,
-                   cameras: dict[str, Camera], out_dir: str | Path, settings: IcpSettings = IcpSettings(),
-                   tie_points: np.ndarray | None = None) -> Alignment:
+def register_scene(
+    scene: str,
+    thermal_xyz: np.ndarray,
+    rgb_xyz: np.ndarray,
+    thermal_poses: pd.DataFrame,
+    cameras: dict[str, Camera],
+    out_dir: str | Path,
+    settings: IcpSettings = IcpSettings(),
+    tie_points: np.ndarray | None = None,
+) -> Alignment:
     """``transform.yaml``, ``poses.parquet`` (registered thermal), ``cameras.yaml``, ``report.{md,parquet}``.
 
     Raises :class:`RegistrationError` naming the scene when the alignment fails its checks; nothing
@@ -50,13 +61,26 @@ def register_scene(scene: str, thermal_xyz: np.ndarray, rgb_xyz: np.ndarray, the
     log.info("registration of %s:\n%s", scene, markdown_table(table, "{:.4f}"))
     problems = alignment.problems(settings)
     if problems:
-        raise RegistrationError(f"scene {scene}: the thermal cloud does not align to the RGB cloud: "
-                                + "; ".join(problems) + ". Its thermal labels and RGB_aligned images are not built; "
-                                "check the thermal calibration and the thermal reconstruction report")
-    poses = registered_poses({r.frame_id: pose_of(r) for r in thermal_poses.itertuples(index=False)}, alignment.transform)
+        raise RegistrationError(
+            f"scene {scene}: the thermal cloud does not align to the RGB cloud: "
+            + "; ".join(problems)
+            + ". Its thermal labels and RGB_aligned images are not built; "
+            "check the thermal calibration and the thermal reconstruction report"
+        )
+    poses = registered_poses(
+        {r.frame_id: pose_of(r) for r in thermal_poses.itertuples(index=False)}, alignment.transform
+    )
     T = alignment.transform
-    write_yaml(out_dir / "transform.yaml", {"scale": T.scale, "R": T.R.tolist(), "t": T.t.tolist(),
-                                            "matrix": T.matrix().tolist(), "levels": alignment.levels})
+    write_yaml(
+        out_dir / "transform.yaml",
+        {
+            "scale": T.scale,
+            "R": T.R.tolist(),
+            "t": T.t.tolist(),
+            "matrix": T.matrix().tolist(),
+            "levels": alignment.levels,
+        },
+    )
     write_parquet(out_dir / "poses.parquet", pose_table(poses))
     write_cameras(out_dir / "cameras.yaml", cameras)
     write_table(out_dir / "report", table.assign(scene=scene))
@@ -74,8 +98,16 @@ def twins(frames: pd.DataFrame, poses: dict[str, Pose], cameras: dict[str, Camer
     return pairs
 
 
-def write_aligned(points: np.ndarray, frames: pd.DataFrame, batch: pd.DataFrame, poses: dict[str, Pose],
-                  cameras: dict[str, Camera], method: str, out_dir: str | Path, threads: int = 1) -> pd.DataFrame:
+def write_aligned(
+    points: np.ndarray,
+    frames: pd.DataFrame,
+    batch: pd.DataFrame,
+    poses: dict[str, Pose],
+    cameras: dict[str, Camera],
+    method: str,
+    out_dir: str | Path,
+    threads: int = 1,
+) -> pd.DataFrame:
     """``<thermal frame_id>.png``: the twin RGB frame in the thermal image plane, per frame of ``batch``
     (``threads`` frames at a time)."""
     out_dir = Path(out_dir)
@@ -98,8 +130,11 @@ def write_aligned(points: np.ndarray, frames: pd.DataFrame, batch: pd.DataFrame,
                 camera = pairs[frame_id].thermal_camera
                 aligned = np.zeros((camera.height, camera.width, 3), np.uint8)
             write_image(out_dir / f"{frame_id}.png", aligned)
-        return {"frame_id": frame_id, "rgb_frame_id": pair_of[frame_id],
-                "valid_fraction": float((aligned.max(axis=-1) > 0).mean())}
+        return {
+            "frame_id": frame_id,
+            "rgb_frame_id": pair_of[frame_id],
+            "valid_fraction": float((aligned.max(axis=-1) > 0).mean()),
+        }
 
     rows, progress = [], Progress(f"RGB_aligned ({method}) of {len(batch)} frames", len(batch), log)
     for row in map_frames(align_one, range(len(todo)), threads):

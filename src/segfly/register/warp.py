@@ -85,8 +85,13 @@ def _depth_map(points: np.ndarray, pose: Pose, camera: Camera, settings: RenderS
     return depth
 
 
-def depth_maps(points: np.ndarray, twin: Twin, tiles: PointTiles | None = None,
-               thermal: RenderSettings | None = None, rgb: RenderSettings | None = None):
+def depth_maps(
+    points: np.ndarray,
+    twin: Twin,
+    tiles: PointTiles | None = None,
+    thermal: RenderSettings | None = None,
+    rgb: RenderSettings | None = None,
+):
     """remap grids for every thermal pixel through its rendered depth, with the RGB occlusion test."""
     thermal = thermal or RenderSettings.for_modality("thermal", twin.thermal_camera.width)
     rgb = rgb or RenderSettings.for_modality("rgb", twin.rgb_camera.width)

@@ -40,7 +40,7 @@ class SweepSettings:
     tilt_deg: tuple[float, ...] = (0.0, 10.0, 20.0)
     size_m: float = 40.0
     altitude_m: int = 30
-    frames: int = 8          # thermal frames scored per case
+    frames: int = 8  # thermal frames scored per case
     seed: int = 5
 
     @classmethod
@@ -61,9 +61,17 @@ def case_config(synthetic: dict, k1: float, tilt_deg: float, settings: SweepSett
     """The workflow's synthetic settings (``synthetic`` less its per-scene overrides) for one case."""
     base = {k: v for k, v in synthetic.items() if k != "scenes"}
     thermal = {**SynthConfig().thermal_camera, **base.get("thermal_camera", {}), "k1": float(k1)}
-    return SynthConfig.from_dict({**base, "thermal": True, "seed": settings.seed, "size_m": settings.size_m,
-                                  "altitudes_m": [settings.altitude_m], "tilt_deg": float(tilt_deg),
-                                  "thermal_camera": thermal})
+    return SynthConfig.from_dict(
+        {
+            **base,
+            "thermal": True,
+            "seed": settings.seed,
+            "size_m": settings.size_m,
+            "altitudes_m": [settings.altitude_m],
+            "tilt_deg": float(tilt_deg),
+            "thermal_camera": thermal,
+        }
+    )
 
 
 def true_twins(survey: Path) -> tuple[pd.DataFrame, dict[str, Twin]]:
@@ -72,8 +80,12 @@ def true_twins(survey: Path) -> tuple[pd.DataFrame, dict[str, Twin]]:
     cameras = load_cameras(survey / "cameras.yaml")
     camera_of = dict(zip(table.frame_id, table.camera_id))
     thermal = table[table.modality == "thermal"]
-    twins = {row.frame_id: Twin(poses[row.frame_id], cameras[row.camera_id], poses[row.pair_id],
-                                cameras[camera_of[row.pair_id]]) for row in thermal.itertuples(index=False)}
+    twins = {
+        row.frame_id: Twin(
+            poses[row.frame_id], cameras[row.camera_id], poses[row.pair_id], cameras[camera_of[row.pair_id]]
+        )
+        for row in thermal.itertuples(index=False)
+    }
     return table, twins
 
 
@@ -86,27 +98,40 @@ def case_scores(survey: Path, taxonomy: Taxonomy, frames: int) -> pd.DataFrame:
     return scores[scores.altitude == "combined"].drop(columns="altitude").reset_index(drop=True)
 
 
-def measure_case(synthetic: dict, k1: float, tilt_deg: float, settings: SweepSettings, taxonomy: Taxonomy,
-                 workers: int = 1) -> pd.DataFrame:
+def measure_case(
+    synthetic: dict, k1: float, tilt_deg: float, settings: SweepSettings, taxonomy: Taxonomy, workers: int = 1
+) -> pd.DataFrame:
     """One case: its survey generated in a temporary folder, scored, and removed."""
     cfg = case_config(synthetic, k1, tilt_deg, settings)
     with tempfile.TemporaryDirectory(prefix="warp_sweep-") as tmp:
         survey = generate_survey(Path(tmp) / "survey", case_name(k1, tilt_deg), cfg, taxonomy, workers)
         scores = case_scores(survey, taxonomy, settings.frames)
-    log.info("k1 %+.2f, tilt %g deg: %s", k1, tilt_deg,
-             ", ".join(f"{r.warp} {100 * r.accuracy:.2f} %" for r in scores.itertuples(index=False)))
-    return scores.assign(thermal_k1=float(k1), tilt_deg=float(tilt_deg))[
-        ["thermal_k1", "tilt_deg", *scores.columns]]
+    log.info(
+        "k1 %+.2f, tilt %g deg: %s",
+        k1,
+        tilt_deg,
+        ", ".join(f"{r.warp} {100 * r.accuracy:.2f} %" for r in scores.itertuples(index=False)),
+    )
+    return scores.assign(thermal_k1=float(k1), tilt_deg=float(tilt_deg))[["thermal_k1", "tilt_deg", *scores.columns]]
 
 
-def verdict(cases: pd.DataFrame, paper: str = "box", other: str = "depth",
-            tie_points: float = TIE_POINTS) -> tuple[pd.DataFrame, str]:
+def verdict(
+    cases: pd.DataFrame, paper: str = "box", other: str = "depth", tie_points: float = TIE_POINTS
+) -> tuple[pd.DataFrame, str]:
     """Mean and worst accuracy / FWmIoU of each warp over the cases, and the warp the measurement
     makes the default: ``other`` where its mean accuracy beats the paper's by more than
     ``tie_points`` points, else the paper's."""
-    summary = cases.groupby("warp", sort=False).agg(cases=("accuracy", "size"), mean_accuracy=("accuracy", "mean"),
-                                                      min_accuracy=("accuracy", "min"), mean_fwmiou=("fwmiou", "mean"),
-                                                      mean_filled=("filled_fraction", "mean")).reset_index()
+    summary = (
+        cases.groupby("warp", sort=False)
+        .agg(
+            cases=("accuracy", "size"),
+            mean_accuracy=("accuracy", "mean"),
+            min_accuracy=("accuracy", "min"),
+            mean_fwmiou=("fwmiou", "mean"),
+            mean_filled=("filled_fraction", "mean"),
+        )
+        .reset_index()
+    )
     mean = summary.set_index("warp").mean_accuracy
     for name in (paper, other):
         if name not in mean:
@@ -118,11 +143,15 @@ def verdict(cases: pd.DataFrame, paper: str = "box", other: str = "depth",
 def sweep_markdown(cases: pd.DataFrame, summary: pd.DataFrame, preferred: str) -> str:
     wide = cases.pivot_table(index=["thermal_k1", "tilt_deg"], columns="warp", values="accuracy", sort=False)
     wide = (100 * wide).round(2).reset_index()
-    return ("# The warps over thermal lenses and tilts\n\nAccuracy (%) of the warped RGB truth against the "
-            "thermal truth, per case (true poses, oracle cloud):\n\n" + markdown_table(wide, "{:.2f}").rstrip()
-            + "\n\nOver the cases:\n\n" + markdown_table(summary, "{:.4f}").rstrip()
-            + f"\n\nThe better warp (the paper's box unless the other leads by more than {TIE_POINTS} points "
-            f"in mean accuracy): **{preferred}**.\n")
+    return (
+        "# The warps over thermal lenses and tilts\n\nAccuracy (%) of the warped RGB truth against the "
+        "thermal truth, per case (true poses, oracle cloud):\n\n"
+        + markdown_table(wide, "{:.2f}").rstrip()
+        + "\n\nOver the cases:\n\n"
+        + markdown_table(summary, "{:.4f}").rstrip()
+        + f"\n\nThe better warp (the paper's box unless the other leads by more than {TIE_POINTS} points "
+        f"in mean accuracy): **{preferred}**.\n"
+    )
 
 
 def gather(case_tables: list[pd.DataFrame]) -> tuple[pd.DataFrame, pd.DataFrame, str]:

@@ -20,9 +20,19 @@ from .tiles import PointTiles
 log = logging.getLogger(__name__)
 
 
-def render_frames(points: np.ndarray, labels: np.ndarray, frames: pd.DataFrame, poses: dict, cameras: dict,
-                  settings: RenderSettings, taxonomy: Taxonomy, out_dir: str | Path, threads: int = 1,
-                  confidence: ConfidenceModel | None = None, evidence: dict | None = None) -> pd.DataFrame:
+def render_frames(
+    points: np.ndarray,
+    labels: np.ndarray,
+    frames: pd.DataFrame,
+    poses: dict,
+    cameras: dict,
+    settings: RenderSettings,
+    taxonomy: Taxonomy,
+    out_dir: str | Path,
+    threads: int = 1,
+    confidence: ConfidenceModel | None = None,
+    evidence: dict | None = None,
+) -> pd.DataFrame:
     """``<frame_id>.png`` (class ids), ``previews/<frame_id>.png`` (colours) and ``coverage.parquet``;
     the frames rendered ``threads`` at a time. With a ``confidence`` model also ``confidence/<frame_id>.png``
     (segfly.confidence), from the cloud's per-point lifting ``evidence`` where it has them."""
@@ -39,12 +49,15 @@ def render_frames(points: np.ndarray, labels: np.ndarray, frames: pd.DataFrame, 
         row = table[k]
         with naming_frame(row.frame_id, "rendering"):
             trace = {} if confidence is not None else None
-            rendered, zmap = render_labels(points, labels, poses[row.frame_id], cameras[row.camera_id], settings,
-                                           tiles, trace)
+            rendered, zmap = render_labels(
+                points, labels, poses[row.frame_id], cameras[row.camera_id], settings, tiles, trace
+            )
             write_label(out_dir / f"{row.frame_id}.png", rendered)
             if confidence is not None:
-                write_label(out_dir / "confidence" / f"{row.frame_id}.png",
-                            confidence_map(confidence, rendered, pixel_evidence(trace, rendered, zmap), terms, lut))
+                write_label(
+                    out_dir / "confidence" / f"{row.frame_id}.png",
+                    confidence_map(confidence, rendered, pixel_evidence(trace, rendered, zmap), terms, lut),
+                )
             write_image(out_dir / "previews" / f"{row.frame_id}.png", taxonomy.colorize(rendered))
         return {"frame_id": row.frame_id, "labelled_fraction": float((rendered != 0).mean())}
 

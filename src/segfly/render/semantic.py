@@ -49,8 +49,9 @@ class RenderSettings:
     max_fill_px: int = round(FILL_SHARE * 5472)
 
     @classmethod
-    def for_modality(cls, modality: str, width: int | None = None, fill_share: float = FILL_SHARE,
-                     **overrides) -> RenderSettings:
+    def for_modality(
+        cls, modality: str, width: int | None = None, fill_share: float = FILL_SHARE, **overrides
+    ) -> RenderSettings:
         """The paper's defaults, scaled from its image width to ``width``; ``overrides`` are taken as given.
 
         The paper's pixel sizes (RGB: 9x9 window, r = 3 at 5472 px; thermal: 5x5, r = 1 at 640 px)
@@ -60,9 +61,12 @@ class RenderSettings:
         """
         window, radius, k, reference = (9, 3, 25, 5472) if modality == "rgb" else (5, 1, 15, 640)
         f = 1.0 if width is None else width / reference
-        base = dict(occlusion_window=max(3, 2 * round((window * f - 1) / 2) + 1),
-                    splat_radius=max(1, round(radius * f)), final_k=k,
-                    max_fill_px=max(1, round(fill_share * (reference if width is None else width))))
+        base = dict(
+            occlusion_window=max(3, 2 * round((window * f - 1) / 2) + 1),
+            splat_radius=max(1, round(radius * f)),
+            final_k=k,
+            max_fill_px=max(1, round(fill_share * (reference if width is None else width))),
+        )
         return cls(**{**base, **overrides})
 
     @classmethod
@@ -76,8 +80,11 @@ class RenderSettings:
         """These settings (for frames ``width`` pixels wide) for frames ``factor`` times larger: the
         paper's pixel sizes scaled anew, whatever differs from them kept as set."""
         native = RenderSettings.for_modality(modality, width)
-        explicit = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                    if getattr(self, f.name) != getattr(native, f.name)}
+        explicit = {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if getattr(self, f.name) != getattr(native, f.name)
+        }
         return RenderSettings.for_modality(modality, round(width * factor), **explicit)
 
 
@@ -339,9 +346,15 @@ def _knn_majority(labels, k):
     return _knn_majority_kernel(labels, k, off_i, off_j, lo == hi)
 
 
-def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera,
-                  settings: RenderSettings = RenderSettings(), tiles: PointTiles | None = None,
-                  trace: dict | None = None):
+def render_labels(
+    points: np.ndarray,
+    point_labels: np.ndarray,
+    pose: Pose,
+    camera: Camera,
+    settings: RenderSettings = RenderSettings(),
+    tiles: PointTiles | None = None,
+    trace: dict | None = None,
+):
     """Label map (uint8 class ids, 0 = none) and depth map (float32, inf = none) of one view.
 
     With ``tiles`` (an index over ``points``) only the points under the frustum are projected.
@@ -352,13 +365,19 @@ def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
     """
     if trace is not None:  # the same z-buffer, keeping each pixel's point
         if tiles is not None:
-            labels, zmap, trace["index"] = label_index_zbuffer(tiles.sorted_points, tiles.in_tile_order(point_labels),
-                                                               pose, camera, tiles.candidate_ranges(pose, camera))
+            labels, zmap, trace["index"] = label_index_zbuffer(
+                tiles.sorted_points,
+                tiles.in_tile_order(point_labels),
+                pose,
+                camera,
+                tiles.candidate_ranges(pose, camera),
+            )
         else:
             labels, zmap, trace["index"] = label_index_zbuffer(points, point_labels, pose, camera)
     elif tiles is not None:
-        labels, zmap = label_zbuffer(tiles.sorted_points, tiles.in_tile_order(point_labels), pose, camera,
-                                     tiles.candidate_ranges(pose, camera))
+        labels, zmap = label_zbuffer(
+            tiles.sorted_points, tiles.in_tile_order(point_labels), pose, camera, tiles.candidate_ranges(pose, camera)
+        )
     else:
         labels, zmap = label_zbuffer(points, point_labels, pose, camera)
     if settings.occlusion:
@@ -376,4 +395,3 @@ def render_labels(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
             trace["filled"] = labels
         labels = _knn_majority(labels, settings.final_k)
     return labels, zmap
-

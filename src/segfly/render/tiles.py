@@ -44,8 +44,14 @@ class PointTiles:
         highest z (the camera centre and the border rays cut by both planes); None where that is unbounded."""
         w, h = camera.width, camera.height
         s = np.linspace(0, 1, 9)
-        border = np.concatenate([np.c_[s * (w - 1), np.zeros(9)], np.c_[s * (w - 1), np.full(9, h - 1)],
-                                 np.c_[np.zeros(9), s * (h - 1)], np.c_[np.full(9, w - 1), s * (h - 1)]])
+        border = np.concatenate(
+            [
+                np.c_[s * (w - 1), np.zeros(9)],
+                np.c_[s * (w - 1), np.full(9, h - 1)],
+                np.c_[np.zeros(9), s * (h - 1)],
+                np.c_[np.full(9, w - 1), s * (h - 1)],
+            ]
+        )
         xy = camera.pixels_to_normalized(border)
         rays = np.c_[xy, np.ones(len(xy))] @ pose.R  # world directions
         centre = pose.center
@@ -64,10 +70,13 @@ class PointTiles:
         corners = self._footprint(pose, camera)
         if corners is None:
             return np.array([[0, len(self.points)]], np.int64)
-        rows = np.arange(np.floor((corners[:, 0].min() - FOOTPRINT_MARGIN_M) / self.tile_m),
-                         np.floor((corners[:, 0].max() + FOOTPRINT_MARGIN_M) / self.tile_m) + 1).astype(np.int64)
-        y_lo, y_hi = _y_range_per_strip(_hull(corners), rows * self.tile_m - FOOTPRINT_MARGIN_M,
-                                        (rows + 1) * self.tile_m + FOOTPRINT_MARGIN_M)
+        rows = np.arange(
+            np.floor((corners[:, 0].min() - FOOTPRINT_MARGIN_M) / self.tile_m),
+            np.floor((corners[:, 0].max() + FOOTPRINT_MARGIN_M) / self.tile_m) + 1,
+        ).astype(np.int64)
+        y_lo, y_hi = _y_range_per_strip(
+            _hull(corners), rows * self.tile_m - FOOTPRINT_MARGIN_M, (rows + 1) * self.tile_m + FOOTPRINT_MARGIN_M
+        )
         seen = y_lo <= y_hi  # the rows of tiles the footprint crosses, each from its lowest to its highest tile
         rows, y_lo, y_hi = rows[seen] - self.origin[0], y_lo[seen], y_hi[seen]
         lo = np.floor((y_lo - FOOTPRINT_MARGIN_M) / self.tile_m).astype(np.int64) - self.origin[1]

@@ -33,8 +33,9 @@ def _label_zbuffer(points, ranges, point_labels, R, t, fx, fy, cx, cy, dist, min
             c = point_labels[k]
             if c == 0:
                 continue
-            u, v, z = project_point(points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth,
-                                    r2_max)
+            u, v, z = project_point(
+                points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
+            )
             i, j = pixel_of(u, v, z, width, height)
             if i >= 0 and z < zmap[i, j]:
                 zmap[i, j] = z
@@ -53,8 +54,9 @@ def _label_index_zbuffer(points, ranges, point_labels, R, t, fx, fy, cx, cy, dis
             c = point_labels[k]
             if c == 0:
                 continue
-            u, v, z = project_point(points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth,
-                                    r2_max)
+            u, v, z = project_point(
+                points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
+            )
             i, j = pixel_of(u, v, z, width, height)
             if i >= 0 and z < zmap[i, j]:
                 zmap[i, j] = z
@@ -70,8 +72,9 @@ def _index_zbuffer(points, ranges, R, t, fx, fy, cx, cy, dist, min_depth, r2_max
     imap = np.full((height, width), -1, np.int64)
     for m in range(ranges.shape[0]):
         for k in range(ranges[m, 0], ranges[m, 1]):
-            u, v, z = project_point(points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth,
-                                    r2_max)
+            u, v, z = project_point(
+                points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
+            )
             i, j = pixel_of(u, v, z, width, height)
             if i >= 0 and z < zmap[i, j]:
                 zmap[i, j] = z
@@ -80,9 +83,19 @@ def _index_zbuffer(points, ranges, R, t, fx, fy, cx, cy, dist, min_depth, r2_max
 
 
 def _camera_args(pose: Pose, camera: Camera, min_depth: float = 1e-6):
-    return (np.ascontiguousarray(pose.R, np.float64), np.ascontiguousarray(pose.t, np.float64), camera.fx, camera.fy,
-            camera.cx, camera.cy, np.asarray(camera.dist, np.float64), min_depth, valid_radius2(camera.dist),
-            camera.width, camera.height)
+    return (
+        np.ascontiguousarray(pose.R, np.float64),
+        np.ascontiguousarray(pose.t, np.float64),
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        np.asarray(camera.dist, np.float64),
+        min_depth,
+        valid_radius2(camera.dist),
+        camera.width,
+        camera.height,
+    )
 
 
 def _points_and_ranges(points: np.ndarray, ranges: np.ndarray | None):
@@ -92,8 +105,9 @@ def _points_and_ranges(points: np.ndarray, ranges: np.ndarray | None):
     return points, ranges
 
 
-def label_zbuffer(points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera,
-                  ranges: np.ndarray | None = None):
+def label_zbuffer(
+    points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera, ranges: np.ndarray | None = None
+):
     """Label map (uint8, 0 = none) and depth map (float32, inf = none) of the nearest labelled point per pixel.
 
     ``points`` (N, 3) float32 or float64 are read in place, only those in ``ranges`` ((M, 2) [start, stop)
@@ -103,8 +117,9 @@ def label_zbuffer(points: np.ndarray, point_labels: np.ndarray, pose: Pose, came
     return _label_zbuffer(points, ranges, np.asarray(point_labels), *_camera_args(pose, camera))
 
 
-def label_index_zbuffer(points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera,
-                        ranges: np.ndarray | None = None):
+def label_index_zbuffer(
+    points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera, ranges: np.ndarray | None = None
+):
     """:func:`label_zbuffer` plus the index map (int32 into ``points``, -1 = none) of each pixel's point."""
     points, ranges = _points_and_ranges(points, ranges)
     if len(points) > np.iinfo(np.int32).max:
@@ -163,12 +178,14 @@ def in_frustum(points: np.ndarray, pose: Pose, camera: Camera, margin_px: float 
 
 def zbuffer(uv: np.ndarray, depth: np.ndarray, camera: Camera):
     """Depth map and index map (nearest point per pixel) of already projected points."""
-    return _zbuffer(np.ascontiguousarray(uv, np.float64), np.ascontiguousarray(depth, np.float64),
-                    camera.width, camera.height)
+    return _zbuffer(
+        np.ascontiguousarray(uv, np.float64), np.ascontiguousarray(depth, np.float64), camera.width, camera.height
+    )
 
 
-def visible_points(points: np.ndarray, pose: Pose, camera: Camera, tolerance_m: float = 0.2,
-                   window: int = 3) -> np.ndarray:
+def visible_points(
+    points: np.ndarray, pose: Pose, camera: Camera, tolerance_m: float = 0.2, window: int = 3
+) -> np.ndarray:
     """Indices of the points that the camera sees (z-buffer test with a depth tolerance).
 
     ``window`` > 1 lets nearer surfaces hide points seen through the gaps of a sparse cloud.

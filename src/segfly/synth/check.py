@@ -25,8 +25,9 @@ from . import truth
 log = logging.getLogger(__name__)
 
 
-def reproject_depth(depth_a: np.ndarray, pose_a: Pose, pose_b: Pose, camera_a: Camera, camera_b: Camera,
-                    stride: int = 1):
+def reproject_depth(
+    depth_a: np.ndarray, pose_a: Pose, pose_b: Pose, camera_a: Camera, camera_b: Camera, stride: int = 1
+):
     """Back-project view A's depth into the world and project into view B.
 
     Returns (pixels of A (N, 2), world points (N, 3), pixels in B (N, 2), depth in B (N,)).
@@ -40,8 +41,9 @@ def reproject_depth(depth_a: np.ndarray, pose_a: Pose, pose_b: Pose, camera_a: C
     return uv, points, uv_b, z_b
 
 
-def pair_consistency(survey: Path, a: str, b: str, poses: dict, cameras: dict, camera_id: str,
-                     tolerance_m: float = 0.05) -> dict:
+def pair_consistency(
+    survey: Path, a: str, b: str, poses: dict, cameras: dict, camera_id: str, tolerance_m: float = 0.05
+) -> dict:
     """How well view A's true depth and labels predict view B's at the reprojected pixels."""
     cam = cameras[camera_id]
     depth_a = truth.read_depth(survey, a)
@@ -54,9 +56,14 @@ def pair_consistency(survey: Path, a: str, b: str, poses: dict, cameras: dict, c
     residual = z_b[inside] - depth_b
     visible = np.abs(residual) < tolerance_m
     agree = truth.read_label(survey, b)[row, col][visible] == label_a[inside][visible]
-    return {"frame_a": a, "frame_b": b, "points": int(inside.sum()), "visible_fraction": float(visible.mean()),
-            "median_depth_residual_m": float(np.median(np.abs(residual[visible]))) if visible.any() else np.nan,
-            "label_agreement": float(agree.mean()) if agree.size else np.nan}
+    return {
+        "frame_a": a,
+        "frame_b": b,
+        "points": int(inside.sum()),
+        "visible_fraction": float(visible.mean()),
+        "median_depth_residual_m": float(np.median(np.abs(residual[visible]))) if visible.any() else np.nan,
+        "label_agreement": float(agree.mean()) if agree.size else np.nan,
+    }
 
 
 def recorded_pose_errors(recorded: pd.DataFrame, poses_true: dict) -> pd.DataFrame:
@@ -65,13 +72,22 @@ def recorded_pose_errors(recorded: pd.DataFrame, poses_true: dict) -> pd.DataFra
     for r in recorded.itertuples(index=False):
         rec, tru = pose_of(r), poses_true[r.frame_id]
         metres, degrees = pose_error(rec, tru)
-        rows.append({"modality": r.modality, "altitude_m": r.altitude_m,
-                     "position_error_m": metres, "rotation_error_deg": degrees})
+        rows.append(
+            {
+                "modality": r.modality,
+                "altitude_m": r.altitude_m,
+                "position_error_m": metres,
+                "rotation_error_deg": degrees,
+            }
+        )
     errors = pd.DataFrame(rows)
-    return (errors.groupby(["modality", "altitude_m"], as_index=False)
-            .agg(frames=("position_error_m", "size"),
-                 median_position_m=("position_error_m", "median"), max_position_m=("position_error_m", "max"),
-                 median_rotation_deg=("rotation_error_deg", "median"), max_rotation_deg=("rotation_error_deg", "max")))
+    return errors.groupby(["modality", "altitude_m"], as_index=False).agg(
+        frames=("position_error_m", "size"),
+        median_position_m=("position_error_m", "median"),
+        max_position_m=("position_error_m", "max"),
+        median_rotation_deg=("rotation_error_deg", "median"),
+        max_rotation_deg=("rotation_error_deg", "max"),
+    )
 
 
 def world_layout(survey: Path, frames: pd.DataFrame, taxonomy: Taxonomy, path: Path) -> None:
@@ -94,8 +110,9 @@ def world_layout(survey: Path, frames: pd.DataFrame, taxonomy: Taxonomy, path: P
     save_figure(fig, path)
 
 
-def synth_check(survey: str | Path, frames: pd.DataFrame, taxonomy: Taxonomy, out_dir: str | Path,
-                per_altitude: int = 2) -> pd.DataFrame:
+def synth_check(
+    survey: str | Path, frames: pd.DataFrame, taxonomy: Taxonomy, out_dir: str | Path, per_altitude: int = 2
+) -> pd.DataFrame:
     survey, out_dir = Path(survey), Path(out_dir)
     cameras = load_cameras(survey / "cameras.yaml")
     poses = truth.true_poses(survey)
@@ -105,8 +122,13 @@ def synth_check(survey: str | Path, frames: pd.DataFrame, taxonomy: Taxonomy, ou
         rows = []
         for r in sample_frames(group, per_altitude).itertuples(index=False):
             image = read_image(r.image_path)
-            rows.append([image, overlay(image, truth.read_label(survey, r.frame_id), taxonomy),
-                         depth_preview(truth.read_depth(survey, r.frame_id))])
+            rows.append(
+                [
+                    image,
+                    overlay(image, truth.read_label(survey, r.frame_id), taxonomy),
+                    depth_preview(truth.read_depth(survey, r.frame_id)),
+                ]
+            )
         write_image(out_dir / f"truth_{modality}.jpg", panel(rows))
 
     write_table(out_dir / "pose_errors", recorded_pose_errors(frames, poses))
@@ -116,10 +138,18 @@ def synth_check(survey: str | Path, frames: pd.DataFrame, taxonomy: Taxonomy, ou
         ordered = group.sort_values("timestamp_s")
         for k in np.linspace(0, len(ordered) - 2, min(3, len(ordered) - 1)).round().astype(int):
             a, b = ordered.iloc[k], ordered.iloc[k + 1]
-            pairs.append({"modality": modality, "altitude_m": int(a.altitude_m),
-                          **pair_consistency(survey, a.frame_id, b.frame_id, poses, cameras, a.camera_id)})
+            pairs.append(
+                {
+                    "modality": modality,
+                    "altitude_m": int(a.altitude_m),
+                    **pair_consistency(survey, a.frame_id, b.frame_id, poses, cameras, a.camera_id),
+                }
+            )
     consistency = pd.DataFrame(pairs)
     write_table(out_dir / "consistency", consistency)
-    log.info("cross-view consistency: median depth residual %.4f m, label agreement %.4f",
-             consistency.median_depth_residual_m.median(), consistency.label_agreement.median())
+    log.info(
+        "cross-view consistency: median depth residual %.4f m, label agreement %.4f",
+        consistency.median_depth_residual_m.median(),
+        consistency.label_agreement.median(),
+    )
     return consistency

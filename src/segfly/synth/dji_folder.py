@@ -41,9 +41,9 @@ from .generate import SynthConfig, generate_survey
 log = logging.getLogger(__name__)
 
 MODEL = "M3T"
-START = datetime(2026, 12, 16, 10, 15, 0)   # the first flight's take-off
-FLIGHT_GAP_S = 120.0                         # landing, battery, take-off between two altitude flights
-SENSOR_WIDTH_MM = {"rgb": 17.3, "thermal": 7.68}   # 4/3" wide sensor; 640 px of 12 um
+START = datetime(2026, 12, 16, 10, 15, 0)  # the first flight's take-off
+FLIGHT_GAP_S = 120.0  # landing, battery, take-off between two altitude flights
+SENSOR_WIDTH_MM = {"rgb": 17.3, "thermal": 7.68}  # 4/3" wide sensor; 640 px of 12 um
 CAMERAS = {"rgb": ("W", "WideCamera"), "thermal": ("T", "InfraredCamera")}
 
 
@@ -60,8 +60,16 @@ def dji_names(recorded: pd.DataFrame, start: datetime = START) -> pd.DataFrame:
             time = began + timedelta(seconds=float(row.timestamp_s))
             stem = f"DJI_{time:%Y%m%d%H%M%S}_{number:04d}"
             twins = [(row.frame_id, "rgb")] + ([(row.pair_id, "thermal")] if _paired(row) else [])
-            rows += [{"frame_id": f, "dji_id": f"{stem}_{CAMERAS[m][0]}", "folder": folder, "time": time,
-                      "capture": row.frame_id} for f, m in twins]
+            rows += [
+                {
+                    "frame_id": f,
+                    "dji_id": f"{stem}_{CAMERAS[m][0]}",
+                    "folder": folder,
+                    "time": time,
+                    "capture": row.frame_id,
+                }
+                for f, m in twins
+            ]
         offset += float(group.timestamp_s.max()) + FLIGHT_GAP_S
     return pd.DataFrame(rows)
 
@@ -74,9 +82,21 @@ def _shot(row, names, frame: EnuFrame, camera: Camera, relative_m: float) -> Dji
     lat, lon, h = frame.to_geodetic(pose_of(row).center)
     gimbal = gimbal_from_rotation(pose_of(row).R)
     focal_35 = int(round(camera.fx / camera.width * 36.0))
-    return DjiShot("DJI", MODEL, names.time, float(lat), float(lon), float(h), relative_m, gimbal,
-                   (gimbal[0], 0.0, 0.0), camera, focal_35, camera.fx / camera.width * SENSOR_WIDTH_MM[row.modality],
-                   CAMERAS[row.modality][1])
+    return DjiShot(
+        "DJI",
+        MODEL,
+        names.time,
+        float(lat),
+        float(lon),
+        float(h),
+        relative_m,
+        gimbal,
+        (gimbal[0], 0.0, 0.0),
+        camera,
+        focal_35,
+        camera.fx / camera.width * SENSOR_WIDTH_MM[row.modality],
+        CAMERAS[row.modality][1],
+    )
 
 
 def _jpeg(survey: Path, row, quality: int) -> bytes:
@@ -125,21 +145,33 @@ def write_dji_folder(survey: str | Path, dji_dir: str | Path, truth_dir: str | P
                 link(survey / "truth" / kind / f"{row.frame_id}.png", staging / kind / f"{n.dji_id}.png")
             progress.step()
         rename = names.dji_id.to_dict()
-        renamed = true.assign(frame_id=true.frame_id.map(rename),
-                              image=[f"{names.loc[f, 'folder']}/{names.loc[f, 'dji_id']}.JPG" for f in true.frame_id])
+        renamed = true.assign(
+            frame_id=true.frame_id.map(rename),
+            image=[f"{names.loc[f, 'folder']}/{names.loc[f, 'dji_id']}.JPG" for f in true.frame_id],
+        )
         if "pair_id" in true:
             renamed["pair_id"] = true.pair_id.map(rename).fillna("")
         write_csv(staging / "poses.csv", renamed)
         write_csv(staging / "frames.csv", names.reset_index()[["dji_id", "frame_id", "folder", "time"]])
         link(survey / "truth" / "world.npz", staging / "world.npz")
-        write_yaml(staging / "truth.yaml", {
-            "dji_folder": str(dji_dir), "labels": "labels/<dji frame id>.png", "depth": "depth/<dji frame id>.png",
-            "world_frame": {"type": "local_enu", "origin_wgs84": origin,
-                            "note": "poses.csv and world.npz: the generator's frame, not the ingest's (whose "
-                                    "origin is the first image's position)"},
-            "generated": load_metadata(survey)["source"]})
-    log.info("wrote %s (%d images in %d flights) and its truth %s", dji_dir, len(recorded),
-             names.folder.nunique(), truth_dir)
+        write_yaml(
+            staging / "truth.yaml",
+            {
+                "dji_folder": str(dji_dir),
+                "labels": "labels/<dji frame id>.png",
+                "depth": "depth/<dji frame id>.png",
+                "world_frame": {
+                    "type": "local_enu",
+                    "origin_wgs84": origin,
+                    "note": "poses.csv and world.npz: the generator's frame, not the ingest's (whose "
+                    "origin is the first image's position)",
+                },
+                "generated": load_metadata(survey)["source"],
+            },
+        )
+    log.info(
+        "wrote %s (%d images in %d flights) and its truth %s", dji_dir, len(recorded), names.folder.nunique(), truth_dir
+    )
     return len(recorded)
 
 
@@ -150,8 +182,9 @@ def _generated_with(survey: Path, cfg: SynthConfig) -> bool:
         return False
 
 
-def generate_dji_folder(dji_dir: str | Path, truth_dir: str | Path, scene: str, cfg: SynthConfig,
-                        taxonomy: Taxonomy, workers: int = 1) -> int:
+def generate_dji_folder(
+    dji_dir: str | Path, truth_dir: str | Path, scene: str, cfg: SynthConfig, taxonomy: Taxonomy, workers: int = 1
+) -> int:
     """Generate the scene (in a survey folder beside ``dji_dir``, resumable) and write it as a DJI folder."""
     dji_dir = Path(dji_dir)
     survey = dji_dir.parent / f".{dji_dir.name}.survey"

@@ -16,14 +16,22 @@ from ..camera import Camera, Pose, axis_angle_to_matrix
 @dataclass(frozen=True)
 class Waypoint:
     line: int
-    index: int            # running index along the whole flight
+    index: int  # running index along the whole flight
     time_s: float
     position: np.ndarray  # drone position (world, metres)
-    heading: float        # direction of travel, radians from +x towards +y
+    heading: float  # direction of travel, radians from +x towards +y
 
 
-def lawnmower(area: float, altitude: float, camera: Camera, forward_overlap: float, side_overlap: float,
-              speed: float, ground_z: float = 0.0, turn_s: float = 8.0) -> list[Waypoint]:
+def lawnmower(
+    area: float,
+    altitude: float,
+    camera: Camera,
+    forward_overlap: float,
+    side_overlap: float,
+    speed: float,
+    ground_z: float = 0.0,
+    turn_s: float = 8.0,
+) -> list[Waypoint]:
     """Trigger positions covering ``[0, area]^2`` at ``altitude`` above ``ground_z``.
 
     Spacing follows the pinhole footprint at the nominal altitude: along-track from the image
@@ -42,7 +50,7 @@ def lawnmower(area: float, altitude: float, camera: Camera, forward_overlap: flo
     for line, y in enumerate(ys):
         forward = line % 2 == 0
         heading = 0.0 if forward else np.pi
-        for x in (xs if forward else xs[::-1]):
+        for x in xs if forward else xs[::-1]:
             waypoints.append(Waypoint(line, len(waypoints), t, np.array([x, y, ground_z + altitude]), heading))
             t += dt
         t += turn_s
@@ -69,8 +77,9 @@ def speed_vector(waypoint: Waypoint, speed: float) -> np.ndarray:
     return speed * np.array([np.cos(waypoint.heading), np.sin(waypoint.heading), 0.0])
 
 
-def consumer_gnss_error(flight: list[Waypoint], rng: np.random.Generator, bias_m: float, drift_s: float,
-                        jitter_m: float, heading_deg: float) -> tuple[np.ndarray, np.ndarray]:
+def consumer_gnss_error(
+    flight: list[Waypoint], rng: np.random.Generator, bias_m: float, drift_s: float, jitter_m: float, heading_deg: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Position offsets (N, 3, metres) and heading errors (N, radians) a drone without RTK records at
     the waypoints of one flight: a bias that drifts between random values every ``drift_s`` seconds
     (``bias_m`` per horizontal axis, half of it in height; linear in between) plus per-frame jitter, and

@@ -37,6 +37,7 @@ from .world import generate_world
 
 log = logging.getLogger(__name__)
 
+
 @dataclass
 class SynthConfig:
     """Everything that shapes a synthetic survey. Defaults: a 150 m scene flown at 30/40/50 m."""
@@ -51,22 +52,46 @@ class SynthConfig:
     speed_mps: float = 5.0
     tilt_deg: float = 0.0
     attitude_jitter_deg: float = 0.5
-    rgb_camera: dict = field(default_factory=lambda: dict(
-        width=1000, height=750, fx=760.0, fy=760.0, cx=501.3, cy=376.2,
-        k1=-0.09, k2=0.05, p1=0.0008, p2=-0.0005, k3=-0.01))
-    thermal_camera: dict = field(default_factory=lambda: dict(
-        width=640, height=512, fx=720.0, fy=720.0, cx=322.4, cy=254.1,
-        k1=-0.24, k2=0.14, p1=0.001, p2=0.0012, k3=-0.04))
+    rgb_camera: dict = field(
+        default_factory=lambda: dict(
+            width=1000,
+            height=750,
+            fx=760.0,
+            fy=760.0,
+            cx=501.3,
+            cy=376.2,
+            k1=-0.09,
+            k2=0.05,
+            p1=0.0008,
+            p2=-0.0005,
+            k3=-0.01,
+        )
+    )
+    thermal_camera: dict = field(
+        default_factory=lambda: dict(
+            width=640,
+            height=512,
+            fx=720.0,
+            fy=720.0,
+            cx=322.4,
+            cy=254.1,
+            k1=-0.24,
+            k2=0.14,
+            p1=0.001,
+            p2=0.0012,
+            k3=-0.04,
+        )
+    )
     rgb_pose_noise_m: float = 0.03
     rgb_pose_noise_deg: float = 0.1
     # gnss: rtk records poses with the noise above only (an RTK drone); consumer adds what a drone
     # without RTK records (consumer_gnss_error): a position bias drifting over each flight, per-frame
     # jitter and a heading error, and the survey states no RTK (survey.yaml pose_accuracy).
     gnss: str = "rtk"
-    gnss_bias_m: float = 1.5          # consumer: typical size of the drifting bias (per axis std, z half)
-    gnss_drift_s: float = 60.0        # consumer: the bias and heading error change over this time
-    gnss_jitter_m: float = 0.3        # consumer: per-frame position noise (std per axis)
-    heading_error_deg: float = 1.5    # consumer: drifting heading error (std), a third of it per frame
+    gnss_bias_m: float = 1.5  # consumer: typical size of the drifting bias (per axis std, z half)
+    gnss_drift_s: float = 60.0  # consumer: the bias and heading error change over this time
+    gnss_jitter_m: float = 0.3  # consumer: per-frame position noise (std per axis)
+    heading_error_deg: float = 1.5  # consumer: drifting heading error (std), a third of it per frame
     thermal_time_offset_s: float = 0.3
     thermal_lever_arm_m: list = field(default_factory=lambda: [0.05, -0.02, 0.01])
     thermal_boresight_deg: list = field(default_factory=lambda: [0.4, -0.3, 0.6])
@@ -107,8 +132,10 @@ class SynthConfig:
     def frame_count(self) -> int:
         """Frames the survey will have (RGB, and as many thermal twins), without rendering any."""
         rgb = self.cameras()["rgb"]
-        n = sum(len(lawnmower(self.size_m, a, rgb, self.forward_overlap, self.side_overlap, self.speed_mps))
-                for a in self.altitudes_m)
+        n = sum(
+            len(lawnmower(self.size_m, a, rgb, self.forward_overlap, self.side_overlap, self.speed_mps))
+            for a in self.altitudes_m
+        )
         return n * (2 if self.thermal else 1)
 
     def cameras(self) -> dict[str, Camera]:
@@ -124,7 +151,7 @@ class FrameTask:
     modality: str
     altitude: int
     camera: Camera
-    pose: Pose          # true pose
+    pose: Pose  # true pose
     noise_seed: tuple
 
 
@@ -138,9 +165,15 @@ def image_relpath(modality: str, altitude: int, fid: str) -> str:
 
 # --------------------------------------------------------------------------- flight -> poses
 def _row(frame: str, modality: str, altitude: int, pose: Pose, time_s: float, pair: str | None) -> dict:
-    row = dict(frame_id=frame, modality=modality, altitude_m=int(altitude),
-               image=image_relpath(modality, altitude, frame), camera_id=modality,
-               timestamp_s=round(time_s, 4), pose=pose)
+    row = dict(
+        frame_id=frame,
+        modality=modality,
+        altitude_m=int(altitude),
+        image=image_relpath(modality, altitude, frame),
+        camera_id=modality,
+        timestamp_s=round(time_s, 4),
+        pose=pose,
+    )
     return row if pair is None else {**row, "pair_id": pair}
 
 
@@ -154,11 +187,19 @@ def plan_frames(cfg: SynthConfig, world_height) -> tuple[list[FrameTask], list[d
     tasks, recorded, true = [], [], []
     for alt in (int(a) for a in cfg.altitudes_m):
         rng = np.random.default_rng([cfg.seed, 7, alt])
-        flight = lawnmower(cfg.size_m, alt, cams["rgb"], cfg.forward_overlap, cfg.side_overlap, cfg.speed_mps,
-                           ground_z)
-        errors = (consumer_gnss_error(flight, np.random.default_rng([cfg.seed, 11, alt]), cfg.gnss_bias_m,
-                                      cfg.gnss_drift_s, cfg.gnss_jitter_m, cfg.heading_error_deg)
-                  if cfg.gnss == "consumer" else None)
+        flight = lawnmower(cfg.size_m, alt, cams["rgb"], cfg.forward_overlap, cfg.side_overlap, cfg.speed_mps, ground_z)
+        errors = (
+            consumer_gnss_error(
+                flight,
+                np.random.default_rng([cfg.seed, 11, alt]),
+                cfg.gnss_bias_m,
+                cfg.gnss_drift_s,
+                cfg.gnss_jitter_m,
+                cfg.heading_error_deg,
+            )
+            if cfg.gnss == "consumer"
+            else None
+        )
         for k, wp in enumerate(flight):
             jitter = axis_angle_to_matrix(rng.normal(0, np.radians(cfg.attitude_jitter_deg), 3))
             rgb_true = Pose.from_center(jitter @ nadir_rotation(wp.heading, cfg.tilt_deg), wp.position)
@@ -193,8 +234,11 @@ def _init_worker(world, taxonomy, root: str, jpeg_quality: int):
 
 
 def _outputs(root: Path, task: FrameTask) -> list[Path]:
-    return [root / image_relpath(task.modality, task.altitude, task.frame_id),
-            label_path(root, task.frame_id), depth_path(root, task.frame_id)]
+    return [
+        root / image_relpath(task.modality, task.altitude, task.frame_id),
+        label_path(root, task.frame_id),
+        depth_path(root, task.frame_id),
+    ]
 
 
 def _render_task(task: FrameTask) -> str:
@@ -220,13 +264,21 @@ def _metadata(scene: str, cfg: SynthConfig, world) -> dict:
         "modalities": ["rgb", "thermal"] if cfg.thermal else ["rgb"],
         "altitudes_m": [int(a) for a in cfg.altitudes_m],
         "pose_accuracy": cfg.pose_accuracy(),
-        "world_frame": {"type": "local_enu", "axes": "x east, y north, z up; metres",
-                        "origin_wgs84": {"lat": lat, "lon": lon, "height_m": h}},
+        "world_frame": {
+            "type": "local_enu",
+            "axes": "x east, y north, z up; metres",
+            "origin_wgs84": {"lat": lat, "lon": lon, "height_m": h},
+        },
         "source": {"generator": "segfly.synth", "version": __version__, "config": dataclasses.asdict(cfg)},
-        "truth": {"poses": "truth/poses.csv", "labels": "truth/labels/<frame_id>.png",
-                  "depth": "truth/depth/<frame_id>.png", "depth_unit_m": DEPTH_UNIT_M,
-                  "depth_encoding": "uint16 PNG of camera-frame z in depth_unit_m steps; 0 = no surface",
-                  "world": "truth/world.npz", "object_counts": world.counts},
+        "truth": {
+            "poses": "truth/poses.csv",
+            "labels": "truth/labels/<frame_id>.png",
+            "depth": "truth/depth/<frame_id>.png",
+            "depth_unit_m": DEPTH_UNIT_M,
+            "depth_encoding": "uint16 PNG of camera-frame z in depth_unit_m steps; 0 = no surface",
+            "world": "truth/world.npz",
+            "object_counts": world.counts,
+        },
     }
 
 
@@ -246,11 +298,21 @@ def _staging_dir(out_dir: Path, cfg: SynthConfig, scene: str) -> Path:
 def generate_survey(out_dir: str | Path, scene: str, cfg: SynthConfig, taxonomy: Taxonomy, workers: int = 1) -> Path:
     out_dir = Path(out_dir)
     staging = _staging_dir(out_dir, cfg, scene)
-    log.info("synthetic scene %s: seed %d, %.0f m, altitudes %s, thermal %s", scene, cfg.seed, cfg.size_m,
-             cfg.altitudes_m, cfg.thermal)
+    log.info(
+        "synthetic scene %s: seed %d, %.0f m, altitudes %s, thermal %s",
+        scene,
+        cfg.seed,
+        cfg.size_m,
+        cfg.altitudes_m,
+        cfg.thermal,
+    )
     world = generate_world(cfg.seed, taxonomy, cfg.size_m, cfg.ground_margin())
-    log.info("world: %d terrain + %d object triangles; objects %s", len(world.terrain_triangles),
-             len(world.object_triangles), world.counts)
+    log.info(
+        "world: %d terrain + %d object triangles; objects %s",
+        len(world.terrain_triangles),
+        len(world.object_triangles),
+        world.counts,
+    )
     tasks, recorded, true = plan_frames(cfg, world.terrain_height)
     todo = [t for t in tasks if not all(p.exists() for p in _outputs(staging, t))]
     log.info("%d frames planned, %d to render (%d already done)", len(tasks), len(todo), len(tasks) - len(todo))

@@ -36,9 +36,27 @@ def _bilinear(img, x0, y0, res, x, y, border):
 
 # Single-threaded: the synthetic renderer runs one process per core.
 @njit(cache=True)
-def surface_attributes(t_hit, geometry, primitive, normals, dirs, origin, terrain_id,
-                       layout, layout_geo, marks, texture, texture_geo, object_classes, object_albedo,
-                       albedo_lut, texture_lut, sky_rgb, paint_rgb, sun):
+def surface_attributes(
+    t_hit,
+    geometry,
+    primitive,
+    normals,
+    dirs,
+    origin,
+    terrain_id,
+    layout,
+    layout_geo,
+    marks,
+    texture,
+    texture_geo,
+    object_classes,
+    object_albedo,
+    albedo_lut,
+    texture_lut,
+    sky_rgb,
+    paint_rgb,
+    sun,
+):
     """Returns depth, labels, points, normals (towards the viewer), albedo, coarse texture, sun cosine."""
     n = t_hit.shape[0]
     depth = np.zeros(n, np.float32)
@@ -118,6 +136,10 @@ def apply_shadow_map(points, cos_sun, sun_depth, frame, res, bias):
         fc, fr = c - j, r - i
         # the bias grows on surfaces the sun grazes, where depth varies most within a texel
         limit = along - (bias + 2.0 * res / max(cos_sun[k], 0.2))
-        lit = ((sun_depth[i, j] >= limit) * (1 - fc) * (1 - fr) + (sun_depth[i, j + 1] >= limit) * fc * (1 - fr)
-               + (sun_depth[i + 1, j] >= limit) * (1 - fc) * fr + (sun_depth[i + 1, j + 1] >= limit) * fc * fr)
+        lit = (
+            (sun_depth[i, j] >= limit) * (1 - fc) * (1 - fr)
+            + (sun_depth[i, j + 1] >= limit) * fc * (1 - fr)
+            + (sun_depth[i + 1, j] >= limit) * (1 - fc) * fr
+            + (sun_depth[i + 1, j + 1] >= limit) * fc * fr
+        )
         cos_sun[k] *= lit

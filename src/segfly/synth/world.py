@@ -74,8 +74,12 @@ class MeshBuilder:
         self.count += len(v)
 
     def arrays(self):
-        return (np.concatenate(self.vertices), np.concatenate(self.triangles).astype(np.int32),
-                np.concatenate(self.classes), np.concatenate(self.albedo))
+        return (
+            np.concatenate(self.vertices),
+            np.concatenate(self.triangles).astype(np.int32),
+            np.concatenate(self.classes),
+            np.concatenate(self.albedo),
+        )
 
 
 @dataclass
@@ -83,16 +87,16 @@ class World:
     size: float
     margin: float
     seed: int
-    layout: Raster            # uint8 class ids of the ground surface
-    markings: Raster          # uint8 1 where paint (road lines, parking bays) brightens the ground
-    heights: Raster           # float32 terrain height, sampled at its cell centres
+    layout: Raster  # uint8 class ids of the ground surface
+    markings: Raster  # uint8 1 where paint (road lines, parking bays) brightens the ground
+    heights: Raster  # float32 terrain height, sampled at its cell centres
     terrain_vertices: np.ndarray
     terrain_triangles: np.ndarray
     object_vertices: np.ndarray
     object_triangles: np.ndarray
     object_classes: np.ndarray
     object_albedo: np.ndarray
-    texture: Raster           # uint8 world-anchored texture, 128 = neutral
+    texture: Raster  # uint8 world-anchored texture, 128 = neutral
     counts: dict
 
     def terrain_height(self, x, y):
@@ -100,11 +104,19 @@ class World:
 
     def save(self, path: Path) -> None:
         """Write the true geometry (meshes, layout) for evaluation; textures are re-derived from the seed."""
-        write_npz(path, size=self.size, margin=self.margin, seed=self.seed,
-                  layout=self.layout.data, layout_origin=[self.layout.x0, self.layout.y0, self.layout.res],
-                  terrain_vertices=self.terrain_vertices, terrain_triangles=self.terrain_triangles,
-                  object_vertices=self.object_vertices, object_triangles=self.object_triangles,
-                  object_classes=self.object_classes)
+        write_npz(
+            path,
+            size=self.size,
+            margin=self.margin,
+            seed=self.seed,
+            layout=self.layout.data,
+            layout_origin=[self.layout.x0, self.layout.y0, self.layout.res],
+            terrain_vertices=self.terrain_vertices,
+            terrain_triangles=self.terrain_triangles,
+            object_vertices=self.object_vertices,
+            object_triangles=self.object_triangles,
+            object_classes=self.object_classes,
+        )
 
 
 # --------------------------------------------------------------------------- noise
@@ -159,11 +171,11 @@ class _Layout:
         mask, r0, c0 = window
         k = self.clearance_cells(clearance_m)
         grown = cv2.dilate(mask.astype(np.uint8), np.ones((2 * k + 1, 2 * k + 1), np.uint8))
-        return not np.any(grown & self.blocked[r0:r0 + mask.shape[0], c0:c0 + mask.shape[1]])
+        return not np.any(grown & self.blocked[r0 : r0 + mask.shape[0], c0 : c0 + mask.shape[1]])
 
     def block(self, window):
         mask, r0, c0 = window
-        self.blocked[r0:r0 + mask.shape[0], c0:c0 + mask.shape[1]][mask] = 1
+        self.blocked[r0 : r0 + mask.shape[0], c0 : c0 + mask.shape[1]][mask] = 1
 
     def disk(self, cx, cy, r):
         return (self.X - cx) ** 2 + (self.Y - cy) ** 2 < r * r
@@ -217,8 +229,7 @@ def _paint_ground(lay: _Layout, rng) -> dict:
     cx, cy = x_road + half + 4.0, rng.uniform(0.62, 0.72) * s
     site = (X >= cx) & (X < cx + 30) & (Y >= cy) & (Y < cy + 24)
     lay.paint(site, "construction")
-    return dict(y_road=y_road, bend=bend, x_road=x_road, half=half, lot=(px, py),
-                site=(cx, cy), pond=(wx, wy, a, b))
+    return dict(y_road=y_road, bend=bend, x_road=x_road, half=half, lot=(px, py), site=(cx, cy), pond=(wx, wy, a, b))
 
 
 # --------------------------------------------------------------------------- objects
@@ -251,8 +262,9 @@ class _Objects:
             return None  # the world is too small for this footprint
         for _ in range(tries):
             cx, cy, yaw = self.rng.uniform(lo, hi), self.rng.uniform(lo, hi), self.rng.uniform(0, np.pi)
-            window = self.lay.polygon_mask(_rect_corners(cx, cy, length, width, yaw),
-                                           pad=self.lay.clearance_cells(clearance))
+            window = self.lay.polygon_mask(
+                _rect_corners(cx, cy, length, width, yaw), pad=self.lay.clearance_cells(clearance)
+            )
             if self.lay.is_free(window, clearance):
                 self.lay.block(window)
                 return cx, cy, yaw
@@ -294,11 +306,19 @@ class _Objects:
         self.add(shapes.box((jx, jy), mz + 24.0, (30.0, 1.2, 1.4), jib), "crane", self.colour("crane", 0.05))
         for k in range(3):
             ox, oy = sx + 3.0 + 7.0 * k, sy + 2.5
-            self.add(shapes.box((ox, oy), self.base_z(ox, oy, 3), (6.0, 2.4, 2.6)), "ground_obstacle",
-                     self.colour("ground_obstacle", 0.25), "ground_obstacle")
+            self.add(
+                shapes.box((ox, oy), self.base_z(ox, oy, 3), (6.0, 2.4, 2.6)),
+                "ground_obstacle",
+                self.colour("ground_obstacle", 0.25),
+                "ground_obstacle",
+            )
         tx, ty = sx + 8.0, sy + 12.0
-        self.add(shapes.box((tx, ty), self.base_z(tx, ty, 5), (10.0, 2.5, 3.4), rng.uniform(0, np.pi)), "truck",
-                 self.colour("truck"), "truck")
+        self.add(
+            shapes.box((tx, ty), self.base_z(tx, ty, 5), (10.0, 2.5, 3.4), rng.uniform(0, np.pi)),
+            "truck",
+            self.colour("truck"),
+            "truck",
+        )
 
     def car(self, x, y, heading):
         colour = self.rng.choice([[200, 200, 205], [30, 30, 35], [150, 20, 25], [40, 60, 120], [160, 160, 165]])
@@ -319,8 +339,12 @@ class _Objects:
             self.car(x, y, np.arctan(g["bend"] / 35.0 * np.cos(x / 35.0)))
         for k in range(2):
             x, y = g["x_road"] + (1.8 if k else -1.8), rng.uniform(0.1, 0.9) * self.lay.size
-            self.add(shapes.box((x, y), self.base_z(x, y, 5), (10.0, 2.5, 3.5), np.pi / 2), "truck",
-                     self.colour("truck"), "truck")
+            self.add(
+                shapes.box((x, y), self.base_z(x, y, 5), (10.0, 2.5, 3.5), np.pi / 2),
+                "truck",
+                self.colour("truck"),
+                "truck",
+            )
 
     def power_line(self):
         """Cable towers on a line across the area, with three sagging cables between their tops."""
@@ -329,8 +353,9 @@ class _Objects:
         for x in np.linspace(0.12, 0.88, 3) * self.lay.size:
             z0 = self.base_z(x, tower_y, 1.5)
             steel = self.colour("cable_tower", 0.05)
-            self.add(shapes.box((x, tower_y), z0, (3.0, 3.0, 18.0), 0.0, top_scale=0.35), "cable_tower", steel,
-                     "cable_tower")
+            self.add(
+                shapes.box((x, tower_y), z0, (3.0, 3.0, 18.0), 0.0, top_scale=0.35), "cable_tower", steel, "cable_tower"
+            )
             self.add(shapes.box((x, tower_y), z0 + 17.0, (0.6, 6.0, 0.5)), "cable_tower", steel)
             tops.append((x, z0 + 17.5))
             self.lay.blocked[self.lay.disk(x, tower_y, 3.0)] = 1
@@ -349,8 +374,14 @@ class _Objects:
             spot = self.place(2 * r, 2 * r, clearance=clearance, tries=30)
             if spot is not None:
                 x, y, _ = spot
-                self.add(shapes.blob((x, y, self.base_z(x, y, r) + lift), np.multiply(r, shape), self.rng,
-                                     roughness, subdivisions), name, self.colour(name), name)
+                self.add(
+                    shapes.blob(
+                        (x, y, self.base_z(x, y, r) + lift), np.multiply(r, shape), self.rng, roughness, subdivisions
+                    ),
+                    name,
+                    self.colour(name),
+                    name,
+                )
 
     def trees(self, n=45):
         for _ in range(n):
@@ -371,18 +402,30 @@ class _Objects:
             spot = self.place(2.0, 0.6, clearance=0.3, tries=40)
             if spot:
                 x, y, yaw = spot
-                self.add(shapes.box((x, y), self.base_z(x, y, 1), (2.0, 0.6, 1.0), yaw), "ground_obstacle",
-                         self.colour("ground_obstacle", 0.3), "ground_obstacle")
+                self.add(
+                    shapes.box((x, y), self.base_z(x, y, 1), (2.0, 0.6, 1.0), yaw),
+                    "ground_obstacle",
+                    self.colour("ground_obstacle", 0.3),
+                    "ground_obstacle",
+                )
         walk_y = g["y_road"] - g["half"] - 1.0
         for _ in range(6):
             x = rng.uniform(0.05, 0.95) * self.lay.size
             y = walk_y + g["bend"] * np.sin(x / 35.0)
-            self.add(shapes.box((x, y), self.base_z(x, y, 0.3), (0.5, 0.35, 1.75), rng.uniform(0, np.pi)),
-                     "person", self.colour("person", 0.4), "person")
+            self.add(
+                shapes.box((x, y), self.base_z(x, y, 0.3), (0.5, 0.35, 1.75), rng.uniform(0, np.pi)),
+                "person",
+                self.colour("person", 0.4),
+                "person",
+            )
         for _ in range(3):
             x, y = g["x_road"] + g["half"] + 1.0, rng.uniform(0.1, 0.9) * self.lay.size
-            self.add(shapes.box((x, y), self.base_z(x, y, 1), (1.7, 0.2, 1.0), np.pi / 2 + rng.normal(0, 0.2)),
-                     "bicycle", self.colour("bicycle", 0.3), "bicycle")
+            self.add(
+                shapes.box((x, y), self.base_z(x, y, 1), (1.7, 0.2, 1.0), np.pi / 2 + rng.normal(0, 0.2)),
+                "bicycle",
+                self.colour("bicycle", 0.3),
+                "bicycle",
+            )
 
     def populate(self) -> dict:
         self.buildings()
@@ -403,8 +446,9 @@ def _terrain(rng, lay: _Layout, size, margin, cell=1.0, relief=1.5):
     X, Y = np.meshgrid(xs, xs)
     k = rng.uniform(0.5, 1.5, 4)
     phase = rng.uniform(0, 2 * np.pi, 4)
-    z = (0.6 * np.sin(2 * np.pi * X / (120 * k[0]) + phase[0]) * np.cos(2 * np.pi * Y / (140 * k[1]) + phase[1])
-         + 0.4 * np.sin(2 * np.pi * (X + Y) / (70 * k[2]) + phase[2]))
+    z = 0.6 * np.sin(2 * np.pi * X / (120 * k[0]) + phase[0]) * np.cos(
+        2 * np.pi * Y / (140 * k[1]) + phase[1]
+    ) + 0.4 * np.sin(2 * np.pi * (X + Y) / (70 * k[2]) + phase[2])
     z = relief * (z + 0.25 * smooth_noise(rng, X.shape, 25.0, cell))
     # Flatten the pond to a water level just below its lowest shore.
     water = lay.raster.sample(X, Y) == lay.tax.id_of("water")
@@ -420,8 +464,14 @@ def _terrain(rng, lay: _Layout, size, margin, cell=1.0, relief=1.5):
 
 
 # --------------------------------------------------------------------------- entry point
-def generate_world(seed: int, taxonomy: Taxonomy, size: float = 150.0, margin: float = 40.0,
-                   layout_res: float = 0.1, texture_res: float = 0.05) -> World:
+def generate_world(
+    seed: int,
+    taxonomy: Taxonomy,
+    size: float = 150.0,
+    margin: float = 40.0,
+    layout_res: float = 0.1,
+    texture_res: float = 0.05,
+) -> World:
     """Build the world for ``seed``; the same seed and parameters give the same world, bit for bit."""
     rng = np.random.default_rng(seed)
     lay = _Layout(rng, taxonomy, size, margin, layout_res)
@@ -434,5 +484,19 @@ def generate_world(seed: int, taxonomy: Taxonomy, size: float = 150.0, margin: f
     n_tex = int(round((size + 2 * margin) / texture_res))
     tex = fractal_noise(np.random.default_rng([seed, 1]), (n_tex, n_tex), texture_res)
     tex = np.clip(128 + 40 * tex, 0, 255).astype(np.uint8)
-    return World(size, margin, seed, lay.raster, Raster(lay.marks, lay.raster.x0, lay.raster.y0, layout_res),
-                 heights, tv, tt, ov, ot, oc, oa, Raster(tex, -margin, -margin, texture_res), counts)
+    return World(
+        size,
+        margin,
+        seed,
+        lay.raster,
+        Raster(lay.marks, lay.raster.x0, lay.raster.y0, layout_res),
+        heights,
+        tv,
+        tt,
+        ov,
+        ot,
+        oc,
+        oa,
+        Raster(tex, -margin, -margin, texture_res),
+        counts,
+    )
