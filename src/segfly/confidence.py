@@ -118,6 +118,18 @@ class PixelEvidence:
         }
 
 
+@njit(cache=True, inline="always")
+def _stage_of(c, projected, splatted, filled):
+    """The stage (:data:`STAGES`) that gave a labelled pixel its final label ``c``."""
+    if c != filled:
+        return 4  # changed by the final kNN majority
+    if projected != 0:
+        return 1
+    if splatted != 0:
+        return 2
+    return 3
+
+
 @njit(cache=True)
 def _stage_kernel(projected, splatted, filled, labels):
     h, w = labels.shape
@@ -125,16 +137,8 @@ def _stage_kernel(projected, splatted, filled, labels):
     for i in range(h):
         for j in range(w):
             c = labels[i, j]
-            if c == 0:
-                continue
-            if c != filled[i, j]:
-                stage[i, j] = 4  # changed by the final kNN majority
-            elif projected[i, j] != 0:
-                stage[i, j] = 1
-            elif splatted[i, j] != 0:
-                stage[i, j] = 2
-            else:
-                stage[i, j] = 3
+            if c != 0:
+                stage[i, j] = _stage_of(c, projected[i, j], splatted[i, j], filled[i, j])
     return stage
 
 
@@ -164,16 +168,8 @@ def _blocks(projected, splatted, filled, index, labels, zmap, step):
                 unprojected[bi, bj] = 0
                 point[bi, bj] = index[i, j]
             c = labels[i, j]
-            if c != 0:
-                if c != filled[i, j]:
-                    stage[i, j] = 4
-                elif projected[i, j] != 0:
-                    stage[i, j] = 1
-                elif splatted[i, j] != 0:
-                    stage[i, j] = 2
-                else:
-                    stage[i, j] = 3
-            if c != 0:  # a boundary pair marks both its pixels' blocks
+            if c != 0:  # its stage; a boundary pair marks both its pixels' blocks
+                stage[i, j] = _stage_of(c, projected[i, j], splatted[i, j], filled[i, j])
                 if j + 1 < w and labels[i, j + 1] != 0 and labels[i, j + 1] != c:
                     no_edge[bi, bj] = 0
                     no_edge[bi, (j + 1) // step] = 0
