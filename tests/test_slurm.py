@@ -18,7 +18,7 @@ from test_workflow import SNAKEMAKE, make_project
 from segfly.io import read_image
 
 SHEET = "scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\ntiny_rgb\t\trgb\t3\ttrain\tspring\turban\n"
-TIMEOUT_S = 240
+TIMEOUT_S = 600  # a guard against a hung cluster, not a speed bound: 1-5 min, more on a loaded machine
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,8 @@
 CONFIDENCE_TABLE = (
     config["confidence"]["table"]
     if os.path.exists(config["confidence"]["table"])
-    else os.path.join(workflow.basedir, "config", "confidence.yaml")
+    # this file's checkout (workflow/rules/ -> its root), also where the workflow is used as a module
+    else str(Path(workflow.current_basedir).parents[1] / "config" / "confidence.yaml")
 )
 
 
