@@ -207,6 +207,10 @@ def rotation_angle_deg(R: np.ndarray) -> float:
 
 
 # --------------------------------------------------------------------------- pose
+QUATERNION_FIELDS = ["qw", "qx", "qy", "qz"]
+POSE_FIELDS = QUATERNION_FIELDS + ["tx", "ty", "tz"]  # a pose's columns in every table (poses.csv, frames.parquet)
+
+
 @dataclass(frozen=True)
 class Pose:
     """World-to-camera rigid transform: ``X_cam = R @ X_world + t``."""

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .camera import POSE_FIELDS
 from .survey import pose_of, validate_survey
 from .taxonomy import Taxonomy
 
@@ -33,19 +34,13 @@ COLUMNS = [
     "height",
     "camera_id",
     "timestamp_s",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
-    "tx",
-    "ty",
-    "tz",
+    *POSE_FIELDS,
     "cx_w",
     "cy_w",
     "cz_w",
     "pair_id",
 ]
-POSE_TABLE_COLUMNS = ["frame_id", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]  # a geometry stage's refined poses
+POSE_TABLE_COLUMNS = ["frame_id", *POSE_FIELDS]  # a geometry stage's refined poses
 
 
 def scene_manifest(
@@ -81,7 +76,7 @@ def scene_manifest(
             "timestamp_s": frames.timestamp_s.astype(float),
         }
     )
-    for c in ("qw", "qx", "qy", "qz", "tx", "ty", "tz"):
+    for c in POSE_FIELDS:
         out[c] = frames[c].astype(float)
     out["cx_w"], out["cy_w"], out["cz_w"] = centres[:, 0], centres[:, 1], centres[:, 2]
     out["pair_id"] = frames["pair_id"].where(frames["pair_id"].notna(), None) if "pair_id" in frames else None

@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from .camera import POSE_FIELDS
 from .io import write_csv, write_parquet, write_table
 from .render.zbuffer import in_frustum, visible_points
 from .survey import pose_of
@@ -96,21 +97,7 @@ def select_sources(
         }
     )
     chosen = chosen.drop_duplicates("frame_id", ignore_index=True)
-    keep = [
-        "frame_id",
-        "altitude_m",
-        "camera_id",
-        "image_path",
-        "cx_w",
-        "cy_w",
-        "qw",
-        "qx",
-        "qy",
-        "qz",
-        "tx",
-        "ty",
-        "tz",
-    ]
+    keep = ["frame_id", "altitude_m", "camera_id", "image_path", "cx_w", "cy_w", *POSE_FIELDS]
     return chosen.merge(candidates[keep], on="frame_id")
 
 

@@ -30,7 +30,7 @@ import pandas as pd
 import yaml
 from PIL import Image
 
-from .camera import DIST_NAMES, Camera, Pose
+from .camera import DIST_NAMES, POSE_FIELDS, QUATERNION_FIELDS, Camera, Pose
 from .io import ImageReadError, decode_strictly, jpeg_cut_short, write_yaml
 from .labels_io import LabelFileError, read_label_file
 from .taxonomy import Taxonomy
@@ -45,16 +45,10 @@ POSE_COLUMNS = [
     "image",
     "camera_id",
     "timestamp_s",
-    "qw",
-    "qx",
-    "qy",
-    "qz",
-    "tx",
-    "ty",
-    "tz",
+    *POSE_FIELDS,
 ]
 OPTIONAL_POSE_COLUMNS = ["pair_id"]  # thermal frame <-> its RGB twin (RGB-T surveys)
-NUMERIC_POSE_COLUMNS = ["altitude_m", "timestamp_s", "qw", "qx", "qy", "qz", "tx", "ty", "tz"]
+NUMERIC_POSE_COLUMNS = ["altitude_m", "timestamp_s", *POSE_FIELDS]
 QUATERNION_TOLERANCE = 0.01
 CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
 _ALTITUDE_FOLDER = re.compile(r"(\d+(?:\.\d*)?)m")
@@ -210,7 +204,7 @@ def poses_table(rows: list[dict]) -> pd.DataFrame:
     for r in rows:
         q, t = r["pose"].quaternion, r["pose"].t
         rec = {k: v for k, v in r.items() if k != "pose"}
-        rec.update(qw=q[0], qx=q[1], qy=q[2], qz=q[3], tx=t[0], ty=t[1], tz=t[2])
+        rec.update(zip(POSE_FIELDS, [*q, *t]))
         records.append(rec)
     table = pd.DataFrame.from_records(records)
     extra = [c for c in table.columns if c not in POSE_COLUMNS]
@@ -387,8 +381,8 @@ def _check_labels(poses: pd.DataFrame, sizes: dict, root: Path, taxonomy: Taxono
 
 def _normalised_quaternions(poses: pd.DataFrame) -> pd.DataFrame:
     """Quaternions within QUATERNION_TOLERANCE of unit length, stored at unit length."""
-    q = poses[["qw", "qx", "qy", "qz"]].to_numpy(float)
-    poses[["qw", "qx", "qy", "qz"]] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    q = poses[QUATERNION_FIELDS].to_numpy(float)
+    poses[QUATERNION_FIELDS] = q / np.linalg.norm(q, axis=1, keepdims=True)
     return poses
 
 
