@@ -82,22 +82,22 @@ def test_fused_label_zbuffer_matches_opencv_projection_and_brute_force():
 
 
 def test_fused_zbuffers_read_only_the_ranges_given_and_agree_with_the_two_pass_one():
-    from segfly.render.zbuffer import index_zbuffer, label_zbuffer
+    from segfly.render.zbuffer import label_index_zbuffer, label_zbuffer
 
     rng = np.random.default_rng(4)
     points = np.c_[rng.uniform(-8, 8, (6000, 2)), rng.uniform(-2, 2, 6000)].astype(np.float32).astype(np.float64)
     uv, depth = project(points, LOOK_DOWN, CAM)
     zmap, imap = zbuffer(uv, depth, CAM)
-    fused_z, fused_i = index_zbuffer(points.astype(np.float32), LOOK_DOWN, CAM)
+    labels = np.ones(len(points), np.uint8)
+    _, fused_z, fused_i = label_index_zbuffer(points.astype(np.float32), labels, LOOK_DOWN, CAM)
     np.testing.assert_array_equal(fused_z, zmap)
     np.testing.assert_array_equal(fused_i, imap)
     ranges = np.array([[0, 1000], [3000, 4000]])
     part = np.r_[0:1000, 3000:4000]
-    part_z, part_i = index_zbuffer(points, LOOK_DOWN, CAM, ranges)
+    _, part_z, part_i = label_index_zbuffer(points, labels, LOOK_DOWN, CAM, ranges)
     sub_z, sub_i = zbuffer(uv[part], depth[part], CAM)
     np.testing.assert_array_equal(part_z, sub_z)
     np.testing.assert_array_equal(part_i[part_i >= 0], part[sub_i[sub_i >= 0]])
-    labels = np.ones(len(points), np.uint8)
     lmap, lz = label_zbuffer(points, labels, LOOK_DOWN, CAM, ranges)
     np.testing.assert_array_equal(lz, sub_z)
     np.testing.assert_array_equal(lmap != 0, np.isfinite(sub_z))

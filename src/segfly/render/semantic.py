@@ -363,23 +363,15 @@ def render_labels(
     in tile order with ``tiles``, -1 none) and the label maps after ``projected`` (stages 1-2), ``splatted``
     and ``filled`` (depth-guided fill), for the stages that ran.
     """
-    if trace is not None:  # the same z-buffer, keeping each pixel's point
-        if tiles is not None:
-            labels, zmap, trace["index"] = label_index_zbuffer(
-                tiles.sorted_points,
-                tiles.in_tile_order(point_labels),
-                pose,
-                camera,
-                tiles.candidate_ranges(pose, camera),
-            )
-        else:
-            labels, zmap, trace["index"] = label_index_zbuffer(points, point_labels, pose, camera)
-    elif tiles is not None:
-        labels, zmap = label_zbuffer(
-            tiles.sorted_points, tiles.in_tile_order(point_labels), pose, camera, tiles.candidate_ranges(pose, camera)
-        )
+    if tiles is not None:  # only the points under the frustum, read in tile order
+        ranges = tiles.candidate_ranges(pose, camera)
+        view = (tiles.sorted_points, tiles.in_tile_order(point_labels), pose, camera, ranges)
     else:
-        labels, zmap = label_zbuffer(points, point_labels, pose, camera)
+        view = (points, point_labels, pose, camera)
+    if trace is not None:  # the same z-buffer, keeping each pixel's point
+        labels, zmap, trace["index"] = label_index_zbuffer(*view)
+    else:
+        labels, zmap = label_zbuffer(*view)
     if settings.occlusion:
         labels = _occlusion_filter(labels, zmap, settings.occlusion_window, settings.tau_m)
         zmap[labels == 0] = np.inf

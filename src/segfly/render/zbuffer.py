@@ -24,10 +24,15 @@ def pixel_of(u, v, z, width, height):
 
 
 @njit(cache=True)
-def _label_zbuffer(points, ranges, point_labels, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height):
-    """Projection + z-buffer fused: per pixel the label and depth of the nearest labelled point in ``ranges``."""
+def _label_zbuffer(
+    points, ranges, point_labels, keep_index, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
+):
+    """Projection + z-buffer fused: per pixel the label and depth of the nearest labelled point in ``ranges``,
+    and with ``keep_index`` its index (int32, into ``points``; a 1x1 dummy otherwise: the loop-invariant test
+    costs nothing measurable, a second index map per frame would cost its memory traffic)."""
     labels = np.zeros((height, width), np.uint8)
     zmap = np.full((height, width), np.inf, np.float32)
+    imap = np.full((height, width) if keep_index else (1, 1), -1, np.int32)
     for m in range(ranges.shape[0]):
         for k in range(ranges[m, 0], ranges[m, 1]):
             c = point_labels[k]
@@ -40,46 +45,9 @@ def _label_zbuffer(points, ranges, point_labels, R, t, fx, fy, cx, cy, dist, min
             if i >= 0 and z < zmap[i, j]:
                 zmap[i, j] = z
                 labels[i, j] = c
-    return labels, zmap
-
-
-@njit(cache=True)
-def _label_index_zbuffer(points, ranges, point_labels, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height):
-    """:func:`_label_zbuffer`, also keeping the index (int32, into ``points``) of each pixel's point."""
-    labels = np.zeros((height, width), np.uint8)
-    zmap = np.full((height, width), np.inf, np.float32)
-    imap = np.full((height, width), -1, np.int32)
-    for m in range(ranges.shape[0]):
-        for k in range(ranges[m, 0], ranges[m, 1]):
-            c = point_labels[k]
-            if c == 0:
-                continue
-            u, v, z = project_point(
-                points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
-            )
-            i, j = pixel_of(u, v, z, width, height)
-            if i >= 0 and z < zmap[i, j]:
-                zmap[i, j] = z
-                labels[i, j] = c
-                imap[i, j] = k
+                if keep_index:
+                    imap[i, j] = k
     return labels, zmap, imap
-
-
-@njit(cache=True)
-def _index_zbuffer(points, ranges, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height):
-    """Projection + z-buffer fused: per pixel the depth and the index (into ``points``) of the nearest point."""
-    zmap = np.full((height, width), np.inf, np.float32)
-    imap = np.full((height, width), -1, np.int64)
-    for m in range(ranges.shape[0]):
-        for k in range(ranges[m, 0], ranges[m, 1]):
-            u, v, z = project_point(
-                points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
-            )
-            i, j = pixel_of(u, v, z, width, height)
-            if i >= 0 and z < zmap[i, j]:
-                zmap[i, j] = z
-                imap[i, j] = k
-    return zmap, imap
 
 
 def _camera_args(pose: Pose, camera: Camera, min_depth: float = 1e-6):
@@ -114,7 +82,8 @@ def label_zbuffer(
     index pairs, in order) where given. Ties in depth go to the first point read.
     """
     points, ranges = _points_and_ranges(points, ranges)
-    return _label_zbuffer(points, ranges, np.asarray(point_labels), *_camera_args(pose, camera))
+    labels, zmap, _ = _label_zbuffer(points, ranges, np.asarray(point_labels), False, *_camera_args(pose, camera))
+    return labels, zmap
 
 
 def label_index_zbuffer(
@@ -124,14 +93,7 @@ def label_index_zbuffer(
     points, ranges = _points_and_ranges(points, ranges)
     if len(points) > np.iinfo(np.int32).max:
         raise ValueError(f"{len(points)} points: the index map holds at most 2**31 - 1")
-    return _label_index_zbuffer(points, ranges, np.asarray(point_labels), *_camera_args(pose, camera))
-
-
-def index_zbuffer(points: np.ndarray, pose: Pose, camera: Camera, ranges: np.ndarray | None = None):
-    """Depth map (float32, inf = none) and index map (int64 into ``points``, -1 = none): :func:`zbuffer` of
-    the projected points in ``ranges``, computed in one pass without the projected copy."""
-    points, ranges = _points_and_ranges(points, ranges)
-    return _index_zbuffer(points, ranges, *_camera_args(pose, camera))
+    return _label_zbuffer(points, ranges, np.asarray(point_labels), True, *_camera_args(pose, camera))
 
 
 @njit(cache=True)
