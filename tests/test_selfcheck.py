@@ -15,6 +15,7 @@ from segfly.selfcheck import (
     SelfcheckSettings,
     bootstrap_interval,
     held_out_scores,
+    labelled_share,
     leave_one_out,
     selfcheck_summary,
     spread,
@@ -94,9 +95,12 @@ def test_held_out_scores_table_and_summary(taxonomy):
     assert (per_frame.accuracy > 0.97).all() and (per_frame.uncovered < 0.1).all()
     assert (per_frame.pixels == ((1 - per_frame.uncovered) * CAM.width * CAM.height).round()).all()
     segfly_ids = [c.id for c in taxonomy.segfly_classes]
-    summary = selfcheck_summary("s", per_frame, matrices, len(sources), segfly_ids, SelfcheckSettings(resamples=300))
+    summary = selfcheck_summary(
+        "s", per_frame, matrices, len(sources), segfly_ids, SelfcheckSettings(resamples=300), coverage=0.9
+    )
     assert list(summary.columns) == [
         "scene",
+        "altitude",
         "sources",
         "held_out",
         "accuracy",
@@ -105,6 +109,10 @@ def test_held_out_scores_table_and_summary(taxonomy):
         "fwmiou",
         "fwmiou_low",
         "fwmiou_high",
+        "coverage",
+        "accuracy_all",
+        "accuracy_all_low",
+        "accuracy_all_high",
         "confidence",
         "interval",
         "pixels",
@@ -113,6 +121,16 @@ def test_held_out_scores_table_and_summary(taxonomy):
     assert (row.sources, row.held_out, row.interval) == (6, 4, METHOD)
     assert row.accuracy == pytest.approx(sum(np.diag(m[:-1]).sum() for m in matrices) / per_frame.pixels.sum())
     assert row.accuracy_low <= row.accuracy <= row.accuracy_high
+    # Every pixel of the frames it stands for, the unlabelled tenth counted wrong:
+    assert (row.accuracy_all, row.accuracy_all_low) == pytest.approx((0.9 * row.accuracy, 0.9 * row.accuracy_low))
+
+
+def test_labelled_share_counts_the_pixels_holding_a_label():
+    # a: 2x2 with two pixels labelled, b: 2x3 all labelled, c: not among the frames asked for
+    coverage = pd.DataFrame({"frame_id": ["a", "b", "c"], "labelled_fraction": [0.5, 1.0, 0.0]})
+    frames = pd.DataFrame({"frame_id": ["a", "b"], "width": [2, 3], "height": [2, 2]})
+    assert labelled_share(coverage, frames) == pytest.approx(8 / 10)
+    assert np.isnan(labelled_share(coverage, frames.iloc[:0]))
 
 
 def test_pixels_past_the_cloud_are_left_out_and_counted(taxonomy):
@@ -159,22 +177,32 @@ def test_bootstrap_interval_covers_the_population_accuracy():
 
 def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
     summary = pd.DataFrame(
-        {"scene": ["a", "b"], "accuracy": [0.90, 0.80], "accuracy_low": [0.88, 0.7], "accuracy_high": [0.92, 0.85]}
+        {
+            "scene": ["a", "b"],
+            "altitude": ["40m", "combined"],
+            "accuracy": [0.90, 0.80],  # of the labelled pixels
+            "accuracy_low": [0.88, 0.7],
+            "accuracy_high": [0.92, 0.85],
+        }
     )
     truth = pd.DataFrame(
         {
             "scene": ["a", "a"],
             "modality": ["rgb", "rgb"],
             "altitude": ["40m", "combined"],
-            "accuracy": [0.5, 0.93],
+            "accuracy": [0.5, 0.93 * 0.99],  # a hundredth of the pixels unlabelled, counted wrong
             "fwmiou": [0.5, 0.88],
+            "labelled_share": [1.0, 0.99],
             "truth": "synthetic truth",
         }
     )
     out = with_truth(summary, truth)
     a, b = out.iloc[0], out.iloc[1]
-    assert a.true_accuracy == 0.93 and a.accuracy_error == pytest.approx(-0.03) and not a.truth_in_interval
+    assert a.true_accuracy == pytest.approx(0.9207) and a.true_accuracy_labelled == pytest.approx(0.93)
+    assert a.accuracy_error == pytest.approx(-0.03) and not a.truth_in_interval
+    assert a.true_accuracy_at_altitude == 0.5 and a.accuracy_error_at_altitude == pytest.approx(0.4)
     assert a.truth == "synthetic truth" and np.isnan(b.true_accuracy) and pd.isna(b.truth_in_interval)
+    assert np.isnan(b.true_accuracy_at_altitude)
 
 
 def test_the_workflow_plans_a_selfcheck_per_scene_and_a_summary(tmp_path):

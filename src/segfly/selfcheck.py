@@ -16,8 +16,11 @@ lines) are filled by kNN and the estimate is pessimistic there; where many sourc
 see almost all of it and the estimate approaches the accuracy of a frame between sources. Pixels where no
 label is rendered (the frame looks past the cloud) are not scored: the sources, spread to the rim at the
 highest altitude, see past it far more often than the frames between them (demo: 1.8 / 5.2 % of the held-out
-pixels against 0.1 / 0.7 % of the non-source frames'), which made the estimate 1.8 / 4.8 points low; the
-estimate is of the labelled pixels, high by the non-source frames' unlabelled share.
+pixels against 0.1 / 0.7 % of the non-source frames'), which made the estimate 1.8 / 4.8 points low. The
+accuracy so measured is that of the labelled pixels, and is compared with the truth's accuracy of the
+pixels it labels; ``coverage`` is the non-source RGB frames' labelled share (known without truth) and
+``accuracy_all`` the estimate times it: every pixel's accuracy where the frames lie wholly in the scene
+(synthetic truth labels every pixel; a real scene's manual labels may leave the rim void).
 """
 
 from __future__ import annotations
@@ -214,11 +217,28 @@ def bootstrap_interval(
     }
 
 
+def labelled_share(coverage: pd.DataFrame, frames: pd.DataFrame) -> float:
+    """The share of these frames' pixels that hold a label, from the render rule's coverage tables (frame_id,
+    labelled_fraction) weighted by the frames' sizes (width, height); NaN for no frame."""
+    rows = frames[["frame_id", "width", "height"]].merge(coverage, on="frame_id")
+    pixels = rows.width * rows.height
+    return float((rows.labelled_fraction * pixels).sum() / pixels.sum()) if len(rows) else float("nan")
+
+
 def selfcheck_summary(
-    scene: str, per_frame: pd.DataFrame, matrices: list[np.ndarray], n_sources: int, ids, settings: SelfcheckSettings
+    scene: str,
+    per_frame: pd.DataFrame,
+    matrices: list[np.ndarray],
+    n_sources: int,
+    ids,
+    settings: SelfcheckSettings,
+    coverage: float = 1.0,
+    altitude: str = "combined",
 ) -> pd.DataFrame:
-    """One row: the scene's estimated accuracy / FWmIoU with the interval, and what it was computed from
-    (NaN where no frame was held out: an annotation list of one frame)."""
+    """One row: the scene's estimated accuracy / FWmIoU of the labelled pixels with the interval, the accuracy of
+    all pixels (``coverage``: the labelled share of the frames it stands for, unlabelled ones counted wrong) and
+    what it was computed from: ``altitude`` the held-out sources' (e.g. "50m"; "combined" for several), NaN where
+    no frame was held out (an annotation list of one frame)."""
     keys = ("accuracy", "accuracy_low", "accuracy_high", "fwmiou", "fwmiou_low", "fwmiou_high")
     estimate = (
         bootstrap_interval(matrices, ids, settings.resamples, settings.confidence, settings.seed)
@@ -229,9 +249,12 @@ def selfcheck_summary(
         [
             {
                 "scene": scene,
+                "altitude": altitude,
                 "sources": n_sources,
                 "held_out": len(per_frame),
                 **estimate,
+                "coverage": coverage,
+                **{f"accuracy_all{end}": estimate[f"accuracy{end}"] * coverage for end in ("", "_low", "_high")},
                 "confidence": settings.confidence,
                 "interval": METHOD,
                 "pixels": int(per_frame.pixels.sum()) if len(per_frame) else 0,
@@ -242,15 +265,26 @@ def selfcheck_summary(
 
 def with_truth(summary: pd.DataFrame, truth: pd.DataFrame | None) -> pd.DataFrame:
     """``summary`` beside each scene's measured RGB accuracy of frames that are no source: ``truth`` holds
-    evaluation tables (``transfer`` of synthetic scenes, ``held_out`` of real ones: scene, modality,
-    altitude, accuracy, fwmiou) with a ``truth`` column saying which; the rgb 'combined' row is used."""
+    evaluation tables (``transfer`` of synthetic scenes, ``held_out`` of real ones: scene, modality, altitude,
+    accuracy, fwmiou, labelled_share) with a ``truth`` column saying which; the rgb 'combined' row is the scene's
+    truth, the row of the held-out sources' altitude the truth of the frames the estimate measures (accuracy
+    grows as the drone flies lower). The truth counts a pixel it labels and the pseudo label leaves 0 as wrong;
+    the estimate is of the labelled pixels, so it is set against the truth's accuracy of its labelled pixels
+    (``true_accuracy_labelled``: accuracy / labelled_share), which a real scene's partly void labels need."""
     out = summary.copy()
-    known = pd.DataFrame(columns=["scene", "true_accuracy", "true_fwmiou", "truth"])
+    columns = ["scene", "altitude", "accuracy", "fwmiou", "labelled_share", "truth"]
+    rgb = pd.DataFrame(columns=columns)
     if truth is not None and not truth.empty:
-        rows = truth[(truth.modality == "rgb") & (truth.altitude == "combined")]
-        known = rows.rename(columns={"accuracy": "true_accuracy", "fwmiou": "true_fwmiou"})[list(known.columns)]
-    out = out.merge(known, on="scene", how="left")
-    out["accuracy_error"] = out.accuracy - out.true_accuracy
-    inside = (out.accuracy_low <= out.true_accuracy) & (out.true_accuracy <= out.accuracy_high)
-    out["truth_in_interval"] = inside.astype("boolean").mask(out.true_accuracy.isna())
+        rgb = truth[truth.modality == "rgb"][columns]
+    rgb = rgb.assign(labelled=rgb.accuracy / rgb.labelled_share)
+    combined = rgb[rgb.altitude == "combined"].drop(columns="altitude")
+    named = {"accuracy": "true_accuracy", "fwmiou": "true_fwmiou", "labelled": "true_accuracy_labelled"}
+    out = out.merge(combined.rename(columns=named).drop(columns="labelled_share"), on="scene", how="left")
+    at_altitude = rgb[["scene", "altitude", "labelled"]].rename(columns={"labelled": "true_accuracy_at_altitude"})
+    out = out.merge(at_altitude, on=["scene", "altitude"], how="left")
+    out["accuracy_error"] = out.accuracy - out.true_accuracy_labelled
+    out["accuracy_error_at_altitude"] = out.accuracy - out.true_accuracy_at_altitude
+    labelled_truth = out.true_accuracy_labelled
+    inside = (out.accuracy_low <= labelled_truth) & (labelled_truth <= out.accuracy_high)
+    out["truth_in_interval"] = inside.astype("boolean").mask(labelled_truth.isna())
     return out

@@ -58,7 +58,8 @@ class SceneData:
 
 def _score_row(matrix, ids, **keys) -> dict:
     s = scores(matrix, ids)
-    return {**keys, "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels}
+    labelled = matrix[:-1].sum() / matrix.sum() if matrix.sum() else np.nan  # the truth's pixels given a label
+    return {**keys, "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels, "labelled_share": float(labelled)}
 
 
 def _truth_segfly(d: SceneData, frame_id: str) -> np.ndarray:

@@ -388,6 +388,12 @@ def rendered_targets(wildcards):
     return expand("results/{scene}/labels/{modality}/{alt}m", scene=wildcards.scene, modality=modalities, alt=altitudes)
 
 
+def rendered_rgb(wildcards):
+    """A scene's rendered RGB label folders, one per altitude (the self-check's coverage is theirs)."""
+    _, altitudes = scene_layout(wildcards.scene)
+    return expand("results/{scene}/labels/rgb/{alt}m", scene=wildcards.scene, alt=altitudes)
+
+
 def rendered_root(wildcards):
     """The folder holding a scene's rendered labels, one {modality}/{alt}m folder each (rendered_targets)."""
     return f"results/{wildcards.scene}/labels"

@@ -4,7 +4,8 @@
 
 rule selfcheck:
     """Lift all sources but one (exactly: its votes subtracted), render into it as the render rule does, score
-    against its manual label; per scene the pooled accuracy / FWmIoU with a bootstrap interval over frames."""
+    against its manual label; per scene the pooled accuracy / FWmIoU with a bootstrap interval over frames, and
+    the accuracy of all pixels by the rendered non-source RGB frames' labelled share."""
     input:
         frames="results/{scene}/frames.parquet",
         gate=reconstruction_gate("rgb"),
@@ -14,6 +15,7 @@ rule selfcheck:
         cameras=geometry("cameras"),
         listing="results/{scene}/sources/annotation_list.parquet",
         labels=manual_labels,
+        rendered=rendered_rgb,
     output:
         summary="results/{scene}/selfcheck/selfcheck.parquet",
         summary_md="results/{scene}/selfcheck/selfcheck.md",

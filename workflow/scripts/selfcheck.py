@@ -8,7 +8,7 @@ from segfly.lift import LiftSettings, class_prior, load_sources, voting_views
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.render.semantic import RenderSettings
-from segfly.selfcheck import SelfcheckSettings, held_out_scores, selfcheck_summary
+from segfly.selfcheck import SelfcheckSettings, held_out_scores, labelled_share, selfcheck_summary
 from segfly.survey import load_cameras
 from segfly.taxonomy import Taxonomy
 
@@ -56,7 +56,15 @@ with logging_to(snakemake.log[0]) as log:
             settings.max_sources,
             seen,
         )
-    summary = selfcheck_summary(scene, per_frame, matrices, len(sources), taxonomy.segfly_ids, settings)
+    targets = frames[(frames.modality == "rgb") & ~frames.frame_id.isin(listing.frame_id)]
+    rendered = pd.concat([pd.read_parquet(Path(d) / "coverage.parquet") for d in i.rendered], ignore_index=True)
+    coverage = labelled_share(rendered, targets)
+    log.info("coverage: %.4f of the %d non-source RGB frames' pixels are labelled", coverage, len(targets))
+    flown = sorted({int(a) for a in frames.altitude_m[frames.frame_id.isin(listing.frame_id)]})
+    altitude = f"{flown[0]}m" if len(flown) == 1 else "combined"  # the sources' (source selection's) altitude
+    summary = selfcheck_summary(
+        scene, per_frame, matrices, len(sources), taxonomy.segfly_ids, settings, coverage, altitude
+    )
     out = Path(snakemake.output.summary).parent
     write_table(out / "frames", per_frame.assign(scene=scene)[["scene", *per_frame.columns]])
     write_table(out / "selfcheck", summary)
