@@ -2,7 +2,7 @@
 #   make test   create .venv if missing (system library included), install, run the test suite
 #               (the environment includes the Firefly extra, envs/firefly.txt: PyTorch's CPU build,
 #               and the test-only pins, envs/test.txt: Hugging Face datasets)
-#   make test-fast  the same less the @pytest.mark.slow end-to-end builds (CI runs `make test`)
+#   make test-fast  the same less the @pytest.mark.slow tests: end-to-end builds, plans of many targets (CI runs `make test`)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
 #   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint (pyproject.toml configures them)
 PYTHON ?= python3.11
@@ -14,7 +14,7 @@ JOBS   ?= 2
 .PHONY: test test-fast run lint bench clean-results system-deps
 
 test: $(TEST_STAMP)
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest --durations=15
 
 test-fast: $(TEST_STAMP)
 	$(VENV)/bin/python -m pytest -m "not slow" --durations=10

@@ -1,5 +1,7 @@
 """Shared fixtures: the project's taxonomy and one tiny synthetic RGB-T survey, generated once."""
 
+import hashlib
+import os
 import shutil
 from pathlib import Path
 
@@ -23,6 +25,19 @@ TINY = {
 
 def tiny_config(**overrides) -> SynthConfig:
     return SynthConfig.from_dict({**TINY, "seed": 5, "thermal": True, "tilt_deg": 8.0, **overrides})
+
+
+def folder_state(folder: Path) -> dict:
+    """Every entry under ``folder``: a link's target or a file's sha256 (a photo replaced by a link shows), for
+    the tests that prove a user's folder unchanged."""
+    return {
+        str(p.relative_to(folder)): f"-> {os.readlink(p)}"
+        if p.is_symlink()
+        else hashlib.sha256(p.read_bytes()).hexdigest()
+        if p.is_file()
+        else "dir"
+        for p in sorted(folder.rglob("*"))
+    }
 
 
 @pytest.fixture(scope="session")

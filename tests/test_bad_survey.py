@@ -1,13 +1,12 @@
 """Bad survey input through `segfly ingest`: each refused naming the file and the problem, exit status 1,
 no traceback, no manifest written, and every input file unchanged (sha256 before == after)."""
 
-import hashlib
 import os
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import REPO
+from conftest import REPO, folder_state
 from PIL import Image
 
 from segfly.cli import main
@@ -18,14 +17,10 @@ from segfly.manifest import scene_manifest
 TAXONOMY = str(REPO / "config" / "taxonomy.yaml")
 
 
-def checksums(folder):
-    return {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
 def refused(survey, tmp_path, capsys, *fragments, decode=False):
     """Run `segfly ingest`; assert it fails cleanly with every fragment in its message; return the message."""
     out = tmp_path / "frames.parquet"
-    before = checksums(survey)
+    before = folder_state(survey)
     capsys.readouterr()
     status = main(["--taxonomy", TAXONOMY, "ingest", str(survey), "-o", str(out)] + (["--decode"] if decode else []))
     message = capsys.readouterr().err
@@ -34,7 +29,7 @@ def refused(survey, tmp_path, capsys, *fragments, decode=False):
     for fragment in fragments:
         assert str(fragment) in message, message
     assert not out.exists()
-    assert checksums(survey) == before
+    assert folder_state(survey) == before
     return message
 
 
@@ -276,11 +271,11 @@ def test_colour_label_reads_as_the_id_png(survey_copy, taxonomy, tmp_path, encod
     else:  # an id PNG saved as indexed with the grey ramp
         palette_png(given, ids, [(i, i, i) for i in range(256)])
     assert Image.open(given).mode == {"rgb": "RGB", "rgba": "RGBA", "indexed": "P", "grey_indexed": "P"}[encoding]
-    before = checksums(survey_copy)
+    before = folder_state(survey_copy)
     np.testing.assert_array_equal(read_label_file(given, taxonomy, (320, 240)), read_label_file(id_png, taxonomy))
     frames = scene_manifest("s", survey_copy, taxonomy, "train")
     assert frames.set_index("frame_id").loc[row.frame_id, "is_manual"]
-    assert checksums(survey_copy) == before  # converted in memory, the user's file untouched
+    assert folder_state(survey_copy) == before  # converted in memory, the user's file untouched
 
 
 def test_colour_label_previews_as_its_ids(survey_copy, taxonomy, tmp_path):

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import folder_state
 from PIL import Image
 
 from segfly.dji.ingest import altitude_levels, camera_from_metadata, ingest_folder, rotation_from_gimbal
@@ -201,20 +202,6 @@ def test_mixed_cameras_in_one_folder_are_kept_apart_and_named(brighton_copy, tmp
 # message (file and problem), the exit status, no traceback, and every input file's checksum before and after.
 
 
-def _tree(folder: Path) -> dict:
-    """Every entry under ``folder``: a link's target or a file's sha256 (a photo replaced by a link shows)."""
-    import hashlib
-
-    return {
-        str(p.relative_to(folder)): f"-> {os.readlink(p)}"
-        if p.is_symlink()
-        else hashlib.sha256(p.read_bytes()).hexdigest()
-        if p.is_file()
-        else "dir"
-        for p in sorted(folder.rglob("*"))
-    }
-
-
 def _refused(capsys, argv: list[str], *message: str) -> str:
     from segfly.cli import main
 
@@ -230,7 +217,7 @@ def test_ingest_in_place_is_refused_and_no_photo_changes(brighton_copy, tmp_path
     (flight / "images" / "rgb").mkdir(parents=True)
     brighton_copy.rename(flight / "images" / "rgb" / "40m")  # the photos already lie where the survey would
     photos = flight / "images" / "rgb" / "40m"
-    before = _tree(tmp_path)
+    before = folder_state(tmp_path)
     _refused(
         capsys,
         ["ingest-dji", str(photos), str(flight)],
@@ -243,7 +230,7 @@ def test_ingest_in_place_is_refused_and_no_photo_changes(brighton_copy, tmp_path
         f"{photos}: the output folder is the DJI folder",
         "also with --force",
     )
-    assert _tree(tmp_path) == before
+    assert folder_state(tmp_path) == before
 
 
 @needs_brighton
@@ -258,7 +245,7 @@ def test_an_output_folder_holding_another_survey_is_refused_unless_forced(bright
     notes = tmp_path / "notes"
     notes.mkdir()
     (notes / "todo.txt").write_text("not a survey")
-    before = _tree(tmp_path)
+    before = folder_state(tmp_path)
     _refused(
         capsys,
         ["ingest-dji", str(brighton_copy), str(other)],
@@ -271,7 +258,7 @@ def test_an_output_folder_holding_another_survey_is_refused_unless_forced(bright
         ["ingest-dji", str(brighton_copy), str(notes)],
         f"{notes}: already holds files not written by segfly ingest-dji (todo.txt)",
     )
-    assert _tree(tmp_path) == before
+    assert folder_state(tmp_path) == before
 
     assert main(["ingest-dji", str(brighton_copy), str(other), "--force"]) == 0
     assert "replacing it (--force)" in capsys.readouterr().err
@@ -285,20 +272,20 @@ def test_an_output_folder_holding_another_survey_is_refused_unless_forced(bright
     ]
     assert len(load_poses(other / "poses.csv")) == 4 and not (other / "images" / "IMG_1.JPG").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dji", "notes", "other"]  # no temporary left
-    assert _tree(brighton_copy) == {k[4:]: v for k, v in before.items() if k.startswith("dji/")}
+    assert folder_state(brighton_copy) == {k[4:]: v for k, v in before.items() if k.startswith("dji/")}
 
 
 @needs_brighton
 def test_a_rerun_replaces_its_own_output_even_inside_the_dji_folder(brighton_copy, tmp_path, capsys):
     from segfly.cli import main
 
-    before = _tree(brighton_copy)
+    before = folder_state(brighton_copy)
     out = brighton_copy / "survey"  # inside the DJI folder: the scan must not pick up its own links
     for _ in range(2):
         assert main(["ingest-dji", str(brighton_copy), str(out)]) == 0
         assert "0 image(s) skipped" in capsys.readouterr().out
     assert len(load_poses(out / "poses.csv")) == 4 and pd.read_parquet(out / "ingest_report.parquet").empty
-    assert {k: v for k, v in _tree(brighton_copy).items() if not k.startswith("survey")} == before
+    assert {k: v for k, v in folder_state(brighton_copy).items() if not k.startswith("survey")} == before
     (out / "labels").mkdir()
     (out / "labels" / "DJI_0018.png").write_bytes(b"a manual label")
     _refused(
@@ -323,14 +310,14 @@ def test_an_interrupted_ingest_leaves_the_old_survey_intact(brighton_copy, tmp_p
 
     out = tmp_path / "survey"
     assert main(["ingest-dji", str(brighton_copy), str(out)]) == 0
-    before = _tree(tmp_path)
+    before = folder_state(tmp_path)
 
     def disk_full(*args):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(ingest, "write_cameras", disk_full)
     _refused(capsys, ["ingest-dji", str(brighton_copy), str(out)], "No space left on device")
-    assert _tree(tmp_path) == before  # the old survey whole, no half-built folder beside it
+    assert folder_state(tmp_path) == before  # the old survey whole, no half-built folder beside it
 
 
 def test_a_missing_dji_folder_says_it_is_missing(tmp_path, capsys):

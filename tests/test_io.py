@@ -3,6 +3,7 @@
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import folder_state
 
 from segfly.io import (
     atomic_output,
@@ -83,21 +84,6 @@ def test_html_tables_page_heads_each_table_and_skips_empty_ones(tmp_path):
     assert "empty" not in text
 
 
-def _tree(folder):
-    """Every entry under ``folder``: a link's target or a file's sha256 (a photo replaced by a link shows)."""
-    import hashlib
-    import os
-
-    return {
-        str(p.relative_to(folder)): f"-> {os.readlink(p)}"
-        if p.is_symlink()
-        else hashlib.sha256(p.read_bytes()).hexdigest()
-        if p.is_file()
-        else "dir"
-        for p in sorted(folder.rglob("*"))
-    }
-
-
 @pytest.mark.parametrize("symbolic", [False, True])
 def test_link_refuses_to_write_onto_its_own_source(tmp_path, symbolic):
     from segfly.io import SourceOverwriteError, link
@@ -107,7 +93,7 @@ def test_link_refuses_to_write_onto_its_own_source(tmp_path, symbolic):
     (photos / "a.jpg").write_bytes(b"\xff\xd8 a photo \xff\xd9")
     (photos / "alias.jpg").symlink_to(photos / "a.jpg")  # a symlinked input, resolving to a.jpg
     (tmp_path / "via").symlink_to(photos, target_is_directory=True)
-    before = _tree(tmp_path)
+    before = folder_state(tmp_path)
     for source, target in [
         (photos / "a.jpg", photos / "a.jpg"),  # the same path
         (photos / "a.jpg", tmp_path / "via" / "a.jpg"),  # the same entry via a symlinked folder
@@ -116,7 +102,7 @@ def test_link_refuses_to_write_onto_its_own_source(tmp_path, symbolic):
     ]:  # the user's symlink itself
         with pytest.raises(SourceOverwriteError, match=rf"^{target}: is the input file {source} itself.*refused"):
             link(source, target, symbolic=symbolic)
-    assert _tree(tmp_path) == before  # nothing written, not even a temporary
+    assert folder_state(tmp_path) == before  # nothing written, not even a temporary
 
 
 def test_link_leaves_a_target_that_already_links_the_same_file(tmp_path):
@@ -128,10 +114,10 @@ def test_link_leaves_a_target_that_already_links_the_same_file(tmp_path):
     source.write_bytes(b"photo")
     os.link(source, tmp_path / "hard.jpg")  # the same inode, another entry
     (tmp_path / "soft.jpg").symlink_to(source)
-    before = _tree(tmp_path)
+    before = folder_state(tmp_path)
     link(source, tmp_path / "hard.jpg")
     link(source, tmp_path / "soft.jpg", symbolic=True)
-    assert _tree(tmp_path) == before and (tmp_path / "hard.jpg").stat().st_ino == source.stat().st_ino
+    assert folder_state(tmp_path) == before and (tmp_path / "hard.jpg").stat().st_ino == source.stat().st_ino
     link(source, tmp_path / "new.jpg")
     assert (tmp_path / "new.jpg").stat().st_ino == source.stat().st_ino and source.read_bytes() == b"photo"
 

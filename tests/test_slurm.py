@@ -10,15 +10,15 @@ import re
 import signal
 import subprocess
 
-import pandas as pd
+import numpy as np
 import pytest
-from conftest import REPO
-from test_workflow import SNAKEMAKE, make_project
+from conftest import REPO, copy_build
+from test_workflow import SNAKEMAKE
 
 from segfly.io import read_image
 
-SHEET = "scene\tsurvey\tsynthetic\tseed\tsplit\tseason\tenvironment\ntiny_rgb\t\trgb\t3\ttrain\tspring\turban\n"
-TIMEOUT_S = 600  # a guard against a hung cluster, not a speed bound: 1-5 min, more on a loaded machine
+TIMEOUT_S = 600  # a guard against a hung cluster, not a speed bound: 1-3 min, more on a loaded machine
+TARGET = "results/tiny_rgb/labels/rgb/40m"
 
 
 @pytest.fixture(scope="module")
@@ -48,15 +48,20 @@ def run_with_sigint_timeout(command, timeout_s):
 
 
 @pytest.mark.slow
-def test_one_scene_and_altitude_through_slurm(slurm, tmp_path):
-    root = make_project(tmp_path / "project", sheet=SHEET)
-    target = "results/tiny_rgb/labels/rgb/40m"
+def test_sources_lifting_and_rendering_of_one_scene_through_slurm(slurm, tiny_oracle_build, tmp_path):
+    # The built one-scene project, its last three steps (sources -> lifting -> rendering) rerun through sbatch:
+    # each SLURM job costs a submission and the plugin's status polling (its interval grows while a job runs),
+    # so the whole chain through the cluster would cost minutes without showing more of the profile.
+    root = copy_build(tiny_oracle_build, tmp_path / "project")
     command = SNAKEMAKE + [
         "--directory",
         str(root),
         "--profile",
         str(REPO / "profiles" / "slurm"),
-        target,
+        TARGET,
+        "--forcerun",  # lifting named too: its inputs (the sources' labels) stay older than its cloud
+        "select_sources",
+        "lift_labels",
         # The CI cluster: no slurmdbd (sacct has no records), two cores, its own partition.
         "--slurm-status-command",
         "squeue",
@@ -77,12 +82,11 @@ def test_one_scene_and_altitude_through_slurm(slurm, tmp_path):
     assert code == 0, output[-4000:]
     submitted = re.findall(r"has been submitted with SLURM jobid (\d+)", output)
     steps = re.search(r"(\d+) of (\d+) steps \(100%\) done", output)
-    assert steps and len(set(submitted)) == int(steps.group(2)) > 5, output[-2000:]  # every job went through sbatch
+    assert steps and len(set(submitted)) == int(steps.group(2)) == 3, output[-2000:]  # every job went through sbatch
 
-    frames = pd.read_parquet(root / "results" / "tiny_rgb" / "frames.parquet")
-    rendered = sorted((root / target).glob("*.png"))
-    ids = {p.stem for p in rendered}
-    assert ids == set(frames[frames.modality == "rgb"].frame_id), (len(ids), len(frames))
-    label = read_image(rendered[0], grayscale=True)
-    assert label.shape == (240, 320) and 0 < (label > 0).mean() <= 1
+    rendered = sorted((root / TARGET).glob("*.png"))
+    local = sorted((tiny_oracle_build / TARGET).glob("*.png"))
+    assert [p.name for p in rendered] == [p.name for p in local] and rendered
+    for on_slurm, here in zip(rendered, local):  # the same labels as the local build: the job ran the same code
+        np.testing.assert_array_equal(read_image(on_slurm, grayscale=True), read_image(here, grayscale=True))
     assert (root / "logs" / "render" / "tiny_rgb" / "rgb_40m.log").stat().st_size > 0

@@ -1,6 +1,7 @@
 """The taxonomy as data: OccuFly ids and colours, and the SegFly 15-class mapping."""
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -86,7 +87,9 @@ def test_a_bad_occufly_frequency_is_rejected_naming_the_file(tmp_path, entry, me
         Taxonomy.load(path)
 
 
-PAPER = REPO.parent / "shared" / "paper" / "segfly-paper.tex"  # the SegFly paper's source, where it is checked out
+# The SegFly paper's source: ../shared beside the checkout, else the workplace's copy (a clone elsewhere).
+_PAPERS = [REPO.parent / "shared" / "paper" / "segfly-paper.tex", Path("/work/shared/paper/segfly-paper.tex")]
+PAPER = next((p for p in _PAPERS if p.is_file()), _PAPERS[0])
 
 
 @pytest.mark.skipif(not PAPER.is_file(), reason="the paper's LaTeX source is not beside the checkout")

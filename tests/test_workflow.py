@@ -154,6 +154,7 @@ def test_a_label_edit_reruns_that_scene_only_and_a_forced_ingest_its_products(ti
     assert re.search(r"ingest\s+1\n", plan.stdout) and re.search(r"previews\s+1\n", plan.stdout)
 
 
+@pytest.mark.slow  # three plans of the whole tiny workflow
 def test_thermal_labels_wait_for_registration_and_rgb_labels_do_not(tmp_path):
     """A scene whose registration fails still builds its RGB labels (snakemake -k)."""
     root = make_project(tmp_path / "project", reconstruction={"modalities": ["rgb", "thermal"]})
@@ -330,6 +331,7 @@ def test_conda_environment_pins_match_requirements(conda, pip):
     assert set(listed[:-1]) == pins - tools and listed[-1] == "-e ${SEGFLY_SOURCE}"
 
 
+@pytest.mark.slow  # four plans of the whole tiny workflow
 def test_firefly_is_off_in_all_and_its_smoke_target_plans_every_stage_on_the_cpu(tmp_path):
     root = make_project(tmp_path / "project")
     assert "rule train_firefly_rgb" not in snakemake(root, "-n", "all").stdout
