@@ -46,6 +46,30 @@ def test_splats_are_drawn_back_to_front():
     assert out[2, 0] == 6 and out[2, 4] == 16 and out[0, 0] == 0
 
 
+def _brute_splat(labels, depth, radius):
+    """Disks drawn back to front, one labelled pixel at a time: farthest first, and among equal depths the last
+    in raster order first, so the nearest (and then the first) is drawn last and stays."""
+    h, w = labels.shape
+    out_l, out_d = np.zeros_like(labels), np.full(depth.shape, np.inf, np.float32)
+    ii, jj = np.nonzero(labels)
+    for i, j in sorted(zip(ii, jj), key=lambda p: (-depth[p], -(p[0] * w + p[1]))):
+        for y in range(max(0, i - radius), min(h, i + radius + 1)):
+            for x in range(max(0, j - radius), min(w, j + radius + 1)):
+                if (y - i) ** 2 + (x - j) ** 2 <= radius**2:
+                    out_l[y, x], out_d[y, x] = labels[i, j], depth[i, j]
+    return out_l, out_d
+
+
+def test_splats_equal_disks_drawn_back_to_front_one_by_one():
+    for seed, density in ((0, 0.02), (1, 0.2)):
+        labels, depth = _random_sparse_map(seed, density, hole=True)
+        for radius in (1, 2, 3):
+            out_l, out_d = semantic._splat(labels, depth, radius)
+            ref_l, ref_d = _brute_splat(labels, depth, radius)
+            np.testing.assert_array_equal(out_l, ref_l, err_msg=f"seed {seed}, radius {radius}")
+            np.testing.assert_array_equal(out_d, ref_d)
+
+
 def test_fill_prefers_the_foreground_and_majority_cleans_up():
     labels = np.zeros((1, 7), np.uint8)
     depth = np.full((1, 7), np.inf, np.float32)

@@ -122,31 +122,36 @@ def _occlusion_filter(labels, depth, window, tau):
 
 
 @njit(cache=True)
-def _splat(labels, depth, radius):
-    """Disks of ``radius`` around labelled pixels; where disks overlap the nearer label wins.
-
-    A depth test gives the result of drawing back to front without sorting the pixels.
-    """
+def _splat_kernel(labels, depth, nearest, off_i, off_j):
+    """Each pixel with a disk's nearest depth takes the label of the first pixel in raster order holding it."""
     h, w = labels.shape
-    out_l = np.zeros_like(labels)
-    out_d = np.full(depth.shape, np.inf, np.float32)
-    r2 = radius * radius
+    out = np.zeros_like(labels)
     for i in range(h):
         for j in range(w):
-            c = labels[i, j]
-            if c == 0:
+            z = nearest[i, j]
+            if z == np.inf:
                 continue
-            z = depth[i, j]
-            for di in range(-radius, radius + 1):
-                y = i + di
-                if y < 0 or y >= h:
-                    continue
-                for dj in range(-radius, radius + 1):
-                    x = j + dj
-                    if 0 <= x < w and di * di + dj * dj <= r2 and z < out_d[y, x]:
-                        out_l[y, x] = c
-                        out_d[y, x] = z
-    return out_l, out_d
+            for m in range(off_i.shape[0]):
+                y, x = i + off_i[m], j + off_j[m]
+                if 0 <= y < h and 0 <= x < w and labels[y, x] != 0 and depth[y, x] == z:
+                    out[i, j] = labels[y, x]
+                    break
+    return out
+
+
+def _splat(labels, depth, radius):
+    """Disks of ``radius`` around labelled pixels; where disks overlap the nearer label wins (depth ties: the
+    first pixel in raster order), as drawing them back to front would.
+
+    The nearest depth under each disk is a min filter (OpenCV's erosion, vectorised); only the label that
+    holds it is looked up per pixel. Unlabelled pixels hold depth inf, so they never hold the minimum.
+    """
+    d = np.arange(-radius, radius + 1)
+    off_i, off_j = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))  # raster order of the source pixels
+    inside = off_i * off_i + off_j * off_j <= radius * radius
+    disk = inside.reshape(2 * radius + 1, 2 * radius + 1).astype(np.uint8)
+    nearest = cv2.erode(depth, disk, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
+    return _splat_kernel(labels, depth, nearest, off_i[inside], off_j[inside]), nearest
 
 
 @lru_cache(maxsize=4)
@@ -179,6 +184,7 @@ def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j, start=0):
     return n
 
 
+_CHAMFER_SLACK = 1.03  # the 5x5 chamfer distance over the Euclidean one, at most (see _depth_guided_fill)
 _BLOCK = 16  # columns whose nearest labelled pixels the fill's search passes over at once
 
 
@@ -248,20 +254,36 @@ def _column_candidates(i, c, s, up, down, best, n, k, kth, size, w):
 
 
 @njit(cache=True)
+def _one_pixel_on(k2):
+    """An integer bound on (sqrt(k2) + 1) ** 2: the squared distance of k labelled pixels a neighbour found
+    within sqrt(k2), seen from one pixel over."""
+    r = np.int64(np.sqrt(k2))
+    while r * r < k2:
+        r += 1
+    return k2 + 2 * r + 1
+
+
+@njit(cache=True)
 def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2, block2):
     """For each hole, its k nearest labelled pixels column by column outwards (left and right in turn,
     the nearer column first): in a column only the labelled pixels next above and below the hole's row can
     be nearest, a column or block of columns whose nearest labelled pixel is farther than the k-th found
-    is passed over, and columns farther than the k-th end the search."""
+    is passed over, and columns farther than the k-th end the search. The k-th's distance starts bounded by
+    that of the hole to the left or above, one pixel on (its k labelled pixels are that near), so a wide hole
+    passes over the empty columns beside it from its first step."""
     h, w = labels.shape
     size = h * w
     out_l, out_d = labels.copy(), depth.copy()
     best = np.empty(k, np.int64)
+    far = np.int64(h * h + w * w + 1)  # beyond any squared distance in the frame: no bound
+    above = np.full(w, far, np.int64)  # per column, the k-th's squared distance of the hole above (far: none)
     for i in range(h):
+        left = far  # the same for the hole to the left
         for j in range(w):
             if labels[i, j] != 0 or skip[i, j]:
+                left = above[j] = far
                 continue
-            kth = np.int64(h * h + w * w + 1)  # the k-th's squared distance, once k are found
+            kth = min(_one_pixel_on(left) if left < far else far, _one_pixel_on(above[j]) if above[j] < far else far)
             n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth, size, w)
             sl, sr = 1, 1
             while True:
@@ -285,6 +307,7 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2,
                     sl += 1
                 else:
                     sr += 1
+            left = above[j] = best[k - 1] // size if n == k else far
             if n == 0 or best[0] // size > max_gap2:
                 continue  # outside the reconstructed scene
             pick, pick_z = 0, np.inf
@@ -304,8 +327,10 @@ def _depth_guided_fill(labels, depth, k, max_gap):
     The cost follows the holes (about 2 r_k steps each), not a disk of max_gap^2 offsets per pixel.
     """
     holes = labels == 0
-    gap = cv2.distanceTransform(holes.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    skip = gap > max_gap + 1  # surely outside: not searched (the exact distance decides the rest)
+    # Surely outside: not searched (the exact distance decides the rest). OpenCV's 5x5 chamfer distance is
+    # within 2 % of the Euclidean one (its worst case, 1.0192x, along (5, 1)), so past 1.03x it is safely out.
+    gap = cv2.distanceTransform(holes.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
+    skip = gap > _CHAMFER_SLACK * (max_gap + 1)
     return _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, *_column_neighbours(labels))
 
 
