@@ -1,6 +1,7 @@
 """The four rendering stages on hand-built cases, and the frustum tile index."""
 
 import numpy as np
+from conftest import REPO
 
 from segfly.camera import Camera, Pose
 from segfly.render import semantic
@@ -286,3 +287,23 @@ def test_tiles_follow_a_turned_oblique_footprint_not_its_box():
     assert (a != 0).mean() > 0.5
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(za, zb)
+
+
+def test_frames_rendered_with_confidence_count_their_labelled_pixels_per_stratum(tmp_path, taxonomy):
+    import pandas as pd
+
+    from segfly.confidence import modality_model
+    from segfly.io import read_image
+    from segfly.render.frames import render_frames
+    from segfly.strata import STRATA
+
+    points, labels, frames, poses = _frames_over_a_field(3)
+    model = modality_model(REPO / "config" / "confidence.yaml", "rgb")
+    settings = RenderSettings.for_modality("rgb", CAM.width)
+    render_frames(points, labels, frames, poses, {"cam": CAM}, settings, taxonomy, tmp_path, 2, model)
+    strata = pd.read_parquet(tmp_path / "strata.parquet")
+    assert strata.stratum.between(0, STRATA - 1).all() and (strata.pixels > 0).all()
+    per_frame = strata.groupby("frame_id").pixels.sum()
+    for frame_id in frames.frame_id:  # every labelled pixel in one stratum
+        assert per_frame[frame_id] == (read_image(tmp_path / f"{frame_id}.png", grayscale=True) != 0).sum()
+    assert (tmp_path / "confidence" / "f0.png").is_file()

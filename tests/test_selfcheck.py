@@ -77,7 +77,7 @@ def test_held_out_scores_table_and_summary(taxonomy):
     points, sources = scene(np.random.default_rng(2), classes, n_sources=6, noise=0.0)
     ids = [f"f{k}" for k in range(len(sources))]
     render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
-    per_frame, matrices = held_out_scores(
+    per_frame, matrices, tallies = held_out_scores(
         points,
         sources,
         ids,
@@ -94,6 +94,9 @@ def test_held_out_scores_table_and_summary(taxonomy):
     # Scored where a label is rendered: every labelled pixel is either scored or counted as uncovered.
     assert (per_frame.accuracy > 0.97).all() and (per_frame.uncovered < 0.1).all()
     assert (per_frame.pixels == ((1 - per_frame.uncovered) * CAM.width * CAM.height).round()).all()
+    # Per stratum, each frame's correct and scored pixels add up to its confusion's.
+    for m, (right, scored) in zip(matrices, tallies):
+        assert (right.sum(), scored.sum()) == (np.diag(m[:-1]).sum(), m.sum()) and (right <= scored).all()
     segfly_ids = [c.id for c in taxonomy.segfly_classes]
     summary = selfcheck_summary(
         "s", per_frame, matrices, len(sources), segfly_ids, SelfcheckSettings(resamples=300), coverage=0.9
@@ -104,11 +107,13 @@ def test_held_out_scores_table_and_summary(taxonomy):
         "sources",
         "held_out",
         "accuracy",
+        "accuracy_sources",
         "accuracy_low",
         "accuracy_high",
         "fwmiou",
         "fwmiou_low",
         "fwmiou_high",
+        "reweighted",
         "coverage",
         "accuracy_all",
         "accuracy_all_low",
@@ -118,11 +123,21 @@ def test_held_out_scores_table_and_summary(taxonomy):
         "pixels",
     ]
     row = summary.iloc[0]
-    assert (row.sources, row.held_out, row.interval) == (6, 4, METHOD)
+    assert (row.sources, row.held_out, row.interval, row.reweighted) == (6, 4, METHOD, False)
     assert row.accuracy == pytest.approx(sum(np.diag(m[:-1]).sum() for m in matrices) / per_frame.pixels.sum())
-    assert row.accuracy_low <= row.accuracy <= row.accuracy_high
+    assert row.accuracy_low <= row.accuracy <= row.accuracy_high and row.accuracy_sources == row.accuracy
     # Every pixel of the frames it stands for, the unlabelled tenth counted wrong:
     assert (row.accuracy_all, row.accuracy_all_low) == pytest.approx((0.9 * row.accuracy, 0.9 * row.accuracy_low))
+    # Reweighted to a population all in the first stratum that holds pixels: that stratum's accuracy.
+    right, scored = np.sum(tallies, axis=0)
+    first = np.flatnonzero(scored)[0]
+    weights = np.zeros_like(scored)
+    weights[first] = 1
+    again = selfcheck_summary(
+        "s", per_frame, matrices, 6, segfly_ids, SelfcheckSettings(resamples=300), 0.9, "40m", tallies, weights
+    ).iloc[0]
+    assert again.reweighted and again.accuracy == pytest.approx(right[first] / scored[first])
+    assert again.accuracy_sources == row.accuracy and again.fwmiou == row.fwmiou
 
 
 def test_labelled_share_counts_the_pixels_holding_a_label():
@@ -141,7 +156,7 @@ def test_pixels_past_the_cloud_are_left_out_and_counted(taxonomy):
     points = points[points[:, 0] < 1.0]  # the last frames (centred at x 2.4 and 4) look past the cloud's end
     ids = [f"f{k}" for k in range(len(sources))]
     render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
-    per_frame, _ = held_out_scores(
+    per_frame, _, _ = held_out_scores(
         points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy, [int(c) for c in classes], SETTINGS
     )
     last = per_frame.iloc[-1]
@@ -180,7 +195,8 @@ def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
         {
             "scene": ["a", "b"],
             "altitude": ["40m", "combined"],
-            "accuracy": [0.90, 0.80],  # of the labelled pixels
+            "accuracy": [0.90, 0.80],  # of the labelled pixels, reweighted
+            "accuracy_sources": [0.89, 0.80],  # the held-out pixels' own
             "accuracy_low": [0.88, 0.7],
             "accuracy_high": [0.92, 0.85],
         }
@@ -200,9 +216,8 @@ def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
     a, b = out.iloc[0], out.iloc[1]
     assert a.true_accuracy == pytest.approx(0.9207) and a.true_accuracy_labelled == pytest.approx(0.93)
     assert a.accuracy_error == pytest.approx(-0.03) and not a.truth_in_interval
-    assert a.true_accuracy_at_altitude == 0.5 and a.accuracy_error_at_altitude == pytest.approx(0.4)
+    assert a.sources_error == pytest.approx(-0.04)  # the scene's truth, not the 40 m row's
     assert a.truth == "synthetic truth" and np.isnan(b.true_accuracy) and pd.isna(b.truth_in_interval)
-    assert np.isnan(b.true_accuracy_at_altitude)
 
 
 def test_the_workflow_plans_a_selfcheck_per_scene_and_a_summary(tmp_path):

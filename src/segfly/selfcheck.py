@@ -16,8 +16,17 @@ lines) are filled by kNN and the estimate is pessimistic there; where many sourc
 see almost all of it and the estimate approaches the accuracy of a frame between sources. Pixels where no
 label is rendered (the frame looks past the cloud) are not scored: the sources, spread to the rim at the
 highest altitude, see past it far more often than the frames between them (demo: 1.8 / 5.2 % of the held-out
-pixels against 0.1 / 0.7 % of the non-source frames'), which made the estimate 1.8 / 4.8 points low. The
-accuracy so measured is that of the labelled pixels, and is compared with the truth's accuracy of the
+pixels against 0.1 / 0.7 % of the non-source frames'), which made the estimate 1.8 / 4.8 points low.
+
+The larger bias is the mix of pixels: a source at the rim has more of its frame filled from far away than a
+frame between sources, and a lower frame sees the cloud at a finer pixel, so more of it is filled from near;
+pooled, the held-out sources read 1.3-1.4 points low on two synthetic seeds (the frames at lower altitudes
+score higher). So the estimate is reweighted (segfly.strata): the held-out pixels' accuracy per stratum (render
+stage and distance to the nearest projected pixel), weighted by how the non-source RGB frames' labelled pixels
+spread over the strata (the render rule counts them, strata.parquet; no truth needed). ``accuracy_sources`` keeps
+the pooled accuracy of the held-out pixels; FWmIoU is the held-out pixels' pooled one, not reweighted.
+
+The accuracy so measured is that of the labelled pixels, and is compared with the truth's accuracy of the
 pixels it labels; ``coverage`` is the non-source RGB frames' labelled share (known without truth) and
 ``accuracy_all`` the estimate times it: every pixel's accuracy where the frames lie wholly in the scene
 (synthetic truth labels every pixel; a real scene's manual labels may leave the rim void).
@@ -27,16 +36,19 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from .confidence import pixel_evidence
 from .lift import LiftSettings, knn, knn_majority, prior_rank, vote
 from .metrics import confusion, scores
 from .progress import Progress
 from .render.semantic import RenderSettings, render_labels
 from .render.tiles import PointTiles
+from .strata import STRATA, stratified_accuracy, stratum_counts
 from .taxonomy import Taxonomy
 
 log = logging.getLogger(__name__)
@@ -163,22 +175,30 @@ def held_out_scores(
     lift: LiftSettings,
     max_sources: int | None = None,
     seen=None,
-) -> tuple[pd.DataFrame, list[np.ndarray]]:
+) -> tuple[pd.DataFrame, list[np.ndarray], list[np.ndarray]]:
     """Per held-out source frame: accuracy, FWmIoU and pixels scored on its manual label where a label is rendered,
-    the share of its labelled pixels left out as no label is rendered there (uncovered); and its confusion."""
+    the share of its labelled pixels left out as no label is rendered there (uncovered); its confusion; and its
+    correct and scored pixels per stratum ((2, STRATA) counts, segfly.strata)."""
     ids = taxonomy.segfly_ids
     picks = spread(len(sources), max_sources)
     tiles = PointTiles(points)
-    rows, matrices = [], []
+    rows, matrices, tallies = [], [], []
     progress = Progress("self-check", len(picks), log)
     for k, labels in leave_one_out(points, sources, taxonomy.ids[1:], prior, lift, picks, seen):
         pose, camera, manual = sources[k]
         settings = render[modality_of[source_ids[k]]]
-        rendered, _ = render_labels(points, labels, pose, camera, settings, tiles)
+        trace = {}
+        rendered, zmap = render_labels(points, labels, pose, camera, settings, tiles, trace)
         # Pixels the cloud does not reach (no label rendered) are left out: sources are spread to the rim, where
         # they look past the reconstruction far more than the frames between them (see the README's figures).
         covered = rendered != 0
-        m = confusion(taxonomy.to_segfly(manual)[covered], taxonomy.to_segfly(rendered)[covered], ids)
+        truth, pseudo = taxonomy.to_segfly(manual), taxonomy.to_segfly(rendered)
+        m = confusion(truth[covered], pseudo[covered], ids)
+        evidence = pixel_evidence(trace, rendered, zmap)
+        scored = covered & (truth != 0)  # as the confusion scores them: a pseudo 0 (a class SegFly drops) is wrong
+        tallies.append(
+            np.stack([stratum_counts(evidence, scored & (truth == pseudo)), stratum_counts(evidence, scored)])
+        )
         s = scores(m, ids)
         uncovered = float(((~covered) & (manual != 0)).sum() / max(1, int((manual != 0).sum())))
         rows.append(
@@ -192,23 +212,39 @@ def held_out_scores(
         )
         matrices.append(m)
         progress.step()
-    return pd.DataFrame(rows), matrices
+    return pd.DataFrame(rows), matrices, tallies
 
 
 def bootstrap_interval(
-    matrices: list[np.ndarray], ids, resamples: int = 2000, confidence: float = 0.95, seed: int = 0
+    matrices: list[np.ndarray],
+    ids,
+    resamples: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+    tallies: list[np.ndarray] | None = None,
+    weights: np.ndarray | None = None,
 ) -> dict[str, float]:
-    """Pooled accuracy / FWmIoU of the frames' confusion matrices and their percentile bootstrap interval."""
+    """Pooled accuracy / FWmIoU of the frames' confusion matrices and their percentile bootstrap interval; with
+    the frames' ``tallies`` (held_out_scores) and the population's ``weights`` (pixels per stratum) the accuracy
+    reweighted to them (strata.stratified_accuracy), the pooled one kept as ``accuracy_sources``."""
     stack = np.asarray(matrices, np.float64)
     pooled = scores(stack.sum(axis=0), ids)
+    per_stratum = None if tallies is None or weights is None else np.asarray(tallies, np.float64)
+
+    def accuracy(frames) -> float:
+        if per_stratum is None:
+            return scores(stack[frames].sum(axis=0), ids).accuracy
+        right, pixels = per_stratum[frames].sum(axis=0)
+        return stratified_accuracy(right, pixels, weights)
+
     rng = np.random.default_rng(seed)
     draws = rng.integers(0, len(stack), size=(resamples, len(stack)))
-    boot = [scores(stack[d].sum(axis=0), ids) for d in draws]
     tail = 100 * (1 - confidence) / 2
-    acc_lo, acc_hi = np.nanpercentile([b.accuracy for b in boot], [tail, 100 - tail])
-    fw_lo, fw_hi = np.nanpercentile([b.fwmiou for b in boot], [tail, 100 - tail])
+    acc_lo, acc_hi = np.nanpercentile([accuracy(d) for d in draws], [tail, 100 - tail])
+    fw_lo, fw_hi = np.nanpercentile([scores(stack[d].sum(axis=0), ids).fwmiou for d in draws], [tail, 100 - tail])
     return {
-        "accuracy": pooled.accuracy,
+        "accuracy": accuracy(np.arange(len(stack))),
+        "accuracy_sources": pooled.accuracy,
         "accuracy_low": float(acc_lo),
         "accuracy_high": float(acc_hi),
         "fwmiou": pooled.fwmiou,
@@ -225,6 +261,16 @@ def labelled_share(coverage: pd.DataFrame, frames: pd.DataFrame) -> float:
     return float((rows.labelled_fraction * pixels).sum() / pixels.sum()) if len(rows) else float("nan")
 
 
+def strata_weights(tables, frame_ids) -> np.ndarray | None:
+    """The labelled pixels per stratum of the frames ``frame_ids``, summed from the render rule's strata tables
+    (paths; frame_id, stratum, pixels); None where a table is missing (labels rendered without confidence)."""
+    if not all(Path(t).is_file() for t in tables):
+        return None
+    rows = pd.concat([pd.read_parquet(t) for t in tables], ignore_index=True)
+    rows = rows[rows.frame_id.isin(set(frame_ids))]
+    return np.bincount(rows.stratum.to_numpy(np.int64), rows.pixels.to_numpy(np.float64), minlength=STRATA)
+
+
 def selfcheck_summary(
     scene: str,
     per_frame: pd.DataFrame,
@@ -234,14 +280,26 @@ def selfcheck_summary(
     settings: SelfcheckSettings,
     coverage: float = 1.0,
     altitude: str = "combined",
+    tallies: list[np.ndarray] | None = None,
+    weights: np.ndarray | None = None,
 ) -> pd.DataFrame:
-    """One row: the scene's estimated accuracy / FWmIoU of the labelled pixels with the interval, the accuracy of
-    all pixels (``coverage``: the labelled share of the frames it stands for, unlabelled ones counted wrong) and
-    what it was computed from: ``altitude`` the held-out sources' (e.g. "50m"; "combined" for several), NaN where
-    no frame was held out (an annotation list of one frame)."""
-    keys = ("accuracy", "accuracy_low", "accuracy_high", "fwmiou", "fwmiou_low", "fwmiou_high")
+    """One row: the scene's estimated accuracy / FWmIoU of the labelled pixels with the interval (the accuracy
+    reweighted to the non-source frames' strata where ``tallies`` and ``weights`` are given and hold pixels), the
+    accuracy of all pixels (``coverage``: the labelled share of the frames it stands for, unlabelled ones counted
+    wrong) and what it was computed from: ``altitude`` the held-out sources' (e.g. "50m"; "combined" for several),
+    NaN where no frame was held out (an annotation list of one frame)."""
+    keys = ("accuracy", "accuracy_sources", "accuracy_low", "accuracy_high", "fwmiou", "fwmiou_low", "fwmiou_high")
+    reweighted = tallies is not None and weights is not None and np.sum(weights) > 0
     estimate = (
-        bootstrap_interval(matrices, ids, settings.resamples, settings.confidence, settings.seed)
+        bootstrap_interval(
+            matrices,
+            ids,
+            settings.resamples,
+            settings.confidence,
+            settings.seed,
+            tallies if reweighted else None,
+            weights if reweighted else None,
+        )
         if matrices
         else dict.fromkeys(keys, np.nan)
     )
@@ -253,6 +311,7 @@ def selfcheck_summary(
                 "sources": n_sources,
                 "held_out": len(per_frame),
                 **estimate,
+                "reweighted": bool(reweighted and matrices),
                 "coverage": coverage,
                 **{f"accuracy_all{end}": estimate[f"accuracy{end}"] * coverage for end in ("", "_low", "_high")},
                 "confidence": settings.confidence,
@@ -267,8 +326,8 @@ def with_truth(summary: pd.DataFrame, truth: pd.DataFrame | None) -> pd.DataFram
     """``summary`` beside each scene's measured RGB accuracy of frames that are no source: ``truth`` holds
     evaluation tables (``transfer`` of synthetic scenes, ``held_out`` of real ones: scene, modality, altitude,
     accuracy, fwmiou, labelled_share) with a ``truth`` column saying which; the rgb 'combined' row is the scene's
-    truth, the row of the held-out sources' altitude the truth of the frames the estimate measures (accuracy
-    grows as the drone flies lower). The truth counts a pixel it labels and the pseudo label leaves 0 as wrong;
+    truth (the frames the reweighted estimate stands for). The truth counts a pixel it labels and the pseudo
+    label leaves 0 as wrong;
     the estimate is of the labelled pixels, so it is set against the truth's accuracy of its labelled pixels
     (``true_accuracy_labelled``: accuracy / labelled_share), which a real scene's partly void labels need."""
     out = summary.copy()
@@ -280,10 +339,8 @@ def with_truth(summary: pd.DataFrame, truth: pd.DataFrame | None) -> pd.DataFram
     combined = rgb[rgb.altitude == "combined"].drop(columns="altitude")
     named = {"accuracy": "true_accuracy", "fwmiou": "true_fwmiou", "labelled": "true_accuracy_labelled"}
     out = out.merge(combined.rename(columns=named).drop(columns="labelled_share"), on="scene", how="left")
-    at_altitude = rgb[["scene", "altitude", "labelled"]].rename(columns={"labelled": "true_accuracy_at_altitude"})
-    out = out.merge(at_altitude, on=["scene", "altitude"], how="left")
     out["accuracy_error"] = out.accuracy - out.true_accuracy_labelled
-    out["accuracy_error_at_altitude"] = out.accuracy - out.true_accuracy_at_altitude
+    out["sources_error"] = out.accuracy_sources - out.true_accuracy_labelled  # before reweighting
     labelled_truth = out.true_accuracy_labelled
     inside = (out.accuracy_low <= labelled_truth) & (labelled_truth <= out.accuracy_high)
     out["truth_in_interval"] = inside.astype("boolean").mask(labelled_truth.isna())

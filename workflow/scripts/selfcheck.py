@@ -8,7 +8,7 @@ from segfly.lift import LiftSettings, class_prior, load_sources, voting_views
 from segfly.logs import logging_to
 from segfly.manifest import frame_poses
 from segfly.render.semantic import RenderSettings
-from segfly.selfcheck import SelfcheckSettings, held_out_scores, labelled_share, selfcheck_summary
+from segfly.selfcheck import SelfcheckSettings, held_out_scores, labelled_share, selfcheck_summary, strata_weights
 from segfly.survey import load_cameras
 from segfly.taxonomy import Taxonomy
 
@@ -32,7 +32,8 @@ with logging_to(snakemake.log[0]) as log:
         m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
         for m, g in frames.groupby("modality")
     }
-    per_frame, matrices = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"]), []
+    per_frame = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"])
+    matrices, tallies = [], []
     if len(sources) < 2:
         log.warning(
             "scene %s: the self-check needs at least 2 source frames, the annotation list has %d; "
@@ -44,7 +45,7 @@ with logging_to(snakemake.log[0]) as log:
         lift = LiftSettings(**p.lift)  # votes and tie-break as the lift rule's
         seen, how = voting_views(lift.visibility, i.visibility, p.correspondences, list(listing.frame_id), len(points))
         log.info("lift: %s", how)
-        per_frame, matrices = held_out_scores(
+        per_frame, matrices, tallies = held_out_scores(
             points,
             sources,
             list(listing.frame_id),
@@ -60,10 +61,11 @@ with logging_to(snakemake.log[0]) as log:
     rendered = pd.concat([pd.read_parquet(Path(d) / "coverage.parquet") for d in i.rendered], ignore_index=True)
     coverage = labelled_share(rendered, targets)
     log.info("coverage: %.4f of the %d non-source RGB frames' pixels are labelled", coverage, len(targets))
+    weights = strata_weights([Path(d) / "strata.parquet" for d in i.rendered], targets.frame_id)
     flown = sorted({int(a) for a in frames.altitude_m[frames.frame_id.isin(listing.frame_id)]})
     altitude = f"{flown[0]}m" if len(flown) == 1 else "combined"  # the sources' (source selection's) altitude
     summary = selfcheck_summary(
-        scene, per_frame, matrices, len(sources), taxonomy.segfly_ids, settings, coverage, altitude
+        scene, per_frame, matrices, len(sources), taxonomy.segfly_ids, settings, coverage, altitude, tallies, weights
     )
     out = Path(snakemake.output.summary).parent
     write_table(out / "frames", per_frame.assign(scene=scene)[["scene", *per_frame.columns]])

@@ -13,6 +13,7 @@ from ..io import write_image, write_label, write_parquet
 from ..logs import naming_frame
 from ..parallel import map_frames
 from ..progress import Progress
+from ..strata import strata_rows, stratum_counts
 from ..taxonomy import Taxonomy
 from .semantic import RenderSettings, render_labels
 from .tiles import PointTiles
@@ -35,7 +36,8 @@ def render_frames(
 ) -> pd.DataFrame:
     """``<frame_id>.png`` (class ids), ``previews/<frame_id>.png`` (colours) and ``coverage.parquet``;
     the frames rendered ``threads`` at a time. With a ``confidence`` model also ``confidence/<frame_id>.png``
-    (segfly.confidence), from the cloud's per-point lifting ``evidence`` where it has them."""
+    (segfly.confidence), from the cloud's per-point lifting ``evidence`` where it has them, and
+    ``strata.parquet``: each frame's labelled pixels per stratum (segfly.strata, what the self-check weighs by)."""
     out_dir = Path(out_dir)
     tiles = PointTiles(points)
     tiles.in_tile_order(labels)  # once here, so the workers inherit it
@@ -53,21 +55,26 @@ def render_frames(
                 points, labels, poses[row.frame_id], cameras[row.camera_id], settings, tiles, trace
             )
             write_label(out_dir / f"{row.frame_id}.png", rendered)
+            strata = []
             if confidence is not None:
+                evidence = pixel_evidence(trace, rendered, zmap)
                 write_label(
                     out_dir / "confidence" / f"{row.frame_id}.png",
-                    confidence_map(confidence, rendered, pixel_evidence(trace, rendered, zmap), terms, lut),
+                    confidence_map(confidence, rendered, evidence, terms, lut),
                 )
+                strata = strata_rows(row.frame_id, stratum_counts(evidence))
             write_image(out_dir / "previews" / f"{row.frame_id}.png", taxonomy.colorize(rendered))
-        return {"frame_id": row.frame_id, "labelled_fraction": float((rendered != 0).mean())}
+        return {"frame_id": row.frame_id, "labelled_fraction": float((rendered != 0).mean())}, strata
 
-    rows = []
+    rows, strata = [], []
     progress = Progress(f"render {len(frames)} frames on {max(1, threads)} threads", len(frames), log)
-    for row in map_frames(render_one, range(len(table)), threads):
+    for row, counts in map_frames(render_one, range(len(table)), threads):
         rows.append(row)
+        strata += counts
         if row["labelled_fraction"] == 0.0:
             log.warning("%s: no point of the cloud in view; its label map is all unlabeled (0)", row["frame_id"])
         progress.step()
     coverage = pd.DataFrame(rows, columns=["frame_id", "labelled_fraction"])
     write_parquet(out_dir / "coverage.parquet", coverage)
+    write_parquet(out_dir / "strata.parquet", pd.DataFrame(strata, columns=["frame_id", "stratum", "pixels"]))
     return coverage
