@@ -126,6 +126,7 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
     from .render.semantic import RenderSettings, render_labels
     from .render.tiles import PointTiles
     from .render.zbuffer import label_zbuffer
+    from .strata import stratum_counts
 
     figures = {"points": n_points, "width": width, "height": height, "threads": 1}
     for order in ("random", "coherent"):
@@ -138,10 +139,11 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         model = modality_model(REPO_CONFIDENCE, "rgb")
         terms, lut = tiles.in_tile_order(np.zeros(len(points), np.float32)), model.score_lut()  # values: no cost
 
-        def with_confidence(labels=labels):
+        def with_confidence(labels=labels):  # as the render rule: the map and the self-check's strata counts
             trace = {}
             rendered, zmap = render_labels(points, labels, pose, camera, settings, tiles, trace)
-            return confidence_map(model, rendered, pixel_evidence(trace, rendered, zmap), terms, lut)
+            evidence = pixel_evidence(trace, rendered, zmap)
+            return confidence_map(model, rendered, evidence, terms, lut), stratum_counts(evidence)
 
         confident = _cpu_and_wall(with_confidence, repeats)
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))

@@ -183,6 +183,21 @@ def _blocks(projected, splatted, filled, index, labels, zmap, step):
     return stage, unprojected, point, no_edge, low, high
 
 
+@njit(cache=True)
+def _point_of_nearest(unprojected, nearest, first_point):
+    """Each block's point: that of the projected block OpenCV's distance transform names nearest (its label)."""
+    point_of_label = np.full(unprojected.size + 1, -1, np.int32)
+    for i in range(unprojected.shape[0]):
+        for j in range(unprojected.shape[1]):
+            if unprojected[i, j] == 0:
+                point_of_label[nearest[i, j]] = first_point[i, j]
+    out = np.empty(nearest.shape, np.int32)
+    for i in range(nearest.shape[0]):
+        for j in range(nearest.shape[1]):
+            out[i, j] = point_of_label[nearest[i, j]]
+    return out
+
+
 def pixel_evidence(trace: dict, labels: np.ndarray, zmap: np.ndarray) -> PixelEvidence:
     """The features of every pixel of a frame rendered with ``render_labels(..., trace=trace)``: distances by
     OpenCV's distance transforms over blocks (single pixels up to :data:`FULL_RESOLUTION_PX`)."""
@@ -194,10 +209,7 @@ def pixel_evidence(trace: dict, labels: np.ndarray, zmap: np.ndarray) -> PixelEv
     if not unprojected.all():
         # Each block's nearest projected block (its own where projected): its distance and its point.
         dist, nearest = cv2.distanceTransformWithLabels(unprojected, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
-        where = np.flatnonzero(unprojected.ravel() == 0)
-        block_of_label = np.zeros(int(nearest.max()) + 1, np.int64)
-        block_of_label[nearest.ravel()[where]] = where
-        point = first_point.ravel()[block_of_label[nearest]].reshape(nearest.shape)
+        point = _point_of_nearest(unprojected, nearest, first_point)
     else:
         dist, point = np.full(unprojected.shape, np.inf, np.float32), np.full(unprojected.shape, -1, np.int32)
     if no_edge.all():
