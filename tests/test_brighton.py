@@ -5,6 +5,7 @@ for the dense stage)."""
 import shutil
 
 import numpy as np
+import pandas as pd
 import pytest
 from test_dji import BRIGHTON, needs_brighton
 
@@ -12,12 +13,14 @@ from segfly.dji.ingest import ingest_folder
 from segfly.manifest import scene_manifest
 from segfly.recon import dense, mvs_cpu
 from segfly.recon.compare import camera_residuals, compare_clouds
+from segfly.recon.gates import GateSettings, write_gate
 from segfly.recon.imports import read_cloud
 from segfly.recon.sfm import SfmSettings, write_sparse
 from segfly.survey import load_cameras, pose_accuracy
 
 # What config/brighton.yaml sets: the start (incremental) and the priors (3 m) follow the XMP, which has no RTK.
 BRIGHTON_SFM = SfmSettings(neighbours=8, min_footprint_overlap=0.2)
+BRIGHTON_MVS = mvs_cpu.MvsSettings(scale=0.5, stereo_neighbours=4, block_size=7, consistency_neighbours=8)
 
 
 @pytest.mark.slow
@@ -44,9 +47,14 @@ def test_brighton_beach_reconstructs_like_opendronemap(tmp_path, taxonomy):
     residuals = camera_residuals(frames, out / "sparse" / "poses.parquet")
     assert np.median(residuals) < 1.0  # camera centres vs GPS after a similarity fit
     dense.write_dense(
-        frames, out / "sparse", "rgb", out / "dense", out / "work", "cpu", mvs_cpu.MvsSettings(scale=0.5), threads=2
+        frames, out / "sparse", "rgb", out / "dense", out / "work", "cpu", BRIGHTON_MVS, threads=2
     )
     from segfly.cloud import read_ply
 
-    figures = compare_clouds(read_ply(out / "dense" / "points.ply")["xyz"], read_cloud(BRIGHTON / "model.laz"))
+    points = read_ply(out / "dense" / "points.ply")["xyz"]
+    figures = compare_clouds(points, read_cloud(BRIGHTON / "model.laz"))
     assert figures["median_m"] <= 0.15 and figures["within_0.5m"] >= 0.90, figures
+    # A geometry this close to OpenDroneMap's passes the default quality gates, so labels are made from it.
+    poses = pd.read_parquet(out / "sparse" / "poses.parquet")
+    gate = write_gate(out / "sparse" / "summary.yaml", points, poses, out / "gate.yaml", GateSettings())
+    assert gate["passed"], gate

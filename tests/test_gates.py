@@ -64,7 +64,7 @@ def test_each_missed_threshold_is_named_with_its_setting():
     }
     assert failures(poor, settings) == [
         "mean reprojection error 1.52 px > 1 px (max_reprojection_error_px)",
-        "8% of the features triangulated < 20% (min_triangulated_share)",
+        "8% of the features triangulated < 10% (min_triangulated_share)",
         "50% of the frames registered < 80% (min_registered_share)",
         "refined camera centres 7.50 m (median) from the recorded after a similarity > 5 m (max_pose_residual_m)",
         "dense cloud covers 40% of the flown area < 80% (min_cloud_coverage)",
@@ -99,7 +99,7 @@ def test_a_failed_gate_writes_nothing_and_names_the_figures_and_the_setting(tmp_
         GateError,
         match=r"reconstruction/rgb: the rgb reconstruction failed its quality gates, so no "
         r"labels are made from it: mean reprojection error 1.52 px > 1 px .*8% of the "
-        r"features triangulated < 20%.*try reconstruction.sfm.rgb.start: incremental.*"
+        r"features triangulated < 10%.*try reconstruction.sfm.rgb.start: incremental.*"
         r"reconstruction.accept_poor: true",
     ):
         write_gate(summary, cloud, poses, out, GateSettings())

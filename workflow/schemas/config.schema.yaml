@@ -128,7 +128,7 @@ properties:
             type: number
             minimum: 0
             maximum: 1
-            default: 0.2
+            default: 0.1
             description: share of each registered frame's features that observe a 3D point (mean)
           min_registered_share: {type: number, minimum: 0, maximum: 1, default: 0.8, description: frames registered}
           max_pose_residual_m:
