@@ -46,9 +46,7 @@ def test_brighton_beach_reconstructs_like_opendronemap(tmp_path, taxonomy):
     assert "SfM start: incremental (auto: the survey states gnss poses within 3 m" in report_md
     residuals = camera_residuals(frames, out / "sparse" / "poses.parquet")
     assert np.median(residuals) < 1.0  # camera centres vs GPS after a similarity fit
-    dense.write_dense(
-        frames, out / "sparse", "rgb", out / "dense", out / "work", "cpu", BRIGHTON_MVS, threads=2
-    )
+    dense.write_dense(frames, out / "sparse", "rgb", out / "dense", out / "work", "cpu", BRIGHTON_MVS, threads=2)
     from segfly.cloud import read_ply
 
     points = read_ply(out / "dense" / "points.ply")["xyz"]
