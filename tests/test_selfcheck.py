@@ -107,13 +107,14 @@ def test_held_out_scores_table_and_summary(taxonomy):
         "sources",
         "held_out",
         "accuracy",
-        "accuracy_sources",
         "accuracy_low",
         "accuracy_high",
+        "accuracy_reweighted",
+        "accuracy_reweighted_low",
+        "accuracy_reweighted_high",
         "fwmiou",
         "fwmiou_low",
         "fwmiou_high",
-        "reweighted",
         "coverage",
         "accuracy_all",
         "accuracy_all_low",
@@ -123,9 +124,9 @@ def test_held_out_scores_table_and_summary(taxonomy):
         "pixels",
     ]
     row = summary.iloc[0]
-    assert (row.sources, row.held_out, row.interval, row.reweighted) == (6, 4, METHOD, False)
+    assert (row.sources, row.held_out, row.interval) == (6, 4, METHOD) and np.isnan(row.accuracy_reweighted)
     assert row.accuracy == pytest.approx(sum(np.diag(m[:-1]).sum() for m in matrices) / per_frame.pixels.sum())
-    assert row.accuracy_low <= row.accuracy <= row.accuracy_high and row.accuracy_sources == row.accuracy
+    assert row.accuracy_low <= row.accuracy <= row.accuracy_high
     # Every pixel of the frames it stands for, the unlabelled tenth counted wrong:
     assert (row.accuracy_all, row.accuracy_all_low) == pytest.approx((0.9 * row.accuracy, 0.9 * row.accuracy_low))
     # Reweighted to a population all in the first stratum that holds pixels: that stratum's accuracy.
@@ -136,8 +137,9 @@ def test_held_out_scores_table_and_summary(taxonomy):
     again = selfcheck_summary(
         "s", per_frame, matrices, 6, segfly_ids, SelfcheckSettings(resamples=300), 0.9, "40m", tallies, weights
     ).iloc[0]
-    assert again.reweighted and again.accuracy == pytest.approx(right[first] / scored[first])
-    assert again.accuracy_sources == row.accuracy and again.fwmiou == row.fwmiou
+    assert again.accuracy_reweighted == pytest.approx(right[first] / scored[first])
+    assert again.accuracy_reweighted_low <= again.accuracy_reweighted <= again.accuracy_reweighted_high
+    assert (again.accuracy, again.fwmiou) == (row.accuracy, row.fwmiou)  # the pooled estimate unchanged
 
 
 def test_labelled_share_counts_the_pixels_holding_a_label():
@@ -195,8 +197,8 @@ def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
         {
             "scene": ["a", "b"],
             "altitude": ["40m", "combined"],
-            "accuracy": [0.90, 0.80],  # of the labelled pixels, reweighted
-            "accuracy_sources": [0.89, 0.80],  # the held-out pixels' own
+            "accuracy": [0.90, 0.80],  # of the labelled pixels
+            "accuracy_reweighted": [0.89, np.nan],  # to the frames' strata
             "accuracy_low": [0.88, 0.7],
             "accuracy_high": [0.92, 0.85],
         }
@@ -216,7 +218,7 @@ def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
     a, b = out.iloc[0], out.iloc[1]
     assert a.true_accuracy == pytest.approx(0.9207) and a.true_accuracy_labelled == pytest.approx(0.93)
     assert a.accuracy_error == pytest.approx(-0.03) and not a.truth_in_interval
-    assert a.sources_error == pytest.approx(-0.04)  # the scene's truth, not the 40 m row's
+    assert a.reweighted_error == pytest.approx(-0.04)  # the scene's truth, not the 40 m row's
     assert a.truth == "synthetic truth" and np.isnan(b.true_accuracy) and pd.isna(b.truth_in_interval)
 
 

@@ -18,13 +18,15 @@ label is rendered (the frame looks past the cloud) are not scored: the sources, 
 highest altitude, see past it far more often than the frames between them (demo: 1.8 / 5.2 % of the held-out
 pixels against 0.1 / 0.7 % of the non-source frames'), which made the estimate 1.8 / 4.8 points low.
 
-The larger bias is the mix of pixels: a source at the rim has more of its frame filled from far away than a
-frame between sources, and a lower frame sees the cloud at a finer pixel, so more of it is filled from near;
-pooled, the held-out sources read 1.3-1.4 points low on two synthetic seeds (the frames at lower altitudes
-score higher). So the estimate is reweighted (segfly.strata): the held-out pixels' accuracy per stratum (render
+The mix of pixels differs too: a source at the rim has more of its frame filled from far off than a frame
+between sources, and a lower frame sees the cloud at a finer pixel, so more of it is filled from near.
+``accuracy_reweighted`` corrects for that mix (segfly.strata): the held-out pixels' accuracy per stratum (render
 stage and distance to the nearest projected pixel), weighted by how the non-source RGB frames' labelled pixels
-spread over the strata (the render rule counts them, strata.parquet; no truth needed). ``accuracy_sources`` keeps
-the pooled accuracy of the held-out pixels; FWmIoU is the held-out pixels' pooled one, not reweighted.
+spread over the strata (the render rule counts them, strata.parquet; no truth needed). On six synthetic scenes
+it cut the error from 0.4-1.8 to 0.2-0.8 points; on Brighton (13 sources, 5 held-out frames) it read 2.9 points
+low where the pooled figure read 0.4 high: the frames beyond the list have a third of their pixels filled from
+over 64 px away, where the held-out sources score 87 %. So the pooled ``accuracy`` stays the estimate and the
+reweighted one stands beside it.
 
 The accuracy so measured is that of the labelled pixels, and is compared with the truth's accuracy of the
 pixels it labels; ``coverage`` is the non-source RGB frames' labelled share (known without truth) and
@@ -225,31 +227,44 @@ def bootstrap_interval(
     weights: np.ndarray | None = None,
 ) -> dict[str, float]:
     """Pooled accuracy / FWmIoU of the frames' confusion matrices and their percentile bootstrap interval; with
-    the frames' ``tallies`` (held_out_scores) and the population's ``weights`` (pixels per stratum) the accuracy
-    reweighted to them (strata.stratified_accuracy), the pooled one kept as ``accuracy_sources``."""
+    the frames' ``tallies`` (held_out_scores) and the population's ``weights`` (pixels per stratum) also the
+    accuracy reweighted to them (strata.stratified_accuracy) and its interval, NaN without."""
     stack = np.asarray(matrices, np.float64)
     pooled = scores(stack.sum(axis=0), ids)
     per_stratum = None if tallies is None or weights is None else np.asarray(tallies, np.float64)
 
-    def accuracy(frames) -> float:
+    def reweighted(frames) -> float:
         if per_stratum is None:
-            return scores(stack[frames].sum(axis=0), ids).accuracy
+            return float("nan")
         right, pixels = per_stratum[frames].sum(axis=0)
         return stratified_accuracy(right, pixels, weights)
 
     rng = np.random.default_rng(seed)
     draws = rng.integers(0, len(stack), size=(resamples, len(stack)))
+    boot = [scores(stack[d].sum(axis=0), ids) for d in draws]
     tail = 100 * (1 - confidence) / 2
-    acc_lo, acc_hi = np.nanpercentile([accuracy(d) for d in draws], [tail, 100 - tail])
-    fw_lo, fw_hi = np.nanpercentile([scores(stack[d].sum(axis=0), ids).fwmiou for d in draws], [tail, 100 - tail])
+
+    def interval(values):
+        values = np.asarray(values, np.float64)
+        return (
+            [float(v) for v in np.nanpercentile(values, [tail, 100 - tail])]
+            if np.isfinite(values).any()
+            else [np.nan] * 2
+        )
+
+    acc_lo, acc_hi = interval([b.accuracy for b in boot])
+    fw_lo, fw_hi = interval([b.fwmiou for b in boot])
+    re_lo, re_hi = interval([reweighted(d) for d in draws]) if per_stratum is not None else (np.nan, np.nan)
     return {
-        "accuracy": accuracy(np.arange(len(stack))),
-        "accuracy_sources": pooled.accuracy,
-        "accuracy_low": float(acc_lo),
-        "accuracy_high": float(acc_hi),
+        "accuracy": pooled.accuracy,
+        "accuracy_low": acc_lo,
+        "accuracy_high": acc_hi,
+        "accuracy_reweighted": reweighted(np.arange(len(stack))),
+        "accuracy_reweighted_low": re_lo,
+        "accuracy_reweighted_high": re_hi,
         "fwmiou": pooled.fwmiou,
-        "fwmiou_low": float(fw_lo),
-        "fwmiou_high": float(fw_hi),
+        "fwmiou_low": fw_lo,
+        "fwmiou_high": fw_hi,
     }
 
 
@@ -283,12 +298,13 @@ def selfcheck_summary(
     tallies: list[np.ndarray] | None = None,
     weights: np.ndarray | None = None,
 ) -> pd.DataFrame:
-    """One row: the scene's estimated accuracy / FWmIoU of the labelled pixels with the interval (the accuracy
+    """One row: the scene's estimated accuracy / FWmIoU of the labelled pixels with the interval (and the accuracy
     reweighted to the non-source frames' strata where ``tallies`` and ``weights`` are given and hold pixels), the
     accuracy of all pixels (``coverage``: the labelled share of the frames it stands for, unlabelled ones counted
     wrong) and what it was computed from: ``altitude`` the held-out sources' (e.g. "50m"; "combined" for several),
     NaN where no frame was held out (an annotation list of one frame)."""
-    keys = ("accuracy", "accuracy_sources", "accuracy_low", "accuracy_high", "fwmiou", "fwmiou_low", "fwmiou_high")
+    keys = ("accuracy", "accuracy_low", "accuracy_high", "accuracy_reweighted", "accuracy_reweighted_low")
+    keys += ("accuracy_reweighted_high", "fwmiou", "fwmiou_low", "fwmiou_high")
     reweighted = tallies is not None and weights is not None and np.sum(weights) > 0
     estimate = (
         bootstrap_interval(
@@ -311,7 +327,6 @@ def selfcheck_summary(
                 "sources": n_sources,
                 "held_out": len(per_frame),
                 **estimate,
-                "reweighted": bool(reweighted and matrices),
                 "coverage": coverage,
                 **{f"accuracy_all{end}": estimate[f"accuracy{end}"] * coverage for end in ("", "_low", "_high")},
                 "confidence": settings.confidence,
@@ -326,7 +341,7 @@ def with_truth(summary: pd.DataFrame, truth: pd.DataFrame | None) -> pd.DataFram
     """``summary`` beside each scene's measured RGB accuracy of frames that are no source: ``truth`` holds
     evaluation tables (``transfer`` of synthetic scenes, ``held_out`` of real ones: scene, modality, altitude,
     accuracy, fwmiou, labelled_share) with a ``truth`` column saying which; the rgb 'combined' row is the scene's
-    truth (the frames the reweighted estimate stands for). The truth counts a pixel it labels and the pseudo
+    truth (the frames the estimate stands for). The truth counts a pixel it labels and the pseudo
     label leaves 0 as wrong;
     the estimate is of the labelled pixels, so it is set against the truth's accuracy of its labelled pixels
     (``true_accuracy_labelled``: accuracy / labelled_share), which a real scene's partly void labels need."""
@@ -340,7 +355,7 @@ def with_truth(summary: pd.DataFrame, truth: pd.DataFrame | None) -> pd.DataFram
     named = {"accuracy": "true_accuracy", "fwmiou": "true_fwmiou", "labelled": "true_accuracy_labelled"}
     out = out.merge(combined.rename(columns=named).drop(columns="labelled_share"), on="scene", how="left")
     out["accuracy_error"] = out.accuracy - out.true_accuracy_labelled
-    out["sources_error"] = out.accuracy_sources - out.true_accuracy_labelled  # before reweighting
+    out["reweighted_error"] = out.accuracy_reweighted - out.true_accuracy_labelled
     labelled_truth = out.true_accuracy_labelled
     inside = (out.accuracy_low <= labelled_truth) & (labelled_truth <= out.accuracy_high)
     out["truth_in_interval"] = inside.astype("boolean").mask(labelled_truth.isna())
