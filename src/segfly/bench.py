@@ -6,7 +6,6 @@ Wall-clock numbers belong here, never in unit tests.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from pathlib import Path
 
@@ -68,11 +67,10 @@ def bench_render(repeats: int) -> None:
 
 
 def _one_thread() -> None:
-    """Numba, OpenCV and OpenMP (open3d) on one thread each, and the process on one core, so both sides of a
-    comparison use one core (open3d's projection ran on two whatever OMP_NUM_THREADS said)."""
+    """Numba, OpenCV and OpenMP (open3d) on one thread each, so both sides of a comparison use one core."""
+    import os
+
     os.environ["OMP_NUM_THREADS"] = "1"  # read when open3d's OpenMP starts: set before its first import
-    if hasattr(os, "sched_setaffinity"):  # bench_semantic_render gives the cores back after
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     import warnings
 
     import cv2
@@ -121,16 +119,7 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
     """The four-stage renderer on one frame with ``n_points`` in view, beside open3d's (pinhole) depth
     projection of the same float32 points, one thread each, for the points in random and coherent order;
     and the renderer with the confidence map as the render rule makes it (segfly.confidence)."""
-    cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     _one_thread()
-    try:
-        return _semantic_render_figures(n_points, width, height, repeats)
-    finally:
-        if cores is not None:
-            os.sched_setaffinity(0, cores)
-
-
-def _semantic_render_figures(n_points: int, width: int, height: int, repeats: int) -> dict:
     import open3d as o3d
 
     from .confidence import confidence_map, modality_model, pixel_evidence
