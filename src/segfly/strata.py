@@ -5,7 +5,8 @@ splatted, depth-guided fill, final kNN) and its distance to the nearest projecte
 ``source_px``) in SOURCE_PX_BINS. The held-out sources and the frames between them spread differently over
 these strata: sources are spread to the scene's rim at the highest altitude, where more of a frame is filled
 from far away, and lower frames see the cloud at a finer pixel, so more of theirs is filled from near. Accuracy
-within a stratum carries over (measured on the demo's scenes and two more seeds, README), the mix does not.
+within a stratum carries over on the synthetic scenes, the mix does not; on Brighton's few frames it did not
+carry over (README), so the self-check reports the reweighted accuracy beside its pooled estimate.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ def _strata_kernel(stage, source_px, step, edges, mask):
     """Per-stratum pixel counts of the labelled pixels (stage > 0) where ``mask`` holds (a 1x1 mask: all):
     each block's distance bin found once, then the pixels counted row by row."""
     bins = edges.shape[0] + 1
-    first = np.empty(source_px.shape, np.int64)  # per block, the stratum of its stage-1 pixels
+    first = np.empty(source_px.shape, np.int64)  # per block: a stage-s pixel's stratum is s * bins + this
     for bi in range(source_px.shape[0]):
         for bj in range(source_px.shape[1]):
             d, b = source_px[bi, bj], 0
