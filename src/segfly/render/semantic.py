@@ -146,12 +146,13 @@ def _splat(labels, depth, radius):
     The nearest depth under each disk is a min filter (OpenCV's erosion, vectorised); only the label that
     holds it is looked up per pixel. Unlabelled pixels hold depth inf, so they never hold the minimum.
     """
-    d = np.arange(-radius, radius + 1)
-    off_i, off_j = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))  # raster order of the source pixels
-    inside = off_i * off_i + off_j * off_j <= radius * radius
-    disk = inside.reshape(2 * radius + 1, 2 * radius + 1).astype(np.uint8)
+    off_i, off_j, _ = _disk_offsets(radius)
+    raster = np.lexsort((off_j, off_i))  # the source pixels in raster order, not nearest first
+    off_i, off_j = off_i[raster], off_j[raster]
+    disk = np.zeros((2 * radius + 1, 2 * radius + 1), np.uint8)
+    disk[off_i + radius, off_j + radius] = 1
     nearest = cv2.erode(depth, disk, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
-    return _splat_kernel(labels, depth, nearest, off_i[inside], off_j[inside]), nearest
+    return _splat_kernel(labels, depth, nearest, off_i, off_j), nearest
 
 
 @lru_cache(maxsize=4)
