@@ -1,6 +1,8 @@
 """Per-pixel confidence (segfly.confidence, segfly.confidence_scores): PAV against brute force, the stored PNG,
-the stage map of a hand-made render, point evidence by hand, the fit and the scores against direct counts."""
+the traced stage map against stage-by-stage renders, point evidence by hand, the fit and the scores against
+direct counts."""
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -22,7 +24,6 @@ from segfly.confidence import (
     pixel_evidence,
     point_evidence,
     predict,
-    stage_map,
 )
 from segfly.confidence_scores import coverage, expected_calibration_error, reliability
 from segfly.io import read_image, write_label
@@ -65,14 +66,31 @@ def test_a_confidence_map_survives_its_png_round_trip(tmp_path):
         decode(np.zeros(3, np.uint16))
 
 
-def test_the_stage_map_names_the_stage_that_labelled_each_pixel():
-    trace = {
-        "projected": np.array([[3, 0, 0, 0, 0]], np.uint8),
-        "splatted": np.array([[3, 3, 0, 0, 0]], np.uint8),
-        "filled": np.array([[3, 3, 3, 5, 0]], np.uint8),
-    }
-    final = np.array([[3, 3, 3, 3, 0]], np.uint8)  # the final kNN turned the 5 into a 3
-    assert stage_map(trace, final).tolist() == [[1, 2, 3, 4, 0]]
+def test_the_traced_stage_map_names_the_stage_that_labelled_each_pixel():
+    """Against the label maps after each stage, rendered with the later stages switched off (a final kNN of
+    k = 1 keeps every label): projected, else splatted, else filled, unless the final kNN changed it."""
+    rng = np.random.default_rng(5)
+    camera = Camera(80, 60, 60.0, 60.0, 39.5, 29.5, (-0.05, 0.01, 0, 0, 0))
+    pose = Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 20.0])
+    xy = rng.uniform([-14, -10], [8, 10], (800, 2))  # the frame looks past the right edge: unlabeled there
+    roof = (np.abs(xy[:, 0] - 3) < 4) & (np.abs(xy[:, 1]) < 4)
+    points = np.c_[xy, np.where(roof, 5.0, 0.0)]
+    labels = np.where(roof, 17, np.where(xy[:, 0] < -4, 1, 6)).astype(np.uint8)
+    labels[rng.random(len(labels)) < 0.05] = 3  # noise for the final kNN to change
+    settings = RenderSettings(occlusion_window=3, splat_radius=1, fill_k=3, final_k=9, max_fill_px=6)
+
+    def after(**off):
+        return render_labels(points, labels, pose, camera, dataclasses.replace(settings, **off))[0]
+
+    projected, splatted, filled = after(splat=False, fill=False), after(fill=False), after(final_k=1)
+    trace = {}
+    final, _ = render_labels(points, labels, pose, camera, settings, trace=trace)
+    expected = np.select([final == 0, final != filled, projected != 0, splatted != 0], [0, 4, 1, 2], default=3).astype(
+        np.uint8
+    )
+    assert np.array_equal(trace["stage"], expected)
+    assert set(np.unique(expected)) == {0, 1, 2, 3, 4}  # every stage labels some pixel here
+    assert np.array_equal(trace["index"] >= 0, projected != 0)  # the points of the pixels the filter kept
     assert [STAGES[s] for s in (1, 2, 3, 4)] == ["projected", "splatted", "depth-guided fill", "final kNN"]
 
 
@@ -148,7 +166,7 @@ def test_the_map_kernel_gives_what_the_sample_model_predicts():
         points, labels, pose, camera, RenderSettings(occlusion=False, max_fill_px=3), trace=trace
     )
     e = pixel_evidence(trace, rendered, zmap)
-    stored = confidence_map(model, rendered, e, None)
+    stored = confidence_map(model, e, None)
     labelled = rendered != 0
     expected = predict(model, pd.DataFrame({"stage": e.stage[labelled], "edge_px": e.edge_px[labelled]}))
     assert np.abs(decode(stored)[labelled] - expected).max() <= 1.5 / 255

@@ -30,9 +30,12 @@ def test_projection_keeps_the_nearest_point():
 def test_occlusion_filter_drops_pixels_hidden_by_a_nearer_class():
     labels = np.array([[6, 16, 6, 6, 6]], np.uint8)
     depth = np.array([[10.0, 5.0, 10.0, 9.9, 10.0]], np.float32)
-    out = semantic._occlusion_filter(labels, depth, 3, 0.2)
+    index = np.arange(5, dtype=np.int32).reshape(1, 5)
+    out = semantic._occlusion_filter(labels, depth, 3, 0.2, index)
     # pixel 0 and 2 see a nearer roof (16) beside them; pixel 3 is nearer but the same class
     np.testing.assert_array_equal(out, [[0, 16, 0, 6, 6]])
+    np.testing.assert_array_equal(depth, np.float32([[np.inf, 5.0, np.inf, 9.9, 10.0]]))  # dropped: depth cleared
+    np.testing.assert_array_equal(index, [[-1, 1, -1, 3, 4]])  # and their points
     out = semantic._occlusion_filter(labels, np.array([[10.0, 9.9, 10.0, 10.0, 10.0]], np.float32), 3, 0.2)
     np.testing.assert_array_equal(out, labels)  # nearer by less than tau: kept
 

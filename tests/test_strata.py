@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from segfly.confidence import PixelEvidence
+from segfly.confidence import ConfidenceModel, PixelEvidence, confidence_map
 from segfly.selfcheck import strata_weights
 from segfly.strata import SOURCE_PX_BINS, STRATA, strata_rows, stratified_accuracy, stratum_counts
 
@@ -29,6 +29,12 @@ def test_stratum_counts_equal_binning_every_labelled_pixel(step):
         keep = (ev.stage > 0) & (True if where is None else where)
         expected = np.bincount(stratum[keep], minlength=STRATA)
         np.testing.assert_array_equal(stratum_counts(ev, where), expected)
+    # The render rule counts them in the confidence map's pass: the same counts, the same map.
+    model = ConfidenceModel({"stage": {"weights": [0, 3, 2, 1, 0]}}, 0.0, {"score": [0, 1], "confidence": [0, 1]})
+    counts = np.zeros(STRATA, np.int64)
+    fused = confidence_map(model, ev, None, strata=counts)
+    np.testing.assert_array_equal(counts, np.bincount(stratum[ev.stage > 0], minlength=STRATA))
+    np.testing.assert_array_equal(fused, confidence_map(model, ev, None))
 
 
 def test_strata_rows_keep_the_non_empty_strata():

@@ -126,7 +126,7 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
     from .render.semantic import RenderSettings, render_labels
     from .render.tiles import PointTiles
     from .render.zbuffer import label_zbuffer
-    from .strata import stratum_counts
+    from .strata import STRATA
 
     figures = {"points": n_points, "width": width, "height": height, "threads": 1}
     for order in ("random", "coherent"):
@@ -142,8 +142,8 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         def with_confidence(labels=labels):  # as the render rule: the map and the self-check's strata counts
             trace = {}
             rendered, zmap = render_labels(points, labels, pose, camera, settings, tiles, trace)
-            evidence = pixel_evidence(trace, rendered, zmap)
-            return confidence_map(model, rendered, evidence, terms, lut), stratum_counts(evidence)
+            counts = np.zeros(STRATA, np.int64)
+            return confidence_map(model, pixel_evidence(trace, rendered, zmap), terms, lut, counts), counts
 
         confident = _cpu_and_wall(with_confidence, repeats)
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
@@ -193,11 +193,13 @@ def _reset_peak_rss() -> bool:
 def bench_fullres(rgb_points: int = 15_000_000, thermal_points: int = 2_000_000) -> dict:
     """One full-size frame per modality rendered end to end as the render rule does (render_frames: a float64
     cloud as read_ply gives, its tile index, the four stages, the label and preview PNGs, coverage), one
-    thread: seconds and peak memory above the loaded cloud."""
+    thread: seconds and peak memory above the loaded cloud; then again with the confidence map and strata the
+    rule adds (the repository's model, lifting evidence drawn at random: its values cost nothing)."""
     import tempfile
 
     import pandas as pd
 
+    from .confidence import modality_model
     from .render.frames import render_frames
     from .render.semantic import RenderSettings
 
@@ -208,33 +210,48 @@ def bench_fullres(rgb_points: int = 15_000_000, thermal_points: int = 2_000_000)
         points = points.astype(np.float64)  # the rule's cloud, as read_ply returns it
         frames = pd.DataFrame({"frame_id": [f"{name}_0000"], "camera_id": [name]})
         settings = RenderSettings.for_modality(name, width)
+        model, evidence = modality_model(REPO_CONFIDENCE, name), _random_point_evidence(n)
+
+        def render(out, k=n, confidence=None, points=points, labels=labels, evidence=evidence):
+            part = {key: v[:k] for key, v in evidence.items()}
+            geometry = ({frames.frame_id[0]: pose}, {name: camera})
+            return render_frames(
+                points[:k], labels[:k], frames, *geometry, settings, taxonomy, out, 1, confidence, part
+            )
+
         with tempfile.TemporaryDirectory() as out:
-            render_frames(
-                points[:1000],
-                labels[:1000],
-                frames,
-                {frames.frame_id[0]: pose},
-                {name: camera},
-                settings,
-                taxonomy,
-                Path(out) / "warm-up",
-            )  # numba compiled
+            render(Path(out) / "warm-up", 1000, model)  # numba compiled
             loaded, peak_known = _rss_mb("VmRSS"), _reset_peak_rss()
             start = time.perf_counter()
-            coverage = render_frames(
-                points, labels, frames, {frames.frame_id[0]: pose}, {name: camera}, settings, taxonomy, Path(out) / name
-            )
+            coverage = render(Path(out) / name)
             seconds = time.perf_counter() - start
+            peak = round(_rss_mb("VmHWM")) if peak_known else None
+            start = time.perf_counter()
+            render(Path(out) / f"{name}_confidence", confidence=model)
+            with_confidence = time.perf_counter() - start
         figures[name] = {
             "size": f"{width}x{height}",
             "points_in_view": n,
             "seconds": round(seconds, 2),
+            "seconds_with_confidence": round(with_confidence, 2),
+            "confidence_over_render": round(with_confidence / seconds, 3),
             "labelled_fraction": round(float(coverage.labelled_fraction[0]), 4),
             "rss_with_cloud_mb": round(loaded),
-            "peak_rss_mb": round(_rss_mb("VmHWM")) if peak_known else None,
+            "peak_rss_mb": peak,
         }
-        del points, labels
+        del points, labels, evidence, render  # before the next modality's cloud: each peak its own
     return figures
+
+
+def _random_point_evidence(n: int, seed: int = 0) -> dict:
+    """Lifting's per-point evidence (segfly.confidence.point_evidence) of the right types, drawn at random."""
+    rng = np.random.default_rng(seed)
+    return {
+        "votes": rng.integers(0, 30, n).astype(np.uint16),
+        "vote_margin": rng.random(n, np.float32),
+        "knn_m": rng.exponential(0.2, n).astype(np.float32),
+        "agreement": rng.random(n, np.float32),
+    }
 
 
 def bench_warp(repeats: int = 3) -> dict:

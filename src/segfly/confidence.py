@@ -34,7 +34,16 @@ import yaml
 from numba import njit
 from scipy.spatial import cKDTree
 
-STAGES = {0: "none", 1: "projected", 2: "splatted", 3: "depth-guided fill", 4: "final kNN"}
+from .render.semantic import CHANGED_BY_KNN, FILLED, PROJECTED, SPLATTED
+from .strata import STRATUM_BINS, block_strata
+
+STAGES = {
+    0: "none",
+    PROJECTED: "projected",
+    SPLATTED: "splatted",
+    FILLED: "depth-guided fill",
+    CHANGED_BY_KNN: "final kNN",
+}
 POINT_FEATURES = ("votes", "vote_margin", "knn_m", "agreement")
 PIXEL_FEATURES = ("stage", "source_px", "edge_px", "depth_step_m")
 EDGE_CLIP_PX = 32.0  # distances beyond this all fall in the last bin
@@ -119,68 +128,83 @@ class PixelEvidence:
 
 
 @njit(cache=True, inline="always")
-def _stage_of(c, projected, splatted, filled):
-    """The stage (:data:`STAGES`) that gave a labelled pixel its final label ``c``."""
-    if c != filled:
-        return 4  # changed by the final kNN majority
-    if projected != 0:
-        return 1
-    if splatted != 0:
-        return 2
-    return 3
+def _finite_or_zero(z):
+    return z if z < np.inf else np.float32(0)
+
+
+@njit(cache=True, inline="always")
+def _differs(c, other):
+    return (other != 0) & (other != c)
 
 
 @njit(cache=True)
-def _stage_kernel(projected, splatted, filled, labels):
-    h, w = labels.shape
-    stage = np.zeros((h, w), np.uint8)
-    for i in range(h):
-        for j in range(w):
-            c = labels[i, j]
-            if c != 0:
-                stage[i, j] = _stage_of(c, projected[i, j], splatted[i, j], filled[i, j])
-    return stage
-
-
-def stage_map(trace: dict, labels: np.ndarray) -> np.ndarray:
-    """Which stage labelled each pixel (:data:`STAGES`) from ``render_labels``' trace and its final labels."""
-    splatted = trace.get("splatted", trace["projected"])
-    return _stage_kernel(trace["projected"], splatted, trace.get("filled", splatted), labels)
-
-
-@njit(cache=True)
-def _blocks(projected, splatted, filled, index, labels, zmap, step):
-    """Each pixel's stage (as :func:`_stage_kernel`), and per block of step x step pixels: whether a pixel is
-    projected and the point of the first one, whether a pixel sits on a class boundary (a 4-neighbour, both
-    labelled, of another class), least and largest finite depth. One pass over the frame."""
-    h, w = labels.shape
-    stage = np.zeros((h, w), np.uint8)
+def _block_points_and_depths(index, zmap, step):
+    """Per block of ``step`` (1 or 2) x ``step`` pixels: the point of its first projected pixel in raster order
+    (-1: none), its least and largest finite depth. Row by row in branch-free loops (one per quantity, so that
+    they vectorise): the frame's mix of projected and filled pixels is too irregular for branches to predict."""
+    h, w = zmap.shape
     bh, bw = (h + step - 1) // step, (w + step - 1) // step
-    unprojected = np.ones((bh, bw), np.uint8)
     point = np.full((bh, bw), -1, np.int32)
-    no_edge = np.ones((bh, bw), np.uint8)
     low = np.full((bh, bw), 1e6, np.float32)
     high = np.zeros((bh, bw), np.float32)
+    pairs = w // 2 if step == 2 else 0  # blocks with two pixels in a row (an odd last column's stand alone)
     for i in range(h):
-        for j in range(w):
-            bi, bj = i // step, j // step
-            if projected[i, j] != 0 and point[bi, bj] < 0:
-                unprojected[bi, bj] = 0
-                point[bi, bj] = index[i, j]
-            c = labels[i, j]
-            if c != 0:  # its stage; a boundary pair marks both its pixels' blocks
-                stage[i, j] = _stage_of(c, projected[i, j], splatted[i, j], filled[i, j])
-                if j + 1 < w and labels[i, j + 1] != 0 and labels[i, j + 1] != c:
-                    no_edge[bi, bj] = 0
-                    no_edge[bi, (j + 1) // step] = 0
-                if i + 1 < h and labels[i + 1, j] != 0 and labels[i + 1, j] != c:
-                    no_edge[bi, bj] = 0
-                    no_edge[(i + 1) // step, bj] = 0
-            z = zmap[i, j]
-            if z < np.inf:
-                low[bi, bj] = min(low[bi, bj], z)
-                high[bi, bj] = max(high[bi, bj], z)
-    return stage, unprojected, point, no_edge, low, high
+        ix, z = index[i], zmap[i]
+        point_b, low_b, high_b = point[i // step], low[i // step], high[i // step]
+        for b in range(pairs):
+            p, left, right = point_b[b], ix[2 * b], ix[2 * b + 1]
+            point_b[b] = p if p >= 0 else (left if left >= 0 else right)
+        for b in range(pairs):
+            low_b[b] = min(low_b[b], min(z[2 * b], z[2 * b + 1]))
+        for b in range(pairs):
+            high_b[b] = max(high_b[b], max(_finite_or_zero(z[2 * b]), _finite_or_zero(z[2 * b + 1])))
+        if step == 1:
+            for j in range(w):
+                point_b[j] = ix[j]
+            for j in range(w):
+                low_b[j] = min(low_b[j], z[j])
+            for j in range(w):
+                high_b[j] = _finite_or_zero(z[j])
+        elif w % 2:
+            p = point_b[bw - 1]
+            point_b[bw - 1] = p if p >= 0 else ix[w - 1]
+            low_b[bw - 1] = min(low_b[bw - 1], z[w - 1])
+            high_b[bw - 1] = max(high_b[bw - 1], _finite_or_zero(z[w - 1]))
+    return point, low, high
+
+
+@njit(cache=True)
+def _block_boundaries(labels, step):
+    """Per block, whether a pixel of it sits on a class boundary: labelled, with a labelled 4-neighbour of
+    another class. The frame's inner columns in one loop without index clamps, so that it vectorises."""
+    h, w = labels.shape
+    edge = np.zeros(((h + step - 1) // step, (w + step - 1) // step), np.uint8)
+    on_edge = np.empty(w, np.uint8)
+    for i in range(h):
+        row, above, below = labels[i], labels[max(i - 1, 0)], labels[min(i + 1, h - 1)]  # border rows: themselves
+        for j in range(1, w - 1):
+            c = row[j]
+            on_edge[j] = (c != 0) & (
+                _differs(c, row[j - 1]) | _differs(c, row[j + 1]) | _differs(c, above[j]) | _differs(c, below[j])
+            )
+        for j in (0, w - 1):  # (the same column twice in a one-column frame)
+            c = row[j]
+            on_edge[j] = (c != 0) & (
+                _differs(c, row[max(j - 1, 0)])
+                | _differs(c, row[min(j + 1, w - 1)])
+                | _differs(c, above[j])
+                | _differs(c, below[j])
+            )
+        edge_b = edge[i // step]
+        if step == 1:
+            for j in range(w):
+                edge_b[j] |= on_edge[j]
+            continue
+        for b in range(w // 2):
+            edge_b[b] |= on_edge[2 * b] | on_edge[2 * b + 1]
+        if w % 2:
+            edge_b[w // 2] |= on_edge[w - 1]
+    return edge
 
 
 @njit(cache=True)
@@ -202,10 +226,9 @@ def pixel_evidence(trace: dict, labels: np.ndarray, zmap: np.ndarray) -> PixelEv
     """The features of every pixel of a frame rendered with ``render_labels(..., trace=trace)``: distances by
     OpenCV's distance transforms over blocks (single pixels up to :data:`FULL_RESOLUTION_PX`)."""
     step = 1 if labels.size <= FULL_RESOLUTION_PX else 2
-    splatted = trace.get("splatted", trace["projected"])
-    stage, unprojected, first_point, no_edge, low, high = _blocks(
-        trace["projected"], splatted, trace.get("filled", splatted), trace["index"], labels, zmap, step
-    )
+    first_point, low, high = _block_points_and_depths(trace["index"], zmap, step)
+    edge = _block_boundaries(labels, step)
+    unprojected, no_edge = (first_point < 0).view(np.uint8), (edge == 0).view(np.uint8)
     if not unprojected.all():
         # Each block's nearest projected block (its own where projected): its distance and its point.
         dist, nearest = cv2.distanceTransformWithLabels(unprojected, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
@@ -219,11 +242,11 @@ def pixel_evidence(trace: dict, labels: np.ndarray, zmap: np.ndarray) -> PixelEv
     kernel = np.ones((3, 3), np.uint8)
     depth = np.where(high > 0, np.clip(cv2.dilate(high, kernel) - cv2.erode(low, kernel), 0, 100), 0)
     return PixelEvidence(
-        stage,
-        (step * dist).astype(np.float32),
-        edge.astype(np.float32),
-        depth.astype(np.float32),
-        point.astype(np.int32),
+        trace["stage"],
+        (step * dist).astype(np.float32, copy=False),
+        edge.astype(np.float32, copy=False),
+        depth.astype(np.float32, copy=False),
+        point,
         step,
     )
 
@@ -254,7 +277,8 @@ class ConfidenceModel:
         None for a cloud without them (a classified cloud): its pixels get the rendering terms only."""
         if not evidence or not all(name in evidence for name in POINT_FEATURES):
             return None
-        return sum(self.term(name, evidence[name]) for name in POINT_FEATURES).astype(np.float32)
+        weights = [_edges_and_weights(self, name) for name in POINT_FEATURES]
+        return _point_terms(*(np.asarray(evidence[name]) for name in POINT_FEATURES), *(x for w in weights for x in w))
 
     def calibrate(self, probability: np.ndarray) -> np.ndarray:
         return np.interp(probability, self.calibration["score"], self.calibration["confidence"])
@@ -324,12 +348,25 @@ def load_models(path: str | Path) -> dict[str, ConfidenceModel]:
     return {m: ConfidenceModel.from_dict(d, f"{path} ({m})") for m, d in table.items()}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _bin_weight(value, edges, weights):
+    """The weight of ``value``'s bin: the number of edges at or below it, counted branch-free."""
     k = 0
-    while k < edges.shape[0] and value >= edges[k]:
-        k += 1
+    for m in range(edges.shape[0]):
+        k += value >= edges[m]
     return weights[k]
+
+
+@njit(cache=True)
+def _point_terms(votes, margin, knn_m, agreement, e1, w1, e2, w2, e3, w3, e4, w4):
+    """Per point, the float32 sum of its four lifting features' weights (in POINT_FEATURES order)."""
+    out = np.empty(votes.shape[0], np.float32)
+    w1, w2, w3, w4 = w1.astype(np.float32), w2.astype(np.float32), w3.astype(np.float32), w4.astype(np.float32)
+    for k in range(votes.shape[0]):
+        out[k] = (
+            _bin_weight(votes[k], e1, w1) + _bin_weight(margin[k], e2, w2) + _bin_weight(knn_m[k], e3, w3)
+        ) + _bin_weight(agreement[k], e4, w4)
+    return out
 
 
 @njit(cache=True)
@@ -349,19 +386,26 @@ def _block_terms(source_px, edge_px, depth_step, point, point_term, src_e, src_w
 
 
 @njit(cache=True)
-def _confidence_kernel(labels, stage, block_terms, step, base, stage_w, lut, lut_lo, lut_scale):
-    h, w = labels.shape
+def _confidence_kernel(stage, block_terms, step, base, stage_w, lut, lut_lo, lut_scale, strata, bins, counts):
+    """Each labelled pixel's confidence from its stage's weight and its block's terms; with ``counts`` (size 0:
+    none) also its stratum counted: ``st * bins`` plus its block's offset in ``strata`` (segfly.strata.block_strata)."""
+    h, w = stage.shape
     out = np.zeros((h, w), np.uint8)
     n = lut.shape[0]
     shift = 0 if step == 1 else 1  # blocks of 1 or 2 pixels
+    tally = counts.shape[0] > 0
     for i in range(h):
         row = block_terms[i >> shift]
+        row_strata = strata[i >> shift] if tally else strata[0]
         for j in range(w):
-            if labels[i, j] == 0:
+            st = stage[i, j]
+            if st == 0:  # unlabeled
                 continue
-            s = base + stage_w[stage[i, j]] + row[j >> shift]
+            s = base + stage_w[st] + row[j >> shift]
             k = int((s - lut_lo) * lut_scale + 0.5)
             out[i, j] = lut[min(max(k, 0), n - 1)]
+            if tally:
+                counts[st * bins + row_strata[j >> shift]] += 1
     return out
 
 
@@ -373,9 +417,16 @@ def _edges_and_weights(model: ConfidenceModel, name: str):
 
 
 def confidence_map(
-    model: ConfidenceModel, labels: np.ndarray, e: PixelEvidence, point_term: np.ndarray | None, lut=None
+    model: ConfidenceModel,
+    e: PixelEvidence,
+    point_term: np.ndarray | None,
+    lut=None,
+    strata: np.ndarray | None = None,
 ) -> np.ndarray:
-    """8-bit confidence (v / 255) of each pixel of ``labels``; ``point_term`` in the order ``e.point`` indexes."""
+    """8-bit confidence (v / 255) of each pixel of a rendered frame, from its evidence (0 where unlabeled, stage 0);
+    ``point_term`` in the order ``e.point`` indexes.
+    Given ``strata`` (int64, segfly.strata.STRATA long), each labelled pixel is also counted into its stratum
+    in the same pass: the render rule's strata.parquet at no second pass over the frame."""
     lut, lo, scale = lut if lut is not None else model.score_lut()
     stage_w = (
         np.asarray(model.features["stage"]["weights"], np.float64)
@@ -393,7 +444,13 @@ def confidence_map(
         *_edges_and_weights(model, "edge_px"),
         *_edges_and_weights(model, "depth_step_m"),
     )
-    return _confidence_kernel(labels, e.stage, blocks, e.step, float(model.intercept), stage_w, lut, lo, scale)
+    if strata is None:
+        offsets, counts = np.zeros((1, 1), np.int64), np.zeros(0, np.int64)
+    else:
+        offsets, counts = block_strata(e), strata
+    return _confidence_kernel(
+        e.stage, blocks, e.step, float(model.intercept), stage_w, lut, lo, scale, offsets, STRATUM_BINS, counts
+    )
 
 
 def encode(confidence: np.ndarray) -> np.ndarray:

@@ -11,29 +11,44 @@ carry over (README), so the self-check reports the reweighted accuracy beside it
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numba import njit
 
-from .confidence import PixelEvidence
+if TYPE_CHECKING:  # segfly.confidence counts the render rule's strata with block_strata
+    from .confidence import PixelEvidence
 
 # Distance bins (pixels): v falls in bin searchsorted(SOURCE_PX_BINS, v, side="right"), as segfly.confidence bins;
 # 0 (the pixel itself projected) in the first.
 SOURCE_PX_BINS = np.array([0.5, 1.5, 2.5, 4.0, 6.0, 10.0, 16.0, 25.0, 40.0, 64.0], np.float32)
-STRATA = 4 * (len(SOURCE_PX_BINS) + 1)  # stages 1-4 times the distance bins
+STRATUM_BINS = len(SOURCE_PX_BINS) + 1
+STRATA = 4 * STRATUM_BINS  # stages 1-4 times the distance bins
 
 
 @njit(cache=True)
-def _strata_kernel(stage, source_px, step, edges, mask):
-    """Per-stratum pixel counts of the labelled pixels (stage > 0) where ``mask`` holds (a 1x1 mask: all):
-    each block's distance bin found once, then the pixels counted row by row."""
+def _block_strata(source_px, edges):
+    """Per block, its distance bin minus ``bins`` (see block_strata)."""
     bins = edges.shape[0] + 1
-    first = np.empty(source_px.shape, np.int64)  # per block: a stage-s pixel's stratum is s * bins + this
+    out = np.empty(source_px.shape, np.int64)
     for bi in range(source_px.shape[0]):
         for bj in range(source_px.shape[1]):
             d, b = source_px[bi, bj], 0
             while b < edges.shape[0] and d >= edges[b]:
                 b += 1
-            first[bi, bj] = b - bins
+            out[bi, bj] = b - bins
+    return out
+
+
+def block_strata(evidence: PixelEvidence) -> np.ndarray:
+    """Each block's stratum offset: a stage-s pixel of block (i, j) is in stratum ``s * bins + out[i, j]``, that
+    is ``(s - 1) * bins`` plus its distance bin (bins: STRATUM_BINS)."""
+    return _block_strata(evidence.source_px, SOURCE_PX_BINS)
+
+
+@njit(cache=True)
+def _strata_kernel(stage, first, step, bins, mask):
+    """Per-stratum pixel counts of the labelled pixels (stage > 0) where ``mask`` holds (a 1x1 mask: all)."""
     counts = np.zeros(4 * bins, np.int64)
     every = mask.shape[0] == 1 and mask.shape[1] == 1
     block_of = np.arange(stage.shape[1]) // step  # a column's block, looked up: no division per pixel
@@ -49,7 +64,7 @@ def _strata_kernel(stage, source_px, step, edges, mask):
 def stratum_counts(evidence: PixelEvidence, mask: np.ndarray | None = None) -> np.ndarray:
     """Labelled pixels per stratum (STRATA int64 counts) of a rendered frame, of those in ``mask`` if given."""
     where = np.ones((1, 1), np.bool_) if mask is None else np.ascontiguousarray(mask, np.bool_)
-    return _strata_kernel(evidence.stage, evidence.source_px, evidence.step, SOURCE_PX_BINS, where)
+    return _strata_kernel(evidence.stage, block_strata(evidence), evidence.step, STRATUM_BINS, where)
 
 
 def strata_rows(frame_id: str, counts: np.ndarray) -> list[dict]:

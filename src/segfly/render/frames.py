@@ -13,7 +13,7 @@ from ..io import write_image, write_label, write_parquet
 from ..logs import naming_frame
 from ..parallel import map_frames
 from ..progress import Progress
-from ..strata import strata_rows, stratum_counts
+from ..strata import STRATA, strata_rows
 from ..taxonomy import Taxonomy
 from .semantic import RenderSettings, render_labels
 from .tiles import PointTiles
@@ -57,12 +57,12 @@ def render_frames(
             write_label(out_dir / f"{row.frame_id}.png", rendered)
             strata = []
             if confidence is not None:
-                evidence = pixel_evidence(trace, rendered, zmap)
+                evidence, counts = pixel_evidence(trace, rendered, zmap), np.zeros(STRATA, np.int64)
                 write_label(
                     out_dir / "confidence" / f"{row.frame_id}.png",
-                    confidence_map(confidence, rendered, evidence, terms, lut),
+                    confidence_map(confidence, evidence, terms, lut, strata=counts),
                 )
-                strata = strata_rows(row.frame_id, stratum_counts(evidence))
+                strata = strata_rows(row.frame_id, counts)
             write_image(out_dir / "previews" / f"{row.frame_id}.png", taxonomy.colorize(rendered))
         return {"frame_id": row.frame_id, "labelled_fraction": float((rendered != 0).mean())}, strata
 

@@ -34,6 +34,9 @@ FILL_SHARE = 0.125
 # Reference renders of a classified cloud (the labels it stands in for) stay where the cloud is: a tight fill.
 REFERENCE_FILL_SHARE = 0.01
 _MAJORITY_RADIUS_PX = 12  # the final kNN looks this far for a labelled pixel's k nearest labelled pixels
+# A traced render's stage map: the stage that gave each pixel its final label (segfly.confidence.STAGES).
+PROJECTED, SPLATTED, FILLED, CHANGED_BY_KNN = 1, 2, 3, 4
+_UNTRACED_INDEX = np.zeros((0, 0), np.int32)  # the occlusion filter's index argument when nothing is traced
 
 
 @dataclass(frozen=True)
@@ -89,9 +92,10 @@ class RenderSettings:
 
 
 @njit(cache=True)
-def _occlusion_filter_kernel(labels, depth, window_min, window, tau):
+def _occlusion_filter_kernel(labels, depth, window_min, window, tau, index):
     h, w = labels.shape
     out = labels.copy()
+    dropped = [0 for _ in range(0)]  # typed empty list: the pixels dropped, to clear in depth (and index) after
     r = window // 2
     for i in range(h):
         for j in range(w):
@@ -111,14 +115,35 @@ def _occlusion_filter_kernel(labels, depth, window_min, window, tau):
                         break
                 if hidden:
                     out[i, j] = 0
+                    dropped.append(i * w + j)
                     break
+    for q in dropped:  # after the scan, which reads the depths of the pixels it drops; a mask pass costs 10x
+        depth[q // w, q % w] = np.inf
+        if index.shape[0]:
+            index[q // w, q % w] = -1
     return out
 
 
-def _occlusion_filter(labels, depth, window, tau):
-    """Drop labelled pixels that a pixel of another class in the window hides (nearer by > tau)."""
+@njit(cache=True)
+def _stage_map(projected, splatted, filled, final):
+    """The stage that gave each pixel its final label, from the label maps after each stage: changed by the
+    final kNN, else projected, else splatted, else filled (0: unlabeled). A projected pixel stays labelled
+    through the splat, so "else splatted" is ``3 - projected - splatted``; branch-free, so that it vectorises."""
+    h, w = final.shape
+    stage = np.empty((h, w), np.uint8)
+    for i in range(h):
+        p, s, f, c = projected[i], splatted[i], filled[i], final[i]
+        for j in range(w):
+            earlier = np.uint8(FILLED) - np.uint8(p[j] != 0) - np.uint8(s[j] != 0)
+            stage[i, j] = np.uint8(c[j] != 0) * (np.uint8(CHANGED_BY_KNN) if c[j] != f[j] else earlier)
+    return stage
+
+
+def _occlusion_filter(labels, depth, window, tau, index=_UNTRACED_INDEX):
+    """Drop labelled pixels that a pixel of another class in the window hides (nearer by > tau); their depth
+    becomes inf and their ``index`` (where given) -1, in place."""
     window_min = cv2.erode(depth, np.ones((window, window), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    return _occlusion_filter_kernel(labels, depth, window_min, window, tau)
+    return _occlusion_filter_kernel(labels, depth, window_min, window, tau, index)
 
 
 @njit(cache=True)
@@ -385,9 +410,9 @@ def render_labels(
 
     With ``tiles`` (an index over ``points``) only the points under the frustum are projected.
     An empty view (no point in front of the camera inside the image) gives an all-zero label map.
-    A ``trace`` dict receives what segfly.confidence needs: ``index`` (the point of each projected pixel,
-    in tile order with ``tiles``, -1 none) and the label maps after ``projected`` (stages 1-2), ``splatted``
-    and ``filled`` (depth-guided fill), for the stages that ran.
+    A ``trace`` dict receives what segfly.confidence needs: ``index``, the point of each pixel projected
+    and kept by the occlusion filter (in tile order with ``tiles``, -1 none), and ``stage``, the stage that
+    gave each pixel its final label (PROJECTED ... CHANGED_BY_KNN, 0 unlabeled).
     """
     if tiles is not None:  # only the points under the frustum, read in tile order
         ranges = tiles.candidate_ranges(pose, camera)
@@ -399,17 +424,15 @@ def render_labels(
     else:
         labels, zmap = label_zbuffer(*view)
     if settings.occlusion:
-        labels = _occlusion_filter(labels, zmap, settings.occlusion_window, settings.tau_m)
-        zmap[labels == 0] = np.inf
-    if trace is not None:
-        trace["projected"] = labels.copy()
+        index = trace["index"] if trace is not None else _UNTRACED_INDEX
+        labels = _occlusion_filter(labels, zmap, settings.occlusion_window, settings.tau_m, index)
+    projected = labels  # each stage returns a new map: those after each stage are kept without a copy
     if settings.splat and settings.splat_radius > 0:
         labels, zmap = _splat(labels, zmap, settings.splat_radius)
-        if trace is not None:
-            trace["splatted"] = labels
+    splatted = filled = labels
     if settings.fill:
-        labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px)
-        if trace is not None:
-            trace["filled"] = labels
-        labels = _knn_majority(labels, settings.final_k)
+        filled, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px)
+        labels = _knn_majority(filled, settings.final_k)
+    if trace is not None:
+        trace["stage"] = _stage_map(projected, splatted, filled, labels)
     return labels, zmap
