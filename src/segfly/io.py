@@ -199,12 +199,28 @@ def decode_strictly(path: str | Path) -> np.ndarray:
     return image
 
 
+# PNGs (label maps, confidence maps, previews) as zlib level 1 of the row differences (the "up" filter) in runs:
+# on the demo's and the bench's frames 2.7-3.5x faster to write than OpenCV's default and 15-50 % smaller, as label
+# and confidence maps are flat patches (README, render speed). PNG is lossless: the pixels are the same either way.
+PNG_PARAMS = [
+    cv2.IMWRITE_PNG_COMPRESSION,
+    1,
+    cv2.IMWRITE_PNG_STRATEGY,
+    cv2.IMWRITE_PNG_STRATEGY_RLE,
+    cv2.IMWRITE_PNG_FILTER,
+    cv2.IMWRITE_PNG_FILTER_UP,
+]
+
+
 def write_image(path: str | Path, image: np.ndarray, params: list[int] | None = None) -> None:
-    """Write an (H, W) or (H, W, 3) RGB image; the format follows the suffix (.png, .jpg)."""
+    """Write an (H, W) or (H, W, 3) RGB image; the format follows the suffix (.png: PNG_PARAMS unless given, .jpg)."""
     if image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    suffix = Path(path).suffix
+    if params is None:
+        params = PNG_PARAMS if suffix.lower() == ".png" else []
     # Encoded in memory, then written by Python: cv2.imwrite reports a full disk as a bare False.
-    ok, encoded = cv2.imencode(Path(path).suffix, image, params or [])
+    ok, encoded = cv2.imencode(suffix, image, params)
     if not ok:
         raise OSError(f"{path}: OpenCV could not encode the image")
     with atomic_output(path) as tmp:
@@ -268,7 +284,7 @@ def write_label(path: str | Path, labels: np.ndarray) -> None:
     """Write a class-id map as a single-channel 8-bit PNG."""
     if labels.dtype != np.uint8 or labels.ndim != 2:
         raise ValueError(f"{path}: label maps are (H, W) uint8, got {labels.dtype} {labels.shape}")
-    write_image(path, labels, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    write_image(path, labels)
 
 
 def write_parquet(path: str | Path, frame: pd.DataFrame) -> None:
