@@ -84,12 +84,19 @@ def _one_thread() -> None:
 
 def _cpu_and_wall(fn, repeats: int) -> tuple[float, float]:
     """Least wall-clock and least process CPU time over ``repeats`` runs (CPU time ~ wall: one thread ran)."""
-    wall = cpu = float("inf")
+    return _interleaved([fn], repeats)[0]
+
+
+def _interleaved(fns, repeats: int) -> list[tuple[float, float]]:
+    """:func:`_cpu_and_wall` of each of ``fns``, run in turn ``repeats`` times: a ratio of two of them then
+    compares runs made under the same load."""
+    best = [[float("inf"), float("inf")] for _ in fns]
     for _ in range(repeats):
-        w, c = time.perf_counter(), time.process_time()
-        fn()
-        wall, cpu = min(wall, time.perf_counter() - w), min(cpu, time.process_time() - c)
-    return wall, cpu
+        for fn, figure in zip(fns, best):
+            w, c = time.perf_counter(), time.process_time()
+            fn()
+            figure[0], figure[1] = min(figure[0], time.perf_counter() - w), min(figure[1], time.process_time() - c)
+    return [tuple(figure) for figure in best]
 
 
 def semantic_scene(n_points: int, width: int, height: int, order: str, seed: int = 0):
@@ -135,7 +142,6 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         tiles = PointTiles(points)
         ranges, ordered = tiles.candidate_ranges(pose, camera), tiles.in_tile_order(labels)
         stage1 = _cpu_and_wall(lambda: label_zbuffer(tiles.sorted_points, ordered, pose, camera, ranges), repeats)
-        full = _cpu_and_wall(lambda: render_labels(points, labels, pose, camera, settings, tiles), repeats)
         model = modality_model(REPO_CONFIDENCE, "rgb")
         terms, lut = tiles.in_tile_order(np.zeros(len(points), np.float32)), model.score_lut()  # values: no cost
 
@@ -145,7 +151,9 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
             counts = np.zeros(STRATA, np.int64)
             return confidence_map(model, pixel_evidence(trace, rendered, zmap), terms, lut, counts), counts
 
-        confident = _cpu_and_wall(with_confidence, repeats)
+        full, confident = _interleaved(
+            [lambda: render_labels(points, labels, pose, camera, settings, tiles), with_confidence], repeats
+        )
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
         K = o3d.core.Tensor(camera.K.astype(np.float32))
         extrinsic = o3d.core.Tensor(pose.matrix().astype(np.float32))
