@@ -234,6 +234,12 @@ def test_a_checkpoint_reloads_to_identical_predictions_and_training_resumes(data
     longer = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=2))
     train_rgb(dataset, tmp_path / "rgb", longer)  # resumes after epoch 1: one more line, not two
     assert pd.read_csv(tmp_path / "rgb" / "metrics.csv").epoch.tolist() == [1, 2]
+    by_stage = dataclasses.replace(longer, train=dataclasses.replace(longer.train, stage_epochs={"rgb": 3}))
+    train_rgb(dataset, tmp_path / "rgb", by_stage)  # the RGB stage's own epochs: one more again
+    assert pd.read_csv(tmp_path / "rgb" / "metrics.csv").epoch.tolist() == [1, 2, 3]
+    assert by_stage.train.epochs_of("adapt") == 2
+    with pytest.raises(ValueError, match=r"stage_epochs: unknown stage rbg \(stages: rgb, adapt, thermal, fusion\)"):
+        TrainSettings(stage_epochs={"rbg": 3})
 
 
 class _Planted:

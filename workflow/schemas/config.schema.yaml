@@ -269,6 +269,8 @@ properties:
                              description: 'use the labels'' confidence maps: weight the Dice by it, or drop pixels
                                below min_confidence (off: as they are)'}
           min_confidence: {type: number, minimum: 0, maximum: 1, description: the threshold of label_confidence}
+          stage_epochs: {type: object, additionalProperties: {type: integer, minimum: 1},
+                         description: 'epochs of single stages (rgb, adapt, thermal, fusion) where not `epochs`'}
         additionalProperties: false
       pretrain: &firefly_pretrain
         type: object

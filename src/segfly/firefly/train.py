@@ -50,12 +50,21 @@ class TrainSettings:
     device: str = "auto"
     label_confidence: str = "off"  # weight: Dice counts each pixel by its confidence; threshold: drops
     min_confidence: float = 0.5  # pixels of confidence below min_confidence; off: the labels as they are
+    stage_epochs: dict = dataclasses.field(default_factory=dict)  # stage (STAGES) -> its epochs, where not `epochs`
 
     def __post_init__(self):
         if self.label_confidence not in ("off", "weight", "threshold"):
             raise ValueError(
                 f"firefly train.label_confidence must be off, weight or threshold, not {self.label_confidence!r}"
             )
+        unknown = set(self.stage_epochs) - set(STAGES)
+        if unknown:
+            raise ValueError(
+                f"firefly train.stage_epochs: unknown stage {', '.join(sorted(unknown))} (stages: {', '.join(STAGES)})"
+            )
+
+    def epochs_of(self, stage: str) -> int:
+        return int(self.stage_epochs.get(stage, self.epochs))
 
     def torch_device(self) -> torch.device:
         if self.device == "auto":
@@ -176,16 +185,16 @@ def run_stage(
         optimizer.load_state_dict(state["optimizer"])
         scaler.load_state_dict(state["scaler"])
         history, best, start_epoch = state["history"], state["best"], state["epoch"] + 1
-        log.info("%s: resuming after epoch %d of %d", stage, start_epoch, settings.epochs)
+        log.info("%s: resuming after epoch %d of %d", stage, start_epoch, settings.epochs_of(stage))
     if len(train_set) == 0:
         raise ValueError(f"{stage}: the training split has no frames")
     check = "thermal_by_rgb_head" if stage == "adapt" else STAGES[stage][1]
-    for epoch in range(start_epoch, settings.epochs):
+    for epoch in range(start_epoch, settings.epochs_of(stage)):
         model.train()
         torch.manual_seed(settings.seed + epoch)
         loader = _loader(train_set, settings, shuffle=True, seed=settings.seed + epoch)
         steps = min(len(loader), settings.max_steps_per_epoch or len(loader))
-        progress = Progress(f"{stage} epoch {epoch + 1}/{settings.epochs}", steps, log)
+        progress = Progress(f"{stage} epoch {epoch + 1}/{settings.epochs_of(stage)}", steps, log)
         losses, images, begin = [], 0, time.perf_counter()
         for step, batch in enumerate(loader):
             if step >= steps:
