@@ -147,7 +147,7 @@ def _block_points_and_depths(index, zmap, step):
     point = np.full((bh, bw), -1, np.int32)
     low = np.full((bh, bw), 1e6, np.float32)
     high = np.zeros((bh, bw), np.float32)
-    pairs = w // 2 if step == 2 else 0  # blocks with two pixels in a row (an odd last column's stand alone)
+    pairs = w // 2 if step == 2 else 0  # blocks with two pixels in a row (an odd last column stands alone)
     for i in range(h):
         ix, z = index[i], zmap[i]
         point_b, low_b, high_b = point[i // step], low[i // step], high[i // step]

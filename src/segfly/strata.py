@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-if TYPE_CHECKING:  # segfly.confidence counts the render rule's strata with block_strata
+if TYPE_CHECKING:  # for the annotations only: segfly.confidence imports this module
     from .confidence import PixelEvidence
 
 # Distance bins (pixels): v falls in bin searchsorted(SOURCE_PX_BINS, v, side="right"), as segfly.confidence bins;
@@ -47,13 +47,13 @@ def block_strata(evidence: PixelEvidence) -> np.ndarray:
 
 
 @njit(cache=True)
-def _strata_kernel(stage, first, step, bins, mask):
+def _strata_kernel(stage, offsets, step, bins, mask):
     """Per-stratum pixel counts of the labelled pixels (stage > 0) where ``mask`` holds (a 1x1 mask: all)."""
     counts = np.zeros(4 * bins, np.int64)
     every = mask.shape[0] == 1 and mask.shape[1] == 1
     block_of = np.arange(stage.shape[1]) // step  # a column's block, looked up: no division per pixel
     for i in range(stage.shape[0]):
-        row = first[i // step]
+        row = offsets[i // step]
         for j in range(stage.shape[1]):
             s = stage[i, j]
             if s != 0 and (every or mask[i, j]):
