@@ -98,7 +98,10 @@ def point_evidence(points: np.ndarray, votes: np.ndarray, labels: np.ndarray, de
 
 # --- pixel evidence, from the renderer's trace ---
 
-FULL_RESOLUTION_PX = 2_000_000  # larger frames get their distance features on 2x2 blocks (the 20 % time budget)
+# Frames above this get their distance features on 2x2 blocks: per pixel they cost a demo frame (1000x750) a third
+# of its render time, on blocks a tenth (issue 16's budget is a fifth). The demo's frames, on which the table is
+# fitted, and full-size ones then share the blocks. Tiny test frames stay per pixel.
+FULL_RESOLUTION_PX = 250_000
 
 
 @dataclass
