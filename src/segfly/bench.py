@@ -413,7 +413,7 @@ def main(argv=None) -> None:
         "what",
         nargs="?",
         default="all",
-        choices=["all", "camera", "synth", "render", "fullres", "warp", "ingest", "dag", "firefly"],
+        choices=["all", "camera", "synth", "render", "fullres", "warp", "ingest", "dag", "firefly", "scale"],
     )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
@@ -423,6 +423,9 @@ def main(argv=None) -> None:
         "--fullres-points", type=int, default=15_000_000, help="fullres: points in view of the 5472x3648 frame"
     )
     parser.add_argument("--frames", type=int, default=5000, help="dag: frames of the scaled scene")
+    parser.add_argument("--factors", type=float, nargs="+", default=[1, 4, 16], help="scale: areas, x the demo's")
+    parser.add_argument("--workdir", type=Path, help="scale: where the projects are built (results/scale_bench)")
+    parser.add_argument("--cores", type=int, default=2, help="scale: snakemake -j")
     args = parser.parse_args(argv)
     if args.what in ("all", "camera"):
         bench_projection(args.repeats)
@@ -440,6 +443,10 @@ def main(argv=None) -> None:
         print(json.dumps(bench_dag(args.frames), indent=2))
     if args.what == "firefly":  # not in "all": needs the PyTorch extra
         print(json.dumps(bench_firefly(args.repeats), indent=2))
+    if args.what == "scale":  # not in "all": builds scenes up to 16x the demo's (tens of minutes)
+        from .scale_bench import bench_scale
+
+        print(json.dumps(bench_scale(args.factors, args.workdir, args.cores), indent=2))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,58 @@
+"""The scale bench's bookkeeping: its projects, the stage costs from benchmark records, the growth exponent."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from segfly.config import check_config
+from segfly.scale_bench import REPO, SCENE, growth, half_camera, scale_project, stage_costs
+from segfly.synth import SynthConfig
+
+
+def _record(path, seconds, cpu, rss):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame({"s": [seconds], "h:m:s": ["0:00:01"], "max_rss": [rss], "cpu_time": [cpu]}).to_csv(
+        path, sep="\t", index=False
+    )
+
+
+def test_stage_costs_sum_each_stages_jobs_and_divide_by_its_frames(tmp_path):
+    bench = tmp_path / "benchmarks"
+    _record(bench / "render" / SCENE / "rgb_50m.tsv", 10.0, 8.0, 500.0)
+    _record(bench / "render" / SCENE / "rgb_30m.tsv", 6.0, 4.0, 700.0)
+    _record(bench / "sfm" / SCENE / "rgb.tsv", 30.0, 50.0, 900.0)
+    _record(bench / "render" / "other_scene" / "rgb_50m.tsv", 99.0, 99.0, 9999.0)  # not this scene's
+    table = stage_costs(tmp_path, {"rgb": 40, "thermal": 40, "all": 80}).set_index("stage")
+    assert list(table.index) == ["sfm_rgb", "render_rgb"]  # stages without records are left out, in STAGES order
+    assert table.loc["render_rgb", ["jobs", "seconds", "cpu_s", "peak_rss_mb"]].tolist() == [2, 16.0, 12.0, 700.0]
+    assert table.loc["render_rgb", "cpu_ms_per_frame"] == pytest.approx(12.0 / 40 * 1e3)
+    assert table.loc["sfm_rgb", "ms_per_frame"] == pytest.approx(30.0 / 40 * 1e3)
+
+
+def test_growth_recovers_the_exponent_of_a_power_law():
+    frames = np.array([100, 400, 1600])
+    rows = [
+        {"stage": s, "factor": f, "frames": n, "cpu_s": c, "cpu_ms_per_frame": 1e3 * c / n}
+        for f, n in zip((1, 4, 16), frames)
+        for s, c in (("flat", 0.5 * n), ("grows", 0.01 * n**1.5))
+    ]
+    g = growth(pd.DataFrame(rows)).set_index("stage")
+    assert g.loc["flat"].tolist() == [1.0, 1.0]
+    assert g.loc["grows", "exponent"] == pytest.approx(1.5) and g.loc["grows", "per_frame_ratio"] == pytest.approx(4.0)
+
+
+def test_a_scale_project_is_a_valid_config_of_the_scaled_area(tmp_path):
+    root = scale_project(tmp_path / "x4", 4, 100.0, 50, 0.5)
+    config = yaml.safe_load((root / "config" / "config.yaml").read_text())
+    check_config(config, REPO / "workflow" / "schemas" / "config.schema.yaml")
+    synthetic = config["synthetic"]
+    assert synthetic["size_m"] == 200.0 and synthetic["altitudes_m"] == [50] and config["sources"]["altitude_m"] == 50
+    assert synthetic["rgb_camera"] == half_camera(
+        yaml.safe_load((REPO / "config" / "config.yaml").read_text())["synthetic"]["rgb_camera"], 0.5
+    )
+    assert (synthetic["rgb_camera"]["width"], synthetic["rgb_camera"]["fx"]) == (500, 380.0)
+    keys = {k: v for k, v in synthetic.items() if k != "scenes"}
+    one = SynthConfig(**{**keys, "size_m": 100.0, "thermal": True}).frame_count()
+    assert SynthConfig(**{**keys, "thermal": True}).frame_count() > 3 * one  # 4x the area, about 4x the frames
+    assert (root / "config" / "taxonomy.yaml").exists()
