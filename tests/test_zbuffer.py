@@ -101,3 +101,22 @@ def test_fused_zbuffers_read_only_the_ranges_given_and_agree_with_the_two_pass_o
     lmap, lz = label_zbuffer(points, labels, LOOK_DOWN, CAM, ranges)
     np.testing.assert_array_equal(lz, sub_z)
     np.testing.assert_array_equal(lmap != 0, np.isfinite(sub_z))
+
+
+def test_visibility_through_a_tile_index_finds_the_same_points_as_over_the_whole_cloud():
+    """A wide scene with roofs and duplicate points (depth ties), tilted and nadir views: the tile index's
+    candidates under the frustum give exactly the whole cloud's visible points."""
+    from segfly.render.tiles import PointTiles
+    from segfly.synth.flight import nadir_rotation
+
+    rng = np.random.default_rng(4)
+    xy = rng.uniform(-60, 60, (60_000, 2))
+    roofs = (np.floor(xy[:, 0] / 7) + np.floor(xy[:, 1] / 7)) % 4 == 0
+    points = np.c_[xy, np.where(roofs, 5.0, 0.0) + rng.normal(0, 0.02, len(xy))]
+    points = np.concatenate([points, points[:5000]])  # exact duplicates: ties go to the first read
+    tiles = PointTiles(points)
+    for centre, tilt in (([0.0, 0.0, 12.0], 0.0), ([30.0, -20.0, 15.0], 25.0), ([-55.0, 50.0, 9.0], 10.0)):
+        pose = Pose.from_center(nadir_rotation(0.3, tilt), centre)
+        whole = visible_points(points, pose, CAM, 0.2, 3)
+        assert len(whole) > 200
+        np.testing.assert_array_equal(visible_points(points, pose, CAM, 0.2, 3, tiles), whole)

@@ -23,6 +23,7 @@ from .camera import Camera, Pose, project
 from .cloud import Visibility
 from .labels_io import read_label_file
 from .progress import Progress
+from .render.tiles import PointTiles
 from .render.zbuffer import visible_points
 
 log = logging.getLogger(__name__)
@@ -126,18 +127,22 @@ def vote(
     class_ids: np.ndarray,
     settings: LiftSettings,
     seen: list[np.ndarray] | None = None,
+    tiles: PointTiles | None = None,
 ) -> np.ndarray:
     """(N, C) vote counts of the labelled ``sources``; ``seen``: per source the points it votes for (see
-    :func:`voting_views`), where None or None for a source, those its z-buffer test finds visible."""
+    :func:`voting_views`), where None or None for a source, those its z-buffer test finds visible, among the
+    points under its frustum (``tiles``, a tile index of ``points``; built here when not given)."""
     column = np.full(256, -1, np.int64)
     column[class_ids] = np.arange(len(class_ids))
     votes = np.zeros((len(points), len(class_ids)), np.uint16)
     progress = Progress("lift votes", len(sources), log)
+    if tiles is None and len(points) and (seen is None or any(s is None for s in seen)):
+        tiles = PointTiles(points)
     for k, (pose, camera, labels) in enumerate(sources):
         idx = (
             seen[k]
             if seen is not None and seen[k] is not None
-            else visible_points(points, pose, camera, settings.tolerance_m, settings.window)
+            else visible_points(points, pose, camera, settings.tolerance_m, settings.window, tiles)
         )
         uv, _ = project(points[idx], pose, camera)
         inside = camera.contains(uv)

@@ -23,6 +23,7 @@ from scipy.spatial import cKDTree
 
 from .camera import POSE_FIELDS
 from .io import write_csv, write_parquet, write_table
+from .render.tiles import PointTiles
 from .render.zbuffer import in_frustum, visible_points
 from .survey import pose_of
 
@@ -106,11 +107,11 @@ def coverage(
 ) -> float:
     """Share of ``points`` that at least one source frame sees: z-buffer visibility, or (``occlusion``
     False) projection into the image, the paper's definition."""
-    seen = np.zeros(len(points), bool)
+    seen, tiles = np.zeros(len(points), bool), PointTiles(points) if occlusion and len(points) else None
     for row in sources.itertuples(index=False):
         pose, camera = pose_of(row), cameras[row.camera_id]
         if occlusion:
-            seen[visible_points(points, pose, camera, tolerance_m)] = True
+            seen[visible_points(points, pose, camera, tolerance_m, tiles=tiles)] = True
         else:
             seen[in_frustum(points, pose, camera, margin_px=0.0)[0]] = True
     return float(seen.mean()) if len(points) else 0.0

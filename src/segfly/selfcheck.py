@@ -70,9 +70,10 @@ class SelfcheckSettings:
 def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSettings, seen=None) -> list[tuple]:
     """Each source's votes, sparse: (point index, class column, count); they sum to lifting's votes (``seen``:
     the points each source votes for, as :func:`segfly.lift.vote` takes them)."""
-    per_source = []
+    per_source, tiles = [], PointTiles(points)
     for k, source in enumerate(sources):
-        votes = vote(points, [source], np.asarray(class_ids, np.int64), settings, None if seen is None else [seen[k]])
+        one = None if seen is None else [seen[k]]
+        votes = vote(points, [source], np.asarray(class_ids, np.int64), settings, one, tiles)
         rows, cols = np.nonzero(votes)
         per_source.append((rows, cols, votes[rows, cols]))
     return per_source

@@ -146,12 +146,17 @@ def zbuffer(uv: np.ndarray, depth: np.ndarray, camera: Camera):
 
 
 def visible_points(
-    points: np.ndarray, pose: Pose, camera: Camera, tolerance_m: float = 0.2, window: int = 3
+    points: np.ndarray, pose: Pose, camera: Camera, tolerance_m: float = 0.2, window: int = 3, tiles=None
 ) -> np.ndarray:
     """Indices of the points that the camera sees (z-buffer test with a depth tolerance).
 
-    ``window`` > 1 lets nearer surfaces hide points seen through the gaps of a sparse cloud.
+    ``window`` > 1 lets nearer surfaces hide points seen through the gaps of a sparse cloud. With ``tiles``
+    (a segfly.render.tiles.PointTiles of ``points``) only the points under the frustum are projected, so a
+    frame costs what it sees, not the scene; the same indices (read in the same order: ties alike).
     """
+    if tiles is not None:
+        near = np.sort(tiles.candidates(pose, camera))
+        return near[visible_points(points[near], pose, camera, tolerance_m, window)]
     index, uv, depth = in_frustum(points, pose, camera, margin_px=0.0)
     uv, depth = uv[index], depth[index]
     zmap, _ = zbuffer(uv, depth, camera)
