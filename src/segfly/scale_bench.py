@@ -175,7 +175,7 @@ def _markdown(table: pd.DataFrame, grown: pd.DataFrame, shares: dict) -> str:
         g = by_stage.loc[stage] if stage in by_stage.index else {"exponent": "", "per_frame_ratio": ""}
         cells = [f"{v:.0f}" for v in wide.loc[stage]] + [f"{v:.0f}" for v in peak.loc[stage]]
         lines.append(f"| {stage} | " + " | ".join(cells) + f" | {g['exponent']} | {g['per_frame_ratio']} |")
-    lines += ["", "| factor | frames | frames to label | share | build (s) |", "|---|---|---|---|---|"]
+    lines += ["", "| factor | frames | frames to label | share | built in (s, this call) |", "|---|---|---|---|---|"]
     lines += [
         f"| x{f:g} | {s['frames']} | {s['sources']} | {100 * s['share_to_label']:.1f} % | {s['build_s']} |"
         for f, s in shares.items()
