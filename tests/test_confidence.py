@@ -134,6 +134,22 @@ def test_point_evidence_by_hand():
     assert e["agreement"] == pytest.approx([1, 1, 1, 1 / 3])  # the far point's 3 nearest: itself and two 1s
 
 
+def test_point_evidence_from_liftings_own_knn_queries_equals_its_own_queries():
+    from segfly.lift import LiftSettings, labels_from_votes
+
+    rng = np.random.default_rng(5)
+    points = rng.uniform(0, 20, (3000, 3))
+    votes = rng.integers(0, 4, (3000, 3)).astype(np.uint16) * (rng.random((3000, 1)) < 0.7)  # 30 % unvoted
+    class_ids = np.array([3, 6, 9])
+    neighbours = {}
+    labels, _ = labels_from_votes(points, votes, class_ids, [6, 3, 9], LiftSettings(), neighbours=neighbours)
+    assert set(neighbours) == {"fill_m", "denoise_nn"}
+    reused, own = point_evidence(points, votes, labels, 8, neighbours), point_evidence(points, votes, labels, 8)
+    for name in own:
+        np.testing.assert_array_equal(reused[name], own[name])
+    assert (own["knn_m"] > 0).sum() > 500 and own["agreement"].min() < 1  # the features are not trivial
+
+
 def samples_with_known_accuracy(n=60_000, seed=0):
     """Pixels whose correctness is drawn with a probability set by stage and edge distance (the truth to recover)."""
     rng = np.random.default_rng(seed)

@@ -72,11 +72,15 @@ class ConfidenceModelError(ValueError):
 # --- point evidence, kept in the semantic cloud ---
 
 
-def point_evidence(points: np.ndarray, votes: np.ndarray, labels: np.ndarray, denoise_k: int = 8) -> dict:
+def point_evidence(
+    points: np.ndarray, votes: np.ndarray, labels: np.ndarray, denoise_k: int = 8, neighbours: dict | None = None
+) -> dict:
     """Per point: ``votes`` (uint16), ``vote_margin``, ``knn_m`` and ``agreement`` (float32), see the module doc.
 
-    ``votes`` are lifting's (N, C) vote counts, ``labels`` its final class per point.
+    ``votes`` are lifting's (N, C) vote counts, ``labels`` its final class per point; ``neighbours`` the kNN
+    queries lifting made (segfly.lift.labels_from_votes), which spare the same queries here.
     """
+    neighbours = neighbours or {}
     total = votes.sum(axis=1, dtype=np.int64)
     voted = total > 0
     top = np.sort(votes, axis=1)
@@ -84,10 +88,13 @@ def point_evidence(points: np.ndarray, votes: np.ndarray, labels: np.ndarray, de
     margin = (top[:, -1].astype(np.float32) - second) / np.maximum(total, 1)
     knn_m = np.zeros(len(points), np.float32)
     if voted.any() and (~voted).any():
-        knn_m[~voted] = cKDTree(points[voted]).query(points[~voted], k=1)[0]
+        fill_m = neighbours.get("fill_m")
+        knn_m[~voted] = fill_m if fill_m is not None else cKDTree(points[voted]).query(points[~voted], k=1)[0]
     k = min(max(denoise_k, 2), len(points))
-    _, nn = cKDTree(points).query(points, k=k)
-    agreement = (labels[nn.reshape(len(points), k)] == labels[:, None]).mean(axis=1)
+    nn = neighbours.get("denoise_nn")
+    if nn is None or nn.shape[1] != k:
+        nn = cKDTree(points).query(points, k=k)[1].reshape(len(points), k)
+    agreement = (labels[nn] == labels[:, None]).mean(axis=1)
     return {
         "votes": np.minimum(total, np.iinfo(np.uint16).max).astype(np.uint16),
         "vote_margin": margin.astype(np.float32),

@@ -165,18 +165,12 @@ def knn(tree: cKDTree, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndar
 def knn_majority(neighbour_classes: np.ndarray, dist: np.ndarray | None, n_classes: int) -> np.ndarray:
     """Per row the class column with the most neighbours (weighted by inverse distance where ``dist`` is
     given); ties go to the lower column."""
-    weights = np.ones(neighbour_classes.shape) if dist is None else 1.0 / np.maximum(dist, 1e-3)
     m, k = neighbour_classes.shape
-    scores = np.zeros((m, n_classes))
-    np.add.at(scores, (np.repeat(np.arange(m), k), neighbour_classes.ravel()), weights.ravel())
+    rows = np.arange(m)
+    scores = np.zeros((m, n_classes), np.int32 if dist is None else np.float64)
+    for j in range(k):  # one neighbour a row at a time: no (row, class) pair twice, so += adds each
+        scores[rows, neighbour_classes[:, j]] += 1 if dist is None else 1.0 / np.maximum(dist[:, j], 1e-3)
     return scores.argmax(axis=1)
-
-
-def _knn_vote(
-    tree: cKDTree, labelled_classes: np.ndarray, queries: np.ndarray, k: int, n_classes: int, weighted: bool
-) -> np.ndarray:
-    dist, nn = knn(tree, queries, k)
-    return knn_majority(labelled_classes[nn], dist if weighted else None, n_classes)
 
 
 def lift(points: np.ndarray, sources, class_ids, prior: list[int], settings: LiftSettings = LiftSettings(), seen=None):
@@ -192,9 +186,13 @@ def labels_from_votes(
     prior: list[int],
     settings: LiftSettings = LiftSettings(),
     all_points_tree: cKDTree | None = None,
+    neighbours: dict | None = None,
 ):
     """:func:`lift` from its (N, C) vote counts (the self-check reuses it on votes less one source's);
-    ``all_points_tree``, a cKDTree of ``points``, saves rebuilding it for the denoising pass."""
+    ``all_points_tree``, a cKDTree of ``points``, saves rebuilding it for the denoising pass. A ``neighbours``
+    dict receives the kNN queries made, for :func:`segfly.confidence.point_evidence` to reuse: ``fill_m`` (the
+    unvoted points' distances to their nearest voted ones) and ``denoise_nn`` (every point's ``denoise_k``
+    nearest points)."""
     class_ids = np.asarray(class_ids, dtype=np.int64)
     total = votes.sum(axis=1)
     voted = total > 0
@@ -210,14 +208,17 @@ def labels_from_votes(
     }
     if not voted.any():
         raise ValueError("no point is seen by any labelled source view: nothing to lift")
-    tree = cKDTree(points[voted])
+    neighbours = {} if neighbours is None else neighbours
     if (~voted).any():
-        column[~voted] = _knn_vote(tree, column[voted], points[~voted], settings.fill_k, len(class_ids), True)
+        dist, nn = knn(cKDTree(points[voted]), points[~voted], settings.fill_k)
+        column[~voted] = knn_majority(column[voted][nn], dist, len(class_ids))
+        neighbours["fill_m"] = dist[:, 0]
     if settings.denoise_k > 1:
         tree = all_points_tree if all_points_tree is not None else cKDTree(points)
-        denoised = _knn_vote(tree, column, points, settings.denoise_k, len(class_ids), False)
+        nn = knn(tree, points, settings.denoise_k)[1]  # (its distances freed at once: a cloud's worth)
+        denoised = knn_majority(column[nn], None, len(class_ids))
         stats["changed_by_denoise"] = int((denoised != column).sum())
-        column = denoised
+        column, neighbours["denoise_nn"] = denoised, nn
     return class_ids[column].astype(np.uint8), stats
 
 

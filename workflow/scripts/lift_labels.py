@@ -32,7 +32,8 @@ with logging_to(snakemake.log[0]) as log:
         log.info("lift: %s; ties by the class prior %s", how, p.prior)
         class_ids = np.asarray(taxonomy.ids[1:], np.int64)  # lift() in two steps: the votes feed the confidence
         votes = vote(points, sources, class_ids, settings, seen)
-        labels, stats = labels_from_votes(points, votes, class_ids, class_prior(p.prior, taxonomy, sources), settings)
+        prior, neighbours = class_prior(p.prior, taxonomy, sources), {}
+        labels, stats = labels_from_votes(points, votes, class_ids, prior, settings, neighbours=neighbours)
         stats = {
             "votes_through": "zbuffer" if seen is None else "correspondences",
             "class_prior": p.prior if isinstance(p.prior, str) else "list",
@@ -40,7 +41,10 @@ with logging_to(snakemake.log[0]) as log:
         }
     # Per point what segfly.confidence reads: votes, vote margin, kNN distance, neighbour agreement.
     write_ply(
-        snakemake.output.cloud, points, label=labels, extra=point_evidence(points, votes, labels, settings.denoise_k)
+        snakemake.output.cloud,
+        points,
+        label=labels,
+        extra=point_evidence(points, votes, labels, settings.denoise_k, neighbours),
     )
     write_table(
         Path(snakemake.output.stats).with_suffix(""),
