@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from segfly.config import check_config
-from segfly.scale_bench import REPO, SCENE, growth, half_camera, scale_project, stage_costs
+from segfly.scale_bench import REPO, SCENE, growth, scale_project, scaled_camera, stage_costs
 from segfly.synth import SynthConfig
 
 
@@ -48,7 +48,7 @@ def test_a_scale_project_is_a_valid_config_of_the_scaled_area(tmp_path):
     check_config(config, REPO / "workflow" / "schemas" / "config.schema.yaml")
     synthetic = config["synthetic"]
     assert synthetic["size_m"] == 200.0 and synthetic["altitudes_m"] == [50] and config["sources"]["altitude_m"] == 50
-    assert synthetic["rgb_camera"] == half_camera(
+    assert synthetic["rgb_camera"] == scaled_camera(
         yaml.safe_load((REPO / "config" / "config.yaml").read_text())["synthetic"]["rgb_camera"], 0.5
     )
     assert (synthetic["rgb_camera"]["width"], synthetic["rgb_camera"]["fx"]) == (500, 380.0)

@@ -39,7 +39,7 @@ STAGES = {
 }
 
 
-def half_camera(camera: dict, scale: float) -> dict:
+def scaled_camera(camera: dict, scale: float) -> dict:
     """A camera of the same field of view and distortion with ``scale`` times the pixels across."""
     sized = {k: v * scale for k, v in camera.items() if k in ("width", "height", "fx", "fy", "cx", "cy")}
     sized["width"], sized["height"] = round(sized["width"]), round(sized["height"])
@@ -55,8 +55,8 @@ def scale_project(root: Path, factor: float, base_m: float, altitude_m: int, ima
     synthetic.update(
         size_m=round(base_m * math.sqrt(factor), 1),
         altitudes_m=[altitude_m],
-        rgb_camera=half_camera(synthetic["rgb_camera"], image_scale),
-        thermal_camera=half_camera(synthetic["thermal_camera"], image_scale),
+        rgb_camera=scaled_camera(synthetic["rgb_camera"], image_scale),
+        thermal_camera=scaled_camera(synthetic["thermal_camera"], image_scale),
         scenes={},
     )
     config["sources"]["altitude_m"] = altitude_m
