@@ -3,6 +3,7 @@
 import hashlib
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -38,6 +39,30 @@ def folder_state(folder: Path) -> dict:
         else "dir"
         for p in sorted(folder.rglob("*"))
     }
+
+
+@pytest.fixture(scope="session", autouse=True)
+def scontrol_that_gives_up(tmp_path_factory):
+    """Snakemake's SLURM plugin runs `scontrol show config` at every start, SLURM used or not. Where SLURM is
+    installed but its controller is down (a machine restarted after the SLURM test ran), that call waits 9 s:
+    minutes over the suite's Snakemake runs. Then a wrapper that gives up after 1 s stands first on PATH; once the
+    SLURM test starts the controller, it answers through the wrapper as before."""
+    real = shutil.which("scontrol")
+    if real is None:
+        yield
+        return
+    try:
+        subprocess.run([real, "show", "config"], capture_output=True, timeout=2)
+        yield
+        return
+    except subprocess.TimeoutExpired:
+        pass
+    shim = tmp_path_factory.mktemp("bin")
+    (shim / "scontrol").write_text(f'#!/bin/sh\nexec timeout 1 {real} "$@"\n')
+    (shim / "scontrol").chmod(0o755)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("PATH", f"{shim}{os.pathsep}{os.environ['PATH']}")
+        yield
 
 
 @pytest.fixture(scope="session")

@@ -254,7 +254,7 @@ def test_a_thermal_view_without_cloud_gets_a_black_aligned_image(tmp_path):
 
 # ---- the warp sweep (the warp default by measurement)
 def test_a_sweep_case_is_the_workflows_synthetic_scene_with_the_lens_and_tilt_replaced():
-    from segfly.register.warp_sweep import SweepSettings, case_config, case_name
+    from segfly.register.sweep_cases import SweepSettings, case_config, case_name
 
     settings = SweepSettings(k1=(-0.05, -0.3), tilt_deg=(0, 20), size_m=30, altitude_m=35, seed=9)
     assert list(settings.cases()) == ["k1_-0.05_tilt_0", "k1_-0.05_tilt_20", "k1_-0.30_tilt_0", "k1_-0.30_tilt_20"]

@@ -169,7 +169,8 @@ def test_thermal_labels_wait_for_registration_and_rgb_labels_do_not(tmp_path):
 @pytest.mark.slow
 def test_a_scene_that_cannot_register_fails_alone_and_keeps_its_rgb_part(tmp_path):
     """Thermal frames reconstructed, registration refused (a bar no thermal cloud meets stands in for
-    a wrong calibration): the scene's error is named, and with -k every RGB target is still built."""
+    a wrong calibration): the scene's error is named, and with -k its RGB labels are still built (the scene's labels
+    as targets, not `all`: the evaluation and export add minutes of CPU and nothing to what is shown)."""
     thermal = {
         "width": 320,
         "height": 256,
@@ -193,7 +194,7 @@ def test_a_scene_that_cannot_register_fails_alone_and_keeps_its_rgb_part(tmp_pat
     config = yaml.safe_load((root / "config" / "config.yaml").read_text())
     config["synthetic"]["scenes"]["tiny_rgbt"]["thermal_camera"] = thermal
     (root / "config" / "config.yaml").write_text(yaml.safe_dump(config))
-    run = snakemake(root, "-k", "-j2", "all")
+    run = snakemake(root, "-k", "-j2", "results/tiny_rgbt/labels/rgb/40m", "results/tiny_rgbt/labels/thermal/40m")
     assert run.returncode != 0
     assert "scene tiny_rgbt: the thermal cloud does not align to the RGB cloud: fitness" in run.stderr
     frames = pd.read_parquet(root / "results" / "tiny_rgbt" / "frames.parquet")

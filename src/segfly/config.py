@@ -21,7 +21,7 @@ class ConfigError(ValueError):
 
 
 def load_schema(path: str | Path) -> dict:
-    return yaml.safe_load(Path(path).read_text())
+    return yaml.load(Path(path).read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # read at every start
 
 
 def _where(path) -> str:

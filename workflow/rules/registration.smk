@@ -102,7 +102,7 @@ rule evaluate_registration:
 
 # ---- the warp default by measurement (segfly.register.warp_sweep): both warps over small synthetic scenes with
 # other thermal lenses and tilts than the demo's; its own target (`snakemake -j2 warp_sweep`, ~5 CPU-minutes).
-from segfly.register.warp_sweep import SweepSettings
+from segfly.register.sweep_cases import SweepSettings
 
 WARP_SWEEP_CASES = SweepSettings.from_dict(config["registration"]["warp_sweep"]).cases()
 

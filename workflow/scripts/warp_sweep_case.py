@@ -1,6 +1,7 @@
 from segfly.io import write_parquet
 from segfly.logs import logging_to
-from segfly.register.warp_sweep import SweepSettings, measure_case
+from segfly.register.sweep_cases import SweepSettings
+from segfly.register.warp_sweep import measure_case
 from segfly.taxonomy import Taxonomy
 
 p = snakemake.params
