@@ -114,8 +114,10 @@ firefly:
     cache_inputs: true
     # 4 px patches: the head predicts per token, and per 8 px token even the right class of each would score 84 %
     # of the demo's test pixels at 96x128 (92 % per 4 px token); the RGB head gets 20 epochs, the others 4.
+    # frozen_features: what passes through the frozen encoder alone is encoded once per stage, not every epoch.
     pretrain: {embed_dim: 64, depth: 4, num_heads: 4, patch_size: 4, image_size: [96, 128], epochs: 15}
-    train: {epochs: 4, stage_epochs: {rgb: 20}, batch_size: 8, lr: 1.0e-3, workers: 0, amp: false, device: cpu}
+    train: {epochs: 4, stage_epochs: {rgb: 20}, batch_size: 8, lr: 1.0e-3, workers: 0, amp: false, device: cpu,
+            frozen_features: true}
 
 # Source selection (paper 3.3): per cell_m cell, the altitude_m frame nearest the cell centre.
 # cells_over: cloud tiles the ground footprint of the cloud (the outer flight lines are chosen too,

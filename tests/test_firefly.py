@@ -194,6 +194,40 @@ def test_three_stages_train_what_they_should_and_leave_the_rgb_model_bit_identic
     assert "| adapted |" in (tmp_path / "evaluation" / "thermal.md").read_text()
 
 
+def test_frozen_features_computed_once_train_as_an_encoder_run_every_step(dataset, tmp_path, monkeypatch):
+    """TrainSettings.frozen_features (frozen.py): each stage that passes an input through the plain encoder trains
+    on encodings computed once, with the losses and validation scores of the encoder run at every step."""
+    calls = []
+    forward = DinoV3.forward
+    monkeypatch.setattr(DinoV3, "forward", lambda self, *a, **k: calls.append(1) or forward(self, *a, **k))
+
+    def run(folder, **train):
+        cfg = dataclasses.replace(tiny_config(epochs=2, **train), fusion=True)
+        counts = {}
+        for stage, train_stage in (
+            ("rgb", lambda: train_rgb(dataset, folder / "rgb", cfg)),
+            ("adapt", lambda: adapt_rgbt(dataset, folder / "rgb", folder / "adapt", cfg)),
+            ("scratch", lambda: finetune_thermal(dataset, folder / "rgb", folder / "scratch", cfg, "scratch")),
+            ("fusion", lambda: train_fusion(dataset, folder / "adapt", folder / "fusion", cfg)),
+        ):
+            calls.clear()
+            train_stage()
+            counts[stage] = len(calls)
+        return {stage: pd.read_csv(folder / stage / "metrics.csv") for stage in counts}, counts
+
+    plain, plain_calls = run(tmp_path / "plain")
+    frozen, frozen_calls = run(tmp_path / "frozen", frozen_features=True)
+    for stage in plain:
+        for column in ("train_loss", "val_accuracy"):
+            np.testing.assert_allclose(frozen[stage][column], plain[stage][column], rtol=1e-4, err_msg=stage)
+    train = len(SegFlyFrames(dataset, "rgb", "train", SIZE, IDS))
+    val = len(SegFlyFrames(dataset, "rgb", "val", SIZE, IDS))
+    batches = -(-train // 4) + -(-val // 4)
+    assert plain_calls["rgb"] == 2 * batches and frozen_calls["rgb"] == batches  # once, not every epoch
+    assert frozen_calls["scratch"] < plain_calls["scratch"] and frozen_calls["fusion"] < plain_calls["fusion"]
+    assert frozen_calls["adapt"] < plain_calls["adapt"]
+
+
 def test_the_manual_regime_picks_its_epoch_on_manual_validation_labels(dataset, tmp_path, monkeypatch):
     from segfly.firefly import pipeline
     from segfly.firefly.data import dataset_frames

@@ -271,6 +271,8 @@ properties:
           min_confidence: {type: number, minimum: 0, maximum: 1, description: the threshold of label_confidence}
           stage_epochs: {type: object, additionalProperties: {type: integer, minimum: 1},
                          description: 'epochs of single stages (rgb, adapt, thermal, fusion) where not `epochs`'}
+          frozen_features: {type: boolean, description: 'encode what passes through the frozen encoder alone once
+                              per stage and keep it in memory (small runs), not at every step'}
         additionalProperties: false
       pretrain: &firefly_pretrain
         type: object

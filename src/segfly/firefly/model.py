@@ -61,24 +61,30 @@ class Firefly(nn.Module):
         self.thermal_head = MlpHead(cfg.embed_dim, head_widths(cfg))
         self.fusion_head = MlpHead(2 * cfg.embed_dim, head_widths(cfg)) if fusion else None
 
-    def rgb(self, images: Tensor, size=None) -> Tensor:
-        features, _ = self.encoder(images)
+    def rgb(self, images: Tensor, size=None, features: Tensor | None = None) -> Tensor:
+        """``features``: the encoder's output of ``images`` where already at hand (frozen.FrozenFeatures)."""
+        features = self.encoder(images)[0] if features is None else features
         return self.rgb_head(features, size or images.shape[-2:])
 
     def thermal_features(self, images: Tensor) -> Tensor:
         return self.encoder(images, self.rein if self.thermal_rein else None)[0]
 
-    def thermal(self, images: Tensor, size=None) -> Tensor:
-        return self.thermal_head(self.thermal_features(images), size or images.shape[-2:])
+    def thermal(self, images: Tensor, size=None, features: Tensor | None = None) -> Tensor:
+        """``features``: the plain encoder's output of ``images`` (only without Rein, which trains)."""
+        if features is not None and self.thermal_rein:
+            raise ValueError("thermal features through Rein change as it trains: they cannot be given")
+        features = self.thermal_features(images) if features is None else features
+        return self.thermal_head(features, size or images.shape[-2:])
 
     def thermal_by_rgb_head(self, images: Tensor, size=None) -> Tensor:
         """Adapted thermal features read by the RGB head: how well stage (ii) aligned the domains."""
         return self.rgb_head(self.encoder(images, self.rein)[0], size or images.shape[-2:])
 
-    def fused(self, thermal: Tensor, rgb_aligned: Tensor, size=None) -> Tensor:
+    def fused(self, thermal: Tensor, rgb_aligned: Tensor, size=None, aligned_features: Tensor | None = None) -> Tensor:
         if self.fusion_head is None:
             raise ValueError("this Firefly was built without the fusion head (fusion=False)")
-        features = torch.cat([self.encoder(rgb_aligned)[0], self.thermal_features(thermal)], dim=1)
+        rgb = self.encoder(rgb_aligned)[0] if aligned_features is None else aligned_features
+        features = torch.cat([rgb, self.thermal_features(thermal)], dim=1)
         return self.fusion_head(features, size or thermal.shape[-2:])
 
     def init_thermal_head(self) -> None:

@@ -30,6 +30,7 @@ from ..io import atomic_output, write_csv
 from ..metrics import confusion, scores
 from ..progress import Progress
 from .data import IGNORE
+from .frozen import FrozenFeatures, frozen_encodings
 from .losses import dice_loss, feature_alignment_loss
 from .model import Firefly, read_checkpoint
 
@@ -51,6 +52,7 @@ class TrainSettings:
     label_confidence: str = "off"  # weight: Dice counts each pixel by its confidence; threshold: drops
     min_confidence: float = 0.5  # pixels of confidence below min_confidence; off: the labels as they are
     stage_epochs: dict = dataclasses.field(default_factory=dict)  # stage (STAGES) -> its epochs, where not `epochs`
+    frozen_features: bool = False  # the frozen encoder's outputs computed once per stage, kept in memory (frozen.py)
 
     def __post_init__(self):
         if self.label_confidence not in ("off", "weight", "threshold"):
@@ -99,9 +101,10 @@ def trainable_state(model: Firefly, names: tuple[str, ...]) -> dict:
 
 def _forward(model: Firefly, how: str, batch: dict, device, size=None):
     image = batch["image"].to(device, non_blocking=True)
+    given = {k: batch[k].to(device) for k in ("features", "aligned_features") if k in batch}  # FrozenFeatures
     if how == "fused":
-        return model.fused(image, batch["aligned"].to(device, non_blocking=True), size)
-    return getattr(model, how)(image, size)
+        return model.fused(image, batch["aligned"].to(device, non_blocking=True), size, **given)
+    return getattr(model, how)(image, size, **given)
 
 
 @torch.no_grad()
@@ -155,8 +158,11 @@ def _labels_by_confidence(batch: dict, settings: TrainSettings | None, device):
 def _loss(model: Firefly, stage: str, batch: dict, device, settings: TrainSettings | None = None) -> torch.Tensor:
     if stage == "adapt":
         thermal = batch["image"].to(device, non_blocking=True)
-        with torch.no_grad():
-            _, rgb_layers = model.encoder(batch["aligned"].to(device, non_blocking=True))
+        if "aligned_layers" in batch:  # FrozenFeatures
+            rgb_layers = [t.to(device) for t in batch["aligned_layers"]]
+        else:
+            with torch.no_grad():
+                _, rgb_layers = model.encoder(batch["aligned"].to(device, non_blocking=True))
         _, thermal_layers = model.encoder(thermal, model.rein)
         return feature_alignment_loss(thermal_layers, rgb_layers)
     logits = _forward(model, STAGES[stage][1], batch, device)
@@ -188,6 +194,8 @@ def run_stage(
         log.info("%s: resuming after epoch %d of %d", stage, start_epoch, settings.epochs_of(stage))
     if len(train_set) == 0:
         raise ValueError(f"{stage}: the training split has no frames")
+    if settings.frozen_features and start_epoch < settings.epochs_of(stage):
+        train_set, val_set = _with_frozen_features(model, stage, train_set, val_set, settings, device)
     check = "thermal_by_rgb_head" if stage == "adapt" else STAGES[stage][1]
     for epoch in range(start_epoch, settings.epochs_of(stage)):
         model.train()
@@ -249,6 +257,20 @@ def run_stage(
         write_csv(out_dir / "metrics.csv", pd.DataFrame(history))
     load_trainable(model, out_dir / "best.pt")
     return best
+
+
+def _with_frozen_features(model: Firefly, stage: str, train_set, val_set, settings: TrainSettings, device):
+    """The training and validation sets with their frozen encodings precomputed (frozen.frozen_encodings)."""
+    sets = []
+    for dataset, validation in ((train_set, False), (val_set, True)):
+        encodings = frozen_encodings(stage, model.thermal_rein, validation) if dataset is not None else ()
+        what = "validation frames" if validation else "training frames"
+        sets.append(
+            FrozenFeatures(dataset, model.encoder, encodings, device, settings.batch_size, what)
+            if encodings
+            else dataset
+        )
+    return sets
 
 
 def _save(path: Path, state: dict) -> None:
