@@ -115,7 +115,7 @@ firefly:
     # 4 px patches: the head predicts per token, and per 8 px token even the right class of each would score 84 %
     # of the demo's test pixels at 96x128 (92 % per 4 px token); the RGB head gets 20 epochs, the others 4.
     # frozen_features: what passes through the frozen encoder alone is encoded once per stage, not every epoch.
-    pretrain: {embed_dim: 64, depth: 4, num_heads: 4, patch_size: 4, image_size: [96, 128], epochs: 15}
+    pretrain: {embed_dim: 64, depth: 4, num_heads: 2, patch_size: 4, image_size: [96, 128], epochs: 10}
     train: {epochs: 4, stage_epochs: {rgb: 20}, batch_size: 8, lr: 1.0e-3, workers: 0, amp: false, device: cpu,
             frozen_features: true}
 
