@@ -9,8 +9,8 @@ import pytest
 import yaml
 
 from segfly.camera import Camera, Pose, axis_angle_to_matrix
-from segfly.cloud import read_ply, write_ply
-from segfly.recon import dense, imports, mvs_cpu
+from segfly.cloud import read_ply, voxel_mean, write_ply
+from segfly.recon import dense, imports, mvs_cpu, mvs_settings
 from segfly.recon.sfm import ReconstructionError, image_pairs
 
 CAM = Camera(480, 360, 400.0, 400.0, 239.6, 180.3, (-0.08, 0.04, 0.0006, -0.0004, -0.01))
@@ -120,6 +120,33 @@ def test_depth_maps_and_fusion_keep_only_consistent_depths(texture, tmp_path):
     assert np.median(np.abs(xyz[:, 2])) < 0.04  # 10 cm voxels straddling the plane: centroids off by ~1-2 cm
     assert np.median(normals[:, 2]) > 0.99  # a horizontal plane: normals up
     assert np.diff(visibility.indptr).min() >= 2 and set(visibility.frame_ids) == set(ids)
+
+
+def test_fusion_in_strips_is_one_voxel_mean_over_every_frames_voxels():
+    """fuse_voxels over strips of a few hundred voxel-views gives, bit for bit, what one voxel_mean over all of
+    the frames' per-voxel means gives (the memory of a strip, not of the scene)."""
+    rng = np.random.default_rng(3)
+    frames = [rng.uniform([-5, -5, -1], [5, 5, 1], (400, 3)) + [0.5 * k, 0, 0] for k in range(6)]
+    voxels = [mvs_cpu._frame_voxels(points, 0.5) for points in frames]
+    keys, means, counts = (list(column) for column in zip(*voxels))
+    ids = [f"f{k}" for k in range(6)]
+    owners = np.concatenate([np.full(len(m), k, np.int32) for k, m in enumerate(means)])
+    whole, seen, _ = voxel_mean(np.concatenate(means), owners, 0.5, ids, 2, weights=np.concatenate(counts))
+    xyz, visibility = mvs_cpu.fuse_voxels(keys, means, counts, ids, 0.5, 2, strip=300)
+    assert len(whole) > 100 and np.array_equal(xyz, whole)
+    assert np.array_equal(visibility.indptr, seen.indptr) and np.array_equal(visibility.indices, seen.indices)
+    assert np.array_equal(mvs_cpu.fuse_voxels(keys, means, counts, ids, 0.5, 2)[0], whole)  # one strip
+
+
+def test_fusion_memory_counts_a_frames_samples_or_the_voxels_of_its_footprint_where_fewer():
+    """Hand-computed: a coarse frame keeps every second pixel's sample (50 x 40), a fine one of the same 10 x 8 m
+    footprint one mean per voxel it sees (800 voxels of 10 cm, a third more for relief)."""
+    frames = pd.DataFrame({"width": [100, 1000], "height": [80, 800], "altitude_m": [10.0, 10.0]})
+    settings = mvs_settings.MvsSettings()
+    assert mvs_settings.fused_voxel_views(frames, pd.Series([100.0, 1000.0]), settings) == 2000 + 10400
+    assert mvs_settings.fused_voxel_views(frames, None, settings) == 2000 + 200_000  # no cameras yet: samples
+    asked = mvs_settings.mvs_memory_mb(frames, pd.Series([100.0, 1000.0]), settings, threads=2)
+    assert asked == int(2000 + (2 * 60 * 800_000 + 40 * 12400 + 100 * mvs_settings.FUSION_STRIP) / 1e6)
 
 
 def test_colmap_dense_without_cuda_says_what_to_use(tmp_path):

@@ -48,10 +48,10 @@ def run_with_sigint_timeout(command, timeout_s):
 
 
 @pytest.mark.slow
-def test_sources_lifting_and_rendering_of_one_scene_through_slurm(slurm, tiny_oracle_build, tmp_path):
-    # The built one-scene project, its last three steps (sources -> lifting -> rendering) rerun through sbatch:
-    # each SLURM job costs a submission and the plugin's status polling (its interval grows while a job runs),
-    # so the whole chain through the cluster would cost minutes without showing more of the profile.
+def test_lifting_and_rendering_of_one_scene_through_slurm(slurm, tiny_oracle_build, tmp_path):
+    # The built one-scene project, its last two steps (lifting -> rendering: a job that waits for another's output)
+    # rerun through sbatch: each SLURM job costs a submission and the plugin's status polling (its interval grows
+    # while a job runs), so the whole chain through the cluster would cost minutes without showing more of the profile.
     root = copy_build(tiny_oracle_build, tmp_path / "project")
     command = SNAKEMAKE + [
         "--directory",
@@ -59,8 +59,7 @@ def test_sources_lifting_and_rendering_of_one_scene_through_slurm(slurm, tiny_or
         "--profile",
         str(REPO / "profiles" / "slurm"),
         TARGET,
-        "--forcerun",  # lifting named too: its inputs (the sources' labels) stay older than its cloud
-        "select_sources",
+        "--forcerun",
         "lift_labels",
         # The CI cluster: no slurmdbd (sacct has no records), two cores, its own partition.
         "--slurm-status-command",
@@ -82,7 +81,7 @@ def test_sources_lifting_and_rendering_of_one_scene_through_slurm(slurm, tiny_or
     assert code == 0, output[-4000:]
     submitted = re.findall(r"has been submitted with SLURM jobid (\d+)", output)
     steps = re.search(r"(\d+) of (\d+) steps \(100%\) done", output)
-    assert steps and len(set(submitted)) == int(steps.group(2)) == 3, output[-2000:]  # every job went through sbatch
+    assert steps and len(set(submitted)) == int(steps.group(2)) == 2, output[-2000:]  # every job went through sbatch
 
     rendered = sorted((root / TARGET).glob("*.png"))
     local = sorted((tiny_oracle_build / TARGET).glob("*.png"))

@@ -142,6 +142,13 @@ class Visibility:
         np.add.at(indptr, points + 1, 1)
         return cls(np.cumsum(indptr), frames.astype(np.int32), np.asarray(frame_ids, dtype=str))
 
+    @classmethod
+    def concatenate(cls, parts: list[Visibility]) -> Visibility:
+        """The points of ``parts`` (over the same frames) one after the other."""
+        offsets = np.cumsum([0] + [p.indptr[-1] for p in parts[:-1]])
+        indptr = np.concatenate([[0]] + [p.indptr[1:] + o for p, o in zip(parts, offsets)])
+        return cls(indptr.astype(np.int64), np.concatenate([p.indices for p in parts]), parts[0].frame_ids)
+
     def seen_by(self, frame_index: int) -> np.ndarray:
         """Indices of the points that frame ``frame_index`` sees."""
         rows = np.repeat(np.arange(len(self.indptr) - 1), np.diff(self.indptr))

@@ -21,7 +21,8 @@ class ConfigError(ValueError):
 
 
 def load_schema(path: str | Path) -> dict:
-    return yaml.load(Path(path).read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # read at every start
+    # libyaml where PyYAML has it: the schema is read at every Snakemake start
+    return yaml.load(Path(path).read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
 
 
 def _where(path) -> str:

@@ -9,7 +9,9 @@ from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
 from segfly.config import ConfigError, check_config
+from segfly.recon.mvs_settings import MvsSettings, mvs_memory_mb
 from segfly.scenes import read_scene_sheet
+from segfly.survey import load_cameras
 from segfly.synth import SynthConfig
 
 try:  # every problem named by its key before any job runs; validate then fills in the schema's defaults
@@ -150,14 +152,14 @@ def modality_frames(frames_path, modality):
     return int((frames.modality == modality).sum())
 
 
-def mvs_mem_mb(frames_path, modality, threads):
-    """Per thread two frames and their maps (~60 B a pixel), plus fusion's consistent samples: every
-    fusion_stride-th pixel, ~75 B each while voxelised (376 frames of 0.75 Mpx peaked at 7.0 GB)."""
-    frames = _manifest(frames_path, ["modality", "width", "height"])
-    pixels = (frames.width * frames.height)[frames.modality == modality]
-    stride = config["reconstruction"]["mvs"].get("fusion_stride", 2)
-    per_thread = 60 * (pixels.max() if len(pixels) else 0) / 1e6
-    return int(2000 + threads * per_thread + 75 * pixels.sum() / stride**2 / 1e6)
+def mvs_mem_mb(frames_path, cameras_path, modality, threads):
+    """segfly.recon.mvs_settings.mvs_memory_mb for the modality's frames (their ground footprint from the sparse
+    stage's cameras; the samples alone bound fusion while those are still to be made)."""
+    frames = _manifest(frames_path, ["modality", "width", "height", "altitude_m", "camera_id"])
+    frames = frames[frames.modality == modality]
+    cameras = load_cameras(cameras_path) if os.path.exists(cameras_path) else {}
+    focal = frames.camera_id.map({k: c.fx for k, c in cameras.items()}).astype(float) if cameras else None
+    return mvs_memory_mb(frames, focal, MvsSettings(**config["reconstruction"]["mvs"]), threads)
 
 
 def render_mem_mb(frames_path, modality, cloud_path, threads=1):

@@ -50,7 +50,7 @@ rule mvs:
         CONDA_ENV
     threads: 8
     resources:
-        mem_mb=lambda wc, input, threads: mvs_mem_mb(input.frames, wc.modality, threads),
+        mem_mb=lambda wc, input, threads: mvs_mem_mb(input.frames, input.cameras, wc.modality, threads),
         runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
     params:
         method=config["reconstruction"]["dense"],

@@ -18,7 +18,7 @@ import hashlib
 import json
 import logging
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import cv2
@@ -26,27 +26,13 @@ import numpy as np
 import open3d as o3d
 
 from ..camera import Camera, Pose, project, unproject
-from ..cloud import voxel_keys, voxel_mean
+from ..cloud import Visibility, voxel_keys, voxel_mean
 from ..io import read_image
 from ..progress import Progress
 from ..render.zbuffer import zbuffer
+from .mvs_settings import FUSION_STRIP, MvsSettings
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class MvsSettings:
-    stereo_neighbours: int = 2  # pairs matched per reference view
-    consistency_neighbours: int = 6  # views a depth is checked against
-    min_consistent: int = 1  # ... of which this many must agree (pairs already agree in 3 views)
-    depth_tolerance: float = 0.01  # relative depth agreement (between pairs and across views)
-    min_angle_deg: float = 5.0  # neighbours below this triangulation angle are down-weighted
-    scale: float = 1.0  # image scale for matching (0.5: 4x faster, coarser depth)
-    block_size: int = 5  # SGBM matching window
-    max_disparities: int = 320  # SGBM search range cap (pixels)
-    fusion_stride: int = 2  # every n-th depth pixel enters fusion
-    voxel_m: float = 0.1
-    min_views: int = 2  # a voxel needs depths from this many views
 
 
 # --------------------------------------------------------------------------- view selection
@@ -294,12 +280,43 @@ def consistent_points(
     return points[agree >= settings.min_consistent]
 
 
-def _frame_voxels(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """One frame's samples reduced to a mean and a count per voxel, so fusion's memory grows with
-    voxels x views instead of pixels."""
+def _frame_voxels(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One frame's samples reduced to a mean and a count per voxel (fusion's memory grows with voxels x views
+    instead of pixels), with the voxel key of each mean, sorted by it: the key voxel_mean gives the mean."""
     _, inverse, counts = np.unique(voxel_keys(points, voxel_m), return_inverse=True, return_counts=True)
     means = np.stack([np.bincount(inverse, points[:, a], len(counts)) for a in range(3)], axis=1)
-    return means / np.maximum(counts, 1)[:, None], counts
+    means /= np.maximum(counts, 1)[:, None]
+    keys = voxel_keys(means, voxel_m)
+    order = np.argsort(keys, kind="stable")
+    return keys[order], means[order], counts[order].astype(np.int32)
+
+
+def fuse_voxels(keys, means, counts, frame_ids, voxel_m: float, min_views: int, strip: int = FUSION_STRIP):
+    """voxel_mean over every frame's (keys, means, counts) (each sorted by key; ``frame_ids`` their frames, in
+    order), one strip of keys at a time: (xyz, Visibility), the same as one voxel_mean over all of them (voxels
+    in key order, each voxel's samples summed in frame order), at the memory of a strip."""
+    total = sum(len(k) for k in keys)
+    strips = -(-total // strip)
+    sample = np.sort(np.concatenate([k[::64] for k in keys]))  # strip bounds: quantiles of every 64th key
+    bounds = np.unique(sample[(np.arange(1, strips) * len(sample)) // strips])
+    edges = [None, *bounds, None]
+    parts, progress = [], Progress("fusion strips", len(edges) - 1, log)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        cut = [
+            (0 if lo is None else np.searchsorted(k, lo), len(k) if hi is None else np.searchsorted(k, hi))
+            for k in keys
+        ]
+        xyz, visibility, _ = voxel_mean(
+            np.concatenate([m[a:b] for m, (a, b) in zip(means, cut)]),
+            np.concatenate([np.full(b - a, i, np.int32) for i, (a, b) in enumerate(cut)]),
+            voxel_m,
+            np.asarray(frame_ids),
+            min_views,
+            weights=np.concatenate([c[a:b] for c, (a, b) in zip(counts, cut)]),
+        )
+        parts.append((xyz, visibility))
+        progress.step()
+    return np.concatenate([x for x, _ in parts]), Visibility.concatenate([v for _, v in parts])
 
 
 def fuse(
@@ -322,25 +339,22 @@ def fuse(
         return cache[f]
 
     progress = Progress("fusion", len(frame_ids), log)
-    means, counts, owners = [], [], []
-    for k, f in enumerate(frame_ids):
+    keys, means, counts = [], [], []
+    for f in frame_ids:
         kept = consistent_points(f, cam, poses, depth_of, neighbours[f][: settings.consistency_neighbours], settings)
-        mean, count = _frame_voxels(kept, settings.voxel_m)
-        means.append(mean)
-        counts.append(count)
-        owners.append(np.full(len(mean), k, np.int32))
+        for kept_list, value in zip((keys, means, counts), _frame_voxels(kept, settings.voxel_m)):
+            kept_list.append(value)
         progress.step()
-    means, counts, owners = np.concatenate(means), np.concatenate(counts), np.concatenate(owners)
-    xyz, visibility, _ = voxel_mean(
-        means, owners, settings.voxel_m, np.asarray(frame_ids), settings.min_views, weights=counts
-    )
+    cache.clear()
+    samples = int(sum(c.sum() for c in counts))
+    xyz, visibility = fuse_voxels(keys, means, counts, frame_ids, settings.voxel_m, settings.min_views)
     normals = estimate_normals(xyz, settings.voxel_m)
     log.info(
         "fused cloud: %d points (voxel %.2f m, from >= %d views) from %d consistent depths",
         len(xyz),
         settings.voxel_m,
         settings.min_views,
-        int(counts.sum()),
+        samples,
     )
     return xyz, normals, visibility
 
