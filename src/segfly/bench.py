@@ -351,17 +351,10 @@ def bench_firefly(steps: int = 2, batch: int = 2, height: int = 448, width: int 
 
 def _dry_run(project: Path) -> dict:
     import re
-    import subprocess
-    import sys
 
-    snakefile = Path(__file__).resolve().parents[2] / "Snakefile"
-    start = time.perf_counter()
-    run = subprocess.run(
-        [sys.executable, "-m", "snakemake", "-n", "--snakefile", str(snakefile), "--directory", str(project), "all"],
-        capture_output=True,
-        text=True,
-    )
-    seconds = time.perf_counter() - start
+    from .scale_bench import snakemake
+
+    run, seconds = snakemake(project, "-n", "all")
     if run.returncode != 0:
         raise RuntimeError(f"dry run of {project} failed:\n{run.stderr[-2000:]}")
     total = re.search(r"^total\s+(\d+)", run.stdout, re.M)

@@ -69,19 +69,24 @@ def scale_project(root: Path, factor: float, base_m: float, altitude_m: int, ima
     return root
 
 
-def build(root: Path, cores: int) -> float:
-    """``snakemake -j<cores>`` of the dataset in ``root``; its wall seconds. A failed build names its log."""
+def snakemake(project: Path, *args: str) -> tuple[subprocess.CompletedProcess, float]:
+    """``snakemake <args>`` of this repository's workflow in the folder ``project``: the run and its wall seconds."""
     start = time.perf_counter()
     run = subprocess.run(
-        [sys.executable, "-m", "snakemake", f"-j{cores}", "--snakefile", str(REPO / "Snakefile")]
-        + ["--directory", str(root), TARGET],
+        [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "--directory", str(project), *args],
         capture_output=True,
         text=True,
     )
+    return run, time.perf_counter() - start
+
+
+def build(root: Path, cores: int) -> float:
+    """``snakemake -j<cores>`` of the dataset in ``root``; its wall seconds. A failed build names its log."""
+    run, seconds = snakemake(root, f"-j{cores}", TARGET)
     (root / "build.log").write_text(run.stdout + run.stderr)
     if run.returncode != 0:
         raise RuntimeError(f"the scale build in {root} failed (its log: {root / 'build.log'}):\n{run.stderr[-2000:]}")
-    return time.perf_counter() - start
+    return seconds
 
 
 def frame_counts(root: Path) -> dict:
