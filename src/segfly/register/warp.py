@@ -52,8 +52,7 @@ def _normalised(points_world: np.ndarray, pose: Pose) -> np.ndarray:
 
 def support_boxes(points: np.ndarray, twin: Twin, tiles: PointTiles | None = None, tolerance_m: float = 0.2):
     """The boxes ``(lo, hi)`` of the thermal view's visible points in the undistorted thermal and RGB images."""
-    subset = tiles.candidates(twin.thermal_pose, twin.thermal_camera) if tiles is not None else np.arange(len(points))
-    seen = points[subset][visible_points(points[subset], twin.thermal_pose, twin.thermal_camera, tolerance_m)]
+    seen = points[visible_points(points, twin.thermal_pose, twin.thermal_camera, tolerance_m, tiles=tiles)]
     if len(seen) < 3:
         raise ValueError(f"only {len(seen)} cloud points in the thermal view: no support box")
     th = _pinhole(_normalised(seen, twin.thermal_pose), twin.thermal_camera)
