@@ -127,6 +127,7 @@ def test_fusion_in_strips_is_one_voxel_mean_over_every_frames_voxels():
     the frames' per-voxel means gives (the memory of a strip, not of the scene)."""
     rng = np.random.default_rng(3)
     frames = [rng.uniform([-5, -5, -1], [5, 5, 1], (400, 3)) + [0.5 * k, 0, 0] for k in range(6)]
+    frames[2] = np.zeros((0, 3))  # a frame none of whose depths another view confirms
     voxels = [mvs_cpu._frame_voxels(points, 0.5) for points in frames]
     keys, means, counts = (list(column) for column in zip(*voxels))
     ids = [f"f{k}" for k in range(6)]

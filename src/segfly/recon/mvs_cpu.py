@@ -285,7 +285,7 @@ def _frame_voxels(points: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.nd
     instead of pixels), with the voxel key of each mean, sorted by it: the key voxel_mean gives the mean."""
     _, inverse, counts = np.unique(voxel_keys(points, voxel_m), return_inverse=True, return_counts=True)
     means = np.stack([np.bincount(inverse, points[:, a], len(counts)) for a in range(3)], axis=1)
-    means /= np.maximum(counts, 1)[:, None]
+    means = means / np.maximum(counts, 1)[:, None]  # not in place: a frame without points gives int zeros
     keys = voxel_keys(means, voxel_m)
     order = np.argsort(keys, kind="stable")
     return keys[order], means[order], counts[order].astype(np.int32)
