@@ -126,6 +126,45 @@ def test_points_behind_the_camera_have_no_pixel():
     assert np.isnan(uv[0]).all() and np.isfinite(uv[1]).all() and z[0] == -5.0
 
 
+def test_projection_is_bit_identical_to_a_plain_python_loop_edge_cases_included():
+    """project() runs project_chunk (branch-free, in SIMD lanes, NaN set after the fact). A plain Python loop
+    over the formula of the module's docstring, returning early as the model says, must give the same bits:
+    at zero and negative depth, below min_depth, beyond the lens's fold, for float32 and float64 points, over
+    a chunk boundary."""
+    from segfly.camera import valid_radius2
+
+    cam = Camera(640, 512, 300.0, 300.0, 322.4, 254.1, (-0.24, 0.14, 0.001, 0.0012, -0.04))
+    k1, k2, p1, p2, k3 = cam.dist
+    R = axis_angle_to_matrix(np.array([0.1, -0.2, 0.05]))
+    pose = Pose(R, np.array([0.3, -0.1, 2.0]))
+    t, r2_max = pose.t, valid_radius2(cam.dist)
+
+    def one_point(X, Y, Z):
+        X, Y, Z = float(X), float(Y), float(Z)
+        xc = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z + t[0]
+        yc = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z + t[1]
+        zc = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z + t[2]
+        if zc <= 1e-6 or (xc / zc) ** 2 + (yc / zc) ** 2 > r2_max:
+            return np.nan, np.nan, zc
+        x, y = xc / zc, yc / zc
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        return cam.fx * xd + cam.cx, cam.fy * yd + cam.cy, zc
+
+    points = RNG.normal(size=(600, 3)) * [4.0, 4.0, 3.0]
+    points[:10] = [0.1, 0.2, 0.0] @ R - t @ R  # depth 0 exactly: C + (0.1, 0.2, 0) in the camera frame
+    points[10:20] -= np.outer(points[10:20] @ R[2] + t[2] - 1e-7, R[2])  # below min_depth
+    for dtype in (np.float64, np.float32):
+        p = points.astype(dtype)
+        uv, depth = project(p, pose, cam)
+        ref = np.array([one_point(*q) for q in p])
+        np.testing.assert_array_equal(uv, ref[:, :2])  # NaN where the other is NaN, else the same bits
+        np.testing.assert_array_equal(depth, ref[:, 2])
+        assert np.isnan(uv[:20]).all() and np.isnan(uv[20:, 0]).any() and (~np.isnan(uv[20:, 0])).sum() > 100
+
+
 def test_quaternions_match_scipy():
     for _ in range(50):
         R = Rotation.random(random_state=int(RNG.integers(1e9)))

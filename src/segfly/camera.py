@@ -32,7 +32,7 @@ DIST_NAMES = ("k1", "k2", "p1", "p2", "k3")
 
 
 # --------------------------------------------------------------------------- distortion
-# One implementation, compiled: the scalar model below is used by every vectorised function.
+# One implementation, compiled: the scalar model below is used by every vectorised function and kernel.
 # Single-threaded on purpose: jobs run in parallel (Snakemake, forked renderers), and numba's
 # thread pools are not safe across fork.
 @njit(inline="always", cache=True)
@@ -87,21 +87,30 @@ def _undistort_many(xy_d, dist, iterations, tol):
     return out
 
 
-@njit(inline="always", cache=True)
-def project_point(X, Y, Z, R, t, fx, fy, cx, cy, dist, min_depth, r2_max):
-    """One world point (float64 arithmetic whatever the input's type) -> (u, v, depth); u, v are NaN
-    at depth <= ``min_depth`` or beyond the lens's fold. The one projection every compiled kernel inlines."""
-    X, Y, Z = np.float64(X), np.float64(Y), np.float64(Z)
-    xc = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z + t[0]
-    yc = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z + t[1]
-    zc = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z + t[2]
-    if zc <= min_depth:
-        return np.nan, np.nan, zc
-    x, y = xc / zc, yc / zc
-    if x * x + y * y > r2_max:  # beyond the fold of the lens model: would wrap back into the image
-        return np.nan, np.nan, zc
-    xd, yd = _distort_xy(x, y, dist[0], dist[1], dist[2], dist[3], dist[4])
-    return fx * xd + cx, fy * yd + cy, zc
+PROJECT_CHUNK = 256  # points project_chunk takes at once: its scratch stays in L1
+
+
+@njit(cache=True, error_model="numpy")
+def project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz):
+    """World points ``points[start:start + n]`` -> ``uvz[:, :n]`` (u, v, depth); u, v are NaN at depth <=
+    ``min_depth`` or beyond the lens's fold. The one projection every compiled kernel calls.
+
+    Without branches, so that the arithmetic runs in SIMD lanes (3x a loop that returns early): the points are
+    first copied out of their interleaved rows into ``xyz`` ((3, PROJECT_CHUNK) float64 scratch), and the
+    NaNs are set after the fact (numpy's error model: a zero depth divides to inf instead of raising)."""
+    for q in range(n):
+        xyz[0, q], xyz[1, q], xyz[2, q] = points[start + q, 0], points[start + q, 1], points[start + q, 2]
+    for q in range(n):
+        X, Y, Z = xyz[0, q], xyz[1, q], xyz[2, q]
+        xc = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z + t[0]
+        yc = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z + t[1]
+        zc = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z + t[2]
+        x, y = xc / zc, yc / zc
+        xd, yd = _distort_xy(x, y, dist[0], dist[1], dist[2], dist[3], dist[4])
+        valid = (zc > min_depth) & (x * x + y * y <= r2_max)  # beyond the lens's fold it would wrap back in
+        uvz[0, q] = fx * xd + cx if valid else np.nan
+        uvz[1, q] = fy * yd + cy if valid else np.nan
+        uvz[2, q] = zc
 
 
 @njit(cache=True)
@@ -110,10 +119,12 @@ def _project_many(points, R, t, fx, fy, cx, cy, dist, min_depth, r2_max):
     n = points.shape[0]
     uv = np.empty((n, 2))
     depth = np.empty(n)
-    for i in range(n):
-        uv[i, 0], uv[i, 1], depth[i] = project_point(
-            points[i, 0], points[i, 1], points[i, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
-        )
+    xyz, uvz = np.empty((3, PROJECT_CHUNK)), np.empty((3, PROJECT_CHUNK))
+    for start in range(0, n, PROJECT_CHUNK):
+        m = min(PROJECT_CHUNK, n - start)
+        project_chunk(points, start, m, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz)
+        for q in range(m):
+            uv[start + q, 0], uv[start + q, 1], depth[start + q] = uvz[0, q], uvz[1, q], uvz[2, q]
     return uv, depth
 
 
@@ -502,9 +513,10 @@ def project(points_world: np.ndarray, pose: Pose, camera: Camera, min_depth: flo
 
     Points at depth <= ``min_depth`` or beyond the lens model's fold get NaN pixel coordinates.
     """
-    points = np.ascontiguousarray(points_world, dtype=np.float64).reshape(-1, 3)
+    points = np.asarray(points_world)
+    points = np.ascontiguousarray(points, points.dtype if points.dtype in (np.float32, np.float64) else np.float64)
     return _project_many(
-        points,
+        points.reshape(-1, 3),
         pose.R,
         pose.t,
         camera.fx,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..camera import Camera, Pose, project, project_point, valid_radius2
+from ..camera import PROJECT_CHUNK, Camera, Pose, project, project_chunk, valid_radius2
 
 
 @njit(inline="always", cache=True)
@@ -27,26 +27,28 @@ def pixel_of(u, v, z, width, height):
 def _label_zbuffer(
     points, ranges, point_labels, keep_index, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
 ):
-    """Projection + z-buffer fused: per pixel the label and depth of the nearest labelled point in ``ranges``,
-    and with ``keep_index`` its index (int32, into ``points``; a 1x1 dummy otherwise: the loop-invariant test
-    costs nothing measurable, a second index map per frame would cost its memory traffic)."""
+    """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer fused: per pixel the label and depth
+    of the nearest labelled point in ``ranges``, and with ``keep_index`` its index (int32, into ``points``; a
+    1x1 dummy otherwise: the loop-invariant test costs nothing measurable, a second index map per frame would
+    cost its memory traffic)."""
     labels = np.zeros((height, width), np.uint8)
     zmap = np.full((height, width), np.inf, np.float32)
     imap = np.full((height, width) if keep_index else (1, 1), -1, np.int32)
+    xyz, uvz = np.empty((3, PROJECT_CHUNK)), np.empty((3, PROJECT_CHUNK))
     for m in range(ranges.shape[0]):
-        for k in range(ranges[m, 0], ranges[m, 1]):
-            c = point_labels[k]
-            if c == 0:
-                continue
-            u, v, z = project_point(
-                points[k, 0], points[k, 1], points[k, 2], R, t, fx, fy, cx, cy, dist, min_depth, r2_max
-            )
-            i, j = pixel_of(u, v, z, width, height)
-            if i >= 0 and z < zmap[i, j]:
-                zmap[i, j] = z
-                labels[i, j] = c
-                if keep_index:
-                    imap[i, j] = k
+        for start in range(ranges[m, 0], ranges[m, 1], PROJECT_CHUNK):
+            n = min(PROJECT_CHUNK, ranges[m, 1] - start)
+            project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz)
+            for q in range(n):
+                c = point_labels[start + q]
+                if c == 0:
+                    continue
+                i, j = pixel_of(uvz[0, q], uvz[1, q], uvz[2, q], width, height)
+                if i >= 0 and uvz[2, q] < zmap[i, j]:
+                    zmap[i, j] = uvz[2, q]
+                    labels[i, j] = c
+                    if keep_index:
+                        imap[i, j] = start + q
     return labels, zmap, imap
 
 
