@@ -52,9 +52,9 @@ reconstruction:
   # prior follows the stated accuracy (prior_position_std_m: null). The choice is in sparse/report.md.
   sfm:
     rgb: {}
-    # Unsynchronised thermal triggers put the priors metres off; flat, blurred frames need SIFT at
-    # double resolution and a low contrast threshold (5x the features), and a third round.
-    thermal: {prior_position_std_m: 2.0, first_octave: -1, peak_threshold: 0.001, rounds: 3}
+    # Unsynchronised thermal triggers put the priors metres off; flat, blurred frames need a low SIFT
+    # contrast threshold (more features), and a third round.
+    thermal: {prior_position_std_m: 2.0, peak_threshold: 0.001, rounds: 3}
   # Quality gates before labels (fields of segfly.recon.gates.GateSettings): a scene whose geometry
   # misses one stops before lifting (thermal: before registration) with the figures named and the
   # setting to try. accept_poor: true makes labels anyway and the dataset manifest marks the frames.

@@ -116,7 +116,7 @@ properties:
         properties:
           rgb: {$ref: "#/$defs/sfm", default: {}}
           thermal: {$ref: "#/$defs/sfm",
-                    default: {prior_position_std_m: 2.0, first_octave: -1, peak_threshold: 0.001, rounds: 3}}
+                    default: {prior_position_std_m: 2.0, peak_threshold: 0.001, rounds: 3}}
         additionalProperties: false
       gates:
         type: object
@@ -491,10 +491,8 @@ $defs:
     properties:
       max_features: {type: integer, minimum: 100,
                      description: SIFT keypoints per image (matching cost grows with its square)}
-      first_octave: {type: integer, minimum: -1,
-                     description: '-1 upsamples 2x first: slower, more features in small or blurred frames'}
       peak_threshold: {type: number, exclusiveMinimum: 0,
-                       description: SIFT contrast threshold (lower for flat thermal frames)}
+                       description: "SIFT contrast threshold in COLMAP's units (lower for flat thermal frames)"}
       neighbours: {type: integer, minimum: 1, description: 'image pairs per frame, its nearest footprints'}
       min_footprint_overlap: {type: number, minimum: 0, maximum: 1,
                               description: pair only footprints overlapping by this share of their width}

@@ -117,7 +117,7 @@ def advice(summary: dict, modality: str) -> str:
         )
     return (
         f"The SfM started from incremental mapping ({summary.get('reason')}): check the overlap and texture of "
-        f"the frames, or try more features ({key}.max_features, first_octave: -1, a lower peak_threshold)"
+        f"the frames, or try more features ({key}.max_features, a lower peak_threshold)"
     )
 
 

@@ -31,6 +31,7 @@ from ..camera import Camera, Pose, Similarity
 from ..io import markdown_table, write_parquet, write_text, write_yaml
 from ..manifest import pose_table
 from ..survey import pose_of, write_cameras
+from . import features
 
 log = logging.getLogger(__name__)
 pycolmap.logging.minloglevel = pycolmap.logging.WARNING  # COLMAP's per-image INFO lines drown the job logs
@@ -39,8 +40,7 @@ pycolmap.logging.minloglevel = pycolmap.logging.WARNING  # COLMAP's per-image IN
 @dataclass(frozen=True)
 class SfmSettings:
     max_features: int = 3000  # SIFT keypoints per image (matching cost grows with its square)
-    first_octave: int = 0  # -1 upsamples 2x first: 3-4x slower, more features in small/blurry frames
-    peak_threshold: float = 0.0067  # SIFT contrast threshold (COLMAP's); lower for flat thermal frames
+    peak_threshold: float = 0.0067  # SIFT contrast threshold (COLMAP's units); lower for flat thermal frames
     neighbours: int = 6  # image pairs per frame, nearest footprints in turn from 4 directions
     min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
     prior_position_std_m: float | None = None  # position prior (std); None: from the survey's pose_accuracy
@@ -241,22 +241,7 @@ def image_names(frames: pd.DataFrame) -> tuple[Path, list[str]]:
 def _extract_and_match(
     db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int, settings: SfmSettings
 ) -> None:
-    model, params = camera.to_colmap_params()
-    reader = pycolmap.ImageReaderOptions(camera_model=model, camera_params=",".join(f"{p:.12g}" for p in params))
-    extraction = pycolmap.FeatureExtractionOptions(num_threads=threads)
-    extraction.sift.max_num_features = settings.max_features
-    extraction.sift.first_octave = settings.first_octave
-    extraction.sift.peak_threshold = settings.peak_threshold
-    log.info("SIFT features of %d images (%d threads)", len(names), threads)
-    pycolmap.extract_features(
-        db_path,
-        root,
-        image_names=names,
-        camera_mode=pycolmap.CameraMode.SINGLE,
-        reader_options=reader,
-        extraction_options=extraction,
-        device=pycolmap.Device.cpu,
-    )
+    features.write_features(db_path, root, names, camera, settings.max_features, settings.peak_threshold, threads)
     pairs_path = db_path.with_name("pairs.txt")
     pairs_path.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
     log.info("matching %d image pairs chosen from the pose priors", len(pairs))
@@ -329,8 +314,8 @@ def _adjust(rec: pycolmap.Reconstruction, priors, settings: SfmSettings, threads
 
 
 def _database(workdir: Path, key: list) -> Path:
-    """The feature database, kept across runs while what it was built from is unchanged: COLMAP skips
-    images and pairs already in it, so an interrupted SfM resumes after its last extracted image."""
+    """The feature database, kept across runs while what it was built from is unchanged: images holding
+    features and pairs holding matches are skipped, so an interrupted SfM resumes where it stopped."""
     workdir.mkdir(parents=True, exist_ok=True)
     key_path, text = workdir / "database.key.json", json.dumps(key, default=str)
     if not key_path.exists() or key_path.read_text() != text:
@@ -364,7 +349,7 @@ def reconstruct_sparse(
             names,
             camera.to_colmap_params(),
             pairs,
-            [settings.max_features, settings.first_octave, settings.peak_threshold],
+            [features.EXTRACTOR, settings.max_features, settings.peak_threshold],
         ],
     )
     _extract_and_match(db_path, root, names, camera, pairs, threads, settings)

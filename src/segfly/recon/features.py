@@ -1,0 +1,123 @@
+"""SIFT features of a survey's images, written into a COLMAP database for COLMAP's matcher and mapper.
+
+OpenCV's SIFT (Lowe's detector, from the image doubled first, as COLMAP's ``first_octave: -1``) instead
+of COLMAP's CPU extractor: on the demo's 1000x750 frames it is 8x faster than COLMAP's at the same first
+octave and 2.3x faster than COLMAP's from the undoubled image (README). What COLMAP's extractor does
+around the detector is kept:
+
+- images larger than MAX_IMAGE_SIZE are downscaled first, and their keypoints scaled back;
+- keypoints in COLMAP's pixel convention (the image's corner at (0, 0): ``x_colmap = x_segfly + 0.5``),
+  with the affine shape COLMAP's ``FeatureKeypoint(x, y, scale, orientation)`` builds (OpenCV's angle);
+- descriptors L1-root normalised to uint8 (COLMAP's default ``Normalization.L1_ROOT``);
+- contrast threshold in COLMAP's units (``peak_threshold`` on the difference of Gaussians of a [0, 1]
+  image, per scale: OpenCV's ``contrastThreshold`` is three times it with three scales an octave).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pycolmap
+
+from ..camera import Camera
+from ..parallel import map_frames
+from ..progress import Progress
+
+log = logging.getLogger(__name__)
+
+EXTRACTOR = "opencv-sift, largest scales, 1"  # in the database's key: a change here rebuilds the databases
+MAX_IMAGE_SIZE = 3200  # COLMAP's default (FeatureExtractionOptions.eff_max_image_size for SIFT)
+_SCALES_PER_OCTAVE = 3  # COLMAP's octave_resolution, OpenCV's nOctaveLayers
+_EDGE_THRESHOLD = 10.0  # both libraries' default
+
+
+def grey_image(path: str | Path) -> np.ndarray:
+    """The image as 8-bit grey; a 16-bit (radiometric thermal) one stretched over its own range."""
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)
+    if image is None:
+        raise ValueError(f"{path}: cannot be read as an image")
+    if image.dtype != np.uint8:
+        lo, hi = float(image.min()), float(image.max())
+        image = np.round((image - lo) * (255.0 / max(hi - lo, 1e-12))).astype(np.uint8)
+    return image
+
+
+def sift(image: np.ndarray, max_features: int, peak_threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoints ((N, 6) float32: x, y in COLMAP's convention in the pixels of ``image`` as given, and the
+    affine shape a11, a12, a21, a22) and descriptors ((N, 128) uint8, L1-root) of at most ``max_features``
+    SIFT features, the largest scales first as COLMAP keeps them: the strongest responses instead are mostly
+    the finest scales, which repeat poorly across views (Brighton's pairs: 10 inliers instead of 140)."""
+    h, w = image.shape
+    scale = min(1.0, MAX_IMAGE_SIZE / max(h, w))
+    small = (
+        image if scale == 1.0 else cv2.resize(image, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
+    )
+    detector = cv2.SIFT_create(
+        nOctaveLayers=_SCALES_PER_OCTAVE,
+        contrastThreshold=_SCALES_PER_OCTAVE * peak_threshold,
+        edgeThreshold=_EDGE_THRESHOLD,
+        enable_precise_upscale=True,  # pixel x of the image doubled is 2x: without, keypoints shift by 0.25 px
+    )
+    found = detector.detect(small, None)
+    if not found:
+        return np.zeros((0, 6), np.float32), np.zeros((0, 128), np.uint8)
+    keep = np.argsort([-k.size for k in found], kind="stable")[:max_features]
+    found, descriptors = detector.compute(small, [found[k] for k in keep])
+    factor = np.array([w / small.shape[1], h / small.shape[0]])
+    xy = (np.array([k.pt for k in found]) + 0.5) * factor  # corner-origin coordinates scale with the image
+    sigma = np.array([k.size for k in found]) / 2 * factor.mean()  # OpenCV's size is twice the blob's scale
+    angle = np.deg2rad([k.angle for k in found])
+    cos, sin = sigma * np.cos(angle), sigma * np.sin(angle)
+    keypoints = np.column_stack([xy, cos, -sin, sin, cos]).astype(np.float32)
+    return keypoints, l1_root_uint8(descriptors)
+
+
+def l1_root_uint8(descriptors: np.ndarray) -> np.ndarray:
+    """COLMAP's L1_ROOT normalisation and its uint8 storage: each descriptor divided by its L1 norm, square
+    rooted (unit L2 length: Euclidean distances then compare as the Hellinger kernel), x512, clamped to 255."""
+    l1 = descriptors / np.maximum(descriptors.sum(axis=1, keepdims=True), 1e-12)
+    return np.minimum(np.round(512.0 * np.sqrt(l1)), 255).astype(np.uint8)
+
+
+def write_features(
+    db_path: Path, root: Path, names: list[str], camera: Camera, max_features: int, peak_threshold: float, threads: int
+) -> None:
+    """Import ``names`` (paths under ``root``) as one camera's images into the database at ``db_path`` and
+    write each one's SIFT features. Images already holding features are skipped: an interrupted run resumes
+    after its last written image."""
+    model, params = camera.to_colmap_params()
+    reader = pycolmap.ImageReaderOptions(camera_model=model, camera_params=",".join(f"{p:.12g}" for p in params))
+    db = pycolmap.Database.open(db_path)
+    try:
+        cameras, imported = db.read_all_cameras(), {image.name for image in db.read_all_images()}
+    finally:
+        db.close()
+    if cameras:  # a resumed run: its images join the camera already there
+        reader.existing_camera_id = cameras[0].camera_id
+    new = [name for name in names if name not in imported]
+    if new:
+        pycolmap.import_images(db_path, root, pycolmap.CameraMode.SINGLE, new, reader)
+    db = pycolmap.Database.open(db_path)
+    try:
+        ids = {image.name: image.image_id for image in db.read_all_images()}
+        todo = [name for name in names if not db.exists_keypoints(ids[name])]
+        log.info(
+            "SIFT features of %d images (%d already in the database; %d threads)",
+            len(todo),
+            len(names) - len(todo),
+            threads,
+        )
+        progress = Progress("SIFT features", len(todo), log)
+        work = lambda name: sift(grey_image(os.path.join(root, name)), max_features, peak_threshold)  # noqa: E731
+        for name, (keypoints, descriptors) in zip(todo, map_frames(work, todo, threads)):
+            db.write_descriptors(
+                ids[name], pycolmap.FeatureDescriptors(pycolmap.FeatureExtractorType.SIFT, descriptors)
+            )
+            db.write_keypoints(ids[name], keypoints)  # last: an image holding keypoints holds its descriptors
+            progress.step()
+    finally:
+        db.close()
