@@ -113,9 +113,16 @@ def test_depth_maps_and_fusion_keep_only_consistent_depths(texture, tmp_path):
     settings = mvs_cpu.MvsSettings(min_consistent=2, min_views=2, consistency_neighbours=3)
     cache = mvs_cpu.DepthCache(tmp_path / "depth", CAM, settings)
     paths = mvs_cpu.compute_depth_maps(ids, images, CAM, poses, sparse, seen, neighbours, cache, settings, threads=2)
+    on_two = {f: np.load(p) for f, p in paths.items()}  # computed in two processes
     again = mvs_cpu.compute_depth_maps(ids, images, CAM, poses, sparse, seen, neighbours, cache, settings, threads=2)
     assert paths == again and all(p.exists() for p in paths.values())  # the second call reuses the cache
-    xyz, normals, visibility = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings)
+    for p in paths.values():
+        p.unlink()
+    mvs_cpu.compute_depth_maps(ids, images, CAM, poses, sparse, seen, neighbours, cache, settings, threads=1)
+    assert all(np.array_equal(np.load(paths[f]), on_two[f]) for f in ids)  # one process: the same maps
+    xyz, normals, visibility = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, threads=2)
+    xyz_1, _, visibility_1 = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, threads=1)
+    assert np.array_equal(xyz, xyz_1) and np.array_equal(visibility.indices, visibility_1.indices)
     assert len(xyz) > 10000
     assert np.median(np.abs(xyz[:, 2])) < 0.04  # 10 cm voxels straddling the plane: centroids off by ~1-2 cm
     assert np.median(normals[:, 2]) > 0.99  # a horizontal plane: normals up

@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
@@ -28,6 +27,7 @@ import open3d as o3d
 from ..camera import Camera, Pose, project, unproject
 from ..cloud import Visibility, voxel_keys, voxel_mean
 from ..io import read_image
+from ..parallel import map_frames
 from ..progress import Progress
 from ..render.zbuffer import zbuffer
 from .mvs_settings import FUSION_STRIP, MvsSettings
@@ -247,11 +247,11 @@ def compute_depth_maps(
         tmp = paths[f].with_suffix(".tmp.npy")
         np.save(tmp, depth)
         tmp.replace(paths[f])
-        progress.step()
 
-    cv2.setNumThreads(1)  # parallel across views instead
-    with ThreadPoolExecutor(max(threads, 1)) as pool:
-        list(pool.map(one, todo))
+    # Forked processes, not threads: the numba kernels and the Python between OpenCV's calls hold the GIL, so
+    # two threads kept 1.5 cores busy.
+    for _ in map_frames(one, todo, threads):
+        progress.step()
     return paths
 
 
@@ -319,6 +319,9 @@ def fuse_voxels(keys, means, counts, frame_ids, voxel_m: float, min_views: int, 
     return np.concatenate([x for x, _ in parts]), Visibility.concatenate([v for _, v in parts])
 
 
+_FUSION_CACHE = 8  # depth maps a fusion worker keeps: a frame and its neighbours (a load from disk costs 1 ms)
+
+
 def fuse(
     frame_ids,
     camera: Camera,
@@ -326,23 +329,27 @@ def fuse(
     depth_paths: dict[str, Path],
     neighbours: dict[str, list[str]],
     settings: MvsSettings,
+    threads: int = 1,
 ):
-    """(xyz, normals, Visibility) of the fused cloud."""
+    """(xyz, normals, Visibility) of the fused cloud (each frame's consistent depths found on ``threads``)."""
     cam = camera.scaled(settings.scale)
     cache: dict[str, np.ndarray] = {}
 
     def depth_of(f):
         if f not in cache:
-            if len(cache) > 64:
+            if len(cache) >= _FUSION_CACHE:
                 cache.pop(next(iter(cache)))
             cache[f] = np.load(depth_paths[f])
         return cache[f]
 
+    def voxels_of(f):  # each worker holds its own cache of the depth maps it reads
+        kept = consistent_points(f, cam, poses, depth_of, neighbours[f][: settings.consistency_neighbours], settings)
+        return _frame_voxels(kept, settings.voxel_m)
+
     progress = Progress("fusion", len(frame_ids), log)
     keys, means, counts = [], [], []
-    for f in frame_ids:
-        kept = consistent_points(f, cam, poses, depth_of, neighbours[f][: settings.consistency_neighbours], settings)
-        for kept_list, value in zip((keys, means, counts), _frame_voxels(kept, settings.voxel_m)):
+    for voxels in map_frames(voxels_of, frame_ids, threads):
+        for kept_list, value in zip((keys, means, counts), voxels):
             kept_list.append(value)
         progress.step()
     cache.clear()
