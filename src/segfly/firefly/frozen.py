@@ -42,7 +42,6 @@ class FrozenFeatures(Dataset):
     batches of ``batch_size`` on ``device`` and kept (on the CPU) with the samples."""
 
     def __init__(self, dataset, encoder, encodings: tuple[str, ...], device, batch_size: int, what: str = "frames"):
-        self.frames = getattr(dataset, "frames", None)
         self._samples = [dict(dataset[i]) for i in range(len(dataset))]
         progress = Progress(f"encoding {what} once (frozen encoder)", len(self._samples), log)
         was_training = encoder.training

@@ -1,8 +1,9 @@
 """SIFT features of a survey's images, written into a COLMAP database for COLMAP's matcher and mapper.
 
 OpenCV's SIFT (Lowe's detector, from the image doubled first, as COLMAP's ``first_octave: -1``) instead
-of COLMAP's CPU extractor: on the demo's 1000x750 frames it is 8x faster than COLMAP's at the same first
-octave and 2.3x faster than COLMAP's from the undoubled image (README). What COLMAP's extractor does
+of COLMAP's CPU extractor: Brighton's 18 frames (4000x2250, both downscaled to 3200 px) in 30 s instead of
+51 s on 2 processes, and as many features as asked where COLMAP gave 4,700-6,700 for 3,000 (the matching's
+cost grows with their square): the demo's RGB SfM took 427 s instead of 964 (README). What COLMAP does
 around the detector is kept:
 
 - images larger than MAX_IMAGE_SIZE are downscaled first, and their keypoints scaled back;

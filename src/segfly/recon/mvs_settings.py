@@ -25,8 +25,9 @@ class MvsSettings:
 
 
 # Voxel-views fused at a time: fusion averages the frames' per-voxel means a strip of voxel keys (a band of the
-# scene along x) at a time, so that voxel_mean's temporaries (about 100 B a voxel-view) stay this size.
+# scene along x) at a time, so that voxel_mean's temporaries (STRIP_BYTES a voxel-view) stay this size.
 FUSION_STRIP = 5_000_000
+STRIP_BYTES = 100  # voxel_mean's temporaries per voxel-view of a strip
 FUSED_BYTES = 40  # kept per voxel a frame sees until fusion: key, mean and count (36 B), and room
 RELIEF = 1.3  # voxels over a frame's ground footprint: a third more for slopes, walls and trees
 
@@ -48,5 +49,5 @@ def mvs_memory_mb(frames: pd.DataFrame, focal_px: pd.Series | None, settings: Mv
     (~60 B a pixel at the MVS scale), and fusion (fused_voxel_views, and a strip's temporaries). The demo's RGB
     scene (376 frames of 1000x750 at 30-50 m) peaked at 3.5 GB (53 M voxel-views); this asks 5.2 GB on 2 threads."""
     pixels = (frames.width * frames.height).max() * settings.scale**2 if len(frames) else 0
-    fusion = FUSED_BYTES * fused_voxel_views(frames, focal_px, settings) + 100 * FUSION_STRIP
+    fusion = FUSED_BYTES * fused_voxel_views(frames, focal_px, settings) + STRIP_BYTES * FUSION_STRIP
     return int(2000 + (threads * 60 * pixels + fusion) / 1e6)

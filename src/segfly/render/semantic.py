@@ -37,6 +37,8 @@ _MAJORITY_RADIUS_PX = 12  # the final kNN looks this far for a labelled pixel's 
 # A traced render's stage map: the stage that gave each pixel its final label (segfly.confidence.STAGES).
 PROJECTED, SPLATTED, FILLED, CHANGED_BY_KNN = 1, 2, 3, 4
 _UNTRACED_INDEX = np.zeros((0, 0), np.int32)  # the occlusion filter's index argument when nothing is traced
+# The kernels compile with numpy's error model: no zero-divisor test in the integer divisions of their inner
+# loops (a fifth of the fill's time); every divisor here is a frame's width or size.
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,7 @@ class RenderSettings:
         return RenderSettings.for_modality(modality, round(width * factor), **explicit)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _occlusion_filter_kernel(labels, depth, window_min, window, tau, index):
     h, w = labels.shape
     out = labels.copy()
@@ -124,7 +126,7 @@ def _occlusion_filter_kernel(labels, depth, window_min, window, tau, index):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stage_map(projected, splatted, filled, final):
     """The stage that gave each pixel its final label, from the label maps after each stage: changed by the
     final kNN, else projected, else splatted, else filled (0: unlabeled). A projected pixel stays labelled
@@ -146,7 +148,7 @@ def _occlusion_filter(labels, depth, window, tau, index=_UNTRACED_INDEX):
     return _occlusion_filter_kernel(labels, depth, window_min, window, tau, index)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _splat_kernel(labels, depth, nearest, off_i, off_j):
     """Each pixel with a disk's nearest depth takes the label of the first pixel in raster order holding it."""
     h, w = labels.shape
@@ -192,7 +194,7 @@ def _disk_offsets(max_r: int):
     return di[keep][order].astype(np.int64), dj[keep][order].astype(np.int64), dist2[keep][order].astype(np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j, start=0):
     """Up to k nearest labelled pixels of (i, j), nearest first; returns how many were found.
 
@@ -214,7 +216,7 @@ _CHAMFER_SLACK = 1.03  # the 5x5 chamfer distance over the Euclidean one, at mos
 _BLOCK = 16  # columns whose nearest labelled pixels the fill's search passes over at once
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _column_neighbours(labels):
     """Per pixel, the labelled row at or above it in its column (-1: none), the one at or below (h: none),
     the squared distance to the nearer of them, and its minimum over blocks of _BLOCK columns."""
@@ -242,7 +244,7 @@ def _column_neighbours(labels):
     return up, down, near2, block2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _keep_nearest(best, n, k, key):
     """Insert ``key`` (squared distance * pixels + raster index) into the sorted ``best[:n]``, k at most."""
     if n == k:
@@ -259,7 +261,7 @@ def _keep_nearest(best, n, k, key):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _column_candidates(i, c, s, up, down, best, n, k, kth, size, w):
     """The labelled pixels of column c (s columns from the hole at row i) that may be among its k nearest,
     walking up and down from row i while they are within the k-th's distance; returns (n, kth)."""
@@ -279,7 +281,7 @@ def _column_candidates(i, c, s, up, down, best, n, k, kth, size, w):
     return n, kth
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _one_pixel_on(k2):
     """An integer bound on (sqrt(k2) + 1) ** 2: the squared distance of k labelled pixels a neighbour found
     within sqrt(k2), seen from one pixel over."""
@@ -289,7 +291,7 @@ def _one_pixel_on(k2):
     return k2 + 2 * r + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2, block2):
     """For each hole, its k nearest labelled pixels column by column outwards (left and right in turn,
     the nearer column first): in a column only the labelled pixels next above and below the hole's row can
@@ -360,7 +362,7 @@ def _depth_guided_fill(labels, depth, k, max_gap):
     return _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, *_column_neighbours(labels))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _knn_majority_kernel(labels, k, off_i, off_j, uniform):
     h, w = labels.shape
     out = labels.copy()
