@@ -98,3 +98,17 @@ def test_a_rerun_computes_only_the_images_without_features(tmp_path, monkeypatch
         np.testing.assert_allclose(params, camera.to_colmap_params()[1])  # the camera as the survey states it
     finally:
         db.close()
+
+
+def test_features_per_image_follow_the_image_size_unless_set():
+    from segfly.recon.sfm import SfmSettings, features_for
+
+    def camera(w, h):
+        return Camera(w, h, 0.8 * w, 0.8 * w, (w - 1) / 2, (h - 1) / 2)
+
+    auto = SfmSettings()
+    assert features_for(auto, camera(1000, 750)) == 3000  # 0.75 MP x 4000: the demo's RGB frames
+    assert features_for(auto, camera(640, 512)) == 3000  # 1,311 by size, raised to the floor
+    assert features_for(auto, camera(1600, 1200)) == 7680  # 1.92 MP x 4000
+    assert features_for(auto, camera(4000, 2250)) == 8192  # SIFT sees 3200x1800 (5.76 MP): capped
+    assert features_for(SfmSettings(max_features=500), camera(4000, 2250)) == 500

@@ -489,8 +489,9 @@ $defs:
     type: object
     description: fields of segfly.recon.sfm.SfmSettings (one modality's structure from motion)
     properties:
-      max_features: {type: integer, minimum: 100,
-                     description: SIFT keypoints per image (matching cost grows with its square)}
+      max_features: {type: [integer, "null"], minimum: 100,
+                     description: 'SIFT keypoints per image (matching cost grows with its square); left out or null:
+                       4000 a megapixel of the image SIFT sees (at most 3200 px), from 3000 to 8192'}
       peak_threshold: {type: number, exclusiveMinimum: 0,
                        description: "SIFT contrast threshold in COLMAP's units (lower for flat thermal frames)"}
       neighbours: {type: integer, minimum: 1, description: 'image pairs per frame, its nearest footprints'}

@@ -39,7 +39,7 @@ pycolmap.logging.minloglevel = pycolmap.logging.WARNING  # COLMAP's per-image IN
 
 @dataclass(frozen=True)
 class SfmSettings:
-    max_features: int = 3000  # SIFT keypoints per image (matching cost grows with its square)
+    max_features: int | None = None  # SIFT keypoints per image; None: by the image's size (features_for)
     peak_threshold: float = 0.0067  # SIFT contrast threshold (COLMAP's units); lower for flat thermal frames
     neighbours: int = 6  # image pairs per frame, nearest footprints in turn from 4 directions
     min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
@@ -58,6 +58,23 @@ class SfmSettings:
     switch_error_px: float = 1.0  # auto: the last round's triangulation from the recorded poses above this
     switch_triangulated_share: float = 0.1  # mean reprojection error, or triangulating less of the features
     # (triangulated_share), switches to incremental mapping
+
+
+# max_features left out: FEATURES_PER_MP of the image as SIFT sees it (downscaled to MAX_IMAGE_SIZE), within
+# [MIN_FEATURES, MAX_FEATURES]. The demo's 1000x750 frames keep 3,000 (matching grows with the square); Brighton's
+# 4000x2250 get 8,192, COLMAP's default: 0.81 px and 249 points a frame where 3,000 gave 0.97 px (the gate is 1
+# px) and 101, in the same 39 s.
+FEATURES_PER_MP = 4000
+MIN_FEATURES, MAX_FEATURES = 3000, 8192
+
+
+def features_for(settings: SfmSettings, camera: Camera) -> int:
+    """SIFT keypoints per image of ``camera``: the settings' ``max_features``, or by the image's size."""
+    if settings.max_features is not None:
+        return settings.max_features
+    scale = min(1.0, features.MAX_IMAGE_SIZE / max(camera.width, camera.height))
+    megapixels = camera.width * camera.height * scale**2 / 1e6
+    return int(np.clip(round(FEATURES_PER_MP * megapixels), MIN_FEATURES, MAX_FEATURES))
 
 
 MIN_PRIOR_STD_M = 0.05  # RTK fixes state a centimetre or two; tighter priors fight the images
@@ -241,7 +258,9 @@ def image_names(frames: pd.DataFrame) -> tuple[Path, list[str]]:
 def _extract_and_match(
     db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int, settings: SfmSettings
 ) -> None:
-    features.write_features(db_path, root, names, camera, settings.max_features, settings.peak_threshold, threads)
+    n_features = features_for(settings, camera)
+    log.info("SIFT: up to %d features an image (%s)", n_features, "set" if settings.max_features else "by size")
+    features.write_features(db_path, root, names, camera, n_features, settings.peak_threshold, threads)
     pairs_path = db_path.with_name("pairs.txt")
     pairs_path.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
     log.info("matching %d image pairs chosen from the pose priors", len(pairs))
@@ -349,7 +368,7 @@ def reconstruct_sparse(
             names,
             camera.to_colmap_params(),
             pairs,
-            [features.EXTRACTOR, settings.max_features, settings.peak_threshold],
+            [features.EXTRACTOR, features_for(settings, camera), settings.peak_threshold],
         ],
     )
     _extract_and_match(db_path, root, names, camera, pairs, threads, settings)
