@@ -40,8 +40,16 @@ def map_frames(work: Callable, items: Iterable, threads: int) -> Iterator:
     if threads <= 1 or len(items) <= 1:
         yield from map(work, items)
         return
-    with _opencv_threads_stopped(), mp.get_context("fork").Pool(min(threads, len(items)), _start, (work,)) as pool:
-        yield from pool.imap(_call, items, chunksize=1)
+    with _opencv_threads_stopped():
+        pool = mp.get_context("fork").Pool(min(threads, len(items)), _start, (work,))
+        try:
+            yield from pool.imap(_call, items, chunksize=1)
+            pool.close()  # the workers finish and exit: terminating them made pycolmap's signal handler print
+        except BaseException:  # a stack trace for each ("*** SIGTERM received"), as if the job had crashed
+            pool.terminate()
+            raise
+        finally:
+            pool.join()
 
 
 @contextlib.contextmanager
