@@ -1,5 +1,6 @@
 """Reconstruction: pair choice, lens conversion, rectified pair stereo, fusion, SfM, imports, bad input."""
 
+import logging
 import re
 
 import cv2
@@ -120,13 +121,43 @@ def test_depth_maps_and_fusion_keep_only_consistent_depths(texture, tmp_path):
         p.unlink()
     mvs_cpu.compute_depth_maps(ids, images, CAM, poses, sparse, seen, neighbours, cache, settings, threads=1)
     assert all(np.array_equal(np.load(paths[f]), on_two[f]) for f in ids)  # one process: the same maps
-    xyz, normals, visibility = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, threads=2)
-    xyz_1, _, visibility_1 = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, threads=1)
+    xyz, normals, visibility = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "v", threads=2)
+    xyz_1, _, visibility_1 = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "v", threads=1)
     assert np.array_equal(xyz, xyz_1) and np.array_equal(visibility.indices, visibility_1.indices)
+    assert not list((tmp_path / "v").iterdir())  # the frames' voxels go once fused
     assert len(xyz) > 10000
     assert np.median(np.abs(xyz[:, 2])) < 0.04  # 10 cm voxels straddling the plane: centroids off by ~1-2 cm
     assert np.median(normals[:, 2]) > 0.99  # a horizontal plane: normals up
     assert np.diff(visibility.indptr).min() >= 2 and set(visibility.frame_ids) == set(ids)
+
+
+def test_an_interrupted_fusion_resumes_from_the_frames_voxels_on_disk(tmp_path, monkeypatch, caplog):
+    poses = {f"v{k}": nadir_pose(x, y, 30) for k, (x, y) in enumerate([(0, 0), (5, 0), (0, 5)])}
+    ids, neighbours = list(poses), {f: [g for g in poses if g != f] for f in poses}
+    paths = {}
+    for f in poses:  # true depth maps of the plane z = 0 seen from 30 m, nadir
+        paths[f] = tmp_path / f"{f}.npy"
+        np.save(paths[f], np.full((CAM.height, CAM.width), 30.0, np.float32))
+    settings = mvs_cpu.MvsSettings(min_consistent=1, min_views=2, consistency_neighbours=2)
+    whole = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "a")
+    real = mvs_cpu.consistent_points
+
+    def fails_on_the_last(frame_id, *args):
+        if frame_id == ids[-1]:
+            raise RuntimeError("killed")
+        return real(frame_id, *args)
+
+    monkeypatch.setattr(mvs_cpu, "consistent_points", fails_on_the_last)
+    with pytest.raises(RuntimeError, match="killed"):
+        mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "b")
+    assert len(list((tmp_path / "b").glob("*.keys.npy"))) == 2  # the frames done before the stop are kept
+    monkeypatch.setattr(mvs_cpu, "consistent_points", real)
+    with caplog.at_level(logging.INFO, logger="segfly.recon.mvs_cpu"):
+        resumed = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "b")
+    assert "3 views, 2 done before, 1 to check" in caplog.text
+    assert len(whole[0]) > 1000 and np.array_equal(resumed[0], whole[0])
+    assert np.array_equal(resumed[2].indices, whole[2].indices)
+    assert not list((tmp_path / "b").iterdir())
 
 
 def test_fusion_in_strips_is_one_voxel_mean_over_every_frames_voxels():
@@ -154,7 +185,7 @@ def test_fusion_memory_counts_a_frames_samples_or_the_voxels_of_its_footprint_wh
     assert mvs_settings.fused_voxel_views(frames, pd.Series([100.0, 1000.0]), settings) == 2000 + 10400
     assert mvs_settings.fused_voxel_views(frames, None, settings) == 2000 + 200_000  # no cameras yet: samples
     asked = mvs_settings.mvs_memory_mb(frames, pd.Series([100.0, 1000.0]), settings, threads=2)
-    assert asked == int(2000 + (2 * 60 * 800_000 + 40 * 12400 + 100 * mvs_settings.FUSION_STRIP) / 1e6)
+    assert asked == int(2000 + (2 * 60 * 800_000 + 16 * 12400 + 100 * mvs_settings.FUSION_STRIP) / 1e6)
 
 
 def test_colmap_dense_without_cuda_says_what_to_use(tmp_path):

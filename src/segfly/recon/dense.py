@@ -60,7 +60,7 @@ def cpu_mvs(frames, camera, poses, model, work_dir: Path, settings: mvs_cpu.MvsS
         settings,
         threads,
     )
-    return mvs_cpu.fuse(ids, camera, poses, paths, neighbours, settings, threads)
+    return mvs_cpu.fuse(ids, camera, poses, paths, neighbours, settings, work_dir / "fusion", threads)
 
 
 def colmap_mvs(frames, sparse_dir: Path, work_dir: Path, voxel_m: float, min_views: int):

@@ -9,7 +9,8 @@ that disagree cancel. Fusion then keeps a depth only where it agrees with the de
 recording which views produced each voxel (visibility) and estimating normals (open3d).
 
 Depth maps are cached per view under a key of the view's pose, camera and settings, so an
-interrupted run resumes and a rerun with the same inputs reuses them.
+interrupted run resumes and a rerun with the same inputs reuses them; so are the frames' voxels until they
+are fused.
 """
 
 from __future__ import annotations
@@ -320,6 +321,46 @@ def fuse_voxels(keys, means, counts, frame_ids, voxel_m: float, min_views: int, 
 
 
 _FUSION_CACHE = 8  # depth maps a fusion worker keeps: a frame and its neighbours (a load from disk costs 1 ms)
+FUSION_FIELDS = ("fusion_stride", "depth_tolerance", "min_consistent", "voxel_m")
+_MMAP_BYTES = 1 << 20  # frame voxel files at least this large are memory-mapped, not read
+
+
+class FrameVoxels:
+    """Each frame's voxels (keys, means, counts: _frame_voxels) in files, keyed by the depth maps and fusion
+    settings they come from: fusion holds a strip of voxel-views at a time, not every frame's (36 B each: a
+    SegFly-sized scene has billions), and a rerun after an interruption reuses the frames done."""
+
+    def __init__(self, root: Path, settings: MvsSettings):
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.common = json.dumps({k: v for k, v in asdict(settings).items() if k in FUSION_FIELDS}, sort_keys=True)
+
+    def stem(self, frame_id: str, depth_paths: dict[str, Path], others: list[str]) -> Path:
+        key = json.dumps([self.common, Path(depth_paths[frame_id]).name, [Path(depth_paths[o]).name for o in others]])
+        return self.root / f"{frame_id}-{hashlib.sha1(key.encode()).hexdigest()[:12]}"
+
+    @staticmethod
+    def save(stem: Path, keys: np.ndarray, means: np.ndarray, counts: np.ndarray) -> None:
+        for name, values in (("means", means), ("counts", counts), ("keys", keys)):  # keys last: they mark it done
+            tmp = stem.with_name(f"{stem.name}.{name}.tmp.npy")
+            np.save(tmp, values)
+            tmp.replace(stem.with_name(f"{stem.name}.{name}.npy"))
+
+    @staticmethod
+    def done(stem: Path) -> bool:
+        return stem.with_name(f"{stem.name}.keys.npy").exists()
+
+    @staticmethod
+    def load(stem: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        def one(name):
+            path = stem.with_name(f"{stem.name}.{name}.npy")
+            return np.load(path, mmap_mode="r" if path.stat().st_size >= _MMAP_BYTES else None)
+
+        return one("keys"), one("means"), one("counts")
+
+    def clear(self) -> None:
+        for path in self.root.glob("*.npy"):
+            path.unlink()
 
 
 def fuse(
@@ -329,10 +370,17 @@ def fuse(
     depth_paths: dict[str, Path],
     neighbours: dict[str, list[str]],
     settings: MvsSettings,
+    voxels_dir: Path,
     threads: int = 1,
 ):
-    """(xyz, normals, Visibility) of the fused cloud (each frame's consistent depths found on ``threads``)."""
+    """(xyz, normals, Visibility) of the fused cloud: each frame's consistent depths found on ``threads`` and
+    reduced to voxels in ``voxels_dir`` (removed once fused), then fused a strip at a time from there."""
     cam = camera.scaled(settings.scale)
+    store = FrameVoxels(voxels_dir, settings)
+    others = {f: neighbours[f][: settings.consistency_neighbours] for f in frame_ids}
+    stems = {f: store.stem(f, depth_paths, others[f]) for f in frame_ids}
+    todo = [f for f in frame_ids if not store.done(stems[f])]
+    log.info("fusion: %d views, %d done before, %d to check", len(frame_ids), len(frame_ids) - len(todo), len(todo))
     cache: dict[str, np.ndarray] = {}
 
     def depth_of(f):
@@ -343,18 +391,19 @@ def fuse(
         return cache[f]
 
     def voxels_of(f):  # each worker holds its own cache of the depth maps it reads
-        kept = consistent_points(f, cam, poses, depth_of, neighbours[f][: settings.consistency_neighbours], settings)
-        return _frame_voxels(kept, settings.voxel_m)
+        kept = consistent_points(f, cam, poses, depth_of, others[f], settings)
+        store.save(stems[f], *_frame_voxels(kept, settings.voxel_m))
 
-    progress = Progress("fusion", len(frame_ids), log)
-    keys, means, counts = [], [], []
-    for voxels in map_frames(voxels_of, frame_ids, threads):
-        for kept_list, value in zip((keys, means, counts), voxels):
-            kept_list.append(value)
+    progress = Progress("fusion", len(todo), log)
+    for _ in map_frames(voxels_of, todo, threads):
         progress.step()
     cache.clear()
-    samples = int(sum(c.sum() for c in counts))
+    loaded = [store.load(stems[f]) for f in frame_ids]
+    keys, means, counts = ([frame[a] for frame in loaded] for a in range(3))
+    samples = int(sum(int(c.sum()) for c in counts))
     xyz, visibility = fuse_voxels(keys, means, counts, frame_ids, settings.voxel_m, settings.min_views)
+    del loaded, keys, means, counts  # the mapped files, before they go
+    store.clear()
     normals = estimate_normals(xyz, settings.voxel_m)
     log.info(
         "fused cloud: %d points (voxel %.2f m, from >= %d views) from %d consistent depths",

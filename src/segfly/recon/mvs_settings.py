@@ -28,7 +28,9 @@ class MvsSettings:
 # scene along x) at a time, so that voxel_mean's temporaries (STRIP_BYTES a voxel-view) stay this size.
 FUSION_STRIP = 5_000_000
 STRIP_BYTES = 100  # voxel_mean's temporaries per voxel-view of a strip
-FUSED_BYTES = 40  # kept per voxel a frame sees until fusion: key, mean and count (36 B), and room
+# The fused cloud per voxel-view: the frame index of its visibility (4 B), and its point and normal (with open3d's
+# copies and tree) shared among the ~10 views of a voxel. The frames' voxels wait for fusion on disk (36 B each).
+OUTPUT_BYTES = 16
 RELIEF = 1.3  # voxels over a frame's ground footprint: a third more for slopes, walls and trees
 
 
@@ -46,8 +48,10 @@ def fused_voxel_views(frames: pd.DataFrame, focal_px: pd.Series | None, settings
 
 def mvs_memory_mb(frames: pd.DataFrame, focal_px: pd.Series | None, settings: MvsSettings, threads: int) -> int:
     """Peak memory of a CPU MVS job: 2 GB of interpreter and libraries, per thread two frames and their maps
-    (~60 B a pixel at the MVS scale), and fusion (fused_voxel_views, and a strip's temporaries). The demo's RGB
-    scene (376 frames of 1000x750 at 30-50 m) peaked at 3.5 GB (53 M voxel-views); this asks 5.2 GB on 2 threads."""
+    (~60 B a pixel at the MVS scale), and fusion (the fused cloud of fused_voxel_views, and a strip's
+    temporaries). The demo's RGB scene (376 frames of 1000x750 at 30-50 m, 53 M voxel-views) peaked at 1.4 GB of
+    its own and 1.6 GB of the frames' voxel files mapped from disk (pages the kernel may drop); this asks 3.6 GB
+    on 2 threads."""
     pixels = (frames.width * frames.height).max() * settings.scale**2 if len(frames) else 0
-    fusion = FUSED_BYTES * fused_voxel_views(frames, focal_px, settings) + STRIP_BYTES * FUSION_STRIP
+    fusion = OUTPUT_BYTES * fused_voxel_views(frames, focal_px, settings) + STRIP_BYTES * FUSION_STRIP
     return int(2000 + (threads * 60 * pixels + fusion) / 1e6)
