@@ -160,6 +160,7 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         theirs = _cpu_and_wall(lambda: cloud.project_to_depth_image(width, height, K, extrinsic, 1.0, 1000.0), repeats)
         figures[order] = {
             "points_read": int((ranges[:, 1] - ranges[:, 0]).sum()),
+            **_stage_seconds((tiles.sorted_points, ordered, pose, camera, ranges), settings, repeats),
             "render_four_stages_s": round(full[0], 4),
             "project_and_zbuffer_s": round(stage1[0], 4),
             "render_with_confidence_s": round(confident[0], 4),
@@ -179,6 +180,30 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         "final_k": settings.final_k,
     }
     return figures
+
+
+def _stage_seconds(view, settings, repeats: int) -> dict:
+    """Least wall seconds of each stage alone on its input (projection with the z-buffer, the occlusion filter,
+    the splat, the fill, the final kNN), and the holes the fill met: where the four stages' time goes."""
+    from .render import semantic as s
+    from .render.zbuffer import label_zbuffer
+
+    labels, depth = label_zbuffer(*view)
+    stages = {"project_and_zbuffer": _cpu_and_wall(lambda: label_zbuffer(*view), repeats)[0]}
+    occlusion = []
+    for _ in range(repeats):  # in place on the depth map: a fresh copy each time, not timed
+        scratch = depth.copy()
+        start = time.perf_counter()
+        filtered = s._occlusion_filter(labels, scratch, settings.occlusion_window, settings.tau_m)
+        occlusion.append(time.perf_counter() - start)
+    stages["occlusion_filter"] = min(occlusion)
+    splatted, nearest = s._splat(filtered, scratch, settings.splat_radius)
+    stages["splat"] = _cpu_and_wall(lambda: s._splat(filtered, scratch, settings.splat_radius), repeats)[0]
+    fill = (splatted, nearest, settings.fill_k, settings.max_fill_px)
+    filled, _ = s._depth_guided_fill(*fill)
+    stages["fill"] = _cpu_and_wall(lambda: s._depth_guided_fill(*fill), repeats)[0]
+    stages["final_knn"] = _cpu_and_wall(lambda: s._knn_majority(filled, settings.final_k), repeats)[0]
+    return {"stages_s": {k: round(v, 4) for k, v in stages.items()}, "holes_before_fill": int((splatted == 0).sum())}
 
 
 def _rss_mb(field: str) -> float:
