@@ -1,5 +1,8 @@
 """segfly.parallel.map_frames: forked workers give what a loop gives, and start after OpenCV ran threads."""
 
+import gc
+import os
+import signal
 import subprocess
 import sys
 
@@ -43,3 +46,19 @@ def test_workers_start_after_opencv_ran_its_threads_in_the_parent():
     assert run.returncode == 0, run.stderr[-2000:]
     _, before, after = run.stdout.split()
     assert int(before) >= 1 and after == before  # the parent's OpenCV threads restored
+
+
+def test_workers_exit_on_their_own_once_every_result_is_handed_out(tmp_path):
+    """Terminated workers got SIGTERM, on which pycolmap's handler printed a stack trace as if the job had crashed;
+    a caller zipping the results with its items never asks past the last, and that must count as done."""
+    marker = tmp_path / "terminated"
+
+    def work(k):
+        signal.signal(signal.SIGTERM, lambda *_: (marker.write_text("x"), os._exit(1)))
+        return k
+
+    items = list(range(6))
+    for _ in range(30):  # terminated, a worker may have left on the pool's own stop signal first: try often
+        results = [k for _, k in zip(items, map_frames(work, items, 2))]
+        gc.collect()  # the generator left at its last result is closed (and its pool with it)
+        assert results == items and not marker.exists()

@@ -42,13 +42,15 @@ def map_frames(work: Callable, items: Iterable, threads: int) -> Iterator:
         return
     with _opencv_threads_stopped():
         pool = mp.get_context("fork").Pool(min(threads, len(items)), _start, (work,))
+        handed_out = False  # every result (a caller zipping may never ask past the last)
         try:
-            yield from pool.imap(_call, items, chunksize=1)
-            pool.close()  # the workers finish and exit: terminating them made pycolmap's signal handler print
-        except BaseException:  # a stack trace for each ("*** SIGTERM received"), as if the job had crashed
-            pool.terminate()
-            raise
+            for count, result in enumerate(pool.imap(_call, items, chunksize=1), 1):
+                handed_out = count == len(items)
+                yield result
         finally:
+            # Done: the workers finish and exit (terminating them made pycolmap's signal handler print a stack
+            # trace for each, "*** SIGTERM received", as if the job had crashed); after an error, terminated.
+            pool.close() if handed_out else pool.terminate()
             pool.join()
 
 
