@@ -160,7 +160,9 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         theirs = _cpu_and_wall(lambda: cloud.project_to_depth_image(width, height, K, extrinsic, 1.0, 1000.0), repeats)
         figures[order] = {
             "points_read": int((ranges[:, 1] - ranges[:, 0]).sum()),
-            **_stage_seconds((tiles.sorted_points, ordered, pose, camera, ranges), settings, repeats),
+            **_stage_seconds(
+                label_zbuffer(tiles.sorted_points, ordered, pose, camera, ranges), stage1[0], settings, repeats
+            ),
             "render_four_stages_s": round(full[0], 4),
             "project_and_zbuffer_s": round(stage1[0], 4),
             "render_with_confidence_s": round(confident[0], 4),
@@ -182,14 +184,14 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
     return figures
 
 
-def _stage_seconds(view, settings, repeats: int) -> dict:
-    """Least wall seconds of each stage alone on its input (projection with the z-buffer, the occlusion filter,
-    the splat, the fill, the final kNN), and the holes the fill met: where the four stages' time goes."""
+def _stage_seconds(projected, project_s: float, settings, repeats: int) -> dict:
+    """Least wall seconds of each stage alone on its input (``project_s``, already measured: projection with the
+    z-buffer that gave ``projected``; the occlusion filter, the splat, the fill, the final kNN), and the holes
+    the fill met: where the four stages' time goes."""
     from .render import semantic as s
-    from .render.zbuffer import label_zbuffer
 
-    labels, depth = label_zbuffer(*view)
-    stages = {"project_and_zbuffer": _cpu_and_wall(lambda: label_zbuffer(*view), repeats)[0]}
+    labels, depth = projected
+    stages = {"project_and_zbuffer": project_s}
     occlusion = []
     for _ in range(repeats):  # in place on the depth map: a fresh copy each time, not timed
         scratch = depth.copy()

@@ -50,7 +50,10 @@ def map_frames(work: Callable, items: Iterable, threads: int) -> Iterator:
         finally:
             # Done: the workers finish and exit (terminating them made pycolmap's signal handler print a stack
             # trace for each, "*** SIGTERM received", as if the job had crashed); after an error, terminated.
-            pool.close() if handed_out else pool.terminate()
+            if handed_out:
+                pool.close()
+            else:
+                pool.terminate()
             pool.join()
 
 

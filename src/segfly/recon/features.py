@@ -47,13 +47,18 @@ def grey_image(path: str | Path) -> np.ndarray:
     return image
 
 
+def sift_scale(width: int, height: int) -> float:
+    """The factor SIFT sees an image of this size at: downscaled to MAX_IMAGE_SIZE when larger."""
+    return min(1.0, MAX_IMAGE_SIZE / max(width, height))
+
+
 def sift(image: np.ndarray, max_features: int, peak_threshold: float) -> tuple[np.ndarray, np.ndarray]:
     """Keypoints ((N, 6) float32: x, y in COLMAP's convention in the pixels of ``image`` as given, and the
     affine shape a11, a12, a21, a22) and descriptors ((N, 128) uint8, L1-root) of at most ``max_features``
     SIFT features, the largest scales first as COLMAP keeps them: the strongest responses instead are mostly
     the finest scales, which repeat poorly across views (Brighton's pairs: 10 inliers instead of 140)."""
     h, w = image.shape
-    scale = min(1.0, MAX_IMAGE_SIZE / max(h, w))
+    scale = sift_scale(w, h)
     small = (
         image if scale == 1.0 else cv2.resize(image, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
     )

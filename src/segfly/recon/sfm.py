@@ -72,8 +72,7 @@ def features_for(settings: SfmSettings, camera: Camera) -> int:
     """SIFT keypoints per image of ``camera``: the settings' ``max_features``, or by the image's size."""
     if settings.max_features is not None:
         return settings.max_features
-    scale = min(1.0, features.MAX_IMAGE_SIZE / max(camera.width, camera.height))
-    megapixels = camera.width * camera.height * scale**2 / 1e6
+    megapixels = camera.width * camera.height * features.sift_scale(camera.width, camera.height) ** 2 / 1e6
     return int(np.clip(round(FEATURES_PER_MP * megapixels), MIN_FEATURES, MAX_FEATURES))
 
 
@@ -256,9 +255,8 @@ def image_names(frames: pd.DataFrame) -> tuple[Path, list[str]]:
 
 
 def _extract_and_match(
-    db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int, settings: SfmSettings
+    db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int, settings: SfmSettings, n_features
 ) -> None:
-    n_features = features_for(settings, camera)
     log.info("SIFT: up to %d features an image (%s)", n_features, "set" if settings.max_features else "by size")
     features.write_features(db_path, root, names, camera, n_features, settings.peak_threshold, threads)
     pairs_path = db_path.with_name("pairs.txt")
@@ -361,17 +359,12 @@ def reconstruct_sparse(
     pairs = image_pairs(frames, lambda row: camera, settings.neighbours, settings.min_footprint_overlap)
     if not pairs:
         raise ValueError(f"no overlapping image pairs among {len(frames)} frames: check the poses in the survey")
+    n_features = features_for(settings, camera)
     db_path = _database(
         workdir,
-        [
-            str(root),
-            names,
-            camera.to_colmap_params(),
-            pairs,
-            [features.EXTRACTOR, features_for(settings, camera), settings.peak_threshold],
-        ],
+        [str(root), names, camera.to_colmap_params(), pairs, [features.EXTRACTOR, n_features, settings.peak_threshold]],
     )
-    _extract_and_match(db_path, root, names, camera, pairs, threads, settings)
+    _extract_and_match(db_path, root, names, camera, pairs, threads, settings, n_features)
     recorded = {name_of_frame[row.frame_id]: pose_of(row) for row in frames.itertuples(index=False)}
     priors_at = {name: pose.center for name, pose in recorded.items()}
     choice = choose_start(settings, accuracy)
