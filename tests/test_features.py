@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pycolmap
 import pytest
+from scipy.spatial import cKDTree
 
 from segfly.camera import Camera
 from segfly.recon import features
@@ -38,18 +39,36 @@ def test_a_downscaled_images_keypoints_are_scaled_back(monkeypatch):
     assert np.hypot(*nearest[2:4]) > 4.0  # the blob's scale in full-size pixels, not the small image's
 
 
+def _textured(seed=3):
+    rng = np.random.default_rng(seed)
+    return cv2.GaussianBlur(rng.integers(0, 255, (200, 260)).astype(np.uint8), (0, 0), 2.0)
+
+
+def _scales(keypoints):
+    return np.sort(np.hypot(keypoints[:, 2], keypoints[:, 4]))  # the affine shape's column: the scale
+
+
 def test_the_largest_scales_are_kept_with_l1_root_descriptors():
-    rng = np.random.default_rng(3)
-    image = cv2.GaussianBlur(rng.integers(0, 255, (200, 260)).astype(np.uint8), (0, 0), 2.0)
-    keypoints, descriptors = features.sift(image, max_features=200, peak_threshold=0.0067)
-    assert len(keypoints) == len(descriptors) == 200 and descriptors.dtype == np.uint8
-    every = cv2.SIFT_create(contrastThreshold=3 * 0.0067, enable_precise_upscale=True).detect(image, None)
-    assert len(every) > 400
-    sigma = np.hypot(keypoints[:, 2], keypoints[:, 4])  # the affine shape's column: the scale
-    np.testing.assert_allclose(np.sort(sigma), np.sort([k.size / 2 for k in every])[-200:], rtol=1e-6)
+    image = _textured()
+    detector = cv2.SIFT_create(contrastThreshold=3 * 0.0067, enable_precise_upscale=True)
+    every = sorted(k.size / 2 for k in detector.detect(image, None))  # from the image doubled
+    at_half = detector.detect(cv2.resize(image, (130, 100), interpolation=cv2.INTER_AREA), None)
+    assert len(every) > 700 and 400 < len(at_half) < 600
+    # More than the half-size image holds: detected from the image doubled, exactly its largest scales.
+    keypoints, descriptors = features.sift(image, max_features=600, peak_threshold=0.0067)
+    assert len(keypoints) == len(descriptors) == 600 and descriptors.dtype == np.uint8
+    np.testing.assert_allclose(_scales(keypoints), every[-600:], rtol=1e-6)
     unclamped = descriptors.max(axis=1) < 255
     squares = ((descriptors[unclamped] / 512.0) ** 2).sum(axis=1)  # an L1-normalised vector, square rooted
-    assert unclamped.sum() > 100 and np.all(np.abs(squares - 1) < 0.03)
+    assert unclamped.sum() > 300 and np.all(np.abs(squares - 1) < 0.03)
+    # Fewer: from the image at half size, the same largest scales to within its resampling, in full-size pixels.
+    keypoints, descriptors = features.sift(image, max_features=200, peak_threshold=0.0067)
+    assert len(keypoints) == len(descriptors) == 200
+    assert np.median(np.abs(_scales(keypoints) / every[-200:] - 1)) < 0.03
+    assert _scales(keypoints).min() > 0.95 * every[-200]
+    doubled, _ = features.sift(image, max_features=600, peak_threshold=0.0067)
+    offset, _ = cKDTree(doubled[:, :2]).query(keypoints[:, :2])
+    assert np.median(offset) < 0.15  # the same pixel convention (a quarter-pixel slip reads 0.37)
 
 
 def test_l1_root_by_hand():

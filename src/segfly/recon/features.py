@@ -30,7 +30,7 @@ from ..progress import Progress
 
 log = logging.getLogger(__name__)
 
-EXTRACTOR = "opencv-sift, largest scales, 1"  # in the database's key: a change here rebuilds the databases
+EXTRACTOR = "opencv-sift, largest scales, 2"  # in the database's key: a change here rebuilds the databases
 MAX_IMAGE_SIZE = 3200  # COLMAP's default (FeatureExtractionOptions.eff_max_image_size for SIFT)
 _SCALES_PER_OCTAVE = 3  # COLMAP's octave_resolution, OpenCV's nOctaveLayers
 _EDGE_THRESHOLD = 10.0  # both libraries' default
@@ -56,7 +56,13 @@ def sift(image: np.ndarray, max_features: int, peak_threshold: float) -> tuple[n
     """Keypoints ((N, 6) float32: x, y in COLMAP's convention in the pixels of ``image`` as given, and the
     affine shape a11, a12, a21, a22) and descriptors ((N, 128) uint8, L1-root) of at most ``max_features``
     SIFT features, the largest scales first as COLMAP keeps them: the strongest responses instead are mostly
-    the finest scales, which repeat poorly across views (Brighton's pairs: 10 inliers instead of 140)."""
+    the finest scales, which repeat poorly across views (Brighton's pairs: 10 inliers instead of 140).
+
+    The largest scales do not need the image doubled: where the image at half size (doubled by SIFT back to
+    the image's own size) holds ``max_features``, they are taken from it, and SIFT's pyramid costs a quarter.
+    The demo's 1000x750 frames hold 6,300 there for 3,000 asked (the 3,000th largest scale 4.35 px against
+    4.39 from the image doubled), Brighton's 20,000 for 8,192; flat thermal frames do not, and are detected
+    from the image doubled (COLMAP's ``first_octave: -1``)."""
     h, w = image.shape
     scale = sift_scale(w, h)
     small = (
@@ -68,12 +74,15 @@ def sift(image: np.ndarray, max_features: int, peak_threshold: float) -> tuple[n
         edgeThreshold=_EDGE_THRESHOLD,
         enable_precise_upscale=True,  # pixel x of the image doubled is 2x: without, keypoints shift by 0.25 px
     )
-    found = detector.detect(small, None)
+    half = cv2.resize(small, (small.shape[1] // 2, small.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    seen, found = half, detector.detect(half, None)
+    if len(found) < max_features:
+        seen, found = small, detector.detect(small, None)
     if not found:
         return np.zeros((0, 6), np.float32), np.zeros((0, 128), np.uint8)
     keep = np.argsort([-k.size for k in found], kind="stable")[:max_features]
-    found, descriptors = detector.compute(small, [found[k] for k in keep])
-    factor = np.array([w / small.shape[1], h / small.shape[0]])
+    found, descriptors = detector.compute(seen, [found[k] for k in keep])
+    factor = np.array([w / seen.shape[1], h / seen.shape[0]])
     xy = (np.array([k.pt for k in found]) + 0.5) * factor  # corner-origin coordinates scale with the image
     sigma = np.array([k.size for k in found]) / 2 * factor.mean()  # OpenCV's size is twice the blob's scale
     angle = np.deg2rad([k.angle for k in found])
