@@ -286,6 +286,46 @@ def test_stereo_neighbours_prefer_a_useful_triangulation_angle():
     assert neighbours["f0"][-1] == "f3"  # twice as far: a different scale, ranked last
 
 
+def _neighbours_by_loops(frame_ids, centres, sparse_xyz, seen, count, min_angle_deg):
+    """choose_neighbours as first written, point by point and candidate by candidate: the reference."""
+    out = {}
+    for k, f in enumerate(frame_ids):
+        shared = np.zeros(len(frame_ids), int)
+        for p in seen[f]:
+            for c, g in enumerate(frame_ids):
+                shared[c] += int((seen[g] == p).sum())
+        shared[k] = 0
+        candidates = np.flatnonzero(shared >= 20)
+        scores = []
+        for c in candidates:
+            common = np.intersect1d(seen[f], seen[frame_ids[c]])[:200]
+            a, b = sparse_xyz[common] - centres[k], sparse_xyz[common] - centres[c]
+            na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+            angle = np.degrees(np.median(np.arccos(np.clip((a * b).sum(1) / (na * nb), -1, 1))))
+            scale = abs(np.log(np.median(na) / np.median(nb)))
+            scores.append(shared[c] * min(angle / min_angle_deg, 1.0) ** 2 * np.exp(-4.0 * scale))
+        out[f] = [frame_ids[c] for c in candidates[np.argsort(scores)[::-1][:count]]]
+    return out
+
+
+def test_stereo_neighbours_match_a_loop_over_points_and_candidates():
+    """Overlapping footprints along two lines at two heights, points seen twice by a frame now and then (COLMAP
+    tracks do that), groups of odd and even size, more than 200 shared points, frames sharing too few."""
+    rng = np.random.default_rng(4)
+    sparse = np.c_[rng.uniform(0, 60, (1500, 2)), rng.uniform(0, 3, 1500)]
+    centres = np.array([[x, y, z] for z in (30.0, 45.0) for y in (10.0, 30.0) for x in range(0, 60, 8)])
+    ids = [f"f{k}" for k in range(len(centres))]
+    seen = {}
+    for f, c in zip(ids, centres):
+        near = np.flatnonzero(np.abs(sparse[:, :2] - c[:2]).max(axis=1) < 0.4 * c[2])
+        near = near[rng.random(len(near)) < 0.8]
+        seen[f] = rng.permutation(np.concatenate([near, rng.choice(near, 3)]))  # in keypoint order, 3 twice
+    seen["f0"] = seen["f0"][:15]  # shares fewer than 20 points with anyone
+    expected = _neighbours_by_loops(ids, centres, sparse, seen, 4, 5.0)
+    assert mvs_cpu.choose_neighbours(ids, centres, sparse, seen, 4, 5.0) == expected
+    assert expected["f0"] == [] and all(len(expected[f]) == 4 for f in ids[1:])
+
+
 def test_sfm_stops_with_the_failed_frames_named_when_most_cannot_register(survey_copy, taxonomy, tmp_path):
     """Too few matches everywhere (here: a bar no frame clears) stops the scene instead of passing on a
     model of a few frames."""
