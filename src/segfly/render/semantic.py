@@ -251,9 +251,15 @@ def _column_neighbours(labels):
     return up, down, near2, block2
 
 
+# A candidate of the fill's search: its squared distance above its raster index, so that keys sort by distance, ties
+# in raster order, and both come back by a shift and a mask, not a division (the bench's fill: 0.61 -> 0.54 s).
+_KEY_SHIFT = 32
+_KEY_INDEX = (1 << _KEY_SHIFT) - 1
+
+
 @njit(cache=True, error_model="numpy")
 def _keep_nearest(best, n, k, key):
-    """Insert ``key`` (squared distance * pixels + raster index) into the sorted ``best[:n]``, k at most."""
+    """Insert ``key`` (squared distance << _KEY_SHIFT | raster index) into the sorted ``best[:n]``, k at most."""
     if n == k:
         if key >= best[k - 1]:
             return n
@@ -269,21 +275,21 @@ def _keep_nearest(best, n, k, key):
 
 
 @njit(cache=True, error_model="numpy")
-def _column_candidates(i, c, s, up, down, best, n, k, kth, size, w):
+def _column_candidates(i, c, s, up, down, best, n, k, kth, w):
     """The labelled pixels of column c (s columns from the hole at row i) that may be among its k nearest,
     walking up and down from row i while they are within the k-th's distance; returns (n, kth)."""
     h = up.shape[0]
     r = up[i, c]
     while r >= 0 and (i - r) * (i - r) + s * s <= kth:
-        n = _keep_nearest(best, n, k, ((i - r) * (i - r) + s * s) * size + r * w + c)
+        n = _keep_nearest(best, n, k, (np.int64((i - r) * (i - r) + s * s) << _KEY_SHIFT) | (r * w + c))
         if n == k:
-            kth = best[k - 1] // size
+            kth = best[k - 1] >> _KEY_SHIFT
         r = up[r - 1, c] if r > 0 and (i - r + 1) * (i - r + 1) + s * s <= kth else -1
     r = down[i + 1, c] if i + 1 < h else h
     while r < h and (r - i) * (r - i) + s * s <= kth:
-        n = _keep_nearest(best, n, k, ((r - i) * (r - i) + s * s) * size + r * w + c)
+        n = _keep_nearest(best, n, k, (np.int64((r - i) * (r - i) + s * s) << _KEY_SHIFT) | (r * w + c))
         if n == k:
-            kth = best[k - 1] // size
+            kth = best[k - 1] >> _KEY_SHIFT
         r = down[r + 1, c] if r + 1 < h and (r + 1 - i) * (r + 1 - i) + s * s <= kth else h
     return n, kth
 
@@ -307,8 +313,8 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2,
     that of the hole to the left or above, one pixel on (its k labelled pixels are that near), so a wide hole
     passes over the empty columns beside it from its first step."""
     h, w = labels.shape
-    size = h * w
     out_l, out_d = labels.copy(), depth.copy()
+    flat_l, flat_d = labels.ravel(), depth.ravel()  # a candidate's raster index reads them without a division
     best = np.empty(k, np.int64)
     far = np.int64(h * h + w * w + 1)  # beyond any squared distance in the frame: no bound
     above = np.full(w, far, np.int64)  # per column, the k-th's squared distance of the hole above (far: none)
@@ -319,7 +325,7 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2,
                 left = above[j] = far
                 continue
             kth = min(_one_pixel_on(left) if left < far else far, _one_pixel_on(above[j]) if above[j] < far else far)
-            n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth, size, w)
+            n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth, w)
             sl, sr = 1, 1
             while True:
                 left = j - sl >= 0 and sl * sl <= kth
@@ -337,20 +343,20 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2,
                         sr = (b + 1) * _BLOCK - j
                     continue
                 if near2[i, c] + s * s <= kth:
-                    n, kth = _column_candidates(i, c, s, up, down, best, n, k, kth, size, w)
+                    n, kth = _column_candidates(i, c, s, up, down, best, n, k, kth, w)
                 if go_left:
                     sl += 1
                 else:
                     sr += 1
-            left = above[j] = best[k - 1] // size if n == k else far
-            if n == 0 or best[0] // size > max_gap2:
+            left = above[j] = best[k - 1] >> _KEY_SHIFT if n == k else far
+            if n == 0 or best[0] >> _KEY_SHIFT > max_gap2:
                 continue  # outside the reconstructed scene
             pick, pick_z = 0, np.inf
             for m in range(n):  # foreground priority: the nearest to the camera wins, ties to the nearest
-                q = best[m] % size
-                if depth[q // w, q % w] < pick_z:
-                    pick, pick_z = q, depth[q // w, q % w]
-            out_l[i, j] = labels[pick // w, pick % w]
+                q = best[m] & _KEY_INDEX
+                if flat_d[q] < pick_z:
+                    pick, pick_z = q, flat_d[q]
+            out_l[i, j] = flat_l[pick]
             out_d[i, j] = pick_z
     return out_l, out_d
 
