@@ -286,6 +286,13 @@ def test_stereo_neighbours_prefer_a_useful_triangulation_angle():
     assert neighbours["f0"][-1] == "f3"  # twice as far: a different scale, ranked last
 
 
+def test_mvs_settings_for_every_modality_and_for_one():
+    mvs = {"block_size": 7, "scale": 0.8, "rgb": {"scale": 0.5, "fusion_stride": 1}, "thermal": {"min_views": 3}}
+    assert mvs_settings.modality_settings(mvs, "rgb") == {"block_size": 7, "scale": 0.5, "fusion_stride": 1}
+    assert mvs_settings.modality_settings(mvs, "thermal") == {"block_size": 7, "scale": 0.8, "min_views": 3}
+    assert mvs_settings.modality_settings({}, "rgb") == {}
+
+
 def _neighbours_by_loops(frame_ids, centres, sparse_xyz, seen, count, min_angle_deg):
     """choose_neighbours as first written, point by point and candidate by candidate: the reference."""
     out = {}

@@ -9,7 +9,7 @@ from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
 from segfly.config import ConfigError, check_config
-from segfly.recon.mvs_settings import MvsSettings, mvs_memory_mb
+from segfly.recon.mvs_settings import MvsSettings, modality_settings, mvs_memory_mb
 from segfly.scenes import read_scene_sheet
 from segfly.survey import load_cameras
 from segfly.synth import SynthConfig
@@ -152,6 +152,11 @@ def modality_frames(frames_path, modality):
     return int((frames.modality == modality).sum())
 
 
+def mvs_settings(modality):
+    """reconstruction.mvs for one modality (segfly.recon.mvs_settings.modality_settings)."""
+    return modality_settings(config["reconstruction"]["mvs"], modality)
+
+
 def mvs_mem_mb(frames_path, cameras_path, modality, threads):
     """segfly.recon.mvs_settings.mvs_memory_mb for the modality's frames (their ground footprint from the sparse
     stage's cameras; the samples alone bound fusion while those are still to be made)."""
@@ -159,7 +164,7 @@ def mvs_mem_mb(frames_path, cameras_path, modality, threads):
     frames = frames[frames.modality == modality]
     cameras = load_cameras(cameras_path) if os.path.exists(cameras_path) else {}
     focal = frames.camera_id.map({k: c.fx for k, c in cameras.items()}).astype(float) if cameras else None
-    return mvs_memory_mb(frames, focal, MvsSettings(**config["reconstruction"]["mvs"]), threads)
+    return mvs_memory_mb(frames, focal, MvsSettings(**mvs_settings(modality)), threads)
 
 
 def render_mem_mb(frames_path, modality, cloud_path, threads=1):

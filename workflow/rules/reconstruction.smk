@@ -54,7 +54,7 @@ rule mvs:
         runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
     params:
         method=config["reconstruction"]["dense"],
-        settings=config["reconstruction"]["mvs"],
+        settings=lambda wc: mvs_settings(wc.modality),
         work="results/{scene}/reconstruction/{modality}/work",
     script:
         "../scripts/mvs.py"
@@ -82,7 +82,7 @@ rule import_reconstruction:
         mem_mb=8000,
     params:
         voxel_m=imported("voxel_m", default=0.1),
-        mvs=config["reconstruction"]["mvs"],
+        mvs=mvs_settings("rgb"),
         work="results/{scene}/reconstruction/rgb/import_work",
     script:
         "../scripts/import_reconstruction.py"

@@ -151,23 +151,27 @@ properties:
       mvs:
         type: object
         default: {}
-        description: fields of segfly.recon.mvs_cpu.MvsSettings
+        description: fields of segfly.recon.mvs_cpu.MvsSettings for every modality; rgb, thermal, fields for one over them
         properties:
-          stereo_neighbours: {type: integer, minimum: 1, description: pairs matched per reference view}
-          consistency_neighbours: {type: integer, minimum: 1, description: views a depth is checked against}
-          min_consistent: {type: integer, minimum: 0, description: of which this many must agree}
-          depth_tolerance: {type: number, exclusiveMinimum: 0,
-                            description: relative depth agreement (between pairs and across views)}
-          min_angle_deg: {type: number, exclusiveMinimum: 0,
-                          description: neighbours below this triangulation angle are down-weighted (degrees)}
-          scale: {type: number, exclusiveMinimum: 0, maximum: 1,
-                  description: 'image scale for matching (0.5: 4x faster, coarser depth)'}
-          block_size: {type: integer, minimum: 1, description: SGBM matching window (pixels)}
-          max_disparities: {type: integer, minimum: 16, multipleOf: 16,
-                            description: 'SGBM search range cap (pixels, a multiple of 16)'}
-          fusion_stride: {type: integer, minimum: 1, description: every n-th depth pixel enters fusion}
-          voxel_m: {type: number, exclusiveMinimum: 0, description: voxel size of the fused cloud (m)}
-          min_views: {type: integer, minimum: 1, description: a voxel needs depths from this many views}
+          <<: &mvs_fields
+            stereo_neighbours: {type: integer, minimum: 1, description: pairs matched per reference view}
+            consistency_neighbours: {type: integer, minimum: 1, description: views a depth is checked against}
+            min_consistent: {type: integer, minimum: 0, description: of which this many must agree}
+            depth_tolerance: {type: number, exclusiveMinimum: 0,
+                              description: relative depth agreement (between pairs and across views)}
+            min_angle_deg: {type: number, exclusiveMinimum: 0,
+                            description: neighbours below this triangulation angle are down-weighted (degrees)}
+            scale: {type: number, exclusiveMinimum: 0, maximum: 1,
+                    description: 'image scale for matching (0.5: 4x faster, coarser depth)'}
+            block_size: {type: integer, minimum: 1, description: SGBM matching window (pixels)}
+            max_disparities: {type: integer, minimum: 16, multipleOf: 16,
+                              description: 'SGBM search range cap (pixels, a multiple of 16)'}
+            fusion_stride: {type: integer, minimum: 1, description: every n-th depth pixel enters fusion}
+            voxel_m: {type: number, exclusiveMinimum: 0, description: voxel size of the fused cloud (m)}
+            min_views: {type: integer, minimum: 1, description: a voxel needs depths from this many views}
+          rgb: {type: object, description: the RGB MVS's own fields, properties: *mvs_fields, additionalProperties: false}
+          thermal: {type: object, description: the thermal MVS's own fields, properties: *mvs_fields,
+                    additionalProperties: false}
         additionalProperties: false
       reference:
         type: object

@@ -24,6 +24,14 @@ class MvsSettings:
     min_views: int = 2  # a voxel needs depths from this many views
 
 
+MODALITY_KEYS = ("rgb", "thermal")  # reconstruction.mvs entries holding one modality's own fields
+
+
+def modality_settings(mvs: dict, modality: str) -> dict:
+    """The fields of ``reconstruction.mvs`` for ``modality``: those for every modality, its own entry's over them."""
+    return {**{k: v for k, v in mvs.items() if k not in MODALITY_KEYS}, **mvs.get(modality, {})}
+
+
 # Voxel-views fused at a time: fusion averages the frames' per-voxel means a strip of voxel keys (a band of the
 # scene along x) at a time, so that voxel_mean's temporaries (STRIP_BYTES a voxel-view) stay this size.
 FUSION_STRIP = 5_000_000
