@@ -61,11 +61,11 @@ reconstruction:
   gates: {}
   accept_poor: false
   # mvs: fields for every modality, and rgb / thermal fields for one over them. The demo matches its RGB pairs
-  # at half size, every depth pixel fused (as many samples as full size and every second pixel): the MVS job in
-  # 2 minutes instead of 7, labels 0.3 points lower (97.6 %), the cloud a median 5.7 cm from the true surface
-  # instead of 2.7 (README). Remove the rgb line for the full-size stereo.
+  # at half size: the RGB MVS job 81 s instead of 433 (the stereo 8x cheaper: a quarter of the pixels, half the
+  # disparities), labels 97.8 % against 97.9 %, the cloud a median 3.2 cm from the true surface instead of 2.7 and
+  # 96.4 % complete instead of 98.8 (README). Remove the rgb line for the full-size stereo.
   mvs:
-    rgb: {scale: 0.5, fusion_stride: 1}
+    rgb: {scale: 0.5}
   # import: {my_scene: {cloud: odm/model.ply, poses: colmap/sparse/0}}
 
 # RGB-thermal registration (paper 3.4), for thermal scenes whose thermal frames are reconstructed:

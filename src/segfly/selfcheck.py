@@ -47,6 +47,7 @@ from scipy.spatial import cKDTree
 from .confidence import pixel_evidence
 from .lift import LiftSettings, knn, knn_majority, prior_rank, vote
 from .metrics import confusion, scores
+from .parallel import map_frames
 from .progress import Progress
 from .render.semantic import RenderSettings, render_labels
 from .render.tiles import PointTiles
@@ -178,20 +179,22 @@ def held_out_scores(
     lift: LiftSettings,
     max_sources: int | None = None,
     seen=None,
+    threads: int = 1,
 ) -> tuple[pd.DataFrame, list[np.ndarray], list[np.ndarray]]:
     """Per held-out source frame: accuracy, FWmIoU and pixels scored on its manual label where a label is rendered,
     the share of its labelled pixels left out as no label is rendered there (uncovered); its confusion; and its
-    correct and scored pixels per stratum ((2, STRATA) counts, segfly.strata)."""
+    correct and scored pixels per stratum ((2, STRATA) counts, segfly.strata). The held-out sources are lifted
+    without and rendered into on ``threads`` forked workers (segfly.parallel), sharing the lifting of all sources."""
     ids = taxonomy.segfly_ids
     picks = spread(len(sources), max_sources)
     tiles = PointTiles(points)
-    rows, matrices, tallies = [], [], []
-    progress = Progress("self-check", len(picks), log)
-    for k, labels in leave_one_out(points, sources, taxonomy.ids[1:], prior, lift, picks, seen):
+    lifted = AllButOne(points, sources, taxonomy.ids[1:], prior, lift, seen)
+
+    def held_out(k):
         pose, camera, manual = sources[k]
-        settings = render[modality_of[source_ids[k]]]
         trace = {}
-        rendered, zmap = render_labels(points, labels, pose, camera, settings, tiles, trace)
+        labels = lifted.without(k)[0]
+        rendered, zmap = render_labels(points, labels, pose, camera, render[modality_of[source_ids[k]]], tiles, trace)
         # Pixels the cloud does not reach (no label rendered) are left out: sources are spread to the rim, where
         # they look past the reconstruction far more than the frames between them (see the README's figures).
         covered = rendered != 0
@@ -199,21 +202,18 @@ def held_out_scores(
         m = confusion(truth[covered], pseudo[covered], ids)
         evidence = pixel_evidence(trace, rendered, zmap)
         scored = covered & (truth != 0)  # as the confusion scores them: a pseudo 0 (a class SegFly drops) is wrong
-        tallies.append(
-            np.stack([stratum_counts(evidence, scored & (truth == pseudo)), stratum_counts(evidence, scored)])
-        )
+        tally = np.stack([stratum_counts(evidence, scored & (truth == pseudo)), stratum_counts(evidence, scored)])
         s = scores(m, ids)
         uncovered = float(((~covered) & (manual != 0)).sum() / max(1, int((manual != 0).sum())))
-        rows.append(
-            {
-                "frame_id": source_ids[k],
-                "accuracy": s.accuracy,
-                "fwmiou": s.fwmiou,
-                "pixels": s.pixels,
-                "uncovered": uncovered,
-            }
-        )
+        row = {"frame_id": source_ids[k], "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels}
+        return {**row, "uncovered": uncovered}, m, tally
+
+    rows, matrices, tallies = [], [], []
+    progress = Progress("self-check", len(picks), log)
+    for row, m, tally in map_frames(held_out, picks, threads):
+        rows.append(row)
         matrices.append(m)
+        tallies.append(tally)
         progress.step()
     return pd.DataFrame(rows), matrices, tallies
 

@@ -35,8 +35,9 @@ rule selfcheck:
         scene=one_of(SELFCHECK_SCENES),
     conda:
         CONDA_ENV
+    threads: 2
     resources:
-        mem_mb=6000,
+        mem_mb=lambda wc, threads: 5000 + 1000 * threads,
         runtime=30,
     params:
         labels_dir=labels_dir,

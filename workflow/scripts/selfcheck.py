@@ -56,6 +56,7 @@ with logging_to(snakemake.log[0]) as log:
             lift,
             settings.max_sources,
             seen,
+            snakemake.threads,
         )
     targets = frames[(frames.modality == "rgb") & ~frames.frame_id.isin(listing.frame_id)]
     rendered = pd.concat([pd.read_parquet(Path(d) / "coverage.parquet") for d in i.rendered], ignore_index=True)
