@@ -88,8 +88,9 @@ def test_held_out_scores_table_and_summary(taxonomy):
         SETTINGS,
         max_sources=4,
     )
+    prior = [int(c) for c in classes]
     on_two = held_out_scores(
-        points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy, [int(c) for c in classes], SETTINGS, 4, None, 2
+        points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy, prior, SETTINGS, 4, None, 2
     )
     pd.testing.assert_frame_equal(on_two[0], per_frame)  # two workers: the same frames in the same order
     assert all((a == b).all() for a, b in zip(on_two[1] + on_two[2], matrices + tallies))

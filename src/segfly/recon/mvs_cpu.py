@@ -54,8 +54,8 @@ def choose_neighbours(
     triangulation angle (small angles give poor depth) and the scale ratio (similar distance).
 
     The frames' co-visibility is one sparse product (a frame's observations of a point counted as
-    often as they occur) and each frame's candidates are measured together: the demo's 376 frames in a
-    second, where a loop over points and candidates took 30 s of every MVS job."""
+    often as they occur) and each frame's candidates are measured together: the demo's 376 frames in 3 s,
+    where a loop over points and candidates took 45 s of every RGB MVS job."""
     n = len(frame_ids)
     observed = [np.asarray(seen.get(f, np.zeros(0, np.int64)), np.int64) for f in frame_ids]
     rows = np.repeat(np.arange(n), [len(o) for o in observed])
@@ -105,7 +105,7 @@ def _group_medians(values: np.ndarray, sizes: np.ndarray) -> np.ndarray:
     computes it: the groups sorted as the rows of a table (padded at the end), faster than one argsort."""
     rows = np.arange(len(sizes))
     table = np.full((len(sizes), sizes.max()), np.inf)
-    table[np.repeat(rows, sizes), np.arange(len(values)) - np.repeat(np.cumsum(sizes) - sizes, sizes)] = values
+    table[np.repeat(rows, sizes), _ranges(np.zeros_like(sizes), sizes)] = values
     table.sort(axis=1)
     upper, lower = table[rows, sizes // 2], table[rows, (sizes - 1) // 2]
     return np.where(sizes % 2 == 1, upper, (lower + upper) / 2)

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..survey import MODALITIES
+
 
 @dataclass(frozen=True)
 class MvsSettings:
@@ -24,12 +26,9 @@ class MvsSettings:
     min_views: int = 2  # a voxel needs depths from this many views
 
 
-MODALITY_KEYS = ("rgb", "thermal")  # reconstruction.mvs entries holding one modality's own fields
-
-
 def modality_settings(mvs: dict, modality: str) -> dict:
     """The fields of ``reconstruction.mvs`` for ``modality``: those for every modality, its own entry's over them."""
-    return {**{k: v for k, v in mvs.items() if k not in MODALITY_KEYS}, **mvs.get(modality, {})}
+    return {**{k: v for k, v in mvs.items() if k not in MODALITIES}, **mvs.get(modality, {})}
 
 
 # Voxel-views fused at a time: fusion averages the frames' per-voxel means a strip of voxel keys (a band of the
