@@ -205,8 +205,8 @@ def held_out_scores(
         tally = np.stack([stratum_counts(evidence, scored & (truth == pseudo)), stratum_counts(evidence, scored)])
         s = scores(m, ids)
         uncovered = float(((~covered) & (manual != 0)).sum() / max(1, int((manual != 0).sum())))
-        row = {"frame_id": source_ids[k], "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels}
-        return {**row, "uncovered": uncovered}, m, tally
+        row = dict(frame_id=source_ids[k], accuracy=s.accuracy, fwmiou=s.fwmiou, pixels=s.pixels, uncovered=uncovered)
+        return row, m, tally
 
     rows, matrices, tallies = [], [], []
     progress = Progress("self-check", len(picks), log)
