@@ -173,10 +173,27 @@ def knn_majority(neighbour_classes: np.ndarray, dist: np.ndarray | None, n_class
     return scores.argmax(axis=1)
 
 
-def lift(points: np.ndarray, sources, class_ids, prior: list[int], settings: LiftSettings = LiftSettings(), seen=None):
-    """Labels (uint8 class ids) of every point, and statistics of how they were decided."""
+def denoise_neighbours(points: np.ndarray, k: int) -> np.ndarray:
+    """(N, k) int32: every point's ``k`` nearest points (itself first), the denoising pass's neighbours. They
+    depend on the points only: lifts of other sources over the same cloud reuse them (a 2.9 M-point cloud's
+    query takes about 8 s)."""
+    return knn(cKDTree(points), points, k)[1].astype(np.int32)
+
+
+def lift(
+    points: np.ndarray,
+    sources,
+    class_ids,
+    prior: list[int],
+    settings: LiftSettings = LiftSettings(),
+    seen=None,
+    denoise_nn: np.ndarray | None = None,
+):
+    """Labels (uint8 class ids) of every point, and statistics of how they were decided (``denoise_nn``: see
+    :func:`labels_from_votes`)."""
     class_ids = np.asarray(class_ids, dtype=np.int64)
-    return labels_from_votes(points, vote(points, sources, class_ids, settings, seen), class_ids, prior, settings)
+    votes = vote(points, sources, class_ids, settings, seen)
+    return labels_from_votes(points, votes, class_ids, prior, settings, denoise_nn=denoise_nn)
 
 
 def labels_from_votes(
@@ -185,11 +202,11 @@ def labels_from_votes(
     class_ids,
     prior: list[int],
     settings: LiftSettings = LiftSettings(),
-    all_points_tree: cKDTree | None = None,
     neighbours: dict | None = None,
+    denoise_nn: np.ndarray | None = None,
 ):
     """:func:`lift` from its (N, C) vote counts (the self-check reuses it on votes less one source's);
-    ``all_points_tree``, a cKDTree of ``points``, saves rebuilding it for the denoising pass. A ``neighbours``
+    ``denoise_nn``, :func:`denoise_neighbours` of ``points``, saves its query for the denoising pass. A ``neighbours``
     dict receives the kNN queries made, for :func:`segfly.confidence.point_evidence` to reuse: ``fill_m`` (the
     unvoted points' distances to their nearest voted ones) and ``denoise_nn`` (every point's ``denoise_k``
     nearest points)."""
@@ -214,8 +231,7 @@ def labels_from_votes(
         column[~voted] = knn_majority(column[voted][nn], dist, len(class_ids))
         neighbours["fill_m"] = dist[:, 0]
     if settings.denoise_k > 1:
-        tree = all_points_tree if all_points_tree is not None else cKDTree(points)
-        nn = knn(tree, points, settings.denoise_k)[1]  # (its distances freed at once: a cloud's worth)
+        nn = denoise_nn if denoise_nn is not None else denoise_neighbours(points, settings.denoise_k)
         denoised = knn_majority(column[nn], None, len(class_ids))
         stats["changed_by_denoise"] = int((denoised != column).sum())
         column, neighbours["denoise_nn"] = denoised, nn

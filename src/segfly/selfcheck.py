@@ -45,7 +45,7 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from .confidence import pixel_evidence
-from .lift import LiftSettings, knn, knn_majority, prior_rank, vote
+from .lift import LiftSettings, denoise_neighbours, knn, knn_majority, prior_rank, vote
 from .metrics import confusion, scores
 from .parallel import map_frames
 from .progress import Progress
@@ -117,9 +117,7 @@ class AllButOne:
         self.fill_dist, self.fill_nn = knn(cKDTree(points[self.voted]), points[~self.voted], settings.fill_k)
         self.filled = self.decided.copy()
         self.filled[~self.voted] = self._fill_majority(self.decided, self.voted, self.fill_nn, self.fill_dist)
-        self.denoise_nn = (
-            knn(cKDTree(points), points, settings.denoise_k)[1].astype(np.int32) if settings.denoise_k > 1 else None
-        )
+        self.denoise_nn = denoise_neighbours(points, settings.denoise_k) if settings.denoise_k > 1 else None
         self.denoised = self._denoised(self.filled, None)
 
     def _fill_majority(self, decided, voted, nn, dist):

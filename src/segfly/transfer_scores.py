@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from .io import read_image, write_html_tables, write_image, write_table
-from .lift import LabelledView, LiftSettings, lift
+from .lift import LabelledView, LiftSettings, denoise_neighbours, lift
 from .metrics import confusion, scores
 from .preview import panel
 from .progress import Progress
@@ -54,6 +54,11 @@ class SceneData:
     def tiles(self) -> PointTiles:
         """One frustum index over the cloud, shared by every render of the evaluation."""
         return PointTiles(self.points)
+
+    @functools.cached_property
+    def denoise_nn(self) -> np.ndarray | None:
+        """The denoising pass's neighbours over the cloud, shared by every lift of the evaluation."""
+        return denoise_neighbours(self.points, self.lift.denoise_k) if self.lift.denoise_k > 1 else None
 
 
 def _score_row(matrix, ids, **keys) -> dict:
@@ -196,6 +201,7 @@ def tradeoff(d: SceneData, fractions=(1 / 3, 2 / 3, 1.0), n_frames: int = 20) ->
                 d.prior,
                 d.lift,
                 None if d.seen is None else [d.seen[i] for i in keep],
+                d.denoise_nn,
             )[0]
         )
         for modality, sample in samples.items():
@@ -230,9 +236,8 @@ def resolution(d: SceneData, n_frames: int = 20, factor: float = 0.5) -> pd.Data
     ids = d.taxonomy.segfly_ids
     targets = d.frames[(d.frames.modality == "rgb") & ~d.frames.frame_id.isin(d.source_ids)]
     sample = _sample(targets, n_frames)
-    reduced = lift(d.points, [scaled_view(v, factor) for v in d.sources], d.taxonomy.ids[1:], d.prior, d.lift, d.seen)[
-        0
-    ]
+    reduced_sources = [scaled_view(v, factor) for v in d.sources]
+    reduced = lift(d.points, reduced_sources, d.taxonomy.ids[1:], d.prior, d.lift, d.seen, d.denoise_nn)[0]
     rows = []
     for name, labels, scale in (("full", d.labels, 1.0), ("quarter", reduced, factor)):
         m = render_and_score(d, sample, d.poses, labels, f"resolution: {name}", scale)
