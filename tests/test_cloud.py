@@ -49,3 +49,13 @@ def test_visibility_pairs(tmp_path):
     again = Visibility.load(tmp_path / "v.npz")
     np.testing.assert_array_equal(again.indices, vis.indices)
     assert list(again.frame_ids) == ["a", "b", "c"]
+
+
+def test_visibility_pairs_match_a_set_of_pairs():
+    rng = np.random.default_rng(3)
+    points, frames = rng.integers(0, 50, 2000), rng.integers(0, 7, 2000)  # many repeats, in no order
+    vis = Visibility.from_pairs(points, frames, 60, list("abcdefg"))
+    expected = sorted(set(zip(points.tolist(), frames.tolist())))
+    rows = np.repeat(np.arange(60), np.diff(vis.indptr))
+    assert list(zip(rows.tolist(), vis.indices.tolist())) == expected  # per point, its frames ascending, once each
+    assert vis.indptr[-1] == len(expected) and vis.indices.dtype == np.int32
