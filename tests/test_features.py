@@ -53,11 +53,13 @@ def test_the_largest_scales_are_kept_with_l1_root_descriptors():
     detector = cv2.SIFT_create(contrastThreshold=3 * 0.0067, enable_precise_upscale=True)
     every = sorted(k.size / 2 for k in detector.detect(image, None))  # from the image doubled
     at_half = detector.detect(cv2.resize(image, (130, 100), interpolation=cv2.INTER_AREA), None)
-    assert len(every) > 700 and 400 < len(at_half) < 600
-    # More than the half-size image holds: detected from the image doubled, exactly its largest scales.
-    keypoints, descriptors = features.sift(image, max_features=600, peak_threshold=0.0067)
-    assert len(keypoints) == len(descriptors) == 600 and descriptors.dtype == np.uint8
-    np.testing.assert_allclose(_scales(keypoints), every[-600:], rtol=1e-6)
+    assert len(every) > 750 and 400 < len(at_half) < 500
+    # Under two thirds of those asked at half size: detected from the image doubled, exactly its largest scales.
+    keypoints, descriptors = features.sift(image, max_features=750, peak_threshold=0.0067)
+    assert len(keypoints) == len(descriptors) == 750 and descriptors.dtype == np.uint8
+    np.testing.assert_allclose(_scales(keypoints), every[-750:], rtol=1e-6)
+    # Two thirds or more: all the half-size image holds, fewer than asked.
+    assert len(features.sift(image, max_features=600, peak_threshold=0.0067)[0]) == len(at_half)
     unclamped = descriptors.max(axis=1) < 255
     squares = ((descriptors[unclamped] / 512.0) ** 2).sum(axis=1)  # an L1-normalised vector, square rooted
     assert unclamped.sum() > 300 and np.all(np.abs(squares - 1) < 0.03)
@@ -66,7 +68,7 @@ def test_the_largest_scales_are_kept_with_l1_root_descriptors():
     assert len(keypoints) == len(descriptors) == 200
     assert np.median(np.abs(_scales(keypoints) / every[-200:] - 1)) < 0.03
     assert _scales(keypoints).min() > 0.95 * every[-200]
-    doubled, _ = features.sift(image, max_features=600, peak_threshold=0.0067)
+    doubled, _ = features.sift(image, max_features=750, peak_threshold=0.0067)
     offset, _ = cKDTree(doubled[:, :2]).query(keypoints[:, :2])
     assert np.median(offset) < 0.15  # the same pixel convention (a quarter-pixel slip reads 0.37)
 

@@ -30,10 +30,13 @@ from ..progress import Progress
 
 log = logging.getLogger(__name__)
 
-EXTRACTOR = "opencv-sift, largest scales, 2"  # in the database's key: a change here rebuilds the databases
+EXTRACTOR = "opencv-sift, largest scales, 3"  # in the database's key: a change here rebuilds the databases
 MAX_IMAGE_SIZE = 3200  # COLMAP's default (FeatureExtractionOptions.eff_max_image_size for SIFT)
 _SCALES_PER_OCTAVE = 3  # COLMAP's octave_resolution, OpenCV's nOctaveLayers
 _EDGE_THRESHOLD = 10.0  # both libraries' default
+# The half-size image's features are kept when they are this share of those asked: the image doubled costs SIFT
+# four times the pyramid for the last third (the demo's 40 and 50 m frames: 0.61 s a frame instead of 0.16).
+HALF_SIZE_SHARE = 2 / 3
 
 
 def grey_image(path: str | Path) -> np.ndarray:
@@ -59,10 +62,11 @@ def sift(image: np.ndarray, max_features: int, peak_threshold: float) -> tuple[n
     the finest scales, which repeat poorly across views (Brighton's pairs: 10 inliers instead of 140).
 
     The largest scales do not need the image doubled: where the image at half size (doubled by SIFT back to
-    the image's own size) holds ``max_features``, they are taken from it, and SIFT's pyramid costs a quarter.
-    The demo's 1000x750 frames hold 6,300 there for 3,000 asked (the 3,000th largest scale 4.35 px against
-    4.39 from the image doubled), Brighton's 20,000 for 8,192; flat thermal frames do not, and are detected
-    from the image doubled (COLMAP's ``first_octave: -1``)."""
+    the image's own size) holds HALF_SIZE_SHARE of ``max_features`` or more, they are taken from it (up to
+    ``max_features``), and SIFT's pyramid costs a quarter. The demo's 1000x750 frames hold 3,200-6,300 there
+    at 30 m for 3,000 asked (the 3,000th largest scale 4.35 px against 4.39 from the image doubled) and
+    2,050-3,200 at 40 and 50 m, Brighton's 20,000 for 8,192; flat thermal frames hold 600-1,600 and are
+    detected from the image doubled (COLMAP's ``first_octave: -1``)."""
     h, w = image.shape
     scale = sift_scale(w, h)
     small = (
@@ -76,7 +80,7 @@ def sift(image: np.ndarray, max_features: int, peak_threshold: float) -> tuple[n
     )
     half = cv2.resize(small, (small.shape[1] // 2, small.shape[0] // 2), interpolation=cv2.INTER_AREA)
     seen, found = half, detector.detect(half, None)
-    if len(found) < max_features:
+    if len(found) < HALF_SIZE_SHARE * max_features:
         seen, found = small, detector.detect(small, None)
     if not found:
         return np.zeros((0, 6), np.float32), np.zeros((0, 128), np.uint8)
