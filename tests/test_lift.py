@@ -7,7 +7,17 @@ import pytest
 from segfly.camera import Camera, Pose, project
 from segfly.cloud import Visibility
 from segfly.io import write_image, write_label
-from segfly.lift import LabelledView, LiftSettings, class_prior, lift, load_sources, seen_by_sources, vote, voting_views
+from segfly.lift import (
+    LabelledView,
+    LiftSettings,
+    class_prior,
+    denoise_neighbours,
+    lift,
+    load_sources,
+    seen_by_sources,
+    vote,
+    voting_views,
+)
 
 CAM = Camera(80, 60, 60.0, 60.0, 39.5, 29.5)
 IDS = np.array([1, 6, 16])
@@ -63,6 +73,11 @@ def test_denoising_removes_an_isolated_mistake():
     noisy, _ = lift(points, [(down_at(0, 0), CAM, label_map)], IDS, [6, 1, 16], LiftSettings(denoise_k=1))
     clean, _ = lift(points, [(down_at(0, 0), CAM, label_map)], IDS, [6, 1, 16], LiftSettings(denoise_k=8))
     assert (noisy == 16).any() and not (clean == 16).any()
+    # The neighbours found once for the cloud (as the evaluation shares them between lifts) decide the same.
+    nn = denoise_neighbours(points, 8)
+    assert nn.shape == (len(points), 8) and (nn[:, 0] == np.arange(len(points))).all()  # each point first
+    shared, _ = lift(points, [(down_at(0, 0), CAM, label_map)], IDS, [6, 1, 16], LiftSettings(denoise_k=8), None, nn)
+    np.testing.assert_array_equal(shared, clean)
 
 
 def test_no_point_seen_is_an_error():
