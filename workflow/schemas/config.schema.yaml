@@ -499,6 +499,8 @@ $defs:
       peak_threshold: {type: number, exclusiveMinimum: 0,
                        description: "SIFT contrast threshold in COLMAP's units (lower for flat thermal frames)"}
       neighbours: {type: integer, minimum: 1, description: 'image pairs per frame, its nearest footprints'}
+      cross_check: {type: boolean,
+                    description: "COLMAP's mutual-nearest test of the matches before their geometric verification"}
       min_footprint_overlap: {type: number, minimum: 0, maximum: 1,
                               description: pair only footprints overlapping by this share of their width}
       prior_position_std_m:

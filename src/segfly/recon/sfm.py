@@ -42,6 +42,8 @@ class SfmSettings:
     max_features: int | None = None  # SIFT keypoints per image; None: by the image's size (features_for)
     peak_threshold: float = 0.0067  # SIFT contrast threshold (COLMAP's units); lower for flat thermal frames
     neighbours: int = 6  # image pairs per frame, nearest footprints in turn from 4 directions
+    cross_check: bool = False  # COLMAP's mutual-nearest test before the geometric verification: the verification
+    # keeps the same pairs and as many inliers without it, and matching costs 40 % less (README)
     min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
     prior_position_std_m: float | None = None  # position prior (std); None: from the survey's pose_accuracy
     refine_distortion: bool = True  # the paper estimates the RGB distortion here
@@ -262,9 +264,11 @@ def _extract_and_match(
     pairs_path = db_path.with_name("pairs.txt")
     pairs_path.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
     log.info("matching %d image pairs chosen from the pose priors", len(pairs))
+    options = pycolmap.FeatureMatchingOptions(num_threads=threads)
+    options.sift.cross_check = settings.cross_check
     pycolmap.match_image_pairs(
         db_path,
-        pycolmap.FeatureMatchingOptions(num_threads=threads),
+        options,
         pycolmap.ImportedPairingOptions(match_list_path=str(pairs_path)),
         device=pycolmap.Device.cpu,
     )
@@ -362,7 +366,14 @@ def reconstruct_sparse(
     n_features = features_for(settings, camera)
     db_path = _database(
         workdir,
-        [str(root), names, camera.to_colmap_params(), pairs, [features.EXTRACTOR, n_features, settings.peak_threshold]],
+        [
+            str(root),
+            names,
+            camera.to_colmap_params(),
+            pairs,
+            [features.EXTRACTOR, n_features, settings.peak_threshold],
+            {"cross_check": settings.cross_check},
+        ],
     )
     _extract_and_match(db_path, root, names, camera, pairs, threads, settings, n_features)
     recorded = {name_of_frame[row.frame_id]: pose_of(row) for row in frames.itertuples(index=False)}
