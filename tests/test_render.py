@@ -1,6 +1,7 @@
 """The four rendering stages on hand-built cases, and the frustum tile index."""
 
 import numpy as np
+import pytest
 from conftest import REPO
 
 from segfly.camera import Camera, Pose
@@ -142,6 +143,28 @@ def test_fill_equals_a_brute_force_nearest_k_search():
                 np.testing.assert_array_equal(out_l, ref_l, err_msg=f"seed {seed}, k {k}, max_gap {max_gap}")
                 np.testing.assert_array_equal(out_d, ref_d)
     assert (semantic._depth_guided_fill(labels, depth, 5, 2)[0] == 0).any()  # the cap leaves far holes empty
+
+
+def test_fill_of_a_frame_border_equals_a_brute_force_search():
+    """A densely labelled ellipse (a splatted view) with its frame's corners empty: deep holes whose search
+    starts from the k nearest of the hole beside or above, along a curved edge and across class borders."""
+    rng = np.random.default_rng(7)
+    i, j = np.mgrid[:60, :80]
+    inside = ((i - 29.5) / 34) ** 2 + ((j - 41) / 40) ** 2 < 1
+    labels = np.where(inside, 1 + (i // 9 + j // 13) % 3, 0).astype(np.uint8)
+    labels[inside & (rng.random(inside.shape) < 0.03)] = 0  # pinholes inside
+    depth = np.where(labels != 0, rng.choice([5.0, 6.0], labels.shape), np.inf).astype(np.float32)
+    for k in (1, 5, 9):
+        out_l, out_d = semantic._depth_guided_fill(labels, depth, k, 100)
+        ref_l, ref_d = _brute_fill(labels, depth, k, 100)
+        np.testing.assert_array_equal(out_l, ref_l, err_msg=f"k {k}")
+        np.testing.assert_array_equal(out_d, ref_d)
+
+
+def test_fill_names_a_frame_too_large():
+    labels = np.zeros((2, semantic._MAX_SIDE + 1), np.uint8)
+    with pytest.raises(ValueError, match=r"32767x2 frame: the fill takes frames up to 32766 px"):
+        semantic._depth_guided_fill(labels, np.full(labels.shape, np.inf, np.float32), 5, 10)
 
 
 def test_final_knn_majority_equals_a_brute_force_search():

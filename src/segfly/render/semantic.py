@@ -227,45 +227,55 @@ def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j, start=0):
 
 _CHAMFER_SLACK = 1.03  # the 5x5 chamfer distance over the Euclidean one, at most (see _depth_guided_fill)
 _BLOCK = 16  # columns whose nearest labelled pixels the fill's search passes over at once
+_MAX_SIDE = 2**15 - 2  # the fill's column maps are int16, and a squared distance fits a key's upper 32 bits
 
 
 @njit(cache=True, error_model="numpy")
-def _column_neighbours(labels):
-    """Per pixel, the labelled row at or above it in its column (-1: none), the one at or below (h: none),
-    the squared distance to the nearer of them, and its minimum over blocks of _BLOCK columns."""
+def _column_neighbours(labels, up, down):
+    """Fills ``up`` and ``down`` (int16 maps): per pixel the labelled row at or above it in its column (-1: none)
+    and the one at or below (h: none); returns per row the least squared distance to them over each block of
+    _BLOCK columns. Each row's pass runs over contiguous memory and vectorises."""
     h, w = labels.shape
-    up, down = np.empty((h, w), np.int32), np.empty((h, w), np.int32)
-    near2 = np.empty((h, w), np.int32)
-    block2 = np.empty((h, (w + _BLOCK - 1) // _BLOCK), np.int32)
-    far = np.int32(h * h + w * w + 1)  # beyond any distance in the frame
+    nb = (w + _BLOCK - 1) // _BLOCK
+    block2 = np.empty((h, nb), np.int32)
+    for j in range(w):
+        up[0, j] = 0 if labels[0, j] != 0 else -1
+        down[h - 1, j] = h - 1 if labels[h - 1, j] != 0 else h
+    for i in range(1, h):
+        for j in range(w):
+            up[i, j] = i if labels[i, j] != 0 else up[i - 1, j]
+    for i in range(h - 2, -1, -1):
+        for j in range(w):
+            down[i, j] = i if labels[i, j] != 0 else down[i + 1, j]
+    far = np.int64(h * h + w * w + 1)  # beyond any distance in the frame
     for i in range(h):
-        for j in range(w):
-            up[i, j] = i if labels[i, j] != 0 else (up[i - 1, j] if i > 0 else -1)
-    for i in range(h - 1, -1, -1):
-        for j in range(w):
-            down[i, j] = i if labels[i, j] != 0 else (down[i + 1, j] if i < h - 1 else h)
-    for i in range(h):
-        block2[i, :] = far
-        for j in range(w):
+        for b in range(nb):
             v = far
-            if up[i, j] >= 0:
-                v = (i - up[i, j]) ** 2
-            if down[i, j] < h:
-                v = min(v, (down[i, j] - i) ** 2)
-            near2[i, j] = v
-            block2[i, j // _BLOCK] = min(block2[i, j // _BLOCK], v)
-    return up, down, near2, block2
+            for j in range(b * _BLOCK, min(w, (b + 1) * _BLOCK)):
+                v = min(v, _near2(up, down, i, j, far))
+            block2[i, b] = v
+    return block2
 
 
-# A candidate of the fill's search: its squared distance above its raster index, so that keys sort by distance, ties
-# in raster order, and both come back by a shift and a mask, not a division (the bench's fill: 0.61 -> 0.54 s).
-_KEY_SHIFT = 32
-_KEY_INDEX = (1 << _KEY_SHIFT) - 1
+@njit(inline="always", cache=True, error_model="numpy")
+def _near2(up, down, i, c, far):
+    """The squared distance from (i, c) to the nearest labelled pixel of column c (far: none)."""
+    a, b = np.int64(up[i, c]), np.int64(down[i, c])
+    v = (i - a) * (i - a) if a >= 0 else far
+    return min(v, (b - i) * (b - i)) if b < up.shape[0] else v
 
 
-@njit(cache=True, error_model="numpy")
+# A candidate of the fill's search: its squared distance in the upper 32 bits, its row and column below, so that keys
+# sort by distance, ties in raster order, and all three come back by shifts and masks, not a division.
+_KEY_SHIFT, _ROW_SHIFT = 32, 16
+_COORD = (1 << _ROW_SHIFT) - 1
+_PIXEL = (1 << _KEY_SHIFT) - 1
+
+
+@njit(inline="always", cache=True, error_model="numpy")
 def _keep_nearest(best, n, k, key):
-    """Insert ``key`` (squared distance << _KEY_SHIFT | raster index) into the sorted ``best[:n]``, k at most."""
+    """Insert ``key`` (squared distance << _KEY_SHIFT | row << _ROW_SHIFT | column) into the sorted ``best[:n]``,
+    k at most."""
     if n == k:
         if key >= best[k - 1]:
             return n
@@ -280,89 +290,87 @@ def _keep_nearest(best, n, k, key):
     return n
 
 
-@njit(cache=True, error_model="numpy")
-def _column_candidates(i, c, s, up, down, best, n, k, kth, w):
+@njit(inline="always", cache=True, error_model="numpy")
+def _column_candidates(i, c, s, up, down, best, n, k, kth):
     """The labelled pixels of column c (s columns from the hole at row i) that may be among its k nearest,
     walking up and down from row i while they are within the k-th's distance; returns (n, kth)."""
     h = up.shape[0]
-    r = up[i, c]
+    r = np.int64(up[i, c])
     while r >= 0 and (i - r) * (i - r) + s * s <= kth:
-        n = _keep_nearest(best, n, k, (np.int64((i - r) * (i - r) + s * s) << _KEY_SHIFT) | (r * w + c))
+        n = _keep_nearest(best, n, k, (((i - r) * (i - r) + s * s) << _KEY_SHIFT) | (r << _ROW_SHIFT) | c)
         if n == k:
             kth = best[k - 1] >> _KEY_SHIFT
-        r = up[r - 1, c] if r > 0 and (i - r + 1) * (i - r + 1) + s * s <= kth else -1
-    r = down[i + 1, c] if i + 1 < h else h
+        r = np.int64(up[r - 1, c]) if r > 0 and (i - r + 1) * (i - r + 1) + s * s <= kth else -1
+    r = np.int64(down[i + 1, c]) if i + 1 < h else h
     while r < h and (r - i) * (r - i) + s * s <= kth:
-        n = _keep_nearest(best, n, k, (np.int64((r - i) * (r - i) + s * s) << _KEY_SHIFT) | (r * w + c))
+        n = _keep_nearest(best, n, k, (((r - i) * (r - i) + s * s) << _KEY_SHIFT) | (r << _ROW_SHIFT) | c)
         if n == k:
             kth = best[k - 1] >> _KEY_SHIFT
-        r = down[r + 1, c] if r + 1 < h and (r + 1 - i) * (r + 1 - i) + s * s <= kth else h
+        r = np.int64(down[r + 1, c]) if r + 1 < h and (r + 1 - i) * (r + 1 - i) + s * s <= kth else h
     return n, kth
 
 
-@njit(cache=True, error_model="numpy")
-def _one_pixel_on(k2):
-    """An integer bound on (sqrt(k2) + 1) ** 2: the squared distance of k labelled pixels a neighbour found
-    within sqrt(k2), seen from one pixel over."""
-    r = np.int64(np.sqrt(k2))
-    while r * r < k2:
-        r += 1
-    return k2 + 2 * r + 1
+@njit(inline="always", cache=True, error_model="numpy")
+def _farthest_of(pixels, i, j):
+    """The largest squared distance from (i, j) of the labelled ``pixels`` (keys' row and column): the k-th
+    nearest labelled pixel of (i, j) is no farther than the farthest of any k."""
+    worst = np.int64(0)
+    for m in range(pixels.shape[0]):
+        r, c = (pixels[m] >> _ROW_SHIFT) & _COORD, pixels[m] & _COORD
+        worst = max(worst, (r - i) * (r - i) + (c - j) * (c - j))
+    return worst
 
 
 @njit(cache=True, error_model="numpy")
-def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, near2, block2):
-    """For each hole, its k nearest labelled pixels column by column outwards (left and right in turn,
-    the nearer column first): in a column only the labelled pixels next above and below the hole's row can
+def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2):
+    """For each hole, its k nearest labelled pixels column by column outwards (to the left, then to the
+    right): in a column only the labelled pixels next above and below the hole's row can
     be nearest, a column or block of columns whose nearest labelled pixel is farther than the k-th found
     is passed over, and columns farther than the k-th end the search. The k-th's distance starts bounded by
-    that of the hole to the left or above, one pixel on (its k labelled pixels are that near), so a wide hole
-    passes over the empty columns beside it from its first step."""
+    the farthest of the k nearest of the hole to the left or above, seen from this one: in a wide hole they
+    are its neighbours too, so the search looks at the few columns that hold them."""
     h, w = labels.shape
     out_l, out_d = labels.copy(), depth.copy()
-    flat_l, flat_d = labels.ravel(), depth.ravel()  # a candidate's raster index reads them without a division
     best = np.empty(k, np.int64)
     far = np.int64(h * h + w * w + 1)  # beyond any squared distance in the frame: no bound
-    above = np.full(w, far, np.int64)  # per column, the k-th's squared distance of the hole above (far: none)
+    left = np.empty(k, np.int64)  # the k nearest pixels of the hole to the left, if has_left
+    above = np.empty((w, k), np.int64)  # per column, those of the hole above, if has_above
+    has_above = np.zeros(w, np.bool_)
     for i in range(h):
-        left = far  # the same for the hole to the left
+        has_left = False
         for j in range(w):
             if labels[i, j] != 0 or skip[i, j]:
-                left = above[j] = far
+                has_left = has_above[j] = False
                 continue
-            kth = min(_one_pixel_on(left) if left < far else far, _one_pixel_on(above[j]) if above[j] < far else far)
-            n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth, w)
-            sl, sr = 1, 1
-            while True:
-                left = j - sl >= 0 and sl * sl <= kth
-                right = j + sr < w and sr * sr <= kth
-                if not (left or right):
-                    break
-                go_left = left and (not right or sl <= sr)
-                s = sl if go_left else sr
-                c = j - s if go_left else j + s
-                b = c // _BLOCK
-                if block2[i, b] + s * s > kth:  # nothing in the rest of this block (this way) is near enough
-                    if go_left:
-                        sl = j - b * _BLOCK + 1
-                    else:
-                        sr = (b + 1) * _BLOCK - j
-                    continue
-                if near2[i, c] + s * s <= kth:
-                    n, kth = _column_candidates(i, c, s, up, down, best, n, k, kth, w)
-                if go_left:
-                    sl += 1
-                else:
-                    sr += 1
-            left = above[j] = best[k - 1] >> _KEY_SHIFT if n == k else far
+            kth = _farthest_of(left, i, j) if has_left else far
+            if has_above[j]:
+                kth = min(kth, _farthest_of(above[j], i, j))
+            n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth)
+            for step in (-1, 1):  # the columns to the left, then to the right (any order finds the same k)
+                s = 1
+                while s * s <= kth:
+                    c = j + step * s
+                    if c < 0 or c >= w:
+                        break
+                    b = c // _BLOCK
+                    if block2[i, b] + s * s > kth:  # nothing in the rest of this block (this way) is near enough
+                        s = j - b * _BLOCK + 1 if step < 0 else (b + 1) * _BLOCK - j
+                        continue
+                    if _near2(up, down, i, c, far) + s * s <= kth:
+                        n, kth = _column_candidates(i, c, s, up, down, best, n, k, kth)
+                    s += 1
+            has_left = has_above[j] = n == k
+            if has_left:
+                for m in range(k):
+                    left[m] = above[j, m] = best[m] & _PIXEL
             if n == 0 or best[0] >> _KEY_SHIFT > max_gap2:
                 continue  # outside the reconstructed scene
-            pick, pick_z = 0, np.inf
+            pick_r, pick_c, pick_z = 0, 0, np.inf
             for m in range(n):  # foreground priority: the nearest to the camera wins, ties to the nearest
-                q = best[m] & _KEY_INDEX
-                if flat_d[q] < pick_z:
-                    pick, pick_z = q, flat_d[q]
-            out_l[i, j] = flat_l[pick]
+                r, c = (best[m] >> _ROW_SHIFT) & _COORD, best[m] & _COORD
+                if depth[r, c] < pick_z:
+                    pick_r, pick_c, pick_z = r, c, depth[r, c]
+            out_l[i, j] = labels[pick_r, pick_c]
             out_d[i, j] = pick_z
     return out_l, out_d
 
@@ -371,14 +379,19 @@ def _depth_guided_fill(labels, depth, k, max_gap):
     """Each unlabelled pixel takes the nearest-to-camera of its k nearest labelled pixels (ties in raster
     order); one with no labelled pixel within ``max_gap`` stays 0, outside the reconstructed scene.
 
-    The cost follows the holes (about 2 r_k steps each), not a disk of max_gap^2 offsets per pixel.
+    The cost follows the holes (a few columns each), not a disk of max_gap^2 offsets per pixel.
     """
+    if max(labels.shape) > _MAX_SIDE:
+        h, w = labels.shape
+        raise ValueError(f"a {w}x{h} frame: the fill takes frames up to {_MAX_SIDE} px a side")
     holes = labels == 0
     # Surely outside: not searched (the exact distance decides the rest). OpenCV's 5x5 chamfer distance is
     # within 2 % of the Euclidean one (its worst case, 1.0192x, along (5, 1)), so past 1.03x it is safely out.
     gap = cv2.distanceTransform(holes.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
     skip = gap > _CHAMFER_SLACK * (max_gap + 1)
-    return _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, *_column_neighbours(labels))
+    up, down = np.empty(labels.shape, np.int16), np.empty(labels.shape, np.int16)
+    block2 = _column_neighbours(labels, up, down)
+    return _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, up, down, block2)
 
 
 @njit(cache=True, error_model="numpy")
