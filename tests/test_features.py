@@ -128,8 +128,8 @@ def test_features_per_image_follow_the_image_size_unless_set():
         return Camera(w, h, 0.8 * w, 0.8 * w, (w - 1) / 2, (h - 1) / 2)
 
     auto = SfmSettings()
-    assert features_for(auto, camera(1000, 750)) == 3000  # 0.75 MP x 4000: the demo's RGB frames
-    assert features_for(auto, camera(640, 512)) == 3000  # 1,311 by size, raised to the floor
-    assert features_for(auto, camera(1600, 1200)) == 7680  # 1.92 MP x 4000
+    assert features_for(auto, camera(1000, 750)) == 2025  # 0.75 MP x 2700: the demo's RGB frames
+    assert features_for(auto, camera(640, 512)) == 2000  # 885 by size, raised to the floor
+    assert features_for(auto, camera(1600, 1200)) == 5184  # 1.92 MP x 2700
     assert features_for(auto, camera(4000, 2250)) == 8192  # SIFT sees 3200x1800 (5.76 MP): capped
     assert features_for(SfmSettings(max_features=500), camera(4000, 2250)) == 500
