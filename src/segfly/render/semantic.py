@@ -39,6 +39,7 @@ PROJECTED, SPLATTED, FILLED, CHANGED_BY_KNN = 1, 2, 3, 4
 _UNTRACED_INDEX = np.zeros((0, 0), np.int32)  # the occlusion filter's index argument when nothing is traced
 # The kernels compile with numpy's error model: no zero-divisor test in the integer divisions of their inner
 # loops (a fifth of the fill's time); every divisor here is a frame's width or size.
+# Their frame-sized outputs come from the wrappers, allocated by numpy (huge pages: see zbuffer.frame_maps).
 
 
 @dataclass(frozen=True)
@@ -94,9 +95,8 @@ class RenderSettings:
 
 
 @njit(cache=True, error_model="numpy")
-def _occlusion_filter_kernel(labels, depth, window_min, window, tau, index):
+def _occlusion_filter_kernel(labels, depth, window_min, window, tau, index, out):
     h, w = labels.shape
-    out = labels.copy()
     dropped = [0 for _ in range(0)]  # typed empty list: the pixels dropped, to clear in depth (and index) after
     r = window // 2
     suspect = np.empty(w, np.bool_)
@@ -130,12 +130,11 @@ def _occlusion_filter_kernel(labels, depth, window_min, window, tau, index):
 
 
 @njit(cache=True, error_model="numpy")
-def _stage_map(projected, splatted, filled, final):
+def _stage_map(projected, splatted, filled, final, stage):
     """The stage that gave each pixel its final label, from the label maps after each stage: changed by the
     final kNN, else projected, else splatted, else filled (0: unlabeled). A projected pixel stays labelled
     through the splat, so "else splatted" is ``3 - projected - splatted``; branch-free, so that it vectorises."""
     h, w = final.shape
-    stage = np.empty((h, w), np.uint8)
     for i in range(h):
         p, s, f, c = projected[i], splatted[i], filled[i], final[i]
         for j in range(w):
@@ -148,11 +147,11 @@ def _occlusion_filter(labels, depth, window, tau, index=_UNTRACED_INDEX):
     """Drop labelled pixels that a pixel of another class in the window hides (nearer by > tau); their depth
     becomes inf and their ``index`` (where given) -1, in place."""
     window_min = cv2.erode(depth, np.ones((window, window), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    return _occlusion_filter_kernel(labels, depth, window_min, window, tau, index)
+    return _occlusion_filter_kernel(labels, depth, window_min, window, tau, index, labels.copy())
 
 
 @njit(cache=True, error_model="numpy")
-def _splat_kernel(labels, depth, nearest, off_i, off_j):
+def _splat_kernel(labels, depth, nearest, off_i, off_j, labelled_depth, out):
     """Each pixel with a disk's nearest depth takes the label of the first labelled pixel in raster order
     holding it. The disk's offsets are taken in reverse raster order, each one overwriting where it holds the
     nearest, so that the first in raster order is written last: no search per pixel, and a row's pixels at
@@ -160,11 +159,9 @@ def _splat_kernel(labels, depth, nearest, off_i, off_j):
     pixel's depth (NaN where unlabelled, which equals nothing) is compared alone: a conditional byte store
     does not vectorise without AVX-512, the blend does (0.06 s against 0.35 s at 4000x3000 on AVX2)."""
     h, w = labels.shape
-    labelled_depth = np.empty_like(depth)
     for i in range(h):
         for j in range(w):
             labelled_depth[i, j] = depth[i, j] if labels[i, j] != 0 and depth[i, j] != np.inf else np.nan
-    out = np.zeros_like(labels)
     for i in range(h):
         for m in range(off_i.shape[0] - 1, -1, -1):
             y, dj = i + off_i[m], off_j[m]
@@ -192,7 +189,8 @@ def _splat(labels, depth, radius):
     disk = np.zeros((2 * radius + 1, 2 * radius + 1), np.uint8)
     disk[off_i + radius, off_j + radius] = 1
     nearest = cv2.erode(depth, disk, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
-    return _splat_kernel(labels, depth, nearest, off_i, off_j), nearest
+    out = _splat_kernel(labels, depth, nearest, off_i, off_j, np.empty_like(depth), np.zeros_like(labels))
+    return out, nearest
 
 
 @lru_cache(maxsize=4)
@@ -225,7 +223,8 @@ def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j, start=0):
     return n
 
 
-_CHAMFER_SLACK = 1.03  # the 5x5 chamfer distance over the Euclidean one, at most (see _depth_guided_fill)
+_CHAMFER_SLACK = 1.03  # the 5x5 chamfer distance over the Euclidean one, at most (see _surely_outside)
+_CELL = 4  # pixels a side of the cells in which _surely_outside measures
 _BLOCK = 16  # columns whose nearest labelled pixels the fill's search passes over at once
 _MAX_SIDE = 2**15 - 2  # the fill's column maps are int16, and a squared distance fits a key's upper 32 bits
 
@@ -322,7 +321,7 @@ def _farthest_of(pixels, i, j):
 
 
 @njit(cache=True, error_model="numpy")
-def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2):
+def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2, out_l, out_d):
     """For each hole, its k nearest labelled pixels column by column outwards (to the left, then to the
     right): in a column only the labelled pixels next above and below the hole's row can
     be nearest, a column or block of columns whose nearest labelled pixel is farther than the k-th found
@@ -330,7 +329,6 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2
     the farthest of the k nearest of the hole to the left or above, seen from this one: in a wide hole they
     are its neighbours too, so the search looks at the few columns that hold them."""
     h, w = labels.shape
-    out_l, out_d = labels.copy(), depth.copy()
     best = np.empty(k, np.int64)
     far = np.int64(h * h + w * w + 1)  # beyond any squared distance in the frame: no bound
     left = np.empty(k, np.int64)  # the k nearest pixels of the hole to the left, if has_left
@@ -339,7 +337,7 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2
     for i in range(h):
         has_left = False
         for j in range(w):
-            if labels[i, j] != 0 or skip[i, j]:
+            if labels[i, j] != 0 or skip[i // _CELL, j // _CELL]:
                 has_left = has_above[j] = False
                 continue
             kth = _farthest_of(left, i, j) if has_left else far
@@ -375,6 +373,21 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2
     return out_l, out_d
 
 
+def _surely_outside(labels, max_gap):
+    """Per cell of _CELL x _CELL pixels, whether all its pixels are farther than ``max_gap`` from any labelled
+    one: those are not searched, the exact distance decides the rest. Measured between the cells' centres, on
+    a sixteenth of the pixels: a pixel and a labelled one lie within (_CELL - 1) / sqrt(2) of their cells'
+    centres, and OpenCV's 5x5 chamfer distance is within 2 % of the Euclidean one (its worst case, 1.0192x,
+    along (5, 1)), so past 1.03x of the cap plus both offsets a cell is safely out."""
+    h, w = labels.shape
+    pad = np.zeros((-(-h // _CELL) * _CELL, -(-w // _CELL) * _CELL), np.uint8)  # beyond the frame: no labels
+    pad[:h, :w] = (labels != 0) * np.uint8(255)
+    size = (pad.shape[1] // _CELL, pad.shape[0] // _CELL)
+    empty = cv2.resize(pad, size, interpolation=cv2.INTER_AREA) == 0  # the mean of a cell: 0 when none labelled
+    cells = cv2.distanceTransform(empty.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)  # huge where none labelled
+    return cells > _CHAMFER_SLACK * (max_gap + 1 + (_CELL - 1) * np.sqrt(2)) / _CELL
+
+
 def _depth_guided_fill(labels, depth, k, max_gap):
     """Each unlabelled pixel takes the nearest-to-camera of its k nearest labelled pixels (ties in raster
     order); one with no labelled pixel within ``max_gap`` stays 0, outside the reconstructed scene.
@@ -384,35 +397,46 @@ def _depth_guided_fill(labels, depth, k, max_gap):
     if max(labels.shape) > _MAX_SIDE:
         h, w = labels.shape
         raise ValueError(f"a {w}x{h} frame: the fill takes frames up to {_MAX_SIDE} px a side")
-    holes = labels == 0
-    # Surely outside: not searched (the exact distance decides the rest). OpenCV's 5x5 chamfer distance is
-    # within 2 % of the Euclidean one (its worst case, 1.0192x, along (5, 1)), so past 1.03x it is safely out.
-    gap = cv2.distanceTransform(holes.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)
-    skip = gap > _CHAMFER_SLACK * (max_gap + 1)
+    skip = _surely_outside(labels, max_gap)
     up, down = np.empty(labels.shape, np.int16), np.empty(labels.shape, np.int16)
     block2 = _column_neighbours(labels, up, down)
-    return _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, up, down, block2)
+    out = labels.copy(), depth.copy()
+    _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, up, down, block2, *out)
+    return out
 
 
 @njit(cache=True, error_model="numpy")
-def _knn_majority_kernel(labels, k, off_i, off_j, uniform):
+def _knn_majority_kernel(labels, k, off_i, off_j, uniform, out):
+    """Away from the frame's edge the k nearest are read through flat offsets, without a bounds test each."""
     h, w = labels.shape
-    out = labels.copy()
+    flat, flat_off = labels.ravel(), off_i * w + off_j
+    r = max(np.abs(off_i).max(), np.abs(off_j).max())
     ci, cj = np.empty(k, np.int64), np.empty(k, np.int64)
+    near = np.empty(k, labels.dtype)  # the classes of the k nearest, nearest first
     for i in range(h):
         for j in range(w):
             if labels[i, j] == 0 or uniform[i, j]:
                 continue  # unlabelled, or its k nearest all share its class
-            n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj)
+            if r <= i < h - r and r <= j < w - r:
+                n, base = 0, i * w + j
+                for m in range(flat_off.shape[0]):
+                    c = flat[base + flat_off[m]]
+                    if c != 0:
+                        near[n] = c
+                        n += 1
+                        if n == k:
+                            break
+            else:
+                n = _nearest_labelled(labels, i, j, k, off_i, off_j, ci, cj)
+                for a in range(n):
+                    near[a] = labels[ci[a], cj[a]]
             best, best_count = labels[i, j], 0
             for a in range(n):  # majority; candidates come nearest first, so ties go to the nearest
-                c = labels[ci[a], cj[a]]
                 count = 0
                 for b in range(n):
-                    if labels[ci[b], cj[b]] == c:
-                        count += 1
+                    count += near[b] == near[a]
                 if count > best_count:
-                    best, best_count = c, count
+                    best, best_count = near[a], count
                 if 2 * best_count > n:
                     break  # a strict majority cannot be beaten
             out[i, j] = best
@@ -428,7 +452,7 @@ def _knn_majority(labels, k):
     box = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
     lo = cv2.erode(labels, box, borderType=cv2.BORDER_CONSTANT, borderValue=0)
     hi = cv2.dilate(labels, box, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    return _knn_majority_kernel(labels, k, off_i, off_j, lo == hi)
+    return _knn_majority_kernel(labels, k, off_i, off_j, lo == hi, labels.copy())
 
 
 def render_labels(
@@ -468,5 +492,5 @@ def render_labels(
         filled, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px)
         labels = _knn_majority(filled, settings.final_k)
     if trace is not None:
-        trace["stage"] = _stage_map(projected, splatted, filled, labels)
+        trace["stage"] = _stage_map(projected, splatted, filled, labels, np.empty(labels.shape, np.uint8))
     return labels, zmap

@@ -23,33 +23,40 @@ def pixel_of(u, v, z, width, height):
     return int(v + 0.5), int(u + 0.5)  # pixel centres at integers
 
 
+@njit(inline="always", cache=True)
+def _pixels_of_chunk(uvz, n, width, height, pix):
+    """``pix[:n]``: the raster index of each projected point's pixel (pixel_of), -1 outside or behind; branch-free,
+    so that it runs in SIMD lanes and the z-buffer's loop is left one test per point."""
+    for q in range(n):
+        u, v, z = uvz[0, q], uvz[1, q], uvz[2, q]
+        inside = (z > 0) & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+        pix[q] = np.int64(v + 0.5) * width + np.int64(u + 0.5) if inside else -1
+
+
 @njit(cache=True)
 def _label_zbuffer(
-    points, ranges, point_labels, keep_index, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
+    points, ranges, point_labels, labels, zmap, imap, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
 ):
-    """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer fused: per pixel the label and depth
-    of the nearest labelled point in ``ranges``, and with ``keep_index`` its index (int32, into ``points``; a
-    1x1 dummy otherwise: the loop-invariant test costs nothing measurable, a second index map per frame would
-    cost its memory traffic)."""
-    labels = np.zeros((height, width), np.uint8)
-    zmap = np.full((height, width), np.inf, np.float32)
-    imap = np.full((height, width) if keep_index else (1, 1), -1, np.int32)
+    """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer fused into ``labels`` (0), ``zmap``
+    (inf) and ``imap`` (-1) as given: per pixel the label and depth of the nearest labelled point in ``ranges``,
+    and where ``imap`` is not empty its index (int32, into ``points``; a 0x0 dummy otherwise: the loop-invariant
+    test costs nothing measurable, a second index map per frame would cost its memory traffic)."""
+    keep_index = imap.size > 0
+    flat_l, flat_z, flat_i = labels.ravel(), zmap.ravel(), imap.ravel()
     xyz, uvz = np.empty((3, PROJECT_CHUNK)), np.empty((3, PROJECT_CHUNK))
+    pix = np.empty(PROJECT_CHUNK, np.int64)
     for m in range(ranges.shape[0]):
         for start in range(ranges[m, 0], ranges[m, 1], PROJECT_CHUNK):
             n = min(PROJECT_CHUNK, ranges[m, 1] - start)
             project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz)
+            _pixels_of_chunk(uvz, n, width, height, pix)
             for q in range(n):
-                c = point_labels[start + q]
-                if c == 0:
-                    continue
-                i, j = pixel_of(uvz[0, q], uvz[1, q], uvz[2, q], width, height)
-                if i >= 0 and uvz[2, q] < zmap[i, j]:
-                    zmap[i, j] = uvz[2, q]
-                    labels[i, j] = c
+                p, c = pix[q], point_labels[start + q]
+                if p >= 0 and c != 0 and uvz[2, q] < flat_z[p]:
+                    flat_z[p] = uvz[2, q]
+                    flat_l[p] = c
                     if keep_index:
-                        imap[i, j] = start + q
-    return labels, zmap, imap
+                        flat_i[p] = start + q
 
 
 def _camera_args(pose: Pose, camera: Camera, min_depth: float = 1e-6):
@@ -65,6 +72,18 @@ def _camera_args(pose: Pose, camera: Camera, min_depth: float = 1e-6):
         valid_radius2(camera.dist),
         camera.width,
         camera.height,
+    )
+
+
+def frame_maps(height: int, width: int, index: bool = False):
+    """A z-buffer's label (0), depth (inf) and index (-1; 0x0 unless ``index``) maps. Frame-sized arrays are
+    allocated by numpy, not in the compiled kernels: numpy asks the kernel for huge pages, numba's allocator
+    does not, and faulting in 4 KB pages cost 34 ms for a 4000x3000 frame's maps against 10 (the z-buffer's
+    whole pass is about 100)."""
+    return (
+        np.zeros((height, width), np.uint8),
+        np.full((height, width), np.inf, np.float32),
+        np.full((height, width) if index else (0, 0), -1, np.int32),
     )
 
 
@@ -84,7 +103,8 @@ def label_zbuffer(
     index pairs, in order) where given. Ties in depth go to the first point read.
     """
     points, ranges = _points_and_ranges(points, ranges)
-    labels, zmap, _ = _label_zbuffer(points, ranges, np.asarray(point_labels), False, *_camera_args(pose, camera))
+    labels, zmap, imap = frame_maps(camera.height, camera.width)
+    _label_zbuffer(points, ranges, np.asarray(point_labels), labels, zmap, imap, *_camera_args(pose, camera))
     return labels, zmap
 
 
@@ -95,7 +115,9 @@ def label_index_zbuffer(
     points, ranges = _points_and_ranges(points, ranges)
     if len(points) > np.iinfo(np.int32).max:
         raise ValueError(f"{len(points)} points: the index map holds at most 2**31 - 1")
-    return _label_zbuffer(points, ranges, np.asarray(point_labels), True, *_camera_args(pose, camera))
+    maps = frame_maps(camera.height, camera.width, index=True)
+    _label_zbuffer(points, ranges, np.asarray(point_labels), *maps, *_camera_args(pose, camera))
+    return maps
 
 
 @njit(cache=True)
