@@ -40,6 +40,19 @@ _UNTRACED_INDEX = np.zeros((0, 0), np.int32)  # the occlusion filter's index arg
 # The kernels compile with numpy's error model: no zero-divisor test in the integer divisions of their inner
 # loops (a fifth of the fill's time); every divisor here is a frame's width or size.
 # Their frame-sized outputs come from the wrappers, allocated by numpy (huge pages: see zbuffer.frame_maps).
+_SCRATCH: dict = {}  # the stages' frame-sized temporaries, kept for the next frame (see _scratch)
+
+
+def _scratch(name: str, shape: tuple, dtype) -> np.ndarray:
+    """A temporary of one stage (``name``), never returned, kept for the next frame of this size: fresh memory
+    faults its pages in, and the temporaries of a 4000x3000 frame are 170 MB. Renders run one frame at a time
+    per process (forked workers each keep their own)."""
+    key = (name, tuple(shape), np.dtype(dtype))
+    if key not in _SCRATCH:
+        if len(_SCRATCH) >= 16:  # frames of many sizes in one process: keep memory bounded
+            _SCRATCH.clear()
+        _SCRATCH[key] = np.empty(shape, dtype)
+    return _SCRATCH[key]
 
 
 @dataclass(frozen=True)
@@ -146,7 +159,12 @@ def _stage_map(projected, splatted, filled, final, stage):
 def _occlusion_filter(labels, depth, window, tau, index=_UNTRACED_INDEX):
     """Drop labelled pixels that a pixel of another class in the window hides (nearer by > tau); their depth
     becomes inf and their ``index`` (where given) -1, in place."""
-    window_min = cv2.erode(depth, np.ones((window, window), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    window_min = cv2.erode(
+        depth,
+        np.ones((window, window), np.uint8),
+        dst=_scratch("occlusion", depth.shape, np.float32),
+        borderType=cv2.BORDER_REPLICATE,
+    )
     return _occlusion_filter_kernel(labels, depth, window_min, window, tau, index, labels.copy())
 
 
@@ -189,7 +207,8 @@ def _splat(labels, depth, radius):
     disk = np.zeros((2 * radius + 1, 2 * radius + 1), np.uint8)
     disk[off_i + radius, off_j + radius] = 1
     nearest = cv2.erode(depth, disk, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
-    out = _splat_kernel(labels, depth, nearest, off_i, off_j, np.empty_like(depth), np.zeros_like(labels))
+    labelled_depth = _scratch("splat", depth.shape, np.float32)
+    out = _splat_kernel(labels, depth, nearest, off_i, off_j, labelled_depth, np.zeros_like(labels))
     return out, nearest
 
 
@@ -380,17 +399,20 @@ def _surely_outside(labels, max_gap):
     centres, and OpenCV's 5x5 chamfer distance is within 2 % of the Euclidean one (its worst case, 1.0192x,
     along (5, 1)), so past 1.03x of the cap plus both offsets a cell is safely out."""
     h, w = labels.shape
-    pad = np.zeros((-(-h // _CELL) * _CELL, -(-w // _CELL) * _CELL), np.uint8)  # beyond the frame: no labels
-    pad[:h, :w] = (labels != 0) * np.uint8(255)
+    pad = _scratch("outside", (-(-h // _CELL) * _CELL, -(-w // _CELL) * _CELL), np.uint8)
+    pad[h:], pad[:, w:] = 0, 0  # beyond the frame: no labels
+    np.minimum(labels, 1, out=pad[:h, :w])
+    pad[:h, :w] *= 255
     size = (pad.shape[1] // _CELL, pad.shape[0] // _CELL)
     empty = cv2.resize(pad, size, interpolation=cv2.INTER_AREA) == 0  # the mean of a cell: 0 when none labelled
     cells = cv2.distanceTransform(empty.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5)  # huge where none labelled
     return cells > _CHAMFER_SLACK * (max_gap + 1 + (_CELL - 1) * np.sqrt(2)) / _CELL
 
 
-def _depth_guided_fill(labels, depth, k, max_gap):
+def _depth_guided_fill(labels, depth, k, max_gap, in_place=False):
     """Each unlabelled pixel takes the nearest-to-camera of its k nearest labelled pixels (ties in raster
-    order); one with no labelled pixel within ``max_gap`` stays 0, outside the reconstructed scene.
+    order); one with no labelled pixel within ``max_gap`` stays 0, outside the reconstructed scene. ``in_place``
+    fills ``labels`` and ``depth`` themselves: a hole reads only pixels labelled before the fill, so it may.
 
     The cost follows the holes (a few columns each), not a disk of max_gap^2 offsets per pixel.
     """
@@ -398,9 +420,9 @@ def _depth_guided_fill(labels, depth, k, max_gap):
         h, w = labels.shape
         raise ValueError(f"a {w}x{h} frame: the fill takes frames up to {_MAX_SIDE} px a side")
     skip = _surely_outside(labels, max_gap)
-    up, down = np.empty(labels.shape, np.int16), np.empty(labels.shape, np.int16)
+    up, down = _scratch("fill up", labels.shape, np.int16), _scratch("fill down", labels.shape, np.int16)
     block2 = _column_neighbours(labels, up, down)
-    out = labels.copy(), depth.copy()
+    out = (labels, depth) if in_place else (labels.copy(), depth.copy())
     _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, up, down, block2, *out)
     return out
 
@@ -450,9 +472,14 @@ def _knn_majority(labels, k):
     off_i, off_j, off_d2 = _disk_offsets(_MAJORITY_RADIUS_PX)
     r = int(np.ceil(np.sqrt(off_d2[min(k, len(off_d2)) - 1])))
     box = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
-    lo = cv2.erode(labels, box, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    hi = cv2.dilate(labels, box, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    return _knn_majority_kernel(labels, k, off_i, off_j, lo == hi, labels.copy())
+    lo = cv2.erode(
+        labels, box, dst=_scratch("knn lo", labels.shape, np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0
+    )
+    hi = cv2.dilate(
+        labels, box, dst=_scratch("knn hi", labels.shape, np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0
+    )
+    uniform = np.equal(lo, hi, out=_scratch("knn uniform", labels.shape, np.bool_))
+    return _knn_majority_kernel(labels, k, off_i, off_j, uniform, labels.copy())
 
 
 def render_labels(
@@ -489,7 +516,8 @@ def render_labels(
         labels, zmap = _splat(labels, zmap, settings.splat_radius)
     splatted = filled = labels
     if settings.fill:
-        filled, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px)
+        # in place unless traced: the maps are this render's own, and only the stage map reads them after
+        filled, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px, trace is None)
         labels = _knn_majority(filled, settings.final_k)
     if trace is not None:
         trace["stage"] = _stage_map(projected, splatted, filled, labels, np.empty(labels.shape, np.uint8))
