@@ -168,14 +168,15 @@ def mvs_mem_mb(frames_path, cameras_path, modality, threads):
 
 
 def render_mem_mb(frames_path, modality, cloud_path, threads=1):
-    """Rendering one modality's frames at their full size, ``threads`` at a time: ~40 B a pixel of the largest
-    frame per worker (label, depth and each stage's copies), three times the cloud file, 1 GB of interpreter
-    and libraries. Measured: Brighton's 18 frames of 4000x2250 with a 210 k-point cloud peaked at 468 MB
-    (sized 1.4 GB); `segfly bench fullres` measures one 5472x3648 frame."""
+    """Rendering one modality's frames at their full size, ``threads`` at a time: 60 B a pixel of the largest
+    frame per worker (label, depth, each stage's copies and the temporaries a worker keeps for its next frame),
+    three times the cloud file, 1 GB of interpreter and libraries. Measured: Brighton's 18 frames of 4000x2250
+    with a 210 k-point cloud peaked at 468 MB (sized 1.4 GB); `segfly bench fullres`, one 5472x3648 frame with
+    15 M points in view, 1.2 GB above the loaded cloud (60 B a pixel; 49 before the temporaries were kept)."""
     frames = _manifest(frames_path, ["modality", "width", "height"])
     pixels = (frames.width * frames.height)[frames.modality == modality]
     cloud_mb = os.path.getsize(cloud_path) / 1e6 if os.path.exists(cloud_path) else 0
-    return int(1000 + 40 * threads * (pixels.max() if len(pixels) else 0) / 1e6 + 3 * cloud_mb)
+    return int(1000 + 60 * threads * (pixels.max() if len(pixels) else 0) / 1e6 + 3 * cloud_mb)
 
 
 GEOMETRY_FILES = {
