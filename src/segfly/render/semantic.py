@@ -162,7 +162,7 @@ def _occlusion_filter(labels, depth, window, tau, index=_UNTRACED_INDEX):
     window_min = cv2.erode(
         depth,
         np.ones((window, window), np.uint8),
-        dst=_scratch("occlusion", depth.shape, np.float32),
+        dst=_scratch("occlusion", depth.shape, depth.dtype),
         borderType=cv2.BORDER_REPLICATE,
     )
     return _occlusion_filter_kernel(labels, depth, window_min, window, tau, index, labels.copy())
@@ -207,7 +207,7 @@ def _splat(labels, depth, radius):
     disk = np.zeros((2 * radius + 1, 2 * radius + 1), np.uint8)
     disk[off_i + radius, off_j + radius] = 1
     nearest = cv2.erode(depth, disk, borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
-    labelled_depth = _scratch("splat", depth.shape, np.float32)
+    labelled_depth = _scratch("splat", depth.shape, depth.dtype)
     out = _splat_kernel(labels, depth, nearest, off_i, off_j, labelled_depth, np.zeros_like(labels))
     return out, nearest
 
