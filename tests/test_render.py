@@ -145,6 +145,17 @@ def test_fill_equals_a_brute_force_nearest_k_search():
     assert (semantic._depth_guided_fill(labels, depth, 5, 2)[0] == 0).any()  # the cap leaves far holes empty
 
 
+def test_fill_in_place_fills_the_maps_given_as_a_copy_would():
+    labels, depth = _random_sparse_map(3, 0.05, True)
+    expected = semantic._depth_guided_fill(labels, depth, 5, 9)
+    own_labels, own_depth = labels.copy(), depth.copy()
+    filled, filled_depth = semantic._depth_guided_fill(own_labels, own_depth, 5, 9, in_place=True)
+    assert filled is own_labels and filled_depth is own_depth
+    np.testing.assert_array_equal(filled, expected[0])
+    np.testing.assert_array_equal(filled_depth, expected[1])
+    assert (labels == 0).any() and not np.array_equal(labels, filled)  # the copy path left its input as it was
+
+
 def test_fill_of_a_frame_border_equals_a_brute_force_search():
     """A densely labelled ellipse (a splatted view) with its frame's corners empty: deep holes whose search
     starts from the k nearest of the hole beside or above, along a curved edge and across class borders."""
