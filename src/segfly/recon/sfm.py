@@ -63,7 +63,7 @@ class SfmSettings:
 
 
 # max_features left out: FEATURES_PER_MP of the image as SIFT sees it (downscaled to MAX_IMAGE_SIZE), within
-# [MIN_FEATURES, MAX_FEATURES]. The demo's 1000x750 frames get 2,000 (matching grows with the square): its RGB SfM
+# [MIN_FEATURES, MAX_FEATURES]. The demo's 1000x750 frames get 2,025 (matching grows with the square): its RGB SfM
 # alone 128 s against 154 at 3,000, centres 0.5 cm from the truth either way (p90 1.0 cm against 0.8), the dense
 # cloud the same. Brighton's 4000x2250 get 8,192, COLMAP's default: 0.81 px and 249 points a frame where 3,000
 # gave 0.97 px (the gate is 1 px) and 101, in the same 39 s.

@@ -16,9 +16,15 @@ from ..camera import PROJECT_CHUNK, Camera, Pose, project, project_chunk, valid_
 
 
 @njit(inline="always", cache=True)
+def _in_frame(u, v, z, width, height):
+    """In front of the camera and within the frame's pixels (centres at integers: edges at -0.5); no branch."""
+    return (z > 0) & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
+
+
+@njit(inline="always", cache=True)
 def pixel_of(u, v, z, width, height):
     """(row, col) of the pixel whose centre is nearest (u, v), or (-1, -1) if outside or behind."""
-    if not (z > 0 and u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
+    if not _in_frame(u, v, z, width, height):
         return -1, -1
     return int(v + 0.5), int(u + 0.5)  # pixel centres at integers
 
@@ -28,9 +34,8 @@ def _pixels_of_chunk(uvz, n, width, height, pix):
     """``pix[:n]``: the raster index of each projected point's pixel (pixel_of), -1 outside or behind; branch-free,
     so that it runs in SIMD lanes and the z-buffer's loop is left one test per point."""
     for q in range(n):
-        u, v, z = uvz[0, q], uvz[1, q], uvz[2, q]
-        inside = (z > 0) & (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
-        pix[q] = np.int64(v + 0.5) * width + np.int64(u + 0.5) if inside else -1
+        u, v = uvz[0, q], uvz[1, q]
+        pix[q] = np.int64(v + 0.5) * width + np.int64(u + 0.5) if _in_frame(u, v, uvz[2, q], width, height) else -1
 
 
 @njit(cache=True)
@@ -79,7 +84,7 @@ def frame_maps(height: int, width: int, index: bool = False):
     """A z-buffer's label (0), depth (inf) and index (-1; 0x0 unless ``index``) maps. Frame-sized arrays are
     allocated by numpy, not in the compiled kernels: numpy asks the kernel for huge pages, numba's allocator
     does not, and faulting in 4 KB pages cost 34 ms for a 4000x3000 frame's maps against 10 (the z-buffer's
-    whole pass is about 100)."""
+    whole pass is about 75)."""
     return (
         np.zeros((height, width), np.uint8),
         np.full((height, width), np.inf, np.float32),
