@@ -447,12 +447,17 @@ class Camera:
         u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
         return np.stack([u, v], axis=-1)
 
+    def normalized_grid(self) -> np.ndarray:
+        """(H, W, 2) undistorted normalised coordinates of every pixel centre, read-only: undistorted once per
+        camera (:func:`_normalized_grid`), so that whole-image back-projections of its frames skip the iteration."""
+        return _normalized_grid(self)
+
     def ray_directions(self) -> np.ndarray:
         """(H, W, 3) camera-frame ray through every pixel centre, scaled to z = 1.
 
         Because z = 1, a ray parameter ``s`` at a surface hit *is* that point's depth.
         """
-        xy = self.pixels_to_normalized(self.pixel_grid())
+        xy = self.normalized_grid()
         return np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1)
 
     def contains(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
@@ -501,7 +506,7 @@ class Camera:
         image sample nothing (cv2.remap's border value).
         """
         K_src = np.asarray(K_src, dtype=np.float64)
-        xy = self.pixels_to_normalized(self.pixel_grid())
+        xy = self.normalized_grid()
         u = K_src[0, 0] * xy[..., 0] + K_src[0, 2]
         v = K_src[1, 1] * xy[..., 1] + K_src[1, 2]
         return u.astype(np.float32), v.astype(np.float32)
@@ -529,9 +534,20 @@ def project(points_world: np.ndarray, pose: Pose, camera: Camera, min_depth: flo
     )
 
 
+@functools.lru_cache(maxsize=8)
+def _normalized_grid(camera: Camera) -> np.ndarray:
+    xy = camera.pixels_to_normalized(camera.pixel_grid())
+    xy.flags.writeable = False  # shared by every caller of this camera
+    return xy
+
+
 def unproject(uv: np.ndarray, depth: np.ndarray, pose: Pose, camera: Camera) -> np.ndarray:
     """Pixel coordinates (N, 2) with depth (N,) -> world points (N, 3)."""
-    xy = camera.pixels_to_normalized(uv)
+    return unproject_normalized(camera.pixels_to_normalized(uv), depth, pose)
+
+
+def unproject_normalized(xy: np.ndarray, depth: np.ndarray, pose: Pose) -> np.ndarray:
+    """Undistorted normalised coordinates (N, 2) with depth (N,) -> world points (N, 3)."""
     depth = np.asarray(depth, dtype=np.float64)
     points_cam = np.concatenate([xy * depth[..., None], depth[..., None]], axis=-1)
     return (points_cam - pose.t) @ pose.R  # R^T (X_cam - t), row-vector form

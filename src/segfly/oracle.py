@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from .camera import unproject
+from .camera import unproject_normalized
 from .cloud import voxel_mean, write_ply
 from .io import write_npy, write_parquet
 from .manifest import POSE_TABLE_COLUMNS
@@ -41,8 +41,8 @@ def oracle_cloud(survey: str | Path, frames: pd.DataFrame, voxel_m: float = 0.1,
     for k, row in enumerate(frames.itertuples(index=False)):
         camera = cameras[row.camera_id]
         depth = truth.read_depth(survey, row.frame_id)[::stride, ::stride]
-        uv = camera.pixel_grid()[::stride, ::stride][depth > 0]
-        points = unproject(uv, depth[depth > 0], poses[row.frame_id], camera)
+        xy = camera.normalized_grid()[::stride, ::stride][depth > 0]
+        points = unproject_normalized(xy, depth[depth > 0], poses[row.frame_id])
         sums.append(points)
         owners.append(np.full(len(points), k, np.int32))
         classes.append(truth.read_label(survey, row.frame_id)[::stride, ::stride][depth > 0])

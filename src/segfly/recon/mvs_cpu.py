@@ -26,7 +26,7 @@ import numpy as np
 import open3d as o3d
 import scipy.sparse
 
-from ..camera import Camera, Pose, project, unproject
+from ..camera import Camera, Pose, project, unproject_normalized
 from ..cloud import Visibility, voxel_keys, voxel_mean
 from ..io import read_image
 from ..parallel import map_frames
@@ -304,8 +304,8 @@ def consistent_points(
     rows, cols = np.nonzero(sub > 0)
     if len(rows) == 0:
         return np.zeros((0, 3))
-    uv = np.stack([cols * s, rows * s], axis=1).astype(np.float64)
-    points = unproject(uv, sub[rows, cols].astype(np.float64), poses[frame_id], camera)
+    xy = camera.normalized_grid()[rows * s, cols * s]
+    points = unproject_normalized(xy, sub[rows, cols].astype(np.float64), poses[frame_id])
     agree = np.zeros(len(points), np.int32)
     for other in others:
         d_other = depth_of(other)

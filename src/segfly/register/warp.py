@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..camera import Camera, Pose, project, unproject
+from ..camera import Camera, Pose, project, unproject_normalized
 from ..render.semantic import RenderSettings, render_labels
 from ..render.tiles import PointTiles
 from ..render.zbuffer import visible_points
@@ -66,11 +66,12 @@ def box_maps(points: np.ndarray, twin: Twin, tiles: PointTiles | None = None, di
     Without the distortion transfer the RGB box is stretched over the thermal frame's pixel edges
     (the paper's crop and resize), and thermal pixels are taken as they are, lens and all."""
     (th_lo, th_hi), (rgb_lo, rgb_hi) = support_boxes(points, twin, tiles)
-    camera, grid = twin.thermal_camera, twin.thermal_camera.pixel_grid()
+    camera = twin.thermal_camera
     if distortion_transfer:
-        th = _pinhole(camera.pixels_to_normalized(grid), camera)
+        th = _pinhole(camera.normalized_grid(), camera)
     else:
-        th, th_lo, th_hi = grid, np.array([-0.5, -0.5]), np.array([camera.width - 0.5, camera.height - 0.5])
+        th, th_lo = camera.pixel_grid(), np.array([-0.5, -0.5])
+        th_hi = np.array([camera.width - 0.5, camera.height - 0.5])
     scale = (rgb_hi - rgb_lo) / np.maximum(th_hi - th_lo, 1e-9)
     rgb_pinhole = rgb_lo + (th - th_lo) * scale
     xy = (rgb_pinhole - [twin.rgb_camera.cx, twin.rgb_camera.cy]) / [twin.rgb_camera.fx, twin.rgb_camera.fy]
@@ -95,13 +96,13 @@ def depth_maps(
     thermal = thermal or RenderSettings.for_modality("thermal", twin.thermal_camera.width)
     rgb = rgb or RenderSettings.for_modality("rgb", twin.rgb_camera.width)
     depth = _depth_map(points, twin.thermal_pose, twin.thermal_camera, thermal, tiles)
-    grid = twin.thermal_camera.pixel_grid().reshape(-1, 2)
+    xy = twin.thermal_camera.normalized_grid().reshape(-1, 2)
     has_depth = np.isfinite(depth.ravel())
-    uv = np.full((len(grid), 2), -10.0)  # far outside: samples the border (0)
+    uv = np.full((len(xy), 2), -10.0)  # far outside: samples the border (0)
     if not has_depth.all():
         box = box_maps(points, twin, tiles)
         uv[~has_depth] = np.stack([box[0].ravel(), box[1].ravel()], axis=1)[~has_depth]
-    world = unproject(grid[has_depth], depth.ravel()[has_depth], twin.thermal_pose, twin.thermal_camera)
+    world = unproject_normalized(xy[has_depth], depth.ravel()[has_depth], twin.thermal_pose)
     uv_rgb, z_rgb = project(world, twin.rgb_pose, twin.rgb_camera)
     rgb_depth = _depth_map(points, twin.rgb_pose, twin.rgb_camera, rgb, tiles)
     inside = twin.rgb_camera.contains(uv_rgb) & (z_rgb > 0)
