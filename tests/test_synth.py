@@ -10,7 +10,6 @@ import yaml
 from conftest import tiny_config
 
 from segfly.camera import Camera, Pose, project
-from segfly.io import read_image
 from segfly.survey import load_cameras, load_poses, pose_of
 from segfly.synth import generate as generate_module
 from segfly.synth import generate_survey, truth
@@ -120,17 +119,6 @@ def test_labels_and_depth_match_images(tiny_survey, taxonomy):
         assert taxonomy.invalid_ids(label) == []
         assert (depth > 0).all()  # the margin keeps every ray on the ground
         assert 25 < np.median(depth) < 55
-
-
-def test_copy_truth_label_writes_the_manual_label_and_leaves_the_truth(tiny_survey, tmp_path):
-    frame_id = load_poses(tiny_survey / "poses.csv").frame_id.iloc[0]
-    before = truth.label_path(tiny_survey, frame_id).read_bytes()
-    out, log = tmp_path / "annotations" / f"{frame_id}.png", tmp_path / "logs" / "annotate.log"
-    truth.copy_truth_label(tiny_survey, frame_id, out, log)
-    np.testing.assert_array_equal(read_image(out, grayscale=True), truth.read_label(tiny_survey, frame_id))
-    assert truth.label_path(tiny_survey, frame_id).read_bytes() == before
-    assert log.read_text() == f"{frame_id}: truth label {truth.label_path(tiny_survey, frame_id)} copied to {out}\n"
-    assert sorted(p.name for p in out.parent.iterdir()) == [out.name]  # written in place of a temporary, none left
 
 
 def test_recorded_poses_err_like_real_ones(tiny_survey):

@@ -13,7 +13,6 @@ from segfly.recon.mvs_settings import MvsSettings, modality_settings, mvs_memory
 from segfly.scenes import read_scene_sheet
 from segfly.survey import load_cameras
 from segfly.synth import SynthConfig
-from segfly.synth.truth import copy_truth_label
 
 try:  # every problem named by its key before any job runs; validate then fills in the schema's defaults
     check_config(config, workflow.source_path("../schemas/config.schema.yaml"), workflow.configfiles)

@@ -28,9 +28,7 @@ checkpoint select_sources:
 
 
 rule annotate_synthetic:
-    """Stands in for the person labelling one selected frame: copies its truth label. A local rule run in
-    Snakemake's own process: the job is a PNG copy, and as a script each of the demo's 60 paid 1.5 s of
-    interpreter start-up (90 job seconds of `make run`); on a cluster it stays off the queue."""
+    """Stands in for the person labelling one selected frame: copies its truth label."""
     input:
         survey=survey_folder,
         listing="results/{scene}/sources/annotation_list.parquet",
@@ -40,6 +38,9 @@ rule annotate_synthetic:
         "logs/annotate/{scene}/{frame}.log",
     wildcard_constraints:
         scene=SYNTHETIC_SCENES,
-    localrule: True
-    run:
-        copy_truth_label(input.survey, wildcards.frame, output[0], log[0])
+    group:
+        "annotate"
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/annotate.py"

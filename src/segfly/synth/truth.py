@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ..camera import Pose
-from ..io import read_image, write_label, write_text
+from ..io import read_image
 from ..survey import load_poses, pose_of
 
 DEPTH_UNIT_M = 0.002  # depth PNGs: uint16 camera-frame z in 2 mm steps (to 131 m), 0 = no surface
@@ -37,13 +37,6 @@ def read_depth(survey: Path, frame_id: str) -> np.ndarray:
 
 def read_label(survey: Path, frame_id: str) -> np.ndarray:
     return read_image(label_path(survey, frame_id), grayscale=True)
-
-
-def copy_truth_label(survey: Path, frame_id: str, out: str | Path, log_path: str | Path) -> None:
-    """The annotator's stand-in on a synthetic scene: ``frame_id``'s truth label written to ``out`` as a manual
-    label, and a line saying so to ``log_path``."""
-    write_label(out, read_label(survey, frame_id))
-    write_text(log_path, f"{frame_id}: truth label {label_path(survey, frame_id)} copied to {out}\n")
 
 
 def true_poses(survey: Path) -> dict[str, Pose]:
