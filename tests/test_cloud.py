@@ -5,6 +5,7 @@ import open3d as o3d
 import pytest
 
 from segfly.cloud import CloudError, Visibility, read_ply, write_ply
+from segfly.io import write_npz
 
 
 def test_ply_round_trip_and_open3d_reads_it(tmp_path):
@@ -48,7 +49,34 @@ def test_visibility_pairs(tmp_path):
     vis.save(tmp_path / "v.npz")
     again = Visibility.load(tmp_path / "v.npz")
     np.testing.assert_array_equal(again.indices, vis.indices)
-    assert list(again.frame_ids) == ["a", "b", "c"]
+    np.testing.assert_array_equal(again.indptr, vis.indptr)
+    assert list(again.frame_ids) == ["a", "b", "c"] and again.indices.dtype == np.int32
+    with np.load(tmp_path / "v.npz") as stored:
+        assert stored["indices"].dtype == np.uint16  # frame indices below 65,536 stored in half the bytes
+
+
+@pytest.mark.parametrize("frame_index", [65535, 65536, 200000])
+def test_visibility_keeps_frame_indices_past_the_narrow_type(tmp_path, frame_index):
+    vis = Visibility.from_pairs(np.array([0, 1]), np.array([3, frame_index]), 2, ["f"])
+    vis.save(tmp_path / "v.npz")
+    np.testing.assert_array_equal(Visibility.load(tmp_path / "v.npz").indices, [3, frame_index])
+
+
+def test_npz_files_load_with_numpy_and_replace_atomically(tmp_path):
+    rng = np.random.default_rng(1)
+    arrays = {
+        "a": rng.normal(size=(300, 3)),
+        "b": rng.integers(0, 9, 5000).astype(np.uint8),
+        "c": np.array(["x", "yz"]),
+    }
+    write_npz(tmp_path / "x.npz", **arrays)
+    write_npz(tmp_path / "x.npz", **arrays)  # over an existing file
+    with np.load(tmp_path / "x.npz") as stored:
+        assert sorted(stored.files) == ["a", "b", "c"]
+        for name, array in arrays.items():
+            np.testing.assert_array_equal(stored[name], array)
+            assert stored[name].dtype == array.dtype
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.npz"]
 
 
 def test_visibility_pairs_match_a_set_of_pairs():

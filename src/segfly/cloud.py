@@ -156,12 +156,14 @@ class Visibility:
         return rows[self.indices == frame_index]
 
     def save(self, path: str | Path) -> None:
-        write_npz(path, indptr=self.indptr, indices=self.indices, frame_ids=self.frame_ids)
+        # Frame indices as uint16 where they fit (below 65,536): half the bytes to deflate and to store.
+        narrow = np.uint16 if self.indices.size == 0 or self.indices.max() < 1 << 16 else np.int32
+        write_npz(path, indptr=self.indptr, indices=self.indices.astype(narrow), frame_ids=self.frame_ids)
 
     @classmethod
     def load(cls, path: str | Path) -> Visibility:
         with np.load(path) as z:
-            return cls(z["indptr"], z["indices"], z["frame_ids"])
+            return cls(z["indptr"], z["indices"].astype(np.int32), z["frame_ids"])
 
 
 def voxel_keys(points: np.ndarray, voxel: float) -> np.ndarray:

@@ -17,6 +17,7 @@ import shutil
 import sys
 import tempfile
 import threading
+import zipfile
 from pathlib import Path
 
 import cv2
@@ -312,8 +313,12 @@ def write_npy(path: str | Path, array: np.ndarray) -> None:
 
 
 def write_npz(path: str | Path, **arrays) -> None:
-    with atomic_output(path) as tmp:
-        np.savez_compressed(tmp, **arrays)
+    """``np.savez_compressed``'s file, deflated at level 1: 5x faster than its level 6 (a demo cloud's 28 M
+    visibility pairs: 1.5 s against 7.8), the file a tenth to a third larger; ``np.load`` reads either."""
+    with atomic_output(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
+        for name, array in arrays.items():
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
 
 
 def markdown_table(frame: pd.DataFrame, floatfmt: str = "{:.3f}") -> str:
