@@ -4,7 +4,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from segfly.cloud import CloudError, Visibility, read_ply, write_ply
+from segfly.cloud import CloudError, Visibility, read_ply, voxel_mean, write_ply
 from segfly.io import write_npz
 
 
@@ -87,3 +87,24 @@ def test_visibility_pairs_match_a_set_of_pairs():
     rows = np.repeat(np.arange(60), np.diff(vis.indptr))
     assert list(zip(rows.tolist(), vis.indices.tolist())) == expected  # per point, its frames ascending, once each
     assert vis.indptr[-1] == len(expected) and vis.indices.dtype == np.int32
+
+
+def test_voxel_mean_matches_a_loop_over_voxels():
+    rng = np.random.default_rng(5)
+    points, owners = rng.uniform(0, 3, (800, 3)), rng.integers(0, 6, 800)
+    weights = rng.integers(1, 4, 800).astype(np.float64)
+    xyz, vis, voxel_of = voxel_mean(points, owners, 0.5, list("abcdef"), min_views=3, weights=weights)
+    cells = {}
+    for p, o, w in zip(points, owners, weights):
+        cell = cells.setdefault(tuple(np.floor(p / 0.5).astype(int)), [np.zeros(3), 0.0, set()])
+        cell[0] += p * w
+        cell[1] += w
+        cell[2].add(int(o))
+    # voxel_keys order: by x, then y, then z
+    kept = [cells[key] for key in sorted(cells) if len(cells[key][2]) >= 3]
+    assert 0 < len(kept) < len(cells) and len(xyz) == len(kept)  # some voxels seen by too few frames dropped
+    np.testing.assert_allclose(xyz, [s / w for s, w, _ in kept])
+    assert [sorted(f) for _, _, f in kept] == [vis.indices[a:b].tolist() for a, b in zip(vis.indptr, vis.indptr[1:])]
+    cell_of = [tuple(np.floor(p / 0.5).astype(int)) for p in points]
+    assert all((voxel_of[i] == -1) == (len(cells[c][2]) < 3) for i, c in enumerate(cell_of))
+    np.testing.assert_allclose(xyz[voxel_of[voxel_of >= 0]], points[voxel_of >= 0], atol=0.5 * np.sqrt(3))

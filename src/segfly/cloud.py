@@ -195,9 +195,8 @@ def voxel_mean(
     views = np.diff(visibility.indptr)
     keep = views >= min_views
     new_index = np.where(keep, np.cumsum(keep) - 1, -1)
-    rows = np.repeat(np.arange(len(unique)), views)
-    pair_keep = keep[rows]
-    visibility = Visibility.from_pairs(
-        new_index[rows[pair_keep]], visibility.indices[pair_keep], int(keep.sum()), visibility.frame_ids
-    )
+    # The kept voxels' pairs, already unique and in (voxel, frame) order: sliced, not sorted again.
+    indptr = np.zeros(int(keep.sum()) + 1, np.int64)
+    np.cumsum(views[keep], out=indptr[1:])
+    visibility = Visibility(indptr, visibility.indices[np.repeat(keep, views)], visibility.frame_ids)
     return xyz[keep], visibility, new_index[voxel_of]
