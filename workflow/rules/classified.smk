@@ -45,7 +45,7 @@ rule classified_labels:
         scene=CLASSIFIED_SCENES,
     conda:
         CONDA_ENV
-    threads: 2  # frames rendered in parallel (segfly.parallel)
+    threads: job_threads(2)  # frames rendered in parallel (segfly.parallel)
     resources:
         mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, "rgb", input.cloud, threads),
         runtime=30,

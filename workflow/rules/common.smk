@@ -27,6 +27,18 @@ if isinstance(workflow.current_basedir, os.PathLike):  # a local checkout: the f
     os.environ.setdefault("SEGFLY_SOURCE", str(Path(workflow.current_basedir).parents[1]))
 CONDA_ENV = "../../envs/segfly.yaml"
 
+
+def job_threads(most):
+    """A rule's threads: up to ``most``; on one machine given a job count as well as cores (`-j2` under the default
+    profile's `cores: all`) at most the cores over the jobs, because Snakemake 9 then starts that many jobs whatever
+    their threads: two 2-thread jobs on 2 cores each ran slower than two 1-thread ones (README, "Speed"). On a
+    cluster (its profile's set-threads) and with --cores alone (threads counted against the cores) ``most``."""
+    cores, jobs = (workflow.global_resources[name].value for name in ("_cores", "_nodes"))
+    if workflow.local_exec and cores and jobs:
+        return max(1, min(most, cores // jobs))
+    return most
+
+
 SYNTHETIC_ROOT = "resources/surveys"
 SYNTHETIC_DJI_ROOT = "resources/dji"  # synthetic scenes written as DJI folders (sheet format: dji), truth beside
 

@@ -20,7 +20,7 @@ rule confidence_samples:
         scene=one_of(SYNTHETIC.index),
     conda:
         CONDA_ENV
-    threads: 2
+    threads: job_threads(2)
     resources:
         mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, wc.modality, input.cloud, threads),
         runtime=30,
@@ -70,7 +70,7 @@ rule confidence_evaluation:
         "logs/confidence/evaluation.log",
     conda:
         CONDA_ENV
-    threads: 2
+    threads: job_threads(2)
     resources:
         mem_mb=2000,
         runtime=30,

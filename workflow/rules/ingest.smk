@@ -13,7 +13,7 @@ checkpoint ingest:
         "benchmarks/ingest/{scene}.tsv"
     conda:
         CONDA_ENV
-    threads: 4
+    threads: job_threads(4)
     resources:
         mem_mb=1000,
         runtime=30,

@@ -24,7 +24,7 @@ rule lift_labels:
         "benchmarks/lift/{scene}.tsv"
     conda:
         CONDA_ENV
-    threads: 2
+    threads: job_threads(2)
     resources:
         mem_mb=6000,
         runtime=30,

@@ -21,7 +21,7 @@ rule sfm:
         "benchmarks/sfm/{scene}/{modality}.tsv"
     conda:
         CONDA_ENV
-    threads: 8
+    threads: job_threads(8)
     resources:
         mem_mb=lambda wc, input: 1500 + 6 * modality_frames(input.frames, wc.modality),
         runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 20,
@@ -48,7 +48,7 @@ rule mvs:
         "benchmarks/mvs/{scene}/{modality}.tsv"
     conda:
         CONDA_ENV
-    threads: 8
+    threads: job_threads(8)
     resources:
         mem_mb=lambda wc, input, threads: mvs_mem_mb(input.frames, input.cameras, wc.modality, threads),
         runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
@@ -77,7 +77,7 @@ rule import_reconstruction:
         "logs/import/{scene}.log",
     conda:
         CONDA_ENV
-    threads: 8
+    threads: job_threads(8)
     resources:
         mem_mb=8000,
     params:

@@ -26,7 +26,7 @@ rule register_thermal:
         "benchmarks/register/{scene}.tsv"
     conda:
         CONDA_ENV
-    threads: 2
+    threads: job_threads(2)
     resources:
         mem_mb=8000,
         runtime=30,
@@ -53,7 +53,7 @@ rule rgb_aligned:
         "benchmarks/rgb_aligned/{scene}/{alt}m.tsv"
     conda:
         CONDA_ENV
-    threads: 2  # frames aligned in parallel (segfly.parallel): one RGB frame and its maps per worker
+    threads: job_threads(2)  # frames aligned in parallel (segfly.parallel): one RGB frame and its maps per worker
     resources:
         mem_mb=lambda wc, threads: 3000 + 1000 * threads,
         runtime=30,

@@ -26,7 +26,7 @@ rule render_labels:
         "benchmarks/render/{scene}/{modality}_{alt}m.tsv"
     conda:
         CONDA_ENV
-    threads: 2  # frames rendered in parallel (segfly.parallel)
+    threads: job_threads(2)  # frames rendered in parallel (segfly.parallel)
     resources:
         mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, wc.modality, input.cloud, threads),
         runtime=30,

@@ -35,7 +35,7 @@ rule selfcheck:
         scene=one_of(SELFCHECK_SCENES),
     conda:
         CONDA_ENV
-    threads: 2
+    threads: job_threads(2)
     resources:
         mem_mb=lambda wc, threads: 5000 + 1000 * threads,
         runtime=30,

@@ -28,7 +28,8 @@ checkpoint select_sources:
 
 
 rule annotate_synthetic:
-    """Stands in for the person labelling one selected frame: copies its truth label."""
+    """Stands in for the person labelling one selected frame: copies its truth label. A script (1.5 s a job):
+    as a local `run:` rule each job was spawned as a Snakemake process, 5-6 s a job and one at a time."""
     input:
         survey=survey_folder,
         listing="results/{scene}/sources/annotation_list.parquet",

@@ -12,7 +12,7 @@ rule synth_survey:
         scene=SYNTHETIC_SCENES,
     conda:
         CONDA_ENV
-    threads: 8
+    threads: job_threads(8)
     resources:
         mem_mb=synth_mem_mb,
         runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
@@ -55,7 +55,7 @@ rule synth_dji:
         scene=SYNTHETIC_DJI_SCENES,
     conda:
         CONDA_ENV
-    threads: 8
+    threads: job_threads(8)
     resources:
         mem_mb=synth_mem_mb,
         runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
