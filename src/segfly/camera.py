@@ -457,7 +457,7 @@ class Camera:
 
         Because z = 1, a ray parameter ``s`` at a surface hit *is* that point's depth.
         """
-        xy = self.normalized_grid()
+        xy = self.pixels_to_normalized(self.pixel_grid())  # not the shared grid: callers keep the rays themselves
         return np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1)
 
     def contains(self, uv: np.ndarray, margin: float = 0.0) -> np.ndarray:
@@ -506,7 +506,7 @@ class Camera:
         image sample nothing (cv2.remap's border value).
         """
         K_src = np.asarray(K_src, dtype=np.float64)
-        xy = self.normalized_grid()
+        xy = self.pixels_to_normalized(self.pixel_grid())  # once per remap: no grid held beside the maps
         u = K_src[0, 0] * xy[..., 0] + K_src[0, 2]
         v = K_src[1, 1] * xy[..., 1] + K_src[1, 2]
         return u.astype(np.float32), v.astype(np.float32)
@@ -534,7 +534,7 @@ def project(points_world: np.ndarray, pose: Pose, camera: Camera, min_depth: flo
     )
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=4)  # a job's cameras (RGB, thermal); 16 B a pixel: 320 MB at 5472x3648
 def _normalized_grid(camera: Camera) -> np.ndarray:
     xy = camera.pixels_to_normalized(camera.pixel_grid())
     xy.flags.writeable = False  # shared by every caller of this camera
