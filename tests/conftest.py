@@ -41,6 +41,18 @@ def folder_state(folder: Path) -> dict:
     }
 
 
+_BUILDS = ("tiny_build", "tiny_oracle_build")  # the session fixtures that cost minutes to make
+
+
+def pytest_collection_modifyitems(items):
+    """`make test` runs the suite on two workers (pytest-xdist, --dist loadgroup). A session fixture is made once
+    per worker, so the tests of each build are kept on one worker: it is built once, as in a serial run."""
+    for item in items:
+        build = next((name for name in _BUILDS if name in item.fixturenames), None)
+        if build is not None:
+            item.add_marker(pytest.mark.xdist_group(build))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def scontrol_that_gives_up(tmp_path_factory):
     """Snakemake's SLURM plugin runs `scontrol show config` at every start, SLURM used or not. Where SLURM is
