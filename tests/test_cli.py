@@ -79,6 +79,7 @@ def test_bench_render_prints_json():
     assert run.returncode == 0, run.stderr
     figures = json.loads(run.stdout)
     assert figures["points"] == 20000 and figures["threads"] == 1
+    assert figures["open3d_threads"] == 1  # open3d's side on one thread too (its TBB pool, not OpenMP's)
     for order in ("random", "coherent"):
         assert figures[order]["points_read"] > 15000
         assert {"render_four_stages_s", "project_and_zbuffer_s", "open3d_project_to_depth_image_s"} <= set(

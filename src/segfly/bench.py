@@ -67,19 +67,23 @@ def bench_render(repeats: int) -> None:
 
 
 def _one_thread() -> None:
-    """Numba, OpenCV and OpenMP (open3d) on one thread each, so both sides of a comparison use one core."""
+    """Numba, OpenCV and open3d on one thread each, so both sides of a comparison use one core. open3d's
+    ``project_to_depth_image`` runs on TBB, which OMP_NUM_THREADS does not reach: on 2 cores it took 1.47 s of
+    CPU in 0.74 s until ``set_max_threads(1)`` (then 0.56 s of both)."""
     import os
 
-    os.environ["OMP_NUM_THREADS"] = "1"  # read when open3d's OpenMP starts: set before its first import
+    os.environ["OMP_NUM_THREADS"] = "1"  # open3d's OpenMP parts read it when they start: before its first import
     import warnings
 
     import cv2
     import numba
+    import open3d as o3d
 
     with warnings.catch_warnings():  # starting numba's pool may warn of an old TBB, which it then does not use
         warnings.simplefilter("ignore")
         numba.set_num_threads(1)
     cv2.setNumThreads(1)
+    o3d.utility.set_max_threads(1)
 
 
 def _cpu_and_wall(fn, repeats: int) -> tuple[float, float]:
@@ -135,7 +139,13 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
     from .render.zbuffer import label_zbuffer
     from .strata import STRATA
 
-    figures = {"points": n_points, "width": width, "height": height, "threads": 1}
+    figures = {
+        "points": n_points,
+        "width": width,
+        "height": height,
+        "threads": 1,
+        "open3d_threads": o3d.utility.get_max_threads(),
+    }
     for order in ("random", "coherent"):
         points, labels, pose, camera = semantic_scene(n_points, width, height, order)
         settings = RenderSettings.for_modality("rgb", width)
