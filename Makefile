@@ -2,7 +2,7 @@
 #   make test   create .venv if missing (system library included), install, run the test suite
 #               (the environment includes the Firefly extra, envs/firefly.txt: PyTorch's CPU build,
 #               and the test-only pins, envs/test.txt: Hugging Face datasets, pytest-xdist)
-#               on TEST_WORKERS (2) processes: 12m45s on 2 cores against 17m09s in one
+#               on TEST_WORKERS (2) processes: 11m49s on 2 cores (clean clone) against 17m09s in one
 #   make test-fast  the same less the @pytest.mark.slow tests: end-to-end builds, plans of many targets (CI runs `make test`)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
 #   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint (pyproject.toml configures them)
