@@ -1,8 +1,8 @@
 # Two commands do all set-up on a fresh Debian machine with Python 3.11:
 #   make test   create .venv if missing (system library included), install, run the test suite
 #               (the environment includes the Firefly extra, envs/firefly.txt: PyTorch's CPU build,
-#               and the test-only pins, envs/test.txt: Hugging Face datasets, pytest-xdist)
-#               on TEST_WORKERS (2) processes: 11m49s on 2 cores (clean clone) against 17m09s in one
+#               and the test-only pins, envs/test.txt: Hugging Face datasets, pytest-xdist), on TEST_WORKERS
+#               processes (README: the suite's time)
 #   make test-fast  the same less the @pytest.mark.slow tests: end-to-end builds, plans of many targets (CI runs `make test`)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
 #   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint (pyproject.toml configures them)
@@ -13,14 +13,15 @@ TEST_STAMP := $(VENV)/.installed-test
 JOBS   ?= 2
 # pytest-xdist workers of `make test` (each build fixture's tests stay on one worker: tests/conftest.py)
 TEST_WORKERS ?= 2
+PYTEST := $(VENV)/bin/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 .PHONY: test test-fast run lint bench clean-results system-deps
 
 test: $(TEST_STAMP)
-	$(VENV)/bin/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=15
+	$(PYTEST) --durations=15
 
 test-fast: $(TEST_STAMP)
-	$(VENV)/bin/python -m pytest -n $(TEST_WORKERS) --dist loadgroup -m "not slow" --durations=10
+	$(PYTEST) -m "not slow" --durations=10
 
 run: $(STAMP)
 	. $(VENV)/bin/activate && snakemake -j$(JOBS) all
