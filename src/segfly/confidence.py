@@ -32,8 +32,8 @@ import cv2
 import numpy as np
 import yaml
 from numba import njit
-from scipy.spatial import cKDTree
 
+from .lift import point_tree
 from .render.semantic import CHANGED_BY_KNN, FILLED, PROJECTED, SPLATTED
 from .strata import STRATUM_BINS, block_strata
 
@@ -89,11 +89,11 @@ def point_evidence(
     knn_m = np.zeros(len(points), np.float32)
     if voted.any() and (~voted).any():
         fill_m = neighbours.get("fill_m")
-        knn_m[~voted] = fill_m if fill_m is not None else cKDTree(points[voted]).query(points[~voted], k=1)[0]
+        knn_m[~voted] = fill_m if fill_m is not None else point_tree(points[voted]).query(points[~voted], k=1)[0]
     k = min(max(denoise_k, 2), len(points))
     nn = neighbours.get("denoise_nn")
     if nn is None or nn.shape[1] != k:
-        nn = cKDTree(points).query(points, k=k)[1].reshape(len(points), k)
+        nn = point_tree(points).query(points, k=k)[1].reshape(len(points), k)
     agreement = (labels[nn] == labels[:, None]).mean(axis=1)
     return {
         "votes": np.minimum(total, np.iinfo(np.uint16).max).astype(np.uint16),

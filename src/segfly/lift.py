@@ -155,6 +155,14 @@ def vote(
     return votes
 
 
+def point_tree(points: np.ndarray) -> cKDTree:
+    """The k-d tree of every kNN pass over a cloud (lifting's fill and denoising, the self-check's leave-one-out,
+    the confidence features). Sliding-midpoint splits (``balanced_tree=False``) build in half the time of median
+    splits (a demo MVS cloud of 2.6 M points: 0.66 s against 1.33) and query as fast, with the same neighbours;
+    only among equally distant points does the tree's build pick, so every pass builds its trees here."""
+    return cKDTree(points, balanced_tree=False)
+
+
 def knn(tree: cKDTree, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """(M, k) distances and indices of the ``k`` (at most the tree's size) nearest tree points of each query."""
     k = min(k, tree.n)
@@ -177,7 +185,7 @@ def denoise_neighbours(points: np.ndarray, k: int) -> np.ndarray:
     """(N, k) int32: every point's ``k`` nearest points (itself first), the denoising pass's neighbours. They
     depend on the points only: lifts of other sources over the same cloud reuse them (a 2.9 M-point cloud's
     query takes about 8 s)."""
-    return knn(cKDTree(points), points, k)[1].astype(np.int32)
+    return knn(point_tree(points), points, k)[1].astype(np.int32)
 
 
 def lift(
@@ -227,7 +235,7 @@ def labels_from_votes(
         raise ValueError("no point is seen by any labelled source view: nothing to lift")
     neighbours = {} if neighbours is None else neighbours
     if (~voted).any():
-        dist, nn = knn(cKDTree(points[voted]), points[~voted], settings.fill_k)
+        dist, nn = knn(point_tree(points[voted]), points[~voted], settings.fill_k)
         column[~voted] = knn_majority(column[voted][nn], dist, len(class_ids))
         neighbours["fill_m"] = dist[:, 0]
     if settings.denoise_k > 1:

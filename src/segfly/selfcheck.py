@@ -42,10 +42,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import cKDTree
 
 from .confidence import pixel_evidence
-from .lift import LiftSettings, denoise_neighbours, knn, knn_majority, prior_rank, vote
+from .lift import LiftSettings, denoise_neighbours, knn, knn_majority, point_tree, prior_rank, vote
 from .metrics import confusion, scores
 from .parallel import map_frames
 from .progress import Progress
@@ -114,7 +113,7 @@ class AllButOne:
         if not self.voted.any():
             raise ValueError("no point is seen by any labelled source view: nothing to lift")
         self.decided = (self.votes + self.rank).argmax(axis=1)
-        self.fill_dist, self.fill_nn = knn(cKDTree(points[self.voted]), points[~self.voted], settings.fill_k)
+        self.fill_dist, self.fill_nn = knn(point_tree(points[self.voted]), points[~self.voted], settings.fill_k)
         self.filled = self.decided.copy()
         self.filled[~self.voted] = self._fill_majority(self.decided, self.voted, self.fill_nn, self.fill_dist)
         self.denoise_nn = denoise_neighbours(points, settings.denoise_k) if settings.denoise_k > 1 else None
@@ -147,7 +146,7 @@ class AllButOne:
             raise ValueError("no point is seen by any labelled source view: nothing to lift")
         column = decided.copy()
         if (voted != self.voted).any():  # points lost their last vote: a new fill tree, filled as lifting fills
-            dist, nn = knn(cKDTree(self.points[voted]), self.points[~voted], self.settings.fill_k)
+            dist, nn = knn(point_tree(self.points[voted]), self.points[~voted], self.settings.fill_k)
             column[~voted] = self._fill_majority(decided, voted, nn, dist)
         else:  # the same tree: refill the unvoted points a changed point is a fill neighbour of
             unvoted = np.flatnonzero(~voted)
