@@ -7,11 +7,13 @@ import pandas as pd
 import pytest
 from test_lift import CAM, down_at
 
-from segfly.lift import LiftSettings, lift
+from segfly import selfcheck
+from segfly.lift import LiftSettings, lift, point_tree
 from segfly.metrics import scores
 from segfly.render.semantic import RenderSettings
 from segfly.selfcheck import (
     METHOD,
+    AllButOne,
     SelfcheckSettings,
     bootstrap_interval,
     held_out_scores,
@@ -25,13 +27,14 @@ from segfly.selfcheck import (
 SETTINGS = LiftSettings(fill_k=4, denoise_k=5)
 
 
-def scene(rng, classes, n_sources=5, noise=0.15):
+def scene(rng, classes, n_sources=5, noise=0.15, jitter=0.0):
     """Ground with a few raised blocks (occlusion), seen by sources along a line whose label maps follow the
-    world (class by x) with blocky noise, so the sources disagree, tie and leave points unseen."""
+    world (class by x) with blocky noise, so the sources disagree, tie and leave points unseen. The points lie
+    on a 0.2 m grid, so many are equally distant; ``jitter`` (m) moves each at random, as MVS points lie."""
     g = np.arange(-8.0, 8.0 + 1e-9, 0.2)
     X, Y = np.meshgrid(g, g)
     Z = np.where((np.abs(X - 2) < 1) & (np.abs(Y) < 1), 1.5, 0.0)
-    points = np.c_[X.ravel(), Y.ravel(), Z.ravel()]
+    points = np.c_[X.ravel(), Y.ravel(), Z.ravel()] + rng.uniform(-jitter, jitter, (X.size, 3))
     sources = []
     for cx in np.linspace(-4, 4, n_sources):
         u = np.arange(CAM.width)
@@ -44,13 +47,22 @@ def scene(rng, classes, n_sources=5, noise=0.15):
     return points, sources
 
 
-@pytest.mark.parametrize("seed, correspondences", [(0, False), (1, False), (0, True)])
-def test_leave_one_out_equals_lifting_without_that_source(seed, correspondences):
+@pytest.mark.parametrize(
+    "seed, correspondences, jitter",
+    [(0, False, 0.0), (1, False, 0.0), (0, True, 0.0), (0, False, 0.05), (2, True, 0.05)],
+)
+def test_leave_one_out_equals_lifting_without_that_source(seed, correspondences, jitter, monkeypatch):
     rng = np.random.default_rng(seed)
     ids, prior = np.array([1, 6, 16]), [6, 1, 16]
-    points, sources = scene(rng, ids)
+    points, sources = scene(rng, ids, jitter=jitter)
     # correspondences: each source votes for a random half of the points (as a visibility.npz would name them)
     seen = [np.flatnonzero(rng.random(len(points)) < 0.5) for _ in sources] if correspondences else None
+    # On the grid the fill's neighbours tie, and a held-out source's fill is redone on a tree of its own; jittered
+    # they do not, and its fill's k nearest come from lifting's tree (AllButOne._nearest_kept): both are tested.
+    lifted, trees = AllButOne(points, sources, ids, prior, SETTINGS, seen), []
+    monkeypatch.setattr(selfcheck, "point_tree", lambda p: trees.append(len(p)) or point_tree(p))
+    assert any(lifted.without(k)[1].any() for k in range(len(sources)))  # some leave points unvoted
+    assert lifted.fill_unique.all() == (jitter > 0) and (len(trees) == 0) == (jitter > 0)
     full, _ = lift(points, sources, ids, prior, SETTINGS, seen)
     differs = 0
     for k, labels in leave_one_out(points, sources, ids, prior, SETTINGS, range(len(sources)), seen):

@@ -79,6 +79,16 @@ def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSet
     return per_source
 
 
+def _fill_neighbours(tree, queries, k: int):
+    """Lifting's fill neighbours of ``queries`` (:func:`segfly.lift.knn`) and per query whether they are its only
+    k nearest (the k+1-th is farther): then a tree of any subset of the points that keeps them finds the same."""
+    dist, nn = knn(tree, queries, k)
+    if tree.n <= k:
+        return dist, nn, np.ones(len(queries), bool)
+    after = tree.query(queries, k=[k + 1])[0][:, 0]
+    return dist, nn, after > dist[:, -1]
+
+
 def leave_one_out(
     points: np.ndarray, sources: list, class_ids, prior: list[int], settings: LiftSettings, held_out, seen=None
 ):
@@ -93,10 +103,13 @@ class AllButOne:
 
     :func:`segfly.lift.labels_from_votes` decides every point by its votes, fills the unvoted by IDW kNN among
     the voted and denoises every point by kNN among all. Without source k only the points it votes for are
-    decided anew; the fill changes only where one of those is a fill neighbour (where points lose their last
-    vote the fill's tree changes: the fill is then redone as lifting does it); the denoising only where a
-    neighbour's class changed. The neighbour lists of lifting with every source are found once, so each held-out
-    source costs what it touches, not a kNN query of the whole cloud: the same labels, 4x faster on the demo.
+    decided anew; the fill changes only where one of those is a fill neighbour, or where a fill neighbour lost its
+    last vote (those points are filled now too): the k nearest of those among the points still voted for are taken
+    from the tree of lifting with every source, not a tree rebuilt. That is exact where the k nearest are the only
+    ones (the k+1-th is farther): among equally distant points a tree's build picks, so with any such tie the fill is
+    redone as lifting does it. The denoising changes only where a neighbour's class changed. The neighbour lists of
+    lifting with every source are found once, so each held-out source costs what it touches, not a kNN query of the
+    whole cloud: the same labels, 4x faster on the demo (and a held-out source no longer rebuilds the fill's tree).
     """
 
     def __init__(self, points, sources, class_ids, prior, settings: LiftSettings, seen=None):
@@ -113,14 +126,18 @@ class AllButOne:
         if not self.voted.any():
             raise ValueError("no point is seen by any labelled source view: nothing to lift")
         self.decided = (self.votes + self.rank).argmax(axis=1)
-        self.fill_dist, self.fill_nn = knn(point_tree(points[self.voted]), points[~self.voted], settings.fill_k)
+        self.voted_ids = np.flatnonzero(self.voted)
+        self.fill_tree = point_tree(points[self.voted])
+        self.fill_dist, nn, self.fill_unique = _fill_neighbours(self.fill_tree, points[~self.voted], settings.fill_k)
+        self.fill_nn = self.voted_ids[nn]  # point indices
         self.filled = self.decided.copy()
-        self.filled[~self.voted] = self._fill_majority(self.decided, self.voted, self.fill_nn, self.fill_dist)
+        self.filled[~self.voted] = self._majority(self.decided, self.fill_nn, self.fill_dist)
         self.denoise_nn = denoise_neighbours(points, settings.denoise_k) if settings.denoise_k > 1 else None
         self.denoised = self._denoised(self.filled, None)
 
-    def _fill_majority(self, decided, voted, nn, dist):
-        return knn_majority(decided[voted][nn], dist, len(self.class_ids))
+    def _majority(self, decided, nn, dist):
+        """The fill's IDW vote of the points ``nn`` (point indices) at ``dist``."""
+        return knn_majority(decided[nn], dist, len(self.class_ids))
 
     def _denoised(self, column, changed):
         """``column`` after the denoising pass; ``changed``: where it differs from lifting with every source."""
@@ -144,19 +161,51 @@ class AllButOne:
         voted[seen] = rest.sum(axis=1) > 0
         if not voted.any():
             raise ValueError("no point is seen by any labelled source view: nothing to lift")
-        column = decided.copy()
-        if (voted != self.voted).any():  # points lost their last vote: a new fill tree, filled as lifting fills
-            dist, nn = knn(point_tree(self.points[voted]), self.points[~voted], self.settings.fill_k)
-            column[~voted] = self._fill_majority(decided, voted, nn, dist)
-        else:  # the same tree: refill the unvoted points a changed point is a fill neighbour of
-            unvoted = np.flatnonzero(~voted)
-            column[unvoted] = self.filled[unvoted]
-            changed = (decided != self.decided)[voted]
-            again = np.flatnonzero(changed[self.fill_nn].any(axis=1))
-            if len(again):
-                column[unvoted[again]] = self._fill_majority(decided, voted, self.fill_nn[again], self.fill_dist[again])
+        column = self._filled(decided, voted)
         labels = self.class_ids[self._denoised(column, column != self.filled)].astype(np.uint8)
         return labels, self.voted & ~voted
+
+    def _filled(self, decided, voted):
+        """Every point's class after lifting's fill, from the ``decided`` classes of the ``voted`` points."""
+        column, unvoted, lost = decided.copy(), np.flatnonzero(~self.voted), self.voted & ~voted
+        column[unvoted] = self.filled[unvoted]
+        redo = (decided != self.decided)[self.fill_nn].any(axis=1)  # a fill neighbour changed class
+        if lost.any():
+            moved = lost[self.fill_nn].any(axis=1)  # a fill neighbour lost its last vote
+            queries = np.r_[unvoted[moved], np.flatnonzero(lost)]
+            found = self._nearest_kept(queries, lost) if self.fill_unique.all() else None
+            if found is None:  # a tie: the fill as lifting does it, on a tree of the points still voted for
+                dist, nn = knn(point_tree(self.points[voted]), self.points[~voted], self.settings.fill_k)
+                column[~voted] = self._majority(decided, np.flatnonzero(voted)[nn], dist)
+                return column
+            column[queries] = self._majority(decided, found[1], found[0])
+            redo &= ~moved
+        again = np.flatnonzero(redo)
+        column[unvoted[again]] = self._majority(decided, self.fill_nn[again], self.fill_dist[again])
+        return column
+
+    def _nearest_kept(self, queries, lost):
+        """(distances, point indices) of the fill_k nearest voted points of each query point but the ``lost``, from
+        lifting's fill tree (asked for more neighbours until fill_k + 1 are kept); None where the fill_k are not the
+        only nearest (a tie with the next) or too few points stay voted for."""
+        k, tree = self.settings.fill_k, self.fill_tree
+        if tree.n - int(lost.sum()) <= k:
+            return None
+        dist_out, nn_out = np.empty((len(queries), k)), np.empty((len(queries), k), np.int64)
+        todo, m = np.arange(len(queries)), 2 * k + 8
+        while len(todo):
+            m = min(m, tree.n)  # all tree points: at least k + 1 kept
+            dist, nn = (a.reshape(len(todo), m) for a in tree.query(self.points[queries[todo]], k=m))
+            ids = self.voted_ids[nn]
+            kept = ~lost[ids]
+            enough = kept.sum(axis=1) > k
+            first = np.argsort(~kept[enough], axis=1, kind="stable")[:, : k + 1]  # the kept, nearest first
+            d, g = np.take_along_axis(dist[enough], first, 1), np.take_along_axis(ids[enough], first, 1)
+            if (d[:, k] <= d[:, k - 1]).any():
+                return None
+            dist_out[todo[enough]], nn_out[todo[enough]] = d[:, :k], g[:, :k]
+            todo, m = todo[~enough], 2 * m
+        return dist_out, nn_out
 
 
 def spread(n_items: int, k: int | None) -> np.ndarray:
