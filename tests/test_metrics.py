@@ -42,3 +42,20 @@ def test_brute_force_agreement():
 def test_size_mismatch_is_an_error():
     with pytest.raises(ValueError, match="differ in size"):
         confusion(np.zeros(3), np.zeros(4), [1])
+
+
+@pytest.mark.parametrize("ignore_id", [0, 6])
+def test_label_maps_count_as_a_pixel_loop_counts(ignore_id):
+    """uint8 label maps take a one-pass count (metrics._id_pairs): the matrix a loop over the pixels builds, with
+    ids outside the classes, unlabeled predictions and an ignored id that is one of the classes."""
+    rng = np.random.default_rng(1)
+    ids = [1, 2, 6, 16]
+    truth = rng.choice([0, 1, 2, 6, 16, 40], size=(60, 80)).astype(np.uint8)
+    prediction = rng.choice([0, 1, 2, 6, 16, 33, 255], size=(60, 80)).astype(np.uint8)
+    expected = np.zeros((len(ids) + 1, len(ids)), np.int64)
+    for t, p in zip(truth.ravel(), prediction.ravel()):
+        if t in ids and t != ignore_id:
+            expected[ids.index(p) if p in ids else len(ids), ids.index(t)] += 1
+    got = confusion(truth, prediction, ids, ignore_id)
+    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(got, confusion(truth.astype(np.int64), prediction, ids, ignore_id))  # general path

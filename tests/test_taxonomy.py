@@ -28,6 +28,9 @@ def test_segfly_mapping(taxonomy):
     np.testing.assert_array_equal(taxonomy.to_segfly(labels), [[9, 9, 0, 0], [0, 0, 1, 36]])
     for i in SEGFLY_IDS:
         assert taxonomy.segfly_lut[i] == i
+    every = np.arange(256, dtype=np.uint8)  # label maps (uint8) go through OpenCV's lookup, other arrays index
+    for ids in (every, every.reshape(16, 16)[:, ::2], every.astype(np.int64), every[:0]):
+        np.testing.assert_array_equal(taxonomy.to_segfly(ids), taxonomy.segfly_lut[ids])
 
 
 def test_invalid_ids_are_reported(taxonomy):
