@@ -132,27 +132,40 @@ def vote(
     """(N, C) vote counts of the labelled ``sources``; ``seen``: per source the points it votes for (see
     :func:`voting_views`), where None or None for a source, those its z-buffer test finds visible, among the
     points under its frustum (``tiles``, a tile index of ``points``; built here when not given)."""
-    column = np.full(256, -1, np.int64)
-    column[class_ids] = np.arange(len(class_ids))
+    column = class_columns(class_ids)
     votes = np.zeros((len(points), len(class_ids)), np.uint16)
     progress = Progress("lift votes", len(sources), log)
     if tiles is None and len(points) and (seen is None or any(s is None for s in seen)):
         tiles = PointTiles(points)
-    for k, (pose, camera, labels) in enumerate(sources):
-        idx = (
-            seen[k]
-            if seen is not None and seen[k] is not None
-            else visible_points(points, pose, camera, settings.tolerance_m, settings.window, tiles)
-        )
-        uv, _ = project(points[idx], pose, camera)
-        inside = camera.contains(uv)
-        idx, uv = idx[inside], uv[inside]
-        col, row = np.floor(uv + 0.5).astype(np.int64).T
-        c = column[labels[row, col]]
-        ok = c >= 0
-        np.add.at(votes, (idx[ok], c[ok]), 1)
+    for k, source in enumerate(sources):
+        np.add.at(votes, source_votes_of(points, source, column, settings, None if seen is None else seen[k], tiles), 1)
         progress.step()
     return votes
+
+
+def class_columns(class_ids) -> np.ndarray:
+    """Per label id (0-255) its column among ``class_ids`` in the vote counts; -1: not a class that votes."""
+    column = np.full(256, -1, np.int64)
+    column[np.asarray(class_ids, np.int64)] = np.arange(len(class_ids))
+    return column
+
+
+def source_votes_of(
+    points: np.ndarray, source: LabelledView, column: np.ndarray, settings: LiftSettings, seen=None, tiles=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """One source's votes as (point indices, class columns): the points it sees (``seen``, else its z-buffer test
+    among ``tiles``) that project into its frame onto a pixel whose label has a ``column`` (:func:`class_columns`)."""
+    pose, camera, labels = source
+    idx = (
+        seen if seen is not None else visible_points(points, pose, camera, settings.tolerance_m, settings.window, tiles)
+    )
+    uv, _ = project(points[idx], pose, camera)
+    inside = camera.contains(uv)
+    idx, uv = idx[inside], uv[inside]
+    col, row = np.floor(uv + 0.5).astype(np.int64).T
+    c = column[labels[row, col]]
+    ok = c >= 0
+    return idx[ok], c[ok]
 
 
 def point_tree(points: np.ndarray) -> cKDTree:

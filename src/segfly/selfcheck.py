@@ -44,7 +44,16 @@ import numpy as np
 import pandas as pd
 
 from .confidence import pixel_evidence
-from .lift import LiftSettings, denoise_neighbours, knn, knn_majority, point_tree, prior_rank, vote
+from .lift import (
+    LiftSettings,
+    class_columns,
+    denoise_neighbours,
+    knn,
+    knn_majority,
+    point_tree,
+    prior_rank,
+    source_votes_of,
+)
 from .metrics import confusion, scores
 from .parallel import map_frames
 from .progress import Progress
@@ -68,14 +77,15 @@ class SelfcheckSettings:
 
 
 def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSettings, seen=None) -> list[tuple]:
-    """Each source's votes, sparse: (point index, class column, count); they sum to lifting's votes (``seen``:
-    the points each source votes for, as :func:`segfly.lift.vote` takes them)."""
-    per_source, tiles = [], PointTiles(points)
+    """Each source's votes, sparse: (point index, class column, count), point indices ascending; they sum to
+    lifting's votes (``seen``: the points each source votes for, as :func:`segfly.lift.vote` takes them)."""
+    per_source, tiles, column = [], PointTiles(points), class_columns(class_ids)
+    progress, n = Progress("self-check votes", len(sources), log), len(class_ids)
     for k, source in enumerate(sources):
-        one = None if seen is None else [seen[k]]
-        votes = vote(points, [source], np.asarray(class_ids, np.int64), settings, one, tiles)
-        rows, cols = np.nonzero(votes)
-        per_source.append((rows, cols, votes[rows, cols]))
+        rows, cols = source_votes_of(points, source, column, settings, None if seen is None else seen[k], tiles)
+        keys, counts = np.unique(rows * n + cols, return_counts=True)  # a point seen twice counts twice, as in vote
+        per_source.append((keys // n, keys % n, counts.astype(np.uint16)))
+        progress.step()
     return per_source
 
 
