@@ -19,11 +19,14 @@ import tempfile
 import threading
 import zipfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import pandas as pd
 import yaml
+
+if TYPE_CHECKING:  # tables are written through their own methods: a job that writes images starts without pandas
+    import pandas as pd
 
 
 def _umask() -> int:

@@ -6,13 +6,16 @@ Only oracle geometry and evaluation may use this; every other stage sees what a 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
-from ..camera import Pose
 from ..io import read_image
-from ..survey import load_poses, pose_of
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from ..camera import Pose
 
 DEPTH_UNIT_M = 0.002  # depth PNGs: uint16 camera-frame z in 2 mm steps (to 131 m), 0 = no surface
 
@@ -40,11 +43,16 @@ def read_label(survey: Path, frame_id: str) -> np.ndarray:
 
 
 def true_poses(survey: Path) -> dict[str, Pose]:
-    table = load_poses(Path(survey) / "truth" / "poses.csv")
-    return {row.frame_id: pose_of(row) for row in table.itertuples(index=False)}
+    from ..survey import pose_of
+
+    return {row.frame_id: pose_of(row) for row in true_pose_table(survey).itertuples(index=False)}
 
 
 def true_pose_table(survey: Path) -> pd.DataFrame:
+    # Imported here: the label and depth readers above serve the one-frame annotation jobs (61 in the demo, 140 in
+    # the test suite), which then start in a third of the time, without pandas and numba.
+    from ..survey import load_poses
+
     return load_poses(Path(survey) / "truth" / "poses.csv")
 
 
