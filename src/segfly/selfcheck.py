@@ -92,11 +92,15 @@ def source_votes(points: np.ndarray, sources: list, class_ids, settings: LiftSet
 def _fill_neighbours(tree, queries, k: int):
     """Lifting's fill neighbours of ``queries`` (:func:`segfly.lift.knn`) and per query whether they are its only
     k nearest (the k+1-th is farther): then a tree of any subset of the points that keeps them finds the same."""
-    dist, nn = knn(tree, queries, k)
     if tree.n <= k:
+        dist, nn = knn(tree, queries, k)
         return dist, nn, np.ones(len(queries), bool)
-    after = tree.query(queries, k=[k + 1])[0][:, 0]
-    return dist, nn, after > dist[:, -1]
+    dist, nn = knn(tree, queries, k + 1)  # one query: the k nearest, and the next to see whether it ties
+    unique = dist[:, k] > dist[:, k - 1]
+    dist, nn = dist[:, :k], nn[:, :k]
+    if not unique.all():  # which of the tied points a query of k takes is the tree's choice: ask as lifting asks
+        dist[~unique], nn[~unique] = knn(tree, queries[~unique], k)
+    return dist, nn, unique
 
 
 def leave_one_out(
