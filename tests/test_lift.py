@@ -12,10 +12,13 @@ from segfly.lift import (
     LiftSettings,
     class_prior,
     denoise_neighbours,
+    knn_majority,
     lift,
     load_sources,
+    prior_rank,
     seen_by_sources,
     vote,
+    vote_decisions,
     voting_views,
 )
 
@@ -78,6 +81,33 @@ def test_denoising_removes_an_isolated_mistake():
     assert nn.shape == (len(points), 8) and (nn[:, 0] == np.arange(len(points))).all()  # each point first
     shared, _ = lift(points, [(down_at(0, 0), CAM, label_map)], IDS, [6, 1, 16], LiftSettings(denoise_k=8), None, nn)
     np.testing.assert_array_equal(shared, clean)
+
+
+@pytest.mark.parametrize("n_classes", [1, 2, 7])
+def test_vote_decisions_equal_numpys_argmax_and_sort(n_classes):
+    rng = np.random.default_rng(n_classes)
+    votes = rng.integers(0, 4, (5000, n_classes)).astype(np.uint16)  # many ties and unvoted rows
+    votes[:50] = 0
+    rank = prior_rank(np.arange(1, n_classes + 1), list(rng.permutation(np.arange(1, n_classes + 1))[:-1]))
+    column, top, second = vote_decisions(votes, rank)
+    np.testing.assert_array_equal(column, (votes + rank).argmax(axis=1))
+    ordered = np.sort(votes, axis=1)
+    np.testing.assert_array_equal(top, ordered[:, -1])
+    np.testing.assert_array_equal(second, ordered[:, -2] if n_classes > 1 else 0)
+    assert (top == second).any() and (top > second).any() if n_classes > 1 else (second == 0).all()
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_knn_majority_equals_a_count_per_row(weighted):
+    rng = np.random.default_rng(3)
+    classes = rng.integers(0, 4, (3000, 8))
+    dist = rng.choice([0.0, 1e-4, 0.1, 0.2, 0.5], (3000, 8)) if weighted else None  # ties, and below 1e-3
+    got = knn_majority(classes, dist, 4)
+    for row in range(len(classes)):
+        scores = [0.0] * 4
+        for j in range(8):
+            scores[classes[row, j]] += 1.0 / max(dist[row, j], 1e-3) if weighted else 1.0
+        assert got[row] == scores.index(max(scores)), row  # the first largest: ties to the lower column
 
 
 def test_no_point_seen_is_an_error():

@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 from numba import njit
 
-from .lift import point_tree
+from .lift import point_tree, vote_decisions
 from .render.semantic import CHANGED_BY_KNN, FILLED, PROJECTED, SPLATTED
 from .strata import STRATUM_BINS, block_strata
 
@@ -83,9 +83,8 @@ def point_evidence(
     neighbours = neighbours or {}
     total = votes.sum(axis=1, dtype=np.int64)
     voted = total > 0
-    top = np.sort(votes, axis=1)
-    second = top[:, -2] if votes.shape[1] > 1 else np.zeros(len(votes), top.dtype)
-    margin = (top[:, -1].astype(np.float32) - second) / np.maximum(total, 1)
+    _, top, second = vote_decisions(votes, np.zeros(votes.shape[1]))
+    margin = (top.astype(np.float32) - second) / np.maximum(total, 1)
     knn_m = np.zeros(len(points), np.float32)
     if voted.any() and (~voted).any():
         fill_m = neighbours.get("fill_m")

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from .camera import Camera, Pose, project
@@ -186,12 +187,52 @@ def knn(tree: cKDTree, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndar
 def knn_majority(neighbour_classes: np.ndarray, dist: np.ndarray | None, n_classes: int) -> np.ndarray:
     """Per row the class column with the most neighbours (weighted by inverse distance where ``dist`` is
     given); ties go to the lower column."""
-    m, k = neighbour_classes.shape
-    rows = np.arange(m)
-    scores = np.zeros((m, n_classes), np.int32 if dist is None else np.float64)
-    for j in range(k):  # one neighbour a row at a time: no (row, class) pair twice, so += adds each
-        scores[rows, neighbour_classes[:, j]] += 1 if dist is None else 1.0 / np.maximum(dist[:, j], 1e-3)
-    return scores.argmax(axis=1)
+    classes = np.ascontiguousarray(neighbour_classes, np.int64)
+    weights = _NO_WEIGHTS if dist is None else np.asarray(1.0 / np.maximum(dist, 1e-3), np.float64)
+    return _majority(classes, weights, n_classes, np.empty(len(classes), np.int64))
+
+
+_NO_WEIGHTS = np.zeros((0, 0))
+
+
+@njit(cache=True)
+def _majority(classes, weights, n_classes, out):
+    """knn_majority's count per row in one pass: the weights summed in neighbour order (as numpy would add them),
+    the first largest score wins."""
+    scores = np.zeros(n_classes)
+    weighted = weights.shape[0] > 0
+    for i in range(classes.shape[0]):
+        scores[:] = 0.0
+        for j in range(classes.shape[1]):
+            scores[classes[i, j]] += weights[i, j] if weighted else 1.0
+        out[i] = np.argmax(scores)
+    return out
+
+
+def vote_decisions(votes: np.ndarray, rank: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per point of the (N, C) ``votes``: the winning column (most votes, ties by the :func:`prior_rank` bonus
+    ``rank``: ``(votes + rank).argmax(axis=1)``), and the largest and second largest vote counts (0 for one
+    class). One pass over the votes, without the (N, C) float scores or a sort of each row."""
+    n = len(votes)
+    out = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+    return _decisions(np.ascontiguousarray(votes), np.asarray(rank, np.float64), *out)
+
+
+@njit(cache=True)
+def _decisions(votes, rank, column, top, second):
+    for i in range(votes.shape[0]):
+        best, best_score, first, next_ = 0, -np.inf, 0, 0
+        for j in range(votes.shape[1]):
+            v = np.int64(votes[i, j])
+            score = np.float64(v) + rank[j]
+            if score > best_score:
+                best, best_score = j, score
+            if v > first:
+                first, next_ = v, first
+            elif v > next_:
+                next_ = v
+        column[i], top[i], second[i] = best, first, next_
+    return column, top, second
 
 
 def denoise_neighbours(points: np.ndarray, k: int) -> np.ndarray:
@@ -232,12 +273,9 @@ def labels_from_votes(
     unvoted points' distances to their nearest voted ones) and ``denoise_nn`` (every point's ``denoise_k``
     nearest points)."""
     class_ids = np.asarray(class_ids, dtype=np.int64)
-    total = votes.sum(axis=1)
-    voted = total > 0
-    score = votes + prior_rank(class_ids, prior)
-    column = score.argmax(axis=1)
-    top = np.sort(votes, axis=1)
-    ties = voted & (top[:, -1] == top[:, -2]) if votes.shape[1] > 1 else np.zeros(len(points), bool)
+    column, top, second = vote_decisions(votes, prior_rank(class_ids, prior))
+    voted = top > 0
+    ties = voted & (top == second)
     stats = {
         "points": len(points),
         "voted": int(voted.sum()),

@@ -53,6 +53,7 @@ from .lift import (
     point_tree,
     prior_rank,
     source_votes_of,
+    vote_decisions,
 )
 from .metrics import confusion, scores
 from .parallel import map_frames
@@ -136,10 +137,10 @@ class AllButOne:
         self.votes = np.zeros((len(points), len(self.class_ids)), np.uint16)
         for rows, cols, counts in self.per_source:
             self.votes[rows, cols] += counts  # (row, col) pairs are unique within one source
-        self.voted = self.votes.sum(axis=1) > 0
+        self.decided, top, _ = vote_decisions(self.votes, self.rank)
+        self.voted = top > 0
         if not self.voted.any():
             raise ValueError("no point is seen by any labelled source view: nothing to lift")
-        self.decided = (self.votes + self.rank).argmax(axis=1)
         self.voted_ids = np.flatnonzero(self.voted)
         self.fill_tree = point_tree(points[self.voted])
         self.fill_dist, nn, self.fill_unique = _fill_neighbours(self.fill_tree, points[~self.voted], settings.fill_k)
@@ -171,8 +172,8 @@ class AllButOne:
         rest = self.votes[seen].astype(np.int32)
         np.subtract.at(rest, (np.searchsorted(seen, rows), cols), counts)
         decided, voted = self.decided.copy(), self.voted.copy()
-        decided[seen] = (rest + self.rank).argmax(axis=1)
-        voted[seen] = rest.sum(axis=1) > 0
+        decided[seen], top, _ = vote_decisions(rest, self.rank)
+        voted[seen] = top > 0
         if not voted.any():
             raise ValueError("no point is seen by any labelled source view: nothing to lift")
         column = self._filled(decided, voted)
