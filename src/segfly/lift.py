@@ -23,6 +23,7 @@ from scipy.spatial import cKDTree
 from .camera import Camera, Pose, project
 from .cloud import Visibility
 from .labels_io import read_label_file
+from .neighbours import nearest_of_every_point
 from .progress import Progress
 from .render.tiles import PointTiles
 from .render.zbuffer import visible_points
@@ -170,7 +171,7 @@ def source_votes_of(
 
 
 def point_tree(points: np.ndarray) -> cKDTree:
-    """The k-d tree of every kNN pass over a cloud (lifting's fill and denoising, the self-check's leave-one-out,
+    """The k-d tree of the kNN passes between two sets of points (lifting's fill, the self-check's leave-one-out,
     the confidence features). Sliding-midpoint splits (``balanced_tree=False``) build in half the time of median
     splits (a demo MVS cloud of 2.6 M points: 0.66 s against 1.33) and query as fast, with the same neighbours;
     only among equally distant points does the tree's build pick, so every pass builds its trees here."""
@@ -236,10 +237,10 @@ def _decisions(votes, rank, column, top, second):
 
 
 def denoise_neighbours(points: np.ndarray, k: int) -> np.ndarray:
-    """(N, k) int32: every point's ``k`` nearest points (itself first), the denoising pass's neighbours. They
-    depend on the points only: lifts of other sources over the same cloud reuse them (a 2.9 M-point cloud's
-    query takes about 8 s)."""
-    return knn(point_tree(points), points, k)[1].astype(np.int32)
+    """(N, k) int32: every point's ``k`` nearest points (itself or a duplicate first; ties to the lower index), the
+    denoising pass's neighbours (segfly.neighbours). They depend on the points only: lifts of other sources over
+    the same cloud reuse them."""
+    return nearest_of_every_point(points, k)
 
 
 def lift(
