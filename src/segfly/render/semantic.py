@@ -244,6 +244,7 @@ def _nearest_labelled(labels, i, j, k, off_i, off_j, out_i, out_j, start=0):
 
 _CHAMFER_SLACK = 1.03  # the 5x5 chamfer distance over the Euclidean one, at most (see _surely_outside)
 _CELL = 4  # pixels a side of the cells in which _surely_outside measures
+_AROUND_PX = 3  # a hole first looks this far for its k nearest labelled pixels (speckle: most find them)
 _BLOCK = 16  # columns whose nearest labelled pixels the fill's search passes over at once
 _MAX_SIDE = 2**15 - 2  # the fill's column maps are int16, and a squared distance fits a key's upper 32 bits
 
@@ -340,7 +341,7 @@ def _farthest_of(pixels, i, j):
 
 
 @njit(cache=True, error_model="numpy")
-def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2, out_l, out_d):
+def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2, near, out_l, out_d):
     """For each hole, its k nearest labelled pixels column by column outwards (to the left, then to the
     right): in a column only the labelled pixels next above and below the hole's row can
     be nearest, a column or block of columns whose nearest labelled pixel is farther than the k-th found
@@ -353,31 +354,38 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2
     left = np.empty(k, np.int64)  # the k nearest pixels of the hole to the left, if has_left
     above = np.empty((w, k), np.int64)  # per column, those of the hole above, if has_above
     has_above = np.zeros(w, np.bool_)
+    near_reach2 = near[2, near.shape[1] - 1]  # the walk around a hole finds what lies this near
+    left_kth2 = far  # the squared distance of the k-th nearest of the hole to the left, if has_left
     for i in range(h):
         has_left = False
         for j in range(w):
             if labels[i, j] != 0 or skip[i // _CELL, j // _CELL]:
                 has_left = has_above[j] = False
                 continue
-            kth = _farthest_of(left, i, j) if has_left else far
-            if has_above[j]:
-                kth = min(kth, _farthest_of(above[j], i, j))
-            n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth)
-            for step in (-1, 1):  # the columns to the left, then to the right (any order finds the same k)
-                s = 1
-                while s * s <= kth:
-                    c = j + step * s
-                    if c < 0 or c >= w:
-                        break
-                    b = c // _BLOCK
-                    if block2[i, b] + s * s > kth:  # nothing in the rest of this block (this way) is near enough
-                        s = j - b * _BLOCK + 1 if step < 0 else (b + 1) * _BLOCK - j
-                        continue
-                    if _near2(up, down, i, c, far) + s * s <= kth:
-                        n, kth = _column_candidates(i, c, s, up, down, best, n, k, kth)
-                    s += 1
+            n = 0
+            if not has_left or left_kth2 <= near_reach2:  # likely closed in by labels close by: look there first
+                n = _nearest_around(up, i, j, k, near, best)
+            if n < k:
+                kth = _farthest_of(left, i, j) if has_left else far
+                if has_above[j]:
+                    kth = min(kth, _farthest_of(above[j], i, j))
+                n, kth = _column_candidates(i, j, 0, up, down, best, 0, k, kth)
+                for step in (-1, 1):  # the columns to the left, then to the right (any order finds the same k)
+                    s = 1
+                    while s * s <= kth:
+                        c = j + step * s
+                        if c < 0 or c >= w:
+                            break
+                        b = c // _BLOCK
+                        if block2[i, b] + s * s > kth:  # nothing in the rest of this block (this way) is near enough
+                            s = j - b * _BLOCK + 1 if step < 0 else (b + 1) * _BLOCK - j
+                            continue
+                        if _near2(up, down, i, c, far) + s * s <= kth:
+                            n, kth = _column_candidates(i, c, s, up, down, best, n, k, kth)
+                        s += 1
             has_left = has_above[j] = n == k
             if has_left:
+                left_kth2 = best[k - 1] >> _KEY_SHIFT
                 for m in range(k):
                     left[m] = above[j, m] = best[m] & _PIXEL
             if n == 0 or best[0] >> _KEY_SHIFT > max_gap2:
@@ -390,6 +398,31 @@ def _depth_guided_fill_kernel(labels, depth, k, max_gap2, skip, up, down, block2
             out_l[i, j] = labels[pick_r, pick_c]
             out_d[i, j] = pick_z
     return out_l, out_d
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _nearest_around(up, i, j, k, near, best):
+    """The k nearest labelled pixels of hole (i, j) (into ``best`` as keys) among the offsets ``near`` ((3, M): rows,
+    columns, squared lengths; nearest first, ties in raster order as the keys sort), labelled where ``up`` holds
+    its own row; returns how many were found. Where it finds k they are the k nearest: every pixel nearer, or
+    as near and earlier in raster order, was looked at."""
+    h, w = up.shape
+    n = 0
+    for m in range(near.shape[1]):
+        y, x = i + near[0, m], j + near[1, m]
+        if 0 <= y < h and 0 <= x < w and up[y, x] == y:
+            best[n] = (near[2, m] << _KEY_SHIFT) | (y << _ROW_SHIFT) | x
+            n += 1
+            if n == k:
+                break
+    return n
+
+
+@lru_cache(maxsize=1)
+def _near_offsets() -> np.ndarray:
+    """(3, M) rows, columns and squared lengths of the offsets within _AROUND_PX of a hole, nearest first
+    (not the hole itself)."""
+    return np.stack(_disk_offsets(_AROUND_PX))[:, 1:].copy()
 
 
 def _surely_outside(labels, max_gap):
@@ -423,7 +456,7 @@ def _depth_guided_fill(labels, depth, k, max_gap, in_place=False):
     up, down = _scratch("fill up", labels.shape, np.int16), _scratch("fill down", labels.shape, np.int16)
     block2 = _column_neighbours(labels, up, down)
     out = (labels, depth) if in_place else (labels.copy(), depth.copy())
-    _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, up, down, block2, *out)
+    _depth_guided_fill_kernel(labels, depth, k, max_gap * max_gap, skip, up, down, block2, _near_offsets(), *out)
     return out
 
 
