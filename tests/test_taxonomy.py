@@ -46,6 +46,13 @@ def test_colorize(taxonomy):
     np.testing.assert_array_equal(rgb[1, 0], [255, 0, 0])
 
 
+def test_colorize_by_opencvs_lookup_equals_the_table(taxonomy):
+    every_id = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    for labels in (every_id, np.tile(every_id, (3, 6))[:, ::3], every_id[:1, :5], every_id.astype(np.int64)):
+        np.testing.assert_array_equal(taxonomy.colorize(labels), taxonomy.color_lut[labels])
+    assert taxonomy.colorize(np.zeros((0, 4), np.uint8)).shape == (0, 4, 3)
+
+
 def _write(tmp_path, text):
     path = tmp_path / "taxonomy.yaml"
     path.write_text(text)
