@@ -6,7 +6,7 @@ from conftest import REPO
 
 from segfly.camera import Camera, Pose
 from segfly.render import semantic
-from segfly.render.semantic import RenderSettings, render_labels
+from segfly.render.semantic import RenderSettings, render_depth, render_labels
 from segfly.render.tiles import PointTiles
 
 CAM = Camera(80, 60, 60.0, 60.0, 39.5, 29.5, (-0.05, 0.01, 0.0, 0.0, 0.0))
@@ -205,6 +205,19 @@ def test_a_view_with_nothing_in_it_is_empty():
     points = grid(2, 0.1, 20.0)  # above a camera that looks down
     out, depth = render_labels(points, np.ones(len(points), np.uint8), DOWN, CAM)
     assert not out.any() and np.isinf(depth).all()
+
+
+@pytest.mark.parametrize(
+    "settings", [RenderSettings(max_fill_px=6), RenderSettings(splat=False), RenderSettings(fill=False, tau_m=0.01)]
+)
+def test_a_depth_render_equals_the_label_renders_depth_of_one_class(settings):
+    rng = np.random.default_rng(4)
+    ground, roof = grid(5, 0.12, 0.0), grid(1.5, 0.12, 4.0) + [2.0, 1.0, 0.0]  # sparse: holes, splats, occlusion
+    points = np.concatenate([ground, roof])[rng.random(len(ground) + len(roof)) < 0.7]
+    expected = render_labels(points, np.ones(len(points), np.uint8), DOWN, CAM, settings)[1]
+    assert (expected == 6.0).any() and (expected == 10.0).any()  # the roof and the ground in view
+    for tiles in (None, PointTiles(points, tile_m=2.0)):
+        np.testing.assert_array_equal(render_depth(points, DOWN, CAM, settings, tiles), expected)
 
 
 def test_tiles_give_the_same_labels_with_fewer_points():

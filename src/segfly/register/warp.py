@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from ..camera import Camera, Pose, project, unproject_normalized
-from ..render.semantic import RenderSettings, render_labels
+from ..render.semantic import RenderSettings, render_depth
 from ..render.tiles import PointTiles
 from ..render.zbuffer import visible_points
 
@@ -79,12 +79,6 @@ def box_maps(points: np.ndarray, twin: Twin, tiles: PointTiles | None = None, di
     return uv[..., 0].astype(np.float32), uv[..., 1].astype(np.float32)
 
 
-def _depth_map(points: np.ndarray, pose: Pose, camera: Camera, settings: RenderSettings, tiles) -> np.ndarray:
-    """Dense depth of the cloud in one view: the renderer's z-buffer, splats and depth-guided fill."""
-    _, depth = render_labels(points, np.ones(len(points), np.uint8), pose, camera, settings, tiles)
-    return depth
-
-
 def depth_maps(
     points: np.ndarray,
     twin: Twin,
@@ -95,7 +89,7 @@ def depth_maps(
     """remap grids for every thermal pixel through its rendered depth, with the RGB occlusion test."""
     thermal = thermal or RenderSettings.for_modality("thermal", twin.thermal_camera.width)
     rgb = rgb or RenderSettings.for_modality("rgb", twin.rgb_camera.width)
-    depth = _depth_map(points, twin.thermal_pose, twin.thermal_camera, thermal, tiles)
+    depth = render_depth(points, twin.thermal_pose, twin.thermal_camera, thermal, tiles)
     xy = twin.thermal_camera.normalized_grid().reshape(-1, 2)
     has_depth = np.isfinite(depth.ravel())
     uv = np.full((len(xy), 2), -10.0)  # far outside: samples the border (0)
@@ -104,7 +98,7 @@ def depth_maps(
         uv[~has_depth] = np.stack([box[0].ravel(), box[1].ravel()], axis=1)[~has_depth]
     world = unproject_normalized(xy[has_depth], depth.ravel()[has_depth], twin.thermal_pose)
     uv_rgb, z_rgb = project(world, twin.rgb_pose, twin.rgb_camera)
-    rgb_depth = _depth_map(points, twin.rgb_pose, twin.rgb_camera, rgb, tiles)
+    rgb_depth = render_depth(points, twin.rgb_pose, twin.rgb_camera, rgb, tiles)
     inside = twin.rgb_camera.contains(uv_rgb) & (z_rgb > 0)
     i = np.clip(np.rint(uv_rgb[:, 1]), 0, twin.rgb_camera.height - 1).astype(np.int64)
     j = np.clip(np.rint(uv_rgb[:, 0]), 0, twin.rgb_camera.width - 1).astype(np.int64)

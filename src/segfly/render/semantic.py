@@ -555,3 +555,30 @@ def render_labels(
     if trace is not None:
         trace["stage"] = _stage_map(projected, splatted, filled, labels, np.empty(labels.shape, np.uint8))
     return labels, zmap
+
+
+@lru_cache(maxsize=2)
+def _ones(n: int) -> np.ndarray:
+    """A label of 1 for each of n points (read-only: shared by every frame of a job)."""
+    ones = np.ones(n, np.uint8)
+    ones.flags.writeable = False
+    return ones
+
+
+def render_depth(
+    points: np.ndarray, pose: Pose, camera: Camera, settings: RenderSettings = RenderSettings(), tiles=None
+) -> np.ndarray:
+    """The depth map (float32, inf = none) :func:`render_labels` gives for a cloud of one class: the z-buffer, the
+    splat and the fill. Its label passes are left out, as with one class they change nothing: the occlusion filter
+    drops a pixel for a nearer one of another class, the final kNN takes a majority of classes."""
+    if tiles is not None:  # only the points under the frustum, read in tile order
+        points, ranges = tiles.sorted_points, tiles.candidate_ranges(pose, camera)
+        view = (points, _ones(len(points)), pose, camera, ranges)
+    else:
+        view = (points, _ones(len(points)), pose, camera)
+    labels, zmap = label_zbuffer(*view)
+    if settings.splat and settings.splat_radius > 0:
+        labels, zmap = _splat(labels, zmap, settings.splat_radius)
+    if settings.fill:
+        labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px, in_place=True)
+    return zmap
