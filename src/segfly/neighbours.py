@@ -38,7 +38,7 @@ def nearest_of_every_point(points: np.ndarray, k: int) -> np.ndarray:
     starts = np.searchsorted(column[order], np.arange(shape[0] * shape[1] + 1))
     # float slack of the stopping test: assigning a point to a column rounds by about this much
     slack = 1e-9 * (1.0 + np.abs(xyz[:, :2]).max() + size)
-    _search(xyz[order], order.astype(np.int64), starts, lo, size, shape[0], shape[1], slack, out)
+    _search(xyz[order], order, starts, lo, size, shape[0], shape[1], slack, out)
     return out
 
 

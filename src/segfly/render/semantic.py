@@ -515,9 +515,17 @@ def _knn_majority(labels, k):
     return _knn_majority_kernel(labels, k, off_i, off_j, uniform, labels.copy())
 
 
+@lru_cache(maxsize=2)
+def _ones(n: int) -> np.ndarray:
+    """A label of 1 for each of n points (read-only: shared by every frame of a job)."""
+    ones = np.ones(n, np.uint8)
+    ones.flags.writeable = False
+    return ones
+
+
 def render_labels(
     points: np.ndarray,
-    point_labels: np.ndarray,
+    point_labels: np.ndarray | None,
     pose: Pose,
     camera: Camera,
     settings: RenderSettings = RenderSettings(),
@@ -531,17 +539,21 @@ def render_labels(
     A ``trace`` dict receives what segfly.confidence needs: ``index``, the point of each pixel projected
     and kept by the occlusion filter (in tile order with ``tiles``, -1 none), and ``stage``, the stage that
     gave each pixel its final label (PROJECTED ... CHANGED_BY_KNN, 0 unlabeled).
+    ``point_labels`` None renders the cloud as one class (label 1): its label passes, the occlusion filter (a nearer
+    pixel of another class) and the final kNN (a majority of classes), change nothing then and are left out.
     """
+    one_class = point_labels is None
     if tiles is not None:  # only the points under the frustum, read in tile order
         ranges = tiles.candidate_ranges(pose, camera)
-        view = (tiles.sorted_points, tiles.in_tile_order(point_labels), pose, camera, ranges)
+        ordered = _ones(len(tiles.sorted_points)) if one_class else tiles.in_tile_order(point_labels)
+        view = (tiles.sorted_points, ordered, pose, camera, ranges)
     else:
-        view = (points, point_labels, pose, camera)
+        view = (points, _ones(len(points)) if one_class else point_labels, pose, camera)
     if trace is not None:  # the same z-buffer, keeping each pixel's point
         labels, zmap, trace["index"] = label_index_zbuffer(*view)
     else:
         labels, zmap = label_zbuffer(*view)
-    if settings.occlusion:
+    if settings.occlusion and not one_class:
         index = trace["index"] if trace is not None else _UNTRACED_INDEX
         labels = _occlusion_filter(labels, zmap, settings.occlusion_window, settings.tau_m, index)
     projected = labels  # each stage returns a new map: those after each stage are kept without a copy
@@ -551,34 +563,14 @@ def render_labels(
     if settings.fill:
         # in place unless traced: the maps are this render's own, and only the stage map reads them after
         filled, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px, trace is None)
-        labels = _knn_majority(filled, settings.final_k)
+        labels = filled if one_class else _knn_majority(filled, settings.final_k)
     if trace is not None:
         trace["stage"] = _stage_map(projected, splatted, filled, labels, np.empty(labels.shape, np.uint8))
     return labels, zmap
 
 
-@lru_cache(maxsize=2)
-def _ones(n: int) -> np.ndarray:
-    """A label of 1 for each of n points (read-only: shared by every frame of a job)."""
-    ones = np.ones(n, np.uint8)
-    ones.flags.writeable = False
-    return ones
-
-
 def render_depth(
     points: np.ndarray, pose: Pose, camera: Camera, settings: RenderSettings = RenderSettings(), tiles=None
 ) -> np.ndarray:
-    """The depth map (float32, inf = none) :func:`render_labels` gives for a cloud of one class: the z-buffer, the
-    splat and the fill. Its label passes are left out, as with one class they change nothing: the occlusion filter
-    drops a pixel for a nearer one of another class, the final kNN takes a majority of classes."""
-    if tiles is not None:  # only the points under the frustum, read in tile order
-        points, ranges = tiles.sorted_points, tiles.candidate_ranges(pose, camera)
-        view = (points, _ones(len(points)), pose, camera, ranges)
-    else:
-        view = (points, _ones(len(points)), pose, camera)
-    labels, zmap = label_zbuffer(*view)
-    if settings.splat and settings.splat_radius > 0:
-        labels, zmap = _splat(labels, zmap, settings.splat_radius)
-    if settings.fill:
-        labels, zmap = _depth_guided_fill(labels, zmap, settings.fill_k, settings.max_fill_px, in_place=True)
-    return zmap
+    """The depth map (float32, inf = none) of the cloud in one view: :func:`render_labels` of it as one class."""
+    return render_labels(points, None, pose, camera, settings, tiles)[1]
