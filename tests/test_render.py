@@ -134,8 +134,8 @@ def _random_sparse_map(seed, density, hole):
 
 
 def test_fill_equals_a_brute_force_nearest_k_search():
-    for seed, density, hole in ((0, 0.02, False), (2, 0.3, True), (3, 0.05, True)):
-        labels, depth = _random_sparse_map(seed, density, hole)
+    for seed, density, hole in ((0, 0.02, False), (2, 0.3, True), (3, 0.05, True), (4, 0.85, True)):
+        labels, depth = _random_sparse_map(seed, density, hole)  # 0.85: speckle, found by the walk around a hole
         for k in (1, 5):
             for max_gap in (2, 9, 100):
                 out_l, out_d = semantic._depth_guided_fill(labels, depth, k, max_gap)
@@ -145,8 +145,9 @@ def test_fill_equals_a_brute_force_nearest_k_search():
     assert (semantic._depth_guided_fill(labels, depth, 5, 2)[0] == 0).any()  # the cap leaves far holes empty
 
 
-def test_fill_in_place_fills_the_maps_given_as_a_copy_would():
-    labels, depth = _random_sparse_map(3, 0.05, True)
+@pytest.mark.parametrize("density", [0.05, 0.85])  # 0.85: speckle, whose walks read the pixels filled before them
+def test_fill_in_place_fills_the_maps_given_as_a_copy_would(density):
+    labels, depth = _random_sparse_map(3, density, True)
     expected = semantic._depth_guided_fill(labels, depth, 5, 9)
     own_labels, own_depth = labels.copy(), depth.copy()
     filled, filled_depth = semantic._depth_guided_fill(own_labels, own_depth, 5, 9, in_place=True)
