@@ -119,6 +119,24 @@ def test_an_incremental_start_that_fails_is_told_about_overlap_and_features(tmp_
         write_gate(summary, np.zeros((1, 3)), grid_poses(), tmp_path / "gate.yaml", GateSettings(min_cloud_coverage=0))
 
 
+def test_a_thin_cloud_over_a_good_sparse_model_is_told_about_the_stereo(tmp_path):
+    """Half-size thermal frames (320x256) matched at the demo's half-size stereo: the cloud covered 54 %."""
+    poses, cloud = grid_poses(), np.c_[np.random.default_rng(0).uniform(0, 20, (5000, 2)), np.zeros(5000)]
+    summary = _summary(tmp_path, start="recorded", reason="auto: the survey states rtk poses", modality="thermal")
+    with pytest.raises(GateError, match=r"covers \d+% of the flown area < 80%") as failed:
+        write_gate(summary, cloud, poses, tmp_path / "gate.yaml", GateSettings(), mvs={"scale": 0.5})
+    assert (
+        "The sparse model passed its gates and the dense cloud is thin: try reconstruction.mvs.thermal.scale: 1 "
+        "(now 0.5; small or flat frames need the stereo at full size), or a lower reconstruction.mvs.thermal.min_views"
+    ) in str(failed.value)
+    assert "sfm.thermal.start" not in str(failed.value)  # the SfM is not what failed
+    with pytest.raises(GateError, match=r"dense cloud is thin: check the overlap and texture of the frames, or try a"):
+        write_gate(summary, cloud, poses, tmp_path / "gate.yaml", GateSettings())  # at full size already
+    poor = _summary(tmp_path, start="recorded", reason="r", modality="thermal", mean_reprojection_error_px=1.5)
+    with pytest.raises(GateError, match=r"try reconstruction.sfm.thermal.start: incremental"):
+        write_gate(poor, cloud, poses, tmp_path / "gate.yaml", GateSettings(), mvs={"scale": 0.5})  # SfM first
+
+
 def test_lifting_and_registration_wait_for_the_gates(tmp_path):
     """The gate is a rule output: RGB lifting needs the RGB gate, thermal registration the thermal one; with
     the oracle as geometry there is no reconstruction to gate for lifting."""

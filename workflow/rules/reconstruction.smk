@@ -154,5 +154,6 @@ rule reconstruction_gate:
     params:
         settings=config["reconstruction"]["gates"],
         accept_poor=config["reconstruction"]["accept_poor"],
+        mvs=lambda wc: mvs_settings(wc.modality),
     script:
         "../scripts/reconstruction_gate.py"

@@ -13,4 +13,5 @@ with logging_to(snakemake.log[0], expected=(GateError,)):
         snakemake.output[0],
         GateSettings(**snakemake.params.settings),
         snakemake.params.accept_poor,
+        snakemake.params.mvs,
     )

@@ -107,8 +107,17 @@ def failures(figures: dict, settings: GateSettings) -> list[str]:
     return missed
 
 
-def advice(summary: dict, modality: str) -> str:
-    """The setting to try for a failed geometry, from how its SfM started."""
+def advice(summary: dict, modality: str, sparse_passed: bool = False, mvs: dict | None = None) -> str:
+    """The setting to try for a failed geometry: the dense step's (``mvs``: its fields set in the config) where the
+    sparse model passed and only its cloud is thin, else by how its SfM started."""
+    if sparse_passed:
+        scale, key = (mvs or {}).get("scale", 1.0), f"reconstruction.mvs.{modality}"
+        finer = (
+            f"try {key}.scale: 1 (now {scale:g}; small or flat frames need the stereo at full size), or "
+            if scale < 1
+            else "check the overlap and texture of the frames, or try "
+        )
+        return f"The sparse model passed its gates and the dense cloud is thin: {finer}a lower {key}.min_views"
     key = f"reconstruction.sfm.{modality}"
     if summary.get("start") == "recorded":
         return (
@@ -128,9 +137,11 @@ def judge(
     settings: GateSettings,
     accept_poor: bool,
     where: str,
+    mvs: dict | None = None,
 ) -> dict:
     """The gate record of one scene and modality, or GateError naming the figures and the setting to try
-    (unless ``accept_poor``: then the record says accepted_poor and lists what failed)."""
+    (unless ``accept_poor``: then the record says accepted_poor and lists what failed). ``mvs``: the dense step's
+    fields set in the config, for the advice."""
     summary = yaml.safe_load(Path(summary_path).read_text())
     centres = _centres(poses)
     figures = {
@@ -155,9 +166,11 @@ def judge(
         "thresholds": asdict(settings),
     }
     if missed and not accept_poor:
+        sparse_passed = not failures({**figures, "cloud_coverage": None}, settings)
         raise GateError(
             f"{where}: the {summary.get('modality', '')} reconstruction failed its quality gates, so no "
-            f"labels are made from it: {'; '.join(missed)}. {advice(summary, summary.get('modality', ''))}."
+            f"labels are made from it: {'; '.join(missed)}. "
+            f"{advice(summary, summary.get('modality', ''), sparse_passed, mvs)}."
             " To make labels from it anyway set reconstruction.accept_poor: true (the dataset manifest "
             "then marks its frames)."
         )
@@ -183,9 +196,10 @@ def write_gate(
     out_path: str | Path,
     settings: GateSettings,
     accept_poor: bool = False,
+    mvs: dict | None = None,
 ) -> dict:
     """Judge one geometry and write ``out_path`` (atomically) when it may be labelled from."""
-    record = judge(summary_path, points, poses, settings, accept_poor, str(Path(out_path).parent))
+    record = judge(summary_path, points, poses, settings, accept_poor, str(Path(out_path).parent), mvs)
     write_yaml(out_path, record)
     return record
 
