@@ -6,7 +6,8 @@ import pytest
 import yaml
 
 from segfly.config import check_config
-from segfly.scale_bench import REPO, SCENE, growth, scale_project, scaled_camera, stage_costs
+from segfly.recon.mvs_settings import modality_settings
+from segfly.scale_bench import REPO, SCENE, growth, scale_project, scaled_camera, stage_costs, stereo_at_demo_size
 from segfly.synth import SynthConfig
 
 
@@ -56,3 +57,16 @@ def test_a_scale_project_is_a_valid_config_of_the_scaled_area(tmp_path):
     one = SynthConfig(**{**keys, "size_m": 100.0, "thermal": True}).frame_count()
     assert SynthConfig(**{**keys, "thermal": True}).frame_count() > 3 * one  # 4x the area, about 4x the frames
     assert (root / "config" / "taxonomy.yaml").exists()
+    demo_mvs = yaml.safe_load((REPO / "config" / "config.yaml").read_text())["reconstruction"]["mvs"]
+    for modality in ("rgb", "thermal"):  # the stereo matches as many pixels as the demo's
+        demo = modality_settings(demo_mvs, modality).get("scale", 1.0)
+        assert modality_settings(config["reconstruction"]["mvs"], modality)["scale"] == min(1.0, demo / 0.5)
+
+
+def test_the_scale_bench_stereo_matches_the_demos_pixels():
+    mvs = {"scale": 0.25, "min_views": 3, "thermal": {"scale": 0.5}}
+    scaled = stereo_at_demo_size(mvs, 0.5)
+    assert modality_settings(scaled, "rgb") == {"scale": 0.5, "min_views": 3}  # the shared 0.25, on half the pixels
+    assert modality_settings(scaled, "thermal") == {"scale": 1.0, "min_views": 3}  # never above full size
+    assert modality_settings(stereo_at_demo_size({}, 0.25), "rgb")["scale"] == 1.0
+    assert mvs == {"scale": 0.25, "min_views": 3, "thermal": {"scale": 0.5}}  # the config given is left as it was

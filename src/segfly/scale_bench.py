@@ -20,6 +20,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from .recon.mvs_settings import MvsSettings, modality_settings
+from .survey import MODALITIES
+
 REPO = Path(__file__).resolve().parents[2]
 SCENE = "scale"
 TARGET = "results/dataset/statistics"  # the exported dataset: every stage from synthesis to export
@@ -46,10 +49,22 @@ def scaled_camera(camera: dict, scale: float) -> dict:
     return {**camera, **sized}
 
 
+def stereo_at_demo_size(mvs: dict, image_scale: float) -> dict:
+    """``reconstruction.mvs`` for frames ``image_scale`` times the demo's across: each modality's MVS scale divided
+    by it (at most 1), so that the stereo matches as many pixels as the demo's. The demo's own half-size stereo on
+    half-size frames left the 320x256 thermal cloud over 54 % of the flown area, and its gate stopped the scene."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in mvs.items()}
+    for modality in MODALITIES:
+        own = out.setdefault(modality, {})
+        own["scale"] = min(1.0, modality_settings(mvs, modality).get("scale", MvsSettings.scale) / image_scale)
+    return out
+
+
 def scale_project(root: Path, factor: float, base_m: float, altitude_m: int, image_scale: float) -> Path:
     """A project folder whose one synthetic RGB-T scene covers ``factor`` times the ``base_m`` square: the repo's
-    default config with one altitude (also the sources'), cameras at ``image_scale``, and the evaluation-only
-    extras (oracle comparison, self-check) off, as they are not part of a dataset build."""
+    default config with one altitude (also the sources'), cameras at ``image_scale`` and the MVS at the demo's
+    stereo size (stereo_at_demo_size), and the evaluation-only extras (oracle comparison, self-check) off, as they
+    are not part of a dataset build."""
     config = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
     synthetic = config["synthetic"]
     synthetic.update(
@@ -60,6 +75,7 @@ def scale_project(root: Path, factor: float, base_m: float, altitude_m: int, ima
         scenes={},
     )
     config["sources"]["altitude_m"] = altitude_m
+    config["reconstruction"]["mvs"] = stereo_at_demo_size(config["reconstruction"]["mvs"], image_scale)
     config["geometry"]["compare_oracle"] = False
     config["selfcheck"]["enabled"] = False
     (root / "config").mkdir(parents=True, exist_ok=True)
