@@ -65,7 +65,9 @@ reconstruction:
   # disparities), labels 97.8 % against 97.9 %, the cloud a median 3.2 cm from the true surface instead of 2.7 and
   # 96.4 % complete instead of 98.8 (README). Remove the rgb line for the full-size stereo. The thermal cloud only
   # starts the registration's ICP (its finest level fits the SfM's tie points): at half size the job takes 23 s
-  # instead of 123 and the registered poses are the same to the millimetre.
+  # instead of 123 and the registered poses are the same to the millimetre. Half size suits frames of 640x512 and
+  # up: 320x256 thermal frames matched at half size left a cloud over 54 % of the area, which the gate stops
+  # (its message names this setting); give such cameras thermal: {scale: 1}.
   mvs:
     rgb: {scale: 0.5}
     thermal: {scale: 0.5}
