@@ -34,7 +34,7 @@ def test_stage_costs_sum_each_stages_jobs_and_divide_by_its_frames(tmp_path):
 def test_growth_recovers_the_exponent_of_a_power_law():
     frames = np.array([100, 400, 1600])
     rows = [
-        {"stage": s, "factor": f, "frames": n, "cpu_s": c, "cpu_ms_per_frame": 1e3 * c / n}
+        {"stage": s, "factor": f, "frames": n, "seconds": c, "ms_per_frame": 1e3 * c / n, "cpu_s": 1.0}
         for f, n in zip((1, 4, 16), frames)
         for s, c in (("flat", 0.5 * n), ("grows", 0.01 * n**1.5))
     ]

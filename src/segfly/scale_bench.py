@@ -140,15 +140,17 @@ def stage_costs(root: Path, counts: dict) -> pd.DataFrame:
 
 def growth(table: pd.DataFrame) -> pd.DataFrame:
     """Per stage over the factors of ``table`` (rows of stage_costs with a ``factor``): the exponent b of
-    cost ~ frames^b (CPU seconds, least squares in log-log) and the per-frame CPU cost at the largest factor
-    over that at the smallest (flat: within 25 % of 1)."""
+    cost ~ frames^b (job seconds, least squares in log-log) and the per-frame cost at the largest factor over that
+    at the smallest (flat: within 25 % of 1). Job seconds, not the records' CPU seconds: Snakemake samples a job's
+    CPU every 0.5 s for its first 15 s and every 30 s after, so a job of tens of seconds loses up to 30 s of it
+    (the 1x RGB SfM: 14.6 CPU s of a 40.8 s job on two threads), and the short jobs of the small scenes most."""
     rows = []
     for stage, runs in table.groupby("stage", sort=False):
         runs = runs.sort_values("factor")
         if len(runs) < 2:
             continue
-        b = np.polyfit(np.log(runs.frames), np.log(runs.cpu_s), 1)[0]
-        ratio = runs.cpu_ms_per_frame.iloc[-1] / runs.cpu_ms_per_frame.iloc[0]
+        b = np.polyfit(np.log(runs.frames), np.log(runs.seconds), 1)[0]
+        ratio = runs.ms_per_frame.iloc[-1] / runs.ms_per_frame.iloc[0]
         rows.append({"stage": stage, "exponent": round(float(b), 2), "per_frame_ratio": round(float(ratio), 2)})
     return pd.DataFrame(rows, columns=["stage", "exponent", "per_frame_ratio"])
 
@@ -186,9 +188,9 @@ def bench_scale(
 
 
 def _markdown(table: pd.DataFrame, grown: pd.DataFrame, shares: dict) -> str:
-    wide = table.pivot(index="stage", columns="factor", values="cpu_ms_per_frame").loc[table.stage.unique()]
+    wide = table.pivot(index="stage", columns="factor", values="ms_per_frame").loc[table.stage.unique()]
     peak = table.pivot(index="stage", columns="factor", values="peak_rss_mb").loc[wide.index]
-    lines = ["| stage | " + " | ".join(f"x{f:g} CPU ms/frame" for f in wide.columns)]
+    lines = ["| stage | " + " | ".join(f"x{f:g} ms/frame" for f in wide.columns)]
     lines[0] += " | " + " | ".join(f"x{f:g} peak MB" for f in wide.columns) + " | exponent | ratio |"
     lines.append("|---" * (2 * len(wide.columns) + 3) + "|")
     by_stage = grown.set_index("stage")
