@@ -19,6 +19,7 @@ from scipy.spatial import Delaunay
 
 from ..io import write_yaml
 from ..survey import pose_of
+from .mvs_settings import MvsSettings
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +112,7 @@ def advice(summary: dict, modality: str, sparse_passed: bool = False, mvs: dict 
     """The setting to try for a failed geometry: the dense step's (``mvs``: its fields set in the config) where the
     sparse model passed and only its cloud is thin, else by how its SfM started."""
     if sparse_passed:
-        scale, key = (mvs or {}).get("scale", 1.0), f"reconstruction.mvs.{modality}"
+        scale, key = (mvs or {}).get("scale", MvsSettings.scale), f"reconstruction.mvs.{modality}"
         finer = (
             f"try {key}.scale: 1 (now {scale:g}; small or flat frames need the stereo at full size), or "
             if scale < 1
