@@ -33,8 +33,7 @@ import numpy as np
 import yaml
 from numba import njit
 
-from .lift import point_tree, vote_decisions
-from .neighbours import nearest_of_every_point
+from .lift import denoise_neighbours, point_tree, vote_decisions
 from .render.semantic import CHANGED_BY_KNN, FILLED, PROJECTED, SPLATTED
 from .strata import STRATUM_BINS, block_strata
 
@@ -93,7 +92,7 @@ def point_evidence(
     k = min(max(denoise_k, 2), len(points))
     nn = neighbours.get("denoise_nn")
     if nn is None or nn.shape[1] != k:
-        nn = nearest_of_every_point(points, k)
+        nn = denoise_neighbours(points, k)
     agreement = (labels[nn] == labels[:, None]).mean(axis=1)
     return {
         "votes": np.minimum(total, np.iinfo(np.uint16).max).astype(np.uint16),

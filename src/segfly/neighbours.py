@@ -81,7 +81,7 @@ def _search(xyz, index, starts, lo, size, nx, ny, slack, out):
                     if jj < 0 or jj >= ny:
                         continue
                     step = 1 if dj == -r or dj == r else 2 * r  # the ring's top and bottom rows whole, its sides
-                    for di in range(-r, r + 1, max(step, 1)):
+                    for di in range(-r, r + 1, step):
                         ii = ci + di
                         if 0 <= ii < nx:
                             col = jj * nx + ii
