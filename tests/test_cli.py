@@ -85,3 +85,4 @@ def test_bench_render_prints_json():
         assert {"render_four_stages_s", "project_and_zbuffer_s", "open3d_project_to_depth_image_s"} <= set(
             figures[order]
         )
+        assert figures[order]["zbuffer_maps_alone_s"] >= 0 and figures[order]["open3d_over_maps_alone"] > 0

@@ -103,6 +103,26 @@ def test_fused_zbuffers_read_only_the_ranges_given_and_agree_with_the_two_pass_o
     np.testing.assert_array_equal(lmap != 0, np.isfinite(sub_z))
 
 
+def test_the_render_benchs_map_writes_alone_give_the_fused_zbuffers_maps():
+    """bench render's floor of stage 1 (the map writes, pixels projected beforehand) does the same work: same maps."""
+    from segfly.bench import _maps_alone
+    from segfly.render.zbuffer import label_zbuffer
+
+    rng = np.random.default_rng(5)
+    points = np.c_[rng.uniform(-9, 9, (8000, 2)), rng.uniform(-2, 12, 8000)].astype(np.float32)  # some behind
+    labels = rng.choice(np.array([0, 3, 4], np.uint8), len(points))  # 0: unlabelled, never written
+    # exact ties in depth, 1 m from the camera: the first point read keeps the pixel
+    points[:50] = points[50:100] = np.c_[rng.uniform(-0.6, 0.6, (50, 2)), np.full(50, 9.0)]
+    labels[:50], labels[50:100] = 1, 2
+    ranges = np.array([[0, 3000], [4500, 8000]])
+    expected_labels, expected_z = label_zbuffer(points, labels, LOOK_DOWN, CAM, ranges)
+    got_labels, got_z = _maps_alone(points, labels, ranges, LOOK_DOWN, CAM)()
+    np.testing.assert_array_equal(got_z, expected_z)
+    np.testing.assert_array_equal(got_labels, expected_labels)
+    assert 0.15 < (expected_labels != 0).mean() < 0.9  # labelled pixels and empty ones
+    assert (got_labels == 1).sum() > 30 and not (got_labels == 2).any()
+
+
 def test_visibility_through_a_tile_index_finds_the_same_points_as_over_the_whole_cloud():
     """A wide scene with roofs and duplicate points (depth ties), tilted and nadir views: the tile index's
     candidates under the frustum give exactly the whole cloud's visible points."""

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from .camera import Pose, project
 from .synth.generate import SynthConfig
@@ -126,10 +127,47 @@ def semantic_scene(n_points: int, width: int, height: int, order: str, seed: int
     return points, labels, pose, camera
 
 
+def _maps_alone(points, point_labels, ranges, pose, camera):
+    """What :func:`label_zbuffer` reads in ``ranges``, projected beforehand: each point's pixel (int32, -1 outside or
+    behind, as ``zbuffer.pixel_of``), depth and label, in the order it reads them (13 bytes a point, as the fused
+    kernel reads); and the timed part, the z-buffer's map writes alone into fresh maps: what projection + z-buffer
+    would cost with a free projection. The depth stays float64: the fused kernel compares it so with the float32
+    map, and float32 ties would keep other points."""
+    from .render.zbuffer import frame_maps
+
+    read = np.concatenate([np.arange(a, b) for a, b in ranges])
+    uv, depth = project(points[read], pose, camera)
+    u, v = uv[:, 0], uv[:, 1]
+    inside = (depth > 0) & (u >= -0.5) & (u < camera.width - 0.5) & (v >= -0.5) & (v < camera.height - 0.5)
+    pixels = np.full(len(read), -1, np.int32)
+    pixels[inside] = (v[inside] + 0.5).astype(np.int32) * camera.width + (u[inside] + 0.5).astype(np.int32)
+    labels = np.ascontiguousarray(point_labels[read])
+
+    def write():
+        maps = frame_maps(camera.height, camera.width)[:2]
+        return _write_maps(pixels, depth, labels, *maps)
+
+    return write
+
+
+@njit(cache=True)
+def _write_maps(pixels, depth, point_labels, labels, zmap):
+    """The fused z-buffer's scatter (segfly.render.zbuffer._label_zbuffer) over pixels given."""
+    flat_l, flat_z = labels.ravel(), zmap.ravel()
+    for q in range(pixels.shape[0]):
+        p, c = pixels[q], point_labels[q]
+        if p >= 0 and c != 0 and depth[q] < flat_z[p]:
+            flat_z[p] = depth[q]
+            flat_l[p] = c
+    return labels, zmap
+
+
 def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: int = 3000, repeats: int = 3) -> dict:
     """The four-stage renderer on one frame with ``n_points`` in view, beside open3d's (pinhole) depth
     projection of the same float32 points, one thread each, for the points in random and coherent order;
-    and the renderer with the confidence map as the render rule makes it (segfly.confidence)."""
+    stage 1's map writes alone (the points projected beforehand: how near the memory's cost stage 1 runs, and
+    what no faster projection removes); and the renderer with the confidence map as the render rule makes it
+    (segfly.confidence)."""
     _one_thread()
     import open3d as o3d
 
@@ -151,7 +189,18 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         settings = RenderSettings.for_modality("rgb", width)
         tiles = PointTiles(points)
         ranges, ordered = tiles.candidate_ranges(pose, camera), tiles.in_tile_order(labels)
-        stage1 = _cpu_and_wall(lambda: label_zbuffer(tiles.sorted_points, ordered, pose, camera, ranges), repeats)
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
+        K = o3d.core.Tensor(camera.K.astype(np.float32))
+        extrinsic = o3d.core.Tensor(pose.matrix().astype(np.float32))
+        maps_alone = _maps_alone(tiles.sorted_points, ordered, ranges, pose, camera)
+        stage1, alone, theirs = _interleaved(  # in turn: their ratios compare runs under the same load
+            [
+                lambda: label_zbuffer(tiles.sorted_points, ordered, pose, camera, ranges),
+                maps_alone,
+                lambda: cloud.project_to_depth_image(width, height, K, extrinsic, 1.0, 1000.0),
+            ],
+            repeats,
+        )
         model = modality_model(REPO_CONFIDENCE, "rgb")
         terms, lut = tiles.in_tile_order(np.zeros(len(points), np.float32)), model.score_lut()  # values: no cost
 
@@ -164,10 +213,6 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
         full, confident = _interleaved(
             [lambda: render_labels(points, labels, pose, camera, settings, tiles), with_confidence], repeats
         )
-        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
-        K = o3d.core.Tensor(camera.K.astype(np.float32))
-        extrinsic = o3d.core.Tensor(pose.matrix().astype(np.float32))
-        theirs = _cpu_and_wall(lambda: cloud.project_to_depth_image(width, height, K, extrinsic, 1.0, 1000.0), repeats)
         figures[order] = {
             "points_read": int((ranges[:, 1] - ranges[:, 0]).sum()),
             **_stage_seconds(
@@ -178,6 +223,9 @@ def bench_semantic_render(n_points: int = 5_000_000, width: int = 4000, height: 
             "render_with_confidence_s": round(confident[0], 4),
             "open3d_project_to_depth_image_s": round(theirs[0], 4),
             "open3d_over_ours": round(theirs[0] / stage1[0], 2),
+            # the z-buffer's map writes alone, each point's pixel given: the part of stage 1 no projection removes
+            "zbuffer_maps_alone_s": round(alone[0], 4),
+            "open3d_over_maps_alone": round(theirs[0] / alone[0], 2),
             "cpu_s": {
                 "four_stages": round(full[1], 4),
                 "project_and_zbuffer": round(stage1[1], 4),
