@@ -129,6 +129,37 @@ def test_the_report_holds_the_figures(tiny_build, tmp_path):
         assert item in html, item
 
 
+# Written by evaluation_summary only when a scene has them (which the scenes' own evaluations decide): not
+# declared, so not removed with a failed run of that job.
+SUMMARY_TABLES = (
+    "geometry_comparison",
+    "tradeoff",
+    "resolution",
+    "reconstruction",
+    "registration_warps",
+    "registration_poses",
+)
+
+
+def test_every_file_the_build_writes_is_a_declared_output(tiny_build):
+    """Snakemake removes a failed job's declared outputs, so a table's Parquet twin left undeclared outlived a failed
+    rerun beside its removed Markdown. Besides the caches under work/ (kept for a resumed run) and the summary's
+    optional tables, every file under results/ is an output of a job of `all`, or inside a directory one."""
+    summary = snakemake(tiny_build, "--summary", "all")
+    assert summary.returncode == 0, summary.stderr[-2000:]
+    declared = {line.split("\t")[0] for line in summary.stdout.splitlines()[1:] if "\t" in line}
+    folders = tuple(f"{d}/" for d in declared if (tiny_build / d).is_dir())
+    optional = {f"results/evaluation/{name}{suffix}" for name in SUMMARY_TABLES for suffix in (".md", ".parquet")}
+    written = [p.relative_to(tiny_build).as_posix() for p in (tiny_build / "results").rglob("*") if p.is_file()]
+    assert len(written) > 100
+    undeclared = [
+        p
+        for p in written
+        if p not in declared and not p.startswith(folders) and "/work/" not in p and p not in optional
+    ]
+    assert undeclared == []
+
+
 @pytest.mark.slow
 def test_a_label_edit_reruns_that_scene_only_and_a_forced_ingest_its_products(tiny_build, tmp_path):
     """Editing one scene's manual labels reruns that scene's lifting, rendering and evaluation only (Snakemake

@@ -14,6 +14,7 @@ rule classified_cloud:
     output:
         cloud="results/{scene}/classified/semantic.ply",
         report="results/{scene}/classified/cloud_source.md",
+        report_table="results/{scene}/classified/cloud_source.parquet",
     log:
         "logs/classified_cloud/{scene}.log",
     wildcard_constraints:

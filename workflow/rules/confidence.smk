@@ -65,6 +65,9 @@ rule confidence_evaluation:
         calibration="results/evaluation/confidence_calibration.parquet",
         reliability="results/evaluation/confidence_reliability.parquet",
         coverage="results/evaluation/confidence_coverage.parquet",
+        calibration_md="results/evaluation/confidence_calibration.md",
+        reliability_md="results/evaluation/confidence_reliability.md",
+        coverage_md="results/evaluation/confidence_coverage.md",
         plot=report("results/evaluation/confidence.png", caption="../report/confidence.rst", category="Evaluation"),
     log:
         "logs/confidence/evaluation.log",

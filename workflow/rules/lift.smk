@@ -18,6 +18,7 @@ rule lift_labels:
     output:
         cloud="results/{scene}/semantic/semantic.ply",
         stats="results/{scene}/semantic/lift_stats.md",
+        stats_table="results/{scene}/semantic/lift_stats.parquet",
     log:
         "logs/lift/{scene}.log",
     benchmark:

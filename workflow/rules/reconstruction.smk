@@ -14,6 +14,7 @@ rule sfm:
         poses="results/{scene}/reconstruction/{modality}/sparse/poses.parquet",
         cameras="results/{scene}/reconstruction/{modality}/sparse/cameras.yaml",
         report="results/{scene}/reconstruction/{modality}/sparse/report.md",
+        report_table="results/{scene}/reconstruction/{modality}/sparse/report.parquet",
         summary="results/{scene}/reconstruction/{modality}/sparse/summary.yaml",
     log:
         "logs/sfm/{scene}/{modality}.log",
@@ -42,6 +43,7 @@ rule mvs:
         points="results/{scene}/reconstruction/{modality}/dense/points.ply",
         visibility="results/{scene}/reconstruction/{modality}/dense/visibility.npz",
         report="results/{scene}/reconstruction/{modality}/dense/report.md",
+        report_table="results/{scene}/reconstruction/{modality}/dense/report.parquet",
     log:
         "logs/mvs/{scene}/{modality}.log",
     benchmark:

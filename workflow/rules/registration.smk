@@ -20,6 +20,7 @@ rule register_thermal:
         poses="results/{scene}/registration/poses.parquet",
         cameras="results/{scene}/registration/cameras.yaml",
         report="results/{scene}/registration/report.md",
+        report_table="results/{scene}/registration/report.parquet",
     log:
         "logs/register/{scene}.log",
     benchmark:

@@ -13,6 +13,7 @@ checkpoint select_sources:
         listing="results/{scene}/sources/annotation_list.parquet",
         csv="results/{scene}/sources/annotation_list.csv",
         coverage="results/{scene}/sources/coverage.md",
+        coverage_table="results/{scene}/sources/coverage.parquet",
     log:
         "logs/select_sources/{scene}.log",
     conda:
