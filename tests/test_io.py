@@ -70,6 +70,18 @@ def test_tables_in_parquet_and_markdown(tmp_path):
     assert markdown_table(frame.iloc[:0]).startswith("| scene | accuracy |")
 
 
+def test_an_optional_table_is_written_or_an_earlier_ones_removed(tmp_path):
+    from segfly.io import write_optional_table
+
+    frame = pd.DataFrame({"scene": ["a"], "accuracy": [0.9]})
+    write_optional_table(tmp_path / "t", frame)
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "t.parquet"), frame)
+    (tmp_path / "u.md").write_text("kept")
+    write_optional_table(tmp_path / "t", None)  # this run has none: the earlier run's goes, nothing else
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["u.md"]
+    write_optional_table(tmp_path / "t", None)  # and none there is no error
+
+
 def test_html_tables_page_heads_each_table_and_skips_empty_ones(tmp_path):
     from segfly.io import write_html_tables
 

@@ -129,8 +129,8 @@ def test_the_report_holds_the_figures(tiny_build, tmp_path):
         assert item in html, item
 
 
-# Written by evaluation_summary only when a scene has them (which the scenes' own evaluations decide): not
-# declared, so not removed with a failed run of that job.
+# Written by evaluation_summary only when a scene has them (which the scenes' own evaluations decide), so not
+# declared: a run without one removes an earlier run's (io.write_optional_table).
 SUMMARY_TABLES = (
     "geometry_comparison",
     "tradeoff",

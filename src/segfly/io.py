@@ -355,3 +355,12 @@ def write_table(path_stem: str | Path, frame: pd.DataFrame) -> None:
     path_stem = Path(path_stem)
     write_parquet(path_stem.with_suffix(".parquet"), frame)
     write_text(path_stem.with_suffix(".md"), markdown_table(frame))
+
+
+def write_optional_table(path_stem: str | Path, frame: pd.DataFrame | None) -> None:
+    """:func:`write_table`, or where there is no table (None) remove ``<stem>``'s: an earlier run's (another config,
+    other scenes) would read as this run's."""
+    if frame is not None:
+        return write_table(path_stem, frame)
+    for suffix in (".parquet", ".md"):
+        Path(path_stem).with_suffix(suffix).unlink(missing_ok=True)

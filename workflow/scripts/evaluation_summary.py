@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.io import write_html_tables, write_table
+from segfly.io import write_html_tables, write_optional_table, write_table
 from segfly.logs import logging_to
 
 
@@ -16,7 +16,7 @@ with logging_to(snakemake.log[0]):
     evaluations = [Path(d) for d in snakemake.input.evaluations]
     tables = {"transfer": gather([d / "transfer.parquet" for d in evaluations])}
     write_table(out / "transfer", tables["transfer"])
-    # Written beside transfer when the scenes have them (compare_oracle, reconstruction, registration).
+    # Beside transfer when the scenes have them (compare_oracle, reconstruction, registration), else none.
     registrations = [Path(d) for d in snakemake.input.registrations]
     for name, table in (
         ("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
@@ -26,7 +26,7 @@ with logging_to(snakemake.log[0]):
         ("registration_warps", gather([d / "warps.parquet" for d in registrations])),
         ("registration_poses", gather([d / "poses.parquet" for d in registrations])),
     ):
+        write_optional_table(out / name, table)
         if table is not None:
-            write_table(out / name, table)
             tables[name] = table
     write_html_tables(snakemake.output.html, "Evaluation: all scenes", tables)
