@@ -147,6 +147,7 @@ def _maps_alone(points, point_labels, ranges, pose, camera):
         maps = frame_maps(camera.height, camera.width)[:2]
         return _write_maps(pixels, depth, labels, *maps)
 
+    write()  # compiled before it is timed
     return write
 
 
