@@ -129,19 +129,17 @@ def semantic_scene(n_points: int, width: int, height: int, order: str, seed: int
 
 def _maps_alone(points, point_labels, ranges, pose, camera):
     """What :func:`label_zbuffer` reads in ``ranges``, projected beforehand: each point's pixel (int32, -1 outside or
-    behind, as ``zbuffer.pixel_of``), depth and label, in the order it reads them (13 bytes a point, as the fused
-    kernel reads); and the timed part, the z-buffer's map writes alone into fresh maps: what projection + z-buffer
+    behind, by the fused kernel's pixel test), depth and label, in the order it reads them (13 bytes a point, as the
+    fused kernel reads); and the timed part, the z-buffer's map writes alone into fresh maps: what projection + z-buffer
     would cost with a free projection. The depth stays float64: the fused kernel compares it so with the float32
     map, and float32 ties would keep other points."""
-    from .render.zbuffer import frame_maps
+    from .render.zbuffer import _pixels_of_chunk, frame_maps
 
     read = np.concatenate([np.arange(a, b) for a, b in ranges])
     uv, depth = project(points[read], pose, camera)
-    u, v = uv[:, 0], uv[:, 1]
-    inside = (depth > 0) & (u >= -0.5) & (u < camera.width - 0.5) & (v >= -0.5) & (v < camera.height - 0.5)
-    pixels = np.full(len(read), -1, np.int32)
-    pixels[inside] = (v[inside] + 0.5).astype(np.int32) * camera.width + (u[inside] + 0.5).astype(np.int32)
-    labels = np.ascontiguousarray(point_labels[read])
+    pixels = np.empty(len(read), np.int64)  # the fused kernel's own pixel test, over all of them at once
+    _pixels_of_chunk(np.vstack([uv.T, depth]), len(read), camera.width, camera.height, pixels)
+    pixels, labels = pixels.astype(np.int32), np.ascontiguousarray(point_labels[read])
 
     def write():
         maps = frame_maps(camera.height, camera.width)[:2]

@@ -361,6 +361,7 @@ def write_optional_table(path_stem: str | Path, frame: pd.DataFrame | None) -> N
     """:func:`write_table`, or where there is no table (None) remove ``<stem>``'s: an earlier run's (another config,
     other scenes) would read as this run's."""
     if frame is not None:
-        return write_table(path_stem, frame)
-    for suffix in (".parquet", ".md"):
-        Path(path_stem).with_suffix(suffix).unlink(missing_ok=True)
+        write_table(path_stem, frame)
+    else:
+        for suffix in (".parquet", ".md"):
+            Path(path_stem).with_suffix(suffix).unlink(missing_ok=True)
