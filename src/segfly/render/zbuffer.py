@@ -12,7 +12,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..camera import PROJECT_CHUNK, Camera, Pose, project, project_chunk, valid_radius2
+from ..camera import Camera, Pose, project, project_chunk, valid_radius2
+
+# Points the z-buffer projects at a time: 1024 (56 KB of scratch, in L2) took 7-15 % off stage 1 against
+# project()'s 256 on the bench's 5 M points (random and coherent order); project() itself is faster at 256
+ZBUFFER_CHUNK = 1024
 
 
 @njit(inline="always", cache=True)
@@ -48,11 +52,11 @@ def _label_zbuffer(
     test costs nothing measurable, a second index map per frame would cost its memory traffic)."""
     keep_index = imap.size > 0
     flat_l, flat_z, flat_i = labels.ravel(), zmap.ravel(), imap.ravel()
-    xyz, uvz = np.empty((3, PROJECT_CHUNK)), np.empty((3, PROJECT_CHUNK))
-    pix = np.empty(PROJECT_CHUNK, np.int64)
+    xyz, uvz = np.empty((3, ZBUFFER_CHUNK)), np.empty((3, ZBUFFER_CHUNK))
+    pix = np.empty(ZBUFFER_CHUNK, np.int64)
     for m in range(ranges.shape[0]):
-        for start in range(ranges[m, 0], ranges[m, 1], PROJECT_CHUNK):
-            n = min(PROJECT_CHUNK, ranges[m, 1] - start)
+        for start in range(ranges[m, 0], ranges[m, 1], ZBUFFER_CHUNK):
+            n = min(ZBUFFER_CHUNK, ranges[m, 1] - start)
             project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz)
             _pixels_of_chunk(uvz, n, width, height, pix)
             for q in range(n):
