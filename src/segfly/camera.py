@@ -87,7 +87,7 @@ def _undistort_many(xy_d, dist, iterations, tol):
     return out
 
 
-PROJECT_CHUNK = 256  # points project_chunk takes at once: its scratch stays in L1
+PROJECT_CHUNK = 256  # points project() hands project_chunk at once: its scratch stays in L1 (the z-buffer: 1024)
 
 
 @njit(cache=True, error_model="numpy")
@@ -96,7 +96,7 @@ def project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_ma
     ``min_depth`` or beyond the lens's fold. The one projection every compiled kernel calls.
 
     Without branches, so that the arithmetic runs in SIMD lanes (3x a loop that returns early): the points are
-    first copied out of their interleaved rows into ``xyz`` ((3, PROJECT_CHUNK) float64 scratch), and the
+    first copied out of their interleaved rows into ``xyz`` ((3, n) or wider float64 scratch), and the
     NaNs are set after the fact (numpy's error model: a zero depth divides to inf instead of raising)."""
     for q in range(n):
         xyz[0, q], xyz[1, q], xyz[2, q] = points[start + q, 0], points[start + q, 1], points[start + q, 2]
