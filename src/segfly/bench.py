@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from .camera import Pose, project
+from .render.zbuffer import PREFETCH_AHEAD, _prefetch_pixel
 from .synth.generate import SynthConfig
 from .taxonomy import Taxonomy
 
@@ -151,9 +152,12 @@ def _maps_alone(points, point_labels, ranges, pose, camera):
 
 @njit(cache=True)
 def _write_maps(pixels, depth, point_labels, labels, zmap):
-    """The fused z-buffer's scatter (segfly.render.zbuffer._label_zbuffer) over pixels given."""
-    flat_l, flat_z = labels.ravel(), zmap.ravel()
+    """The fused z-buffer's scatter (segfly.render.zbuffer._label_zbuffer) over pixels given, its prefetch too."""
+    flat_l, flat_z, no_index = labels.ravel(), zmap.ravel(), np.empty(0, np.int32)
     for q in range(pixels.shape[0]):
+        ahead = q + PREFETCH_AHEAD
+        if ahead < pixels.shape[0]:
+            _prefetch_pixel(pixels[ahead], point_labels[ahead], flat_z, flat_l, no_index, False)
         p, c = pixels[q], point_labels[q]
         if p >= 0 and c != 0 and depth[q] < flat_z[p]:
             flat_z[p] = depth[q]

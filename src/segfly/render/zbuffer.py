@@ -13,10 +13,14 @@ import numpy as np
 from numba import njit
 
 from ..camera import Camera, Pose, project, project_chunk, valid_radius2
+from ..prefetch import prefetch_for_write
 
 # Points the z-buffer projects at a time: 1024 (56 KB of scratch, in L2) took 7-15 % off stage 1 against
 # project()'s 256 on the bench's 5 M points (random and coherent order); project() itself is faster at 256
 ZBUFFER_CHUNK = 1024
+# Points ahead of its write whose pixel the z-buffer prefetches: 128 took about 20 % off stage 1 on the bench
+# (42-52 ms to 33-41, random and coherent order, the same maps); 32 won less, 256 and 512 no more
+PREFETCH_AHEAD = 128
 
 
 @njit(inline="always", cache=True)
@@ -42,11 +46,23 @@ def _pixels_of_chunk(uvz, n, width, height, pix):
         pix[q] = np.int64(v + 0.5) * width + np.int64(u + 0.5) if _in_frame(u, v, uvz[2, q], width, height) else -1
 
 
+@njit(inline="always", cache=True)
+def _prefetch_pixel(p, label, flat_z, flat_l, flat_i, keep_index):
+    """The map lines that a point's write to raster index ``p`` (-1: none) may touch, asked for ahead of it
+    (none for an unlabelled point: the z-buffer skips those)."""
+    if p >= 0 and label != 0:
+        prefetch_for_write(flat_z, p)
+        prefetch_for_write(flat_l, p)
+        if keep_index:
+            prefetch_for_write(flat_i, p)
+
+
 @njit(cache=True)
 def _label_zbuffer(
     points, ranges, point_labels, labels, zmap, imap, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
 ):
-    """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer fused into ``labels`` (0), ``zmap``
+    """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer (map lines prefetched
+    PREFETCH_AHEAD points ahead) fused into ``labels`` (0), ``zmap``
     (inf) and ``imap`` (-1) as given: per pixel the label and depth of the nearest labelled point in ``ranges``,
     and where ``imap`` is not empty its index (int32, into ``points``; a 0x0 dummy otherwise: the loop-invariant
     test costs nothing measurable, a second index map per frame would cost its memory traffic)."""
@@ -59,7 +75,12 @@ def _label_zbuffer(
             n = min(ZBUFFER_CHUNK, ranges[m, 1] - start)
             project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz)
             _pixels_of_chunk(uvz, n, width, height, pix)
+            for q in range(min(PREFETCH_AHEAD, n)):
+                _prefetch_pixel(pix[q], point_labels[start + q], flat_z, flat_l, flat_i, keep_index)
             for q in range(n):
+                ahead = q + PREFETCH_AHEAD
+                if ahead < n:
+                    _prefetch_pixel(pix[ahead], point_labels[start + ahead], flat_z, flat_l, flat_i, keep_index)
                 p, c = pix[q], point_labels[start + q]
                 if p >= 0 and c != 0 and uvz[2, q] < flat_z[p]:
                     flat_z[p] = uvz[2, q]
