@@ -14,6 +14,7 @@ dependencies:
       - pyarrow==26.0.1
       - scipy==1.17.1
       - numba==0.68.1
+      - llvmlite==0.50.0
       - opencv-python-headless==5.1.0.95
       - open3d-cpu==0.20.0
       - pycolmap==4.2.1

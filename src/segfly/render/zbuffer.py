@@ -61,11 +61,11 @@ def _prefetch_pixel(p, label, flat_z, flat_l, flat_i, keep_index):
 def _label_zbuffer(
     points, ranges, point_labels, labels, zmap, imap, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
 ):
-    """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer (map lines prefetched
-    PREFETCH_AHEAD points ahead) fused into ``labels`` (0), ``zmap``
-    (inf) and ``imap`` (-1) as given: per pixel the label and depth of the nearest labelled point in ``ranges``,
-    and where ``imap`` is not empty its index (int32, into ``points``; a 0x0 dummy otherwise: the loop-invariant
-    test costs nothing measurable, a second index map per frame would cost its memory traffic)."""
+    """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer (each write's map lines prefetched
+    PREFETCH_AHEAD points before it) fused into ``labels`` (0), ``zmap`` (inf) and ``imap`` (-1) as given: per
+    pixel the label and depth of the nearest labelled point in ``ranges``, and where ``imap`` is not empty its
+    index (int32, into ``points``; a 0x0 dummy otherwise: the loop-invariant test costs nothing measurable, a
+    second index map per frame would cost its memory traffic)."""
     keep_index = imap.size > 0
     flat_l, flat_z, flat_i = labels.ravel(), zmap.ravel(), imap.ravel()
     xyz, uvz = np.empty((3, ZBUFFER_CHUNK)), np.empty((3, ZBUFFER_CHUNK))
