@@ -289,9 +289,11 @@ def _reset_peak_rss() -> bool:
 def bench_fullres(rgb_points: int = 15_000_000, thermal_points: int = 2_000_000) -> dict:
     """One full-size frame per modality rendered end to end as the render rule does (render_frames: a float64
     cloud as read_ply gives, its tile index, the four stages, the label and preview PNGs, coverage), one
-    thread: seconds and peak memory above the loaded cloud; then again with the confidence map and strata the
-    rule adds (the repository's model, lifting evidence drawn at random: its values cost nothing)."""
+    thread: a job's first frame (seconds and peak memory above the loaded cloud, its temporaries allocated),
+    then a later frame's seconds without and with the confidence map and strata the rule adds (the
+    repository's model, lifting evidence drawn at random: its values cost nothing)."""
     import tempfile
+    from functools import partial
 
     import pandas as pd
 
@@ -320,20 +322,28 @@ def bench_fullres(rgb_points: int = 15_000_000, thermal_points: int = 2_000_000)
             loaded, peak_known = _rss_mb("VmRSS"), _reset_peak_rss()
             start = time.perf_counter()
             coverage = render(Path(out) / name)
-            seconds = time.perf_counter() - start
+            first = time.perf_counter() - start
             peak = round(_rss_mb("VmHWM")) if peak_known else None
-            start = time.perf_counter()
-            render(Path(out) / f"{name}_confidence", confidence=model)
-            with_confidence = time.perf_counter() - start
+            # a job's later frames find the first one's temporaries (render.semantic._scratch): those in turn, warm
+            (seconds, _), (with_confidence, _) = _interleaved(
+                [
+                    partial(render, Path(out) / name),
+                    partial(render, Path(out) / f"{name}_confidence", confidence=model),
+                ],
+                2,
+            )
+            peak_all = round(_rss_mb("VmHWM")) if peak_known else None
         figures[name] = {
             "size": f"{width}x{height}",
             "points_in_view": n,
+            "first_frame_seconds": round(first, 2),
             "seconds": round(seconds, 2),
             "seconds_with_confidence": round(with_confidence, 2),
             "confidence_over_render": round(with_confidence / seconds, 3),
             "labelled_fraction": round(float(coverage.labelled_fraction[0]), 4),
             "rss_with_cloud_mb": round(loaded),
             "peak_rss_mb": peak,
+            "peak_rss_with_confidence_mb": peak_all,  # the later frames' too, the confidence map's among them
         }
         del points, labels, evidence, render  # before the next modality's cloud: each peak its own
     return figures
