@@ -240,6 +240,7 @@ def test_tiles_hold_a_ply_cloud_in_float32_and_render_it_as_given():
     labels = rng.choice([0, 1, 6, 16], len(points)).astype(np.uint8)
     tiles = PointTiles(points.astype(np.float64), tile_m=5.0)  # as read_ply gives a float32 cloud
     assert tiles.sorted_points.dtype == np.float32
+    assert tiles.sorted_coords.shape == (3, len(points)) and tiles.sorted_coords.flags.c_contiguous  # x, y, z rows
     ranges = tiles.candidate_ranges(DOWN, CAM)
     np.testing.assert_array_equal(np.concatenate([tiles.order[a:b] for a, b in ranges]), tiles.candidates(DOWN, CAM))
     a, za = render_labels(points.astype(np.float64), labels, DOWN, CAM)

@@ -92,16 +92,34 @@ PROJECT_CHUNK = 256  # points project() hands project_chunk at once: its scratch
 
 @njit(cache=True, error_model="numpy")
 def project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz):
-    """World points ``points[start:start + n]`` -> ``uvz[:, :n]`` (u, v, depth); u, v are NaN at depth <=
-    ``min_depth`` or beyond the lens's fold. The one projection every compiled kernel calls.
+    """World points ``points[start:start + n]`` ((N, 3)) -> ``uvz[:, :n]`` (u, v, depth); u, v are NaN at depth
+    <= ``min_depth`` or beyond the lens's fold. The one projection every compiled kernel calls (or
+    :func:`project_rows_chunk`, the same on coordinate rows).
 
     Without branches, so that the arithmetic runs in SIMD lanes (3x a loop that returns early): the points are
     first copied out of their interleaved rows into ``xyz`` ((3, n) or wider float64 scratch), and the
     NaNs are set after the fact (numpy's error model: a zero depth divides to inf instead of raising)."""
     for q in range(n):
         xyz[0, q], xyz[1, q], xyz[2, q] = points[start + q, 0], points[start + q, 1], points[start + q, 2]
+    _project_xyz(xyz[0], xyz[1], xyz[2], n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, uvz)
+
+
+@njit(cache=True, error_model="numpy")
+def project_rows_chunk(coords, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, uvz):
+    """:func:`project_chunk` of the points ``coords[:, start:start + n]`` held as (3, N) rows of x, y and z (a
+    tile index's, or an (N, 3) cloud's transpose): contiguous rows are read in SIMD lanes as they lie, no
+    scratch copy (18 % off the z-buffer's pass against interleaved points; project() keeps (N, 3) and its copy,
+    the transposed view's strided reads being slower there)."""
+    end = start + n  # sliced first: an index of range()'s own needs no test for a negative value, so it vectorises
+    xs, ys, zs = coords[0, start:end], coords[1, start:end], coords[2, start:end]
+    _project_xyz(xs, ys, zs, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, uvz)
+
+
+@njit(inline="always", cache=True, error_model="numpy")
+def _project_xyz(xs, ys, zs, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, uvz):
+    """The projection's arithmetic on the first ``n`` points of coordinate arrays ``xs``, ``ys``, ``zs`` (1-d)."""
     for q in range(n):
-        X, Y, Z = xyz[0, q], xyz[1, q], xyz[2, q]
+        X, Y, Z = np.float64(xs[q]), np.float64(ys[q]), np.float64(zs[q])
         xc = R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z + t[0]
         yc = R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z + t[1]
         zc = R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z + t[2]

@@ -3,7 +3,7 @@
 Rendering cost then grows with the points in view, not with the scene: the frustum's ground
 footprint (image border rays cut by the cloud's lowest and highest planes) picks the tiles.
 The index keeps a copy of the points in tile order (float32 where that is exact, as for clouds read
-from PLY), so a frame reads the rows of tiles it needs as contiguous ranges of memory.
+from PLY; x, y and z as rows), so a frame reads the rows of tiles it needs as contiguous ranges of memory.
 """
 
 from __future__ import annotations
@@ -25,8 +25,14 @@ class PointTiles:
         self.order = np.argsort(key, kind="stable")
         self.starts = np.searchsorted(key[self.order], np.arange(self.shape[0] * self.shape[1] + 1))
         self.z_range = (points[:, 2].min(), points[:, 2].max()) if len(points) else (0.0, 0.0)
-        self.sorted_points = _compact(points[self.order])
+        # x, y and z rows: a frame's ranges then read three contiguous runs (segfly.camera.project_chunk)
+        self.sorted_coords = _compact(points.T[:, self.order])
         self._sorted_values = []  # (array, its values in tile order): the label arrays seen last
+
+    @property
+    def sorted_points(self) -> np.ndarray:
+        """The points (N, 3) in tile order: a view of :attr:`sorted_coords`."""
+        return self.sorted_coords.T
 
     def in_tile_order(self, values: np.ndarray) -> np.ndarray:
         """``values`` (one per point) in tile order, as :attr:`sorted_points`; the last few are kept (the

@@ -3,7 +3,8 @@
 Cost grows with the points handed in and the pixels of the frame: callers pass only the points
 near the frustum (a tile index's candidates), so a frame of a large scene costs what its view holds.
 The fused kernels project and z-buffer in one pass over the points as stored (float32 or float64),
-read in index ranges (a tile index's, whose points lie in tile order, so a frame reads contiguous memory):
+read in index ranges (a tile index's, whose points lie in tile order as x, y and z rows, so a frame reads
+contiguous memory):
 no projected copy of the cloud, no gathered copy, no second projection.
 """
 
@@ -12,10 +13,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..camera import Camera, Pose, project, project_chunk, valid_radius2
+from ..camera import Camera, Pose, project, project_rows_chunk, valid_radius2
 from ..prefetch import prefetch_for_write
 
-# Points the z-buffer projects at a time: 1024 (56 KB of scratch, in L2) took 7-15 % off stage 1 against
+# Points the z-buffer projects at a time: 1024 (32 KB of scratch) took 7-15 % off stage 1 against
 # project()'s 256 on the bench's 5 M points (random and coherent order); project() itself is faster at 256
 ZBUFFER_CHUNK = 1024
 # Points ahead of its write whose pixel the z-buffer prefetches: 128 took about 20 % off stage 1 on the bench
@@ -59,21 +60,21 @@ def _prefetch_pixel(p, label, flat_z, flat_l, flat_i, keep_index):
 
 @njit(cache=True)
 def _label_zbuffer(
-    points, ranges, point_labels, labels, zmap, imap, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
+    coords, ranges, point_labels, labels, zmap, imap, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, width, height
 ):
     """Projection (a chunk of points at a time, in SIMD lanes) + z-buffer (each write's map lines prefetched
     PREFETCH_AHEAD points before it) fused into ``labels`` (0), ``zmap`` (inf) and ``imap`` (-1) as given: per
-    pixel the label and depth of the nearest labelled point in ``ranges``, and where ``imap`` is not empty its
-    index (int32, into ``points``; a 0x0 dummy otherwise: the loop-invariant test costs nothing measurable, a
-    second index map per frame would cost its memory traffic)."""
+    pixel the label and depth of the nearest labelled point in ``ranges`` of ``coords`` ((3, N) coordinate rows,
+    camera.project_rows_chunk), and where ``imap`` is not empty its index (int32; a 0x0 dummy otherwise: the
+    loop-invariant test costs nothing measurable, a second index map per frame would cost its memory traffic)."""
     keep_index = imap.size > 0
     flat_l, flat_z, flat_i = labels.ravel(), zmap.ravel(), imap.ravel()
-    xyz, uvz = np.empty((3, ZBUFFER_CHUNK)), np.empty((3, ZBUFFER_CHUNK))
+    uvz = np.empty((3, ZBUFFER_CHUNK))
     pix = np.empty(ZBUFFER_CHUNK, np.int64)
     for m in range(ranges.shape[0]):
         for start in range(ranges[m, 0], ranges[m, 1], ZBUFFER_CHUNK):
             n = min(ZBUFFER_CHUNK, ranges[m, 1] - start)
-            project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, xyz, uvz)
+            project_rows_chunk(coords, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, uvz)
             _pixels_of_chunk(uvz, n, width, height, pix)
             for q in range(min(PREFETCH_AHEAD, n)):
                 _prefetch_pixel(pix[q], point_labels[start + q], flat_z, flat_l, flat_i, keep_index)
@@ -117,11 +118,13 @@ def frame_maps(height: int, width: int, index: bool = False):
     )
 
 
-def _points_and_ranges(points: np.ndarray, ranges: np.ndarray | None):
+def _coords_and_ranges(points: np.ndarray, ranges: np.ndarray | None):
+    """The kernels' coordinate rows of ``points`` (N, 3): their transpose, no copy (contiguous rows where
+    ``points`` is itself the transpose of rows, as a tile index's), and the ranges to read."""
     if points.dtype not in (np.float32, np.float64) or points.ndim != 2 or points.shape[1] != 3:
         points = np.asarray(points, np.float64).reshape(-1, 3)
     ranges = np.array([[0, len(points)]], np.int64) if ranges is None else np.asarray(ranges, np.int64).reshape(-1, 2)
-    return points, ranges
+    return points.T, ranges
 
 
 def label_zbuffer(
@@ -132,9 +135,9 @@ def label_zbuffer(
     ``points`` (N, 3) float32 or float64 are read in place, only those in ``ranges`` ((M, 2) [start, stop)
     index pairs, in order) where given. Ties in depth go to the first point read.
     """
-    points, ranges = _points_and_ranges(points, ranges)
+    coords, ranges = _coords_and_ranges(points, ranges)
     labels, zmap, imap = frame_maps(camera.height, camera.width)
-    _label_zbuffer(points, ranges, np.asarray(point_labels), labels, zmap, imap, *_camera_args(pose, camera))
+    _label_zbuffer(coords, ranges, np.asarray(point_labels), labels, zmap, imap, *_camera_args(pose, camera))
     return labels, zmap
 
 
@@ -142,11 +145,11 @@ def label_index_zbuffer(
     points: np.ndarray, point_labels: np.ndarray, pose: Pose, camera: Camera, ranges: np.ndarray | None = None
 ):
     """:func:`label_zbuffer` plus the index map (int32 into ``points``, -1 = none) of each pixel's point."""
-    points, ranges = _points_and_ranges(points, ranges)
-    if len(points) > np.iinfo(np.int32).max:
-        raise ValueError(f"{len(points)} points: the index map holds at most 2**31 - 1")
+    coords, ranges = _coords_and_ranges(points, ranges)
+    if coords.shape[1] > np.iinfo(np.int32).max:
+        raise ValueError(f"{coords.shape[1]} points: the index map holds at most 2**31 - 1")
     maps = frame_maps(camera.height, camera.width, index=True)
-    _label_zbuffer(points, ranges, np.asarray(point_labels), *maps, *_camera_args(pose, camera))
+    _label_zbuffer(coords, ranges, np.asarray(point_labels), *maps, *_camera_args(pose, camera))
     return maps
 
 
