@@ -25,7 +25,7 @@ class PointTiles:
         self.order = np.argsort(key, kind="stable")
         self.starts = np.searchsorted(key[self.order], np.arange(self.shape[0] * self.shape[1] + 1))
         self.z_range = (points[:, 2].min(), points[:, 2].max()) if len(points) else (0.0, 0.0)
-        # x, y and z rows: a frame's ranges then read three contiguous runs (segfly.camera.project_chunk)
+        # x, y and z rows: a frame's ranges then read three contiguous runs (segfly.camera.project_rows_chunk)
         self.sorted_coords = _compact(points.T[:, self.order])
         self._sorted_values = []  # (array, its values in tile order): the label arrays seen last
 
