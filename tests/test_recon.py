@@ -451,3 +451,22 @@ def test_sfm_starts_incremental_without_rtk_and_switches_when_the_recorded_poses
         r"limit 0.3;.*switched to incremental mapping",
         summary["reason"],
     )
+
+
+def test_sfm_of_the_same_frames_gives_the_same_model_run_after_run(survey_copy, taxonomy, tmp_path):
+    """COLMAP's RANSAC (two-view verification, mapping) is seeded: without it the worker threads' draws made
+    each rebuild's model differ (Brighton: 15 of 59 pairs verified differently)."""
+    from segfly.manifest import scene_manifest
+    from segfly.recon.sfm import SfmSettings, reconstruct_sparse
+    from segfly.survey import load_cameras
+
+    frames = scene_manifest("tiny", survey_copy, taxonomy, "train")
+    rgb = frames[frames.modality == "rgb"]
+    camera = load_cameras(survey_copy / "cameras.yaml")[rgb.camera_id.iloc[0]]
+    settings = SfmSettings(start="incremental", min_observations=20)
+    models = [reconstruct_sparse(rgb, camera, tmp_path / f"run{k}", settings, threads=2)[0] for k in (0, 1)]
+    poses = [{name: (p.R, p.t) for name, p in m.poses().items()} for m in models]
+    assert poses[0].keys() == poses[1].keys() and len(poses[0]) >= len(rgb) - 1
+    for name, (R, t) in poses[0].items():
+        np.testing.assert_array_equal(R, poses[1][name][0])
+        np.testing.assert_array_equal(t, poses[1][name][1])

@@ -257,6 +257,18 @@ def image_names(frames: pd.DataFrame) -> tuple[Path, list[str]]:
     return root, [os.path.relpath(p, root) for p in paths]
 
 
+# COLMAP's RANSAC draws from a fresh random seed per run unless given one (random_seed -1), and its worker
+# threads take the image pairs in no fixed order: the same survey then verified 15 of Brighton's 59 pairs
+# differently from run to run (0.820-0.822 px). A seed makes a rebuild give the same model.
+RANDOM_SEED = 0
+
+
+def _seeded(options):
+    """``options`` (pycolmap.IncrementalPipelineOptions) with the mapper's and triangulator's RANSAC seeded."""
+    options.random_seed = options.mapper.random_seed = options.triangulation.random_seed = RANDOM_SEED
+    return options
+
+
 def _extract_and_match(
     db_path: Path, root: Path, names: list[str], camera: Camera, pairs, threads: int, settings: SfmSettings, n_features
 ) -> None:
@@ -267,10 +279,13 @@ def _extract_and_match(
     log.info("matching %d image pairs chosen from the pose priors", len(pairs))
     options = pycolmap.FeatureMatchingOptions(num_threads=threads)
     options.sift.cross_check = settings.cross_check
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = RANDOM_SEED
     pycolmap.match_image_pairs(
         db_path,
         options,
         pycolmap.ImportedPairingOptions(match_list_path=str(pairs_path)),
+        verification,
         device=pycolmap.Device.cpu,
     )
 
@@ -407,8 +422,10 @@ def _rounds(
         poses = {**poses, **_incremental_poses(db_path, root, workdir, priors_at, threads)}
     guarded = settings.start == "auto" and choice.start == "recorded"
     # The triangulator's own point-only adjustment: one pass is enough before the full adjustment.
-    options = pycolmap.IncrementalPipelineOptions(
-        num_threads=threads, ba_global_max_refinements=1, ba_global_function_tolerance=1e-6
+    options = _seeded(
+        pycolmap.IncrementalPipelineOptions(
+            num_threads=threads, ba_global_max_refinements=1, ba_global_function_tolerance=1e-6
+        )
     )
     camera_params = None
     for round_ in range(settings.rounds):
@@ -466,7 +483,7 @@ def _incremental_poses(
 ) -> dict[str, Pose]:
     """Poses of COLMAP's incremental mapping (largest model), moved onto the recorded camera centres by a
     similarity: the rounds that follow then adjust them with the position priors as usual."""
-    options = pycolmap.IncrementalPipelineOptions(num_threads=threads)
+    options = _seeded(pycolmap.IncrementalPipelineOptions(num_threads=threads))
     options.ba_refine_focal_length = False  # the focal stays as calibrated (a free focal drifts on nadir blocks)
     options.ba_refine_principal_point = False
     options.ba_refine_extra_params = False
