@@ -2,10 +2,9 @@
 
 Cost grows with the points handed in and the pixels of the frame: callers pass only the points
 near the frustum (a tile index's candidates), so a frame of a large scene costs what its view holds.
-The fused kernels project and z-buffer in one pass over the points as stored (float32 or float64),
-read in index ranges (a tile index's, whose points lie in tile order as x, y and z rows, so a frame reads
-contiguous memory):
-no projected copy of the cloud, no gathered copy, no second projection.
+The fused kernels project and z-buffer in one pass over the points as stored (float32 or float64), read
+in index ranges (a tile index's, whose points lie in tile order as x, y and z rows, so a frame reads
+contiguous memory): no projected copy of the cloud, no gathered copy, no second projection.
 """
 
 from __future__ import annotations
