@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from .camera import Pose, project
+from .jit import njit
 from .render.zbuffer import PREFETCH_AHEAD, _prefetch_pixel
 from .synth.generate import SynthConfig
 from .taxonomy import Taxonomy

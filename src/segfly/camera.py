@@ -26,7 +26,8 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+
+from .jit import njit
 
 DIST_NAMES = ("k1", "k2", "p1", "p2", "k3")
 
@@ -326,6 +327,41 @@ class Similarity:
 
 
 # --------------------------------------------------------------------------- camera
+CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
+
+
+def finite_number(value) -> float | None:
+    """A finite float, or None for anything else (text, bool, null, inf, nan)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if np.isfinite(value) else None
+
+
+def camera_problems(spec) -> list[str]:
+    """What makes a calibration (a cameras.yaml entry, a synthetic camera) an impossible camera; empty when usable."""
+    if not isinstance(spec, dict):
+        return [f"must be a mapping of {', '.join(CAMERA_KEYS)} (and k1, k2, p1, p2, k3), got {spec!r}"]
+    problems = []
+    if spec.get("model", "OPENCV") not in ("OPENCV", "PINHOLE"):
+        problems.append(f"model must be OPENCV or PINHOLE, got {spec.get('model')!r}")
+    missing = [k for k in CAMERA_KEYS if k not in spec]
+    if missing:
+        problems.append(f"missing {', '.join(missing)}")
+    values = {k: finite_number(spec[k]) for k in CAMERA_KEYS + DIST_NAMES if k in spec}
+    for key, value in values.items():
+        if value is None:
+            problems.append(f"{key} {spec[key]!r} is not a finite number")
+        elif key in ("width", "height") and (value <= 0 or not value.is_integer()):
+            problems.append(f"{key} {spec[key]!r} must be a positive whole number of pixels")
+        elif key in ("fx", "fy") and value <= 0:
+            problems.append(f"{key} {spec[key]!r} must be positive (focal length in pixels)")
+    for centre, size in (("cx", "width"), ("cy", "height")):  # pixel centres run from 0 to size - 1
+        c, n = values.get(centre), values.get(size)
+        if c is not None and n is not None and n > 0 and not -0.5 <= c <= n - 0.5:
+            problems.append(f"{centre} {spec[centre]!r} is outside the image (0 to {size} - 1 = {n - 1:g})")
+    return problems
+
+
 @dataclass(frozen=True)
 class Camera:
     """Pinhole intrinsics plus OpenCV radial-tangential distortion (see module docstring)."""

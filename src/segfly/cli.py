@@ -10,9 +10,9 @@ import yaml
 
 from .config import ConfigError
 from .io import write_parquet
-from .logs import logging_to
+from .logs import log_refused, logging_to
 from .manifest import scene_manifest, summary
-from .survey import SurveyError
+from .survey import SurveyError, read_yaml
 from .taxonomy import Taxonomy, TaxonomyError
 
 DEFAULT_TAXONOMY = "config/taxonomy.yaml"
@@ -23,15 +23,25 @@ def _synth(args) -> None:
 
     settings = {}
     if args.config:
-        synthetic = (yaml.safe_load(Path(args.config).read_text()) or {}).get("synthetic", {})
+        synthetic = (read_yaml(args.config) or {}).get("synthetic", {})
         settings = {k: v for k, v in synthetic.items() if k != "scenes"}
         settings.update(synthetic.get("scenes", {}).get(args.scene, {}))
     settings.update(seed=args.seed, thermal=args.thermal)
     for item in args.set or []:
-        key, _, value = item.partition("=")
-        settings[key] = yaml.safe_load(value)
+        key, equals, value = item.partition("=")
+        if not equals:
+            raise ConfigError(f"--set {item}: give KEY=VALUE, e.g. size_m=80")
+        try:
+            settings[key] = yaml.safe_load(value)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"--set {item}: {value!r} is not a YAML value ({err})") from None
     generate_survey(
-        args.out, args.scene, SynthConfig.from_dict(settings), Taxonomy.load(args.taxonomy), workers=args.workers
+        args.out,
+        args.scene,
+        SynthConfig.from_dict(settings),
+        Taxonomy.load(args.taxonomy),
+        workers=args.workers,
+        force=args.force,
     )
 
 
@@ -46,6 +56,36 @@ def _validate(args) -> None:
     print(summary(frames).to_string(index=False))
     if args.out:
         write_parquet(args.out, frames)
+
+
+def _outputs_and_inputs(args) -> tuple[list[str], list[str]]:
+    """What a command writes and what it reads (files or folders), as given on its command line."""
+    log = [args.log] if args.log else []
+    if args.command == "synth":
+        return [args.out, *log], [p for p in (args.config, args.taxonomy) if p]
+    if args.command == "ingest":
+        return [p for p in (args.out, *log) if p], [args.survey, args.taxonomy]
+    if args.command == "ingest-dji":
+        return log, [args.folder]  # the survey folder: the ingest's own checks (segfly.dji.ingest.check_output_folder)
+    if args.command == "firefly":
+        return [args.out, *log], [args.dataset, args.config, *(args.start or [])]
+    return log, []
+
+
+def _writes_onto_inputs(args) -> str | None:
+    """Why a command would write onto or into one of its inputs (None when it does not)."""
+    outputs, inputs = _outputs_and_inputs(args)
+    for output in outputs:
+        out = Path(output).resolve()
+        for given in inputs:
+            source = Path(given).resolve()
+            if out == source or source in out.parents or out in source.parents:
+                relation = "is" if out == source else "lies inside" if source in out.parents else "holds"
+                return (
+                    f"{output}: {relation} the input {given}: segfly never writes onto or into what it reads "
+                    "(refused; write it elsewhere)"
+                )
+    return None
 
 
 def _ingest_dji(args) -> None:
@@ -81,7 +121,7 @@ def _bench(args) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="segfly", description=__doc__)
     parser.add_argument("--taxonomy", default=DEFAULT_TAXONOMY, help="class taxonomy YAML (default: %(default)s)")
-    parser.add_argument("--log", help="also write the log to this file")
+    parser.add_argument("--log", help="also write the log to this file (a new file, or appended to a segfly log)")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("synth", help="generate a synthetic survey (images, poses, calibration, truth/)")
@@ -92,6 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="workflow config whose `synthetic:` section (and per-scene overrides) to use")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one setting, e.g. size_m=80")
     p.add_argument("--workers", type=int, default=2, help="rendering processes (default: %(default)s)")
+    p.add_argument("--force", action="store_true", help="replace an output folder holding something else")
     p.set_defaults(func=_synth)
 
     p = sub.add_parser("ingest", help="validate a survey folder and write its frame manifest")
@@ -153,8 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    refused = _writes_onto_inputs(args) or (log_refused(args.log) if args.log else None)
+    if refused:
+        print(f"segfly: {refused}", file=sys.stderr)
+        return 1
     try:
-        with logging_to(args.log):
+        with logging_to(args.log, append=True):
             args.func(args)
     except (SurveyError, TaxonomyError, ValueError, OSError):
         return 1  # logging_to has reported the error

@@ -76,38 +76,47 @@ def write_ply(
             f.write(data.tobytes())
 
 
+def read_ply_header(f, path: str | Path) -> tuple[str, int, list[tuple[str, str]]]:
+    """(format, vertex count, vertex properties as (name, numpy type)) of the PLY file open as ``f``, which is
+    left at the first byte of the data."""
+    if f.readline().strip() != b"ply":
+        raise CloudError(f"{path}: not a PLY file")
+    fmt, count, props, element = None, 0, [], None
+    while True:
+        line = f.readline()
+        if not line:
+            raise CloudError(f"{path}: PLY header has no end_header")
+        words = line.decode("ascii", "replace").split()
+        if not words:
+            continue
+        if words[0] == "format":
+            fmt = words[1]
+        elif words[0] == "element":
+            element = words[1]
+            if element == "vertex":
+                count = int(words[2])
+        elif words[0] == "property" and element == "vertex":
+            if words[1] == "list":
+                raise CloudError(f"{path}: list properties on vertices are not supported")
+            props.append((words[2], _PLY_TYPES[words[1]]))
+        elif words[0] == "end_header":
+            return fmt, count, props
+
+
 def read_ply(path: str | Path) -> dict[str, np.ndarray]:
     """Vertex properties of a PLY file: ``xyz`` (N, 3) float64 plus every other property by name."""
     path = Path(path)
     with open(path, "rb") as f:
-        if f.readline().strip() != b"ply":
-            raise CloudError(f"{path}: not a PLY file")
-        fmt, count, props, element = None, 0, [], None
-        while True:
-            line = f.readline()
-            if not line:
-                raise CloudError(f"{path}: PLY header has no end_header")
-            words = line.decode("ascii", "replace").split()
-            if not words:
-                continue
-            if words[0] == "format":
-                fmt = words[1]
-            elif words[0] == "element":
-                element = words[1]
-                if element == "vertex":
-                    count = int(words[2])
-            elif words[0] == "property" and element == "vertex":
-                if words[1] == "list":
-                    raise CloudError(f"{path}: list properties on vertices are not supported")
-                props.append((words[2], _PLY_TYPES[words[1]]))
-            elif words[0] == "end_header":
-                break
+        fmt, count, props = read_ply_header(f, path)
         if fmt == "binary_little_endian":
-            data = np.frombuffer(
-                f.read(count * np.dtype([(n, "<" + t) for n, t in props]).itemsize),
-                dtype=[(n, "<" + t) for n, t in props],
-                count=count,
-            )
+            dtype = np.dtype([(n, "<" + t) for n, t in props])
+            buffer = f.read(count * dtype.itemsize)
+            if len(buffer) < count * dtype.itemsize:
+                raise CloudError(
+                    f"{path}: cut short ({len(buffer) // dtype.itemsize:,} of the {count:,} points its header "
+                    "names): rebuild it (delete it and rerun)"
+                )
+            data = np.frombuffer(buffer, dtype=dtype, count=count)
         elif fmt == "ascii":
             table = np.loadtxt(f, max_rows=count, ndmin=2)
             data = np.empty(count, dtype=[(n, t) for n, t in props])

@@ -31,8 +31,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
-from numba import njit
 
+from .jit import njit
 from .lift import denoise_neighbours, point_tree, vote_decisions
 from .render.semantic import CHANGED_BY_KNN, FILLED, PROJECTED, SPLATTED
 from .strata import STRATUM_BINS, block_strata

@@ -8,6 +8,7 @@ where it is (``reconstruction.mvs.scael``), an unknown key with the keys allowed
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -50,10 +51,22 @@ def _describe(error: ValidationError) -> list[str]:
     return unknown_keys(error.instance, error.schema.get("properties", {}), where)
 
 
+def non_finite(values, where: tuple = ()) -> list[str]:
+    """One line per NaN or infinite number in ``values`` (nested mappings and lists), by key path: JSON Schema's
+    bounds let NaN through (every comparison with it is false), and no setting means one."""
+    if isinstance(values, float) and not math.isfinite(values):
+        return [f"{_where(where) or 'top level'}: {values} is not a finite number"]
+    if isinstance(values, dict):
+        return [line for k, v in values.items() for line in non_finite(v, (*where, k))]
+    if isinstance(values, list):
+        return [line for i, v in enumerate(values) for line in non_finite(v, (*where, i))]
+    return []
+
+
 def config_problems(config: dict, schema: dict) -> list[str]:
     """Every way ``config`` breaks ``schema``, one line each, by key path."""
     errors = sorted(Draft202012Validator(schema).iter_errors(config), key=lambda e: [str(p) for p in e.absolute_path])
-    return [line for error in errors for line in _describe(error)]
+    return [line for error in errors for line in _describe(error)] + non_finite(config)
 
 
 def check_config(config: dict, schema_path: str | Path, sources: Iterable[str] = ()) -> None:

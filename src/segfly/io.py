@@ -13,6 +13,7 @@ import errno
 import glob
 import html
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -38,6 +39,9 @@ def _umask() -> int:
 _FILE_MODE, _DIR_MODE = 0o666 & ~_umask(), 0o777 & ~_umask()
 
 
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff")  # the image files surveys and label folders hold
+
+
 class ImageReadError(OSError):
     pass
 
@@ -47,6 +51,14 @@ class DiskFullError(OSError):
 
 
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+_SHORT_WRITE = re.compile(r"\d+ requested and \d+ written")  # numpy's write cut short; it sets no errno
+
+
+def _disk_full(err: OSError) -> int | None:
+    """The errno to report when ``err`` is a write that ran out of space, else None."""
+    if err.errno in _DISK_FULL:
+        return err.errno
+    return errno.ENOSPC if err.errno is None and _SHORT_WRITE.search(str(err)) else None
 
 
 def _fsync(path: Path) -> None:
@@ -73,10 +85,10 @@ def atomic_output(path: str | Path):
         _fsync(tmp)  # on disk before the rename: after a power loss the target is the old or the new, never empty
         os.replace(tmp, path)
     except OSError as err:
-        if err.errno in _DISK_FULL:  # the writers' own messages (pyarrow, numpy) name no file
+        full = _disk_full(err)
+        if full:  # the writers' own messages (pyarrow, numpy) name no file
             raise DiskFullError(
-                err.errno,
-                f"{path}: disk full ({os.strerror(err.errno)}): nothing was written to it; free space and rerun",
+                full, f"{path}: disk full ({os.strerror(full)}): nothing was written to it; free space and rerun"
             ) from err
         raise
     finally:
@@ -91,33 +103,44 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
-@contextlib.contextmanager
-def atomic_folder(path: str | Path):
-    """Yield an empty temporary folder beside ``path``; when the block completes it replaces ``path``.
-
-    The old ``path`` stays intact until the swap: two renames, old aside to ``.<name>.replaced``, new into
-    place, then the old is deleted. A failed block deletes the temporary folder. A run killed between the two
-    renames left the old folder aside: the next call puts it back before anything else; stale temporary
-    folders (``.<name>.tmp-folder-*``) of killed runs are deleted."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _backup(path: Path) -> Path:
+    """Where :func:`replace_folder` puts the old folder aside; one a killed run left there is put back (or, when
+    the new folder made it into place, deleted)."""
     backup = path.parent / f".{path.name}.replaced"
     if backup.exists() or backup.is_symlink():
         if path.exists() or path.is_symlink():
             _remove(backup)
         else:
             os.rename(backup, path)
+    return backup
+
+
+def replace_folder(new: Path, path: Path) -> None:
+    """Put the complete folder ``new`` (beside ``path``) in place of ``path``. The old ``path`` stays intact until
+    the swap: two renames, old aside to ``.<name>.replaced``, new into place, then the old is deleted."""
+    backup = _backup(path)
+    if path.exists() or path.is_symlink():
+        os.rename(path, backup)
+    os.rename(new, path)
+    if backup.exists() or backup.is_symlink():
+        _remove(backup)
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | Path):
+    """Yield an empty temporary folder beside ``path``; when the block completes it replaces ``path``
+    (:func:`replace_folder`). A failed block deletes the temporary folder; stale temporary folders
+    (``.<name>.tmp-folder-*``) of killed runs are deleted."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _backup(path)
     for stale in path.parent.glob(f".{path.name}.tmp-folder-*"):
         shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-folder-", dir=path.parent))
     try:
         yield tmp
         os.chmod(tmp, _DIR_MODE)  # mkdtemp makes 0700 folders
-        if path.exists() or path.is_symlink():
-            os.rename(path, backup)
-        os.rename(tmp, path)
-        if backup.exists() or backup.is_symlink():
-            _remove(backup)
+        replace_folder(tmp, path)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -158,10 +181,11 @@ def link(source: str | Path, target: str | Path, symbolic: bool = False) -> None
         os.replace(tmp, target)
     except OSError as err:
         tmp.unlink(missing_ok=True)  # a copy cut short (disk full) leaves nothing behind
-        if err.errno in _DISK_FULL:
+        full = _disk_full(err)
+        if full:
             raise DiskFullError(
-                err.errno,
-                f"{target}: disk full ({os.strerror(err.errno)}) copying {source}: "
+                full,
+                f"{target}: disk full ({os.strerror(full)}) copying {source}: "
                 "nothing was written to it; free space and rerun",
             ) from err
         raise

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from .io import link, read_image, unchanged_during, write_csv, write_label, write_parquet, write_table, write_text
-from .labels_io import read_label_file
+from .labels_io import label_files, read_label_file
 from .metrics import confusion, scores
 from .preview import legend
 from .taxonomy import Taxonomy
@@ -109,8 +109,7 @@ def missing_message(
 
 def given_labels(labels_dir: str | Path) -> dict[str, Path]:
     """frame_id -> label file of every PNG in ``labels_dir`` (none when the folder does not exist)."""
-    folder = Path(labels_dir)
-    return {p.stem: p for p in sorted(folder.glob("*.png")) if not p.name.startswith(".")} if folder.is_dir() else {}
+    return {p.stem: p for p in label_files(labels_dir) if p.suffix.lower() == ".png"}
 
 
 def with_given_labels(frames: pd.DataFrame, labels_dir: str | Path) -> pd.DataFrame:
@@ -138,6 +137,13 @@ def accept_labels(
     file for a label of an unknown frame, of the wrong size, or with classes or colours not in the taxonomy.
     A scene whose labels are not ``lifted`` (semantic.source: cloud) needs none: every given label is held out.
     """
+    not_png = [p for p in label_files(labels_dir) if p.suffix.lower() != ".png"]
+    if not_png:  # a JPEG's compression smears the class ids and colours at every edge
+        more = f" (and {len(not_png) - 1} more)" if len(not_png) > 1 else ""
+        raise ValueError(
+            f"{not_png[0]}{more}: labels must be PNG files (8-bit class ids, or colours of the taxonomy's palette); "
+            "save it as PNG from the labelling tool"
+        )
     given = given_labels(labels_dir)
     missing = [f for f in listing.frame_id if f not in given]
     if not lifted:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, UnidentifiedImageError
 
+from .io import IMAGE_SUFFIXES
 from .taxonomy import Taxonomy
 
 MAX_COLOURS_NAMED = 8
@@ -151,3 +152,11 @@ def _colour_lut(taxonomy: Taxonomy) -> np.ndarray:
             owner[key], lut[key] = name, class_id
         _LUTS[palette] = lut
     return _LUTS[palette]
+
+
+def label_files(labels_dir: str | Path) -> list[Path]:
+    """The image files a person put in ``labels_dir`` (PNG or not; none when the folder does not exist)."""
+    folder = Path(labels_dir)
+    if not folder.is_dir():
+        return []
+    return [p for p in sorted(folder.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES and not p.name.startswith(".")]

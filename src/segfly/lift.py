@@ -17,11 +17,11 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 from scipy.spatial import cKDTree
 
 from .camera import Camera, Pose, project
 from .cloud import Visibility
+from .jit import njit
 from .labels_io import read_label_file
 from .neighbours import nearest_of_every_point
 from .progress import Progress

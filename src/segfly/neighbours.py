@@ -13,7 +13,8 @@ by index, the lower first, so the answer is defined for clouds with duplicate or
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from .jit import njit
 
 POINTS_PER_COLUMN = 4  # fewer columns to look into against more points in each: measured on the demo clouds
 

@@ -97,6 +97,8 @@ def read_scene_sheet(
     schema = load_schema(schema_path)
     sheet = _read(str(path))
     _check_columns(sheet, schema, path)
+    if sheet.empty:
+        raise ConfigError(f"{path}: the scene sheet has a header but no scene rows (add a row per scene)")
     for column, spec in schema["properties"].items():
         if column not in sheet and "default" in spec:
             sheet[column] = spec["default"]
@@ -106,3 +108,38 @@ def read_scene_sheet(
     sheet["survey"] = [r.survey or f"{generated_root}/{r.scene}" for r in sheet.itertuples()]
     sheet["dji"] = [f"{dji_root}/{r.scene}" if r.format == "dji" else r.dji for r in sheet.itertuples()]
     return sheet.set_index("scene", drop=False)
+
+
+def check_with_config(sheet: pd.DataFrame, config: dict, surveys_root: str, dji_root: str) -> list[str]:
+    """What neither schema can see, checked at start-up: a taxonomy that does not load, a user's folder the
+    workflow would write into or delete (segfly.ownership), a synthetic scene whose settings make no plan; raises
+    ConfigError naming every problem. Returns the warnings: per-scene synthetic overrides no scene uses."""
+    from .ownership import overlap_problems, owned_folders, user_paths
+    from .synth.config import SynthConfig
+    from .taxonomy import Taxonomy, TaxonomyError
+
+    synthetic = config.get("synthetic", {})
+    generated = set(sheet.index[sheet.synthetic != ""])
+    problems, warnings = [], []
+    for name in (n for n in synthetic.get("scenes", {}) if n not in generated):
+        # Said, not refused: a config layered over another sheet's (--configfile) holds that sheet's overrides.
+        close = difflib.get_close_matches(str(name), sorted(generated), n=1)
+        warnings.append(
+            f"synthetic.scenes.{name}: no synthetic scene {name} in {config.get('scenes')}, so these overrides "
+            "are not used" + (f" (did you mean {close[0]}?)" if close else "")
+        )
+    for name in sorted(generated):
+        settings = {k: v for k, v in synthetic.items() if k != "scenes"}
+        settings.update(synthetic.get("scenes", {}).get(name, {}))
+        try:
+            SynthConfig.from_dict({**settings, "seed": 0, "thermal": sheet.loc[name, "synthetic"] == "rgbt"})
+        except ConfigError as err:
+            problems.append(f"synthetic scene {name}: {err}")
+    try:
+        Taxonomy.load(config["taxonomy"])
+    except TaxonomyError as err:
+        problems.append(f"taxonomy: {err}")
+    problems += overlap_problems(user_paths(sheet, config), owned_folders(sheet, surveys_root, dji_root))
+    if problems:
+        raise ConfigError("\n".join(problems))
+    return warnings

@@ -14,7 +14,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
+
+from .jit import njit
 
 if TYPE_CHECKING:  # for the annotations only: segfly.confidence imports this module
     from .confidence import PixelEvidence

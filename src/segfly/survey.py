@@ -30,14 +30,14 @@ import pandas as pd
 import yaml
 from PIL import Image
 
-from .camera import DIST_NAMES, POSE_FIELDS, QUATERNION_FIELDS, Camera, Pose
-from .io import ImageReadError, decode_strictly, jpeg_cut_short, write_yaml
+from .camera import POSE_FIELDS, QUATERNION_FIELDS, Camera, Pose, camera_problems, finite_number
+from .io import IMAGE_SUFFIXES, ImageReadError, decode_strictly, jpeg_cut_short, write_yaml
 from .labels_io import LabelFileError, read_label_file
+from .names import name_problem
 from .taxonomy import Taxonomy
 
 FORMAT = "segfly-survey/1"
 MODALITIES = ("rgb", "thermal")
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
 POSE_COLUMNS = [
     "frame_id",
     "modality",
@@ -50,7 +50,6 @@ POSE_COLUMNS = [
 OPTIONAL_POSE_COLUMNS = ["pair_id"]  # thermal frame <-> its RGB twin (RGB-T surveys)
 NUMERIC_POSE_COLUMNS = ["altitude_m", "timestamp_s", *POSE_FIELDS]
 QUATERNION_TOLERANCE = 0.01
-CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
 _ALTITUDE_FOLDER = re.compile(r"(\d+(?:\.\d*)?)m")
 MAX_REPORTED = 50
 
@@ -98,11 +97,8 @@ def pose_accuracy(root: str | Path) -> dict | None:
     stated = (read_yaml(path) or {}).get("pose_accuracy")
     if stated is None:
         return None
-    if (
-        not isinstance(stated, dict)
-        or stated.get("source") not in POSE_SOURCES
-        or not all(isinstance(stated.get(k), (int, float)) and stated[k] >= 0 for k in ("position_m", "attitude_deg"))
-    ):
+    values = [finite_number(stated.get(k)) for k in ("position_m", "attitude_deg")] if isinstance(stated, dict) else []
+    if not values or stated.get("source") not in POSE_SOURCES or any(v is None or v < 0 for v in values):
         raise SurveyError(
             Path(root),
             [
@@ -117,34 +113,6 @@ def pose_accuracy(root: str | Path) -> dict | None:
     }
 
 
-def _number(value) -> float | None:
-    """A finite float, or None for anything else (text, bool, null, inf, nan)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return None
-    return float(value) if math.isfinite(value) else None
-
-
-def _camera_problems(spec) -> list[str]:
-    """What makes one cameras.yaml entry an impossible camera (empty when it is usable)."""
-    if not isinstance(spec, dict):
-        return [f"must be a mapping of {', '.join(CAMERA_KEYS)} (and k1, k2, p1, p2, k3), got {spec!r}"]
-    problems = []
-    if spec.get("model", "OPENCV") not in ("OPENCV", "PINHOLE"):
-        problems.append(f"model must be OPENCV or PINHOLE, got {spec.get('model')!r}")
-    missing = [k for k in CAMERA_KEYS if k not in spec]
-    if missing:
-        problems.append(f"missing {', '.join(missing)}")
-    for key in [k for k in CAMERA_KEYS + DIST_NAMES if k in spec]:
-        value = _number(spec[key])
-        if value is None:
-            problems.append(f"{key} {spec[key]!r} is not a finite number")
-        elif key in ("width", "height") and (value <= 0 or not value.is_integer()):
-            problems.append(f"{key} {spec[key]!r} must be a positive whole number of pixels")
-        elif key in ("fx", "fy") and value <= 0:
-            problems.append(f"{key} {spec[key]!r} must be positive (focal length in pixels)")
-    return problems
-
-
 def read_cameras(path: Path) -> tuple[dict[str, Camera], list[str]]:
     """cameras.yaml's usable cameras and every problem found in it ('file: camera id: problem')."""
     data = read_yaml(path)
@@ -157,7 +125,8 @@ def read_cameras(path: Path) -> tuple[dict[str, Camera], list[str]]:
         ]
     cameras, problems = {}, []
     for camera_id, spec in data.items():
-        found = _camera_problems(spec)
+        found = camera_problems(spec)
+        found += [p for p in [name_problem(str(camera_id), "camera id")] if p]
         problems += [f"{path}: camera {camera_id}: {p}" for p in found]
         if not found:
             cameras[str(camera_id)] = Camera.from_dict(spec, str(camera_id))
@@ -271,6 +240,18 @@ def _pose_problems(row) -> list[str]:
     return problems
 
 
+def _pair_problems(row, modality_of: dict) -> list[str]:
+    """A pair_id must name a frame of the other modality (a thermal frame's RGB twin, or the reverse)."""
+    pair = getattr(row, "pair_id", None)
+    if not isinstance(pair, str) or not pair:
+        return []
+    if pair not in modality_of:
+        return [f"pair_id {pair!r} names no frame of poses.csv"]
+    if modality_of[pair] == row.modality:
+        return [f"pair_id {pair!r} is another {row.modality} frame (a pair is one RGB and one thermal frame)"]
+    return []
+
+
 def _check_rows(poses: pd.DataFrame, camera_ids: set | None, root: Path) -> tuple[list[str], np.ndarray]:
     """Problems of the rows (numeric columns already floats) and which rows have an image path to open.
 
@@ -279,12 +260,19 @@ def _check_rows(poses: pd.DataFrame, camera_ids: set | None, root: Path) -> tupl
     problems = [] if len(poses) else [f"{csv}: has a header but no frame rows"]
     for dup in poses.loc[poses.frame_id.duplicated() & poses.frame_id.notna(), "frame_id"].unique():
         problems.append(f"{csv}: frame_id {dup} appears more than once")
+    for image in poses.loc[poses.image.duplicated() & poses.image.notna(), "image"].unique():
+        sharing = ", ".join(poses.frame_id[poses.image == image].astype(str))
+        problems.append(f"{csv}: frames {sharing} share one image {image} (each frame has its own)")
+    modality_of = dict(zip(poses.frame_id, poses.modality))
     openable = np.ones(len(poses), bool)
     for i, row in enumerate(poses.itertuples(index=False)):
         where = f"{csv} line {i + 2} ({row.frame_id})"  # line 1 is the header
         found = []
         if not isinstance(row.frame_id, str) or not row.frame_id.strip():
             found.append("no frame_id given")
+        elif problem := name_problem(row.frame_id, "frame_id"):
+            found.append(f"{problem}: it names the frame's output files")
+        found += _pair_problems(row, modality_of)
         if row.modality not in MODALITIES:
             found.append(f"modality {row.modality!r} is not one of {MODALITIES}")
         if camera_ids is not None and row.camera_id not in camera_ids:
@@ -402,6 +390,7 @@ def validate_survey(
             raise SurveyError(root, [f"{root / name}: required file is missing"])
     try:
         metadata = load_metadata(root)
+        pose_accuracy(root)  # checked here, though only SfM reads it
         cameras, problems = read_cameras(root / "cameras.yaml")
         poses, cell_problems = _numeric_cells(load_poses(root / "poses.csv"), root / "poses.csv")
     except SurveyError:

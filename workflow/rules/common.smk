@@ -1,16 +1,19 @@
 # Configuration, the scene sheet, and the input functions every rule file uses.
-import glob
 import os
 import re
 from pathlib import Path
 
 import pandas as pd
 from snakemake.exceptions import WorkflowError
+from snakemake.logging import logger
 from snakemake.utils import validate
 
 from segfly.config import ConfigError, check_config
+from segfly.integrity import rebuild_damaged
+from segfly.ownership import owned_folders
 from segfly.recon.mvs_settings import MvsSettings, modality_settings, mvs_memory_mb
-from segfly.scenes import read_scene_sheet
+from segfly.scenes import check_with_config, read_scene_sheet
+from segfly.labels_io import label_files
 from segfly.survey import load_cameras
 from segfly.synth import SynthConfig
 
@@ -48,8 +51,13 @@ try:  # the sheet's columns and rows checked, named by column and row
     SCENES = read_scene_sheet(
         config["scenes"], workflow.source_path("../schemas/scenes.schema.yaml"), SYNTHETIC_ROOT, SYNTHETIC_DJI_ROOT
     )
+    for warning in check_with_config(SCENES, config, SYNTHETIC_ROOT, SYNTHETIC_DJI_ROOT):  # taxonomy, folders
+        logger.warning(warning)
 except ConfigError as err:
     raise WorkflowError(str(err)) from None
+if workflow.is_main_process:  # an output damaged after it was written is rebuilt (a cluster job leaves it be)
+    for damaged in rebuild_damaged(owned_folders(SCENES, SYNTHETIC_ROOT, SYNTHETIC_DJI_ROOT, outputs_only=True)):
+        logger.warning(damaged)
 # Synthetic scenes in survey format (their truth inside the survey); those of format dji are DJI folders to the
 # workflow (ingest_dji, the labelling loop), their truth beside the folder standing in for the annotator.
 SYNTHETIC = SCENES[(SCENES.synthetic != "") & (SCENES.format != "dji")]
@@ -466,7 +474,7 @@ def given_labels(wildcards):
         return given_labels_dir(wildcards.scene)
     if wildcards.scene in SYNTHETIC_DJI.index:  # the truth folder, written with the DJI folder
         return synthetic_dji_truth(wildcards.scene)
-    return sorted(glob.glob(f"{given_labels_dir(wildcards.scene)}/*.png"))
+    return [str(p) for p in label_files(given_labels_dir(wildcards.scene))]  # a JPEG too: accept_labels names it
 
 
 def preview_labels(wildcards):

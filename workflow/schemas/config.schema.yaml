@@ -34,9 +34,9 @@ properties:
         additionalProperties:
           type: object
           properties: &synth_fields  # the fields, stated once: merged (<<) into synthetic below
-            size_m: {type: number, exclusiveMinimum: 0, description: side of the square world}
+            size_m: {type: number, exclusiveMinimum: 0, maximum: 20000, description: side of the square world (m)}
             margin_m: {type: [number, "null"], minimum: 0, description: 'ground beyond the flown area (null: enough)'}
-            altitudes_m: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
+            altitudes_m: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 5000}, minItems: 1,
                           description: 'flight altitudes above the ground (m), one flight each'}
             forward_overlap: {type: number, minimum: 0, exclusiveMaximum: 1,
                               description: image overlap along a flight line (share of the footprint)}

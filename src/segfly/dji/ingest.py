@@ -39,8 +39,9 @@ import yaml
 
 from ..camera import Camera, Pose
 from ..geodesy import EnuFrame
-from ..io import atomic_folder, link, write_csv, write_table, write_yaml
-from ..survey import FORMAT, IMAGE_SUFFIXES, poses_table, write_cameras
+from ..io import IMAGE_SUFFIXES, atomic_folder, link, write_csv, write_table, write_yaml
+from ..names import safe_name
+from ..survey import FORMAT, poses_table, write_cameras
 from .metadata import ImageMetadata, MetadataError, pose_accuracy, read_metadata
 
 log = logging.getLogger(__name__)
@@ -114,12 +115,12 @@ def _usable(meta: ImageMetadata) -> str | None:
         return f"not a DJI camera (Make {meta.make!r}, Model {meta.model!r}): no gimbal attitude to pose it"
     if not meta.xmp:
         return "no DJI XMP metadata (gimbal attitude, relative altitude): was it stripped by an editor?"
-    missing = [
-        n
-        for n in ("GimbalYawDegree", "GimbalPitchDegree", "GimbalRollDegree", "RelativeAltitude")
-        if meta.xmp_float(n) is None
-    ]
-    return f"DJI XMP lacks {missing}" if missing else None
+    needed = ("GimbalYawDegree", "GimbalPitchDegree", "GimbalRollDegree", "RelativeAltitude")
+    missing = [n for n in needed if n not in meta.xmp]
+    if missing:
+        return f"DJI XMP lacks {missing}"
+    bad = [f"{n}={meta.xmp[n]!r}" for n in needed if meta.xmp_float(n) is None or abs(meta.xmp_float(n)) > 1e4]
+    return f"DJI XMP {', '.join(bad)} is not a finite angle or altitude: a damaged file" if bad else None
 
 
 def altitude_levels(relative_m: np.ndarray, gap_m: float) -> np.ndarray:
@@ -172,14 +173,14 @@ def scan(folder: Path, skip: set[Path] = frozenset()) -> tuple[list[ImageMetadat
             skipped.append({"file": str(path), "problem": err.problem})
             continue
         reason = _usable(meta)
-        if reason is None and path.stem in seen:
-            reason = f"file name seen before ({seen[path.stem]}): frame ids must be unique"
+        if reason is None and safe_name(path.stem) in seen:
+            reason = f"file name seen before ({seen[safe_name(path.stem)]}): frame ids must be unique"
         if reason is None and _modality(meta)[0] is None:
             reason = "a zoom or other auxiliary camera frame (suffix not W, V or T)"
         if reason:
             skipped.append({"file": str(path), "problem": reason})
             continue
-        seen[path.stem] = path
+        seen[safe_name(path.stem)] = path
         metas.append(meta)
     return metas, skipped
 
@@ -211,8 +212,9 @@ def _not_ours(out_dir: Path, source: Path) -> str | None:
     return None
 
 
-def check_output_folder(folder: Path, out_dir: Path, force: bool = False) -> None:
-    """Refuse an output folder whose replacement would lose data (module docstring)."""
+def check_output_folder(folder: Path, out_dir: Path, force: bool = False) -> str | None:
+    """Refuse an output folder whose replacement would lose data (module docstring); returns what ``force``
+    replaces (None: nothing but the ingest's own output)."""
     if not folder.exists():
         raise IngestError(folder, "no such folder: the folder of DJI images is missing")
     if not folder.is_dir():
@@ -226,7 +228,7 @@ def check_output_folder(folder: Path, out_dir: Path, force: bool = False) -> Non
             "photos (refused, also with --force); choose an output folder outside it",
         )
     if not (out_dir.exists() or out_dir.is_symlink()):
-        return
+        return None
     if not out_dir.is_dir():
         why = "exists and is not a folder"
     else:
@@ -237,8 +239,7 @@ def check_output_folder(folder: Path, out_dir: Path, force: bool = False) -> Non
             f"{why}: refusing to replace it (choose another output folder, or pass "
             "--force to replace the folder and everything in it)",
         )
-    if why:
-        log.warning("%s: %s; replacing it (--force)", out_dir, why)
+    return why
 
 
 def _pairs(rows: list[dict], window_s: float) -> None:
@@ -267,7 +268,8 @@ def _frames(metas: list[ImageMetadata], settings: IngestSettings) -> tuple[EnuFr
     cameras, rows = {}, []
     for meta, centre, level in zip(metas, centres, levels):
         modality, capture = _modality(meta)
-        camera_id = f"{modality}_{meta.camera_key}"
+        camera_id = f"{modality}_{safe_name(meta.camera_key)}"
+        frame_id = safe_name(meta.path.stem)  # a file name with a space or a bracket: the id names output files
         if camera_id not in cameras:
             cameras[camera_id] = camera_from_metadata(meta, camera_id)
         R = rotation_from_gimbal(
@@ -275,10 +277,10 @@ def _frames(metas: list[ImageMetadata], settings: IngestSettings) -> tuple[EnuFr
         )
         rows.append(
             dict(
-                frame_id=meta.path.stem,
+                frame_id=frame_id,
                 modality=modality,
                 altitude_m=int(level),
-                image=str(Path("images") / modality / f"{level}m" / meta.path.name),
+                image=str(Path("images") / modality / f"{level}m" / f"{frame_id}{meta.path.suffix}"),
                 camera_id=camera_id,
                 capture=capture,
                 pair_id="",
@@ -302,7 +304,7 @@ def ingest_folder(
 
     ``out_dir`` is replaced as a whole, atomically; ``force`` replaces one that holds something else."""
     folder, out_dir = Path(folder), Path(out_dir)
-    check_output_folder(folder, out_dir, force)
+    forced = check_output_folder(folder, out_dir, force)
     metas, skipped = scan(folder, skip={out_dir.resolve()})
     inside = [m.path for m in metas if out_dir.resolve() in m.path.resolve().parents]
     if inside:  # links in the DJI folder to photos kept in the output folder
@@ -329,6 +331,8 @@ def ingest_folder(
             )
     table = poses_table([{k: v for k, v in r.items() if k not in ("capture", "source")} for r in rows])
     report = pd.DataFrame(skipped, columns=["file", "problem"])
+    if forced:  # said only now that nothing else refuses the folder
+        log.warning("%s: %s; replacing it (--force)", out_dir, forced)
     with atomic_folder(out_dir.resolve()) as staging:  # resolved: a symlinked output folder stays a link
         for r in rows:
             link(r["source"], staging / r["image"], symbolic=True)  # inputs are never copied or changed

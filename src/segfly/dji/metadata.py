@@ -8,6 +8,7 @@ JPEG cut short has no end marker), so a folder of thousands of images is scanned
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -45,11 +46,13 @@ class ImageMetadata:
     xmp: dict = field(default_factory=dict)  # drone-dji:* values (strings)
 
     def xmp_float(self, name: str) -> float | None:
+        """A drone-dji value as a finite number; None when absent, not a number, NaN or infinite."""
         value = self.xmp.get(name)
         try:
-            return float(value) if value is not None else None
+            number = float(value) if value is not None else None
         except ValueError:
             return None
+        return number if number is not None and math.isfinite(number) else None
 
     @property
     def camera_key(self) -> str:
@@ -120,6 +123,10 @@ def read_metadata(path: str | Path) -> ImageMetadata:
         altitude = _rational(gps.get(tags.GPSAltitude, 0.0)) * (-1 if below else 1)
     except (TypeError, ValueError, ZeroDivisionError) as err:
         raise MetadataError(path, f"unreadable GPS position in EXIF ({err})") from err
+    position = {"latitude": (latitude, 90), "longitude": (longitude, 180), "altitude": (altitude, 100_000)}
+    for name, (value, limit) in position.items():
+        if not (math.isfinite(value) and abs(value) <= limit):  # a 0/0 rational reads as NaN
+            raise MetadataError(path, f"EXIF GPS {name} {value} is not a position (a damaged or zeroed GPS tag)")
     stamp = _text(sub.get(ExifTags.Base.DateTimeOriginal) or exif.get(ExifTags.Base.DateTime))
     try:
         time = datetime.strptime(stamp, "%Y:%m:%d %H:%M:%S") if stamp else None

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import pickle
 from pathlib import Path
 
 import torch
@@ -18,6 +17,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..io import atomic_output
+from .checkpoint import read_checkpoint
 from .rein import Rein
 from .vit import DinoV3, VitConfig, load_encoder
 
@@ -107,25 +107,6 @@ def save_model(model: Firefly, path: str | Path, encoder_checkpoint: str | None)
             },
             tmp,
         )
-
-
-def read_checkpoint(path: str | Path, map_location="cpu") -> dict:
-    """A checkpoint saved by segfly: tensors, dicts, lists and numbers only. Unpickling anything else
-    could run code from the file (shared or downloaded run folders), so it is refused, not loaded."""
-    try:
-        return torch.load(path, map_location=map_location, weights_only=True)
-    except pickle.UnpicklingError as err:
-        refused = [line.strip() for line in str(err).splitlines() if "GLOBAL" in line]
-        if not refused:
-            raise ValueError(f"{path}: not a readable PyTorch checkpoint ({err})") from None
-        raise ValueError(
-            f"{path}: refused: the checkpoint holds pickled objects beyond tensors, dicts and numbers "
-            f"(loading them could run code; segfly's checkpoints never do): {refused[0]}"
-        ) from None
-    except (RuntimeError, EOFError, KeyError):
-        raise ValueError(
-            f"{path}: not a readable PyTorch checkpoint (truncated, corrupt, or not written by torch.save)"
-        ) from None
 
 
 def load_model(path: str | Path, **changes) -> Firefly:

@@ -31,8 +31,8 @@ from torch import Tensor, nn
 
 from ..io import atomic_output, read_image, write_csv
 from ..layout import MODALITY_DIRS
+from .checkpoint import read_checkpoint
 from .data import IMAGENET_MEAN, IMAGENET_STD, dataset_frames, resize_image
-from .model import read_checkpoint
 from .vit import DinoV3, VitConfig, load_encoder
 
 log = logging.getLogger(__name__)

@@ -29,10 +29,11 @@ from torch.utils.data import DataLoader
 from ..io import atomic_output, write_csv
 from ..metrics import confusion, scores
 from ..progress import Progress
+from .checkpoint import read_checkpoint
 from .data import IGNORE
 from .frozen import FrozenFeatures, frozen_encodings
 from .losses import dice_loss, feature_alignment_loss
-from .model import Firefly, read_checkpoint
+from .model import Firefly
 
 log = logging.getLogger(__name__)
 

@@ -18,6 +18,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from .checkpoint import read_checkpoint
+
 # The checkpoint's file name in the official release; looked up in torch.hub's cache.
 DINOV3_VITB16_CHECKPOINT = "dinov3_vitb16_pretrain_lvd1689m-73cec8be.pth"
 
@@ -213,7 +215,7 @@ def load_encoder(cfg: VitConfig, checkpoint: str | Path | None = None, pretraine
     encoder = DinoV3(cfg)
     if pretrained:
         path = find_checkpoint(checkpoint)
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        state = read_checkpoint(path)
         state = state.get("model", state) if isinstance(state, dict) else state
         missing, unexpected = encoder.load_state_dict(state, strict=False)
         missing = [k for k in missing if not k.endswith("bias_mask")]  # older releases do not store it

@@ -28,7 +28,7 @@ import scipy.sparse
 
 from ..camera import Camera, Pose, project, unproject_normalized
 from ..cloud import Visibility, voxel_keys, voxel_mean
-from ..io import read_image
+from ..io import read_image, write_npy
 from ..parallel import map_frames
 from ..progress import Progress
 from ..render.zbuffer import zbuffer
@@ -282,10 +282,7 @@ def compute_depth_maps(
                 for n in neighbours[f][: settings.stereo_neighbours]
             ]
         )
-        depth = depth_map(cam, poses[f], sets, settings.depth_tolerance)
-        tmp = paths[f].with_suffix(".tmp.npy")
-        np.save(tmp, depth)
-        tmp.replace(paths[f])
+        write_npy(paths[f], depth_map(cam, poses[f], sets, settings.depth_tolerance))
 
     # Forked processes, not threads: the numba kernels and the Python between OpenCV's calls hold the GIL, so
     # two threads kept 1.5 cores busy.
@@ -380,9 +377,7 @@ class FrameVoxels:
     @staticmethod
     def save(stem: Path, keys: np.ndarray, means: np.ndarray, counts: np.ndarray) -> None:
         for name, values in (("means", means), ("counts", counts), ("keys", keys)):  # keys last: they mark it done
-            tmp = stem.with_name(f"{stem.name}.{name}.tmp.npy")
-            np.save(tmp, values)
-            tmp.replace(stem.with_name(f"{stem.name}.{name}.npy"))
+            write_npy(stem.with_name(f"{stem.name}.{name}.npy"), values)
 
     @staticmethod
     def done(stem: Path) -> bool:

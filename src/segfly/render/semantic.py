@@ -21,9 +21,9 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from numba import njit
 
 from ..camera import Camera, Pose
+from ..jit import njit
 from .tiles import PointTiles
 from .zbuffer import label_index_zbuffer, label_zbuffer
 

@@ -10,9 +10,9 @@ contiguous memory): no projected copy of the cloud, no gathered copy, no second 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ..camera import Camera, Pose, project, project_rows_chunk, valid_radius2
+from ..jit import njit
 from ..prefetch import prefetch_for_write
 
 # Points the z-buffer projects at a time: 1024 (32 KB of scratch) took 7-15 % off stage 1 against

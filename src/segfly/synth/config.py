@@ -4,12 +4,81 @@ them at every start, and a settings object must not cost the renderer's imports 
 from __future__ import annotations
 
 import dataclasses
+import typing
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera import Camera
-from .flight import lawnmower
+from ..camera import Camera, camera_problems, finite_number
+from ..config import ConfigError
+from .flight import plan_size
+
+# The numeric settings' bounds, in JSON Schema's words: the schema's synthetic fields state the same
+# (tests/test_config.py holds them equal), and they check the command line's --set and --config too.
+BOUNDS = {
+    "size_m": {"exclusiveMinimum": 0, "maximum": 20000},
+    "margin_m": {"minimum": 0},
+    "forward_overlap": {"minimum": 0, "exclusiveMaximum": 1},
+    "side_overlap": {"minimum": 0, "exclusiveMaximum": 1},
+    "speed_mps": {"exclusiveMinimum": 0},
+    "tilt_deg": {"minimum": 0, "maximum": 45},
+    "attitude_jitter_deg": {"minimum": 0},
+    "rgb_pose_noise_m": {"minimum": 0},
+    "rgb_pose_noise_deg": {"minimum": 0},
+    "gnss_bias_m": {"minimum": 0},
+    "gnss_drift_s": {"exclusiveMinimum": 0},
+    "gnss_jitter_m": {"minimum": 0},
+    "heading_error_deg": {"minimum": 0},
+    "thermal_pose_noise_m": {"minimum": 0},
+    "thermal_pose_noise_deg": {"minimum": 0},
+    "jpeg_quality": {"minimum": 1, "maximum": 100},
+}
+ALTITUDE_BOUNDS = {"exclusiveMinimum": 0, "maximum": 5000}  # each of altitudes_m
+VECTORS = {"thermal_lever_arm_m": 3, "thermal_boresight_deg": 3, "origin_wgs84": 3}  # lists of so many numbers
+MAX_FRAMES = 100_000  # a plan beyond this is a mistake (SegFly's scenes have about 1,750 frames); it would fill memory
+
+
+def _bound_problem(value: float, bounds: dict) -> str | None:
+    tests = {
+        "minimum": (lambda v, b: v >= b, ">="),
+        "exclusiveMinimum": (lambda v, b: v > b, ">"),
+        "maximum": (lambda v, b: v <= b, "<="),
+        "exclusiveMaximum": (lambda v, b: v < b, "<"),
+    }
+    failed = [f"{sign} {bounds[k]:g}" for k, (ok, sign) in tests.items() if k in bounds and not ok(value, bounds[k])]
+    return f"{value:g} must be {' and '.join(failed)}" if failed else None
+
+
+def _value_problem(name: str, value, hint) -> str | None:
+    """Why ``value`` cannot be setting ``name`` (annotated ``hint``), or None."""
+    if name in ("rgb_camera", "thermal_camera"):
+        found = camera_problems(value)
+        return "; ".join(found) if found else None
+    if name == "altitudes_m":
+        if not isinstance(value, list) or not value:
+            return f"{value!r} must be a list of one or more altitudes (m)"
+        found = [_number_problem(v, ALTITUDE_BOUNDS) for v in value]
+        return next((f"altitude {p}" for p in found if p), None)
+    if name in VECTORS:
+        if not isinstance(value, list) or len(value) != VECTORS[name]:
+            return f"{value!r} must be a list of {VECTORS[name]} numbers"
+        return next((p for p in (_number_problem(v, {}) for v in value) if p), None)
+    if name == "gnss":
+        return None if value in ("rtk", "consumer") else f"{value!r} is not rtk or consumer"
+    if hint is bool:
+        return None if isinstance(value, bool) else f"{value!r} is not true or false"
+    if value is None and name == "margin_m":
+        return None
+    if hint is int and not (isinstance(value, int) and not isinstance(value, bool)):
+        return f"{value!r} is not a whole number"
+    return _number_problem(value, BOUNDS.get(name, {}))
+
+
+def _number_problem(value, bounds: dict) -> str | None:
+    number = finite_number(value)
+    if number is None:
+        return f"{value!r} is not a finite number"
+    return _bound_problem(number, bounds)
 
 
 @dataclass
@@ -76,13 +145,24 @@ class SynthConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> SynthConfig:
+        """The settings in ``values`` (the rest at their defaults); a ConfigError names every bad one, and a
+        flight plan too large to hold, before anything is planned."""
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - known)
+        unknown = sorted(set(values) - known, key=str)
         if unknown:
-            raise ValueError(f"unknown synthetic survey settings: {unknown}")
+            raise ConfigError(f"unknown synthetic survey settings: {unknown}; known: {', '.join(sorted(known))}")
+        hints = typing.get_type_hints(cls)
+        problems = [f"{k}: {p}" for k, v in values.items() if (p := _value_problem(k, v, hints[k]))]
+        if problems:
+            raise ConfigError("synthetic survey settings: " + "; ".join(problems))
         cfg = cls(**values)
-        if cfg.gnss not in ("rtk", "consumer"):
-            raise ValueError(f"synthetic survey setting gnss: {cfg.gnss!r} is not rtk or consumer")
+        frames = cfg.frame_count()
+        if frames > MAX_FRAMES:
+            raise ConfigError(
+                f"synthetic survey settings: the flight plan has {frames:,} frames (size_m {cfg.size_m:g}, "
+                f"altitudes_m {cfg.altitudes_m}), more than the {MAX_FRAMES:,} segfly generates: "
+                "shrink size_m or fly higher"
+            )
         return cfg
 
     def pose_accuracy(self) -> dict:
@@ -104,13 +184,10 @@ class SynthConfig:
         return float(np.ceil(1.1 * max(self.altitudes_m) * reach + 5.0))
 
     def frame_count(self) -> int:
-        """Frames the survey will have (RGB, and as many thermal twins), without rendering any."""
+        """Frames the survey will have (RGB, and as many thermal twins), counted without planning any."""
         rgb = self.cameras()["rgb"]
-        n = sum(
-            len(lawnmower(self.size_m, a, rgb, self.forward_overlap, self.side_overlap, self.speed_mps))
-            for a in self.altitudes_m
-        )
-        return n * (2 if self.thermal else 1)
+        lines = [plan_size(self.size_m, a, rgb, self.forward_overlap, self.side_overlap) for a in self.altitudes_m]
+        return sum(n_lines * n_frames for n_lines, n_frames in lines) * (2 if self.thermal else 1)
 
     def cameras(self) -> dict[str, Camera]:
         cams = {"rgb": Camera.from_dict(self.rgb_camera, "rgb")}

@@ -22,6 +22,14 @@ class Waypoint:
     heading: float  # direction of travel, radians from +x towards +y
 
 
+def plan_size(area: float, altitude: float, camera: Camera, forward_overlap: float, side_overlap: float):
+    """(flight lines, frames a line) of a lawnmower plan. The spacing follows the pinhole footprint at the nominal
+    altitude: along-track from the image height, across-track from the image width."""
+    step = (1.0 - forward_overlap) * altitude * camera.height / camera.fy
+    spacing = (1.0 - side_overlap) * altitude * camera.width / camera.fx
+    return int(np.ceil(area / spacing)) + 1, int(np.ceil(area / step)) + 1
+
+
 def lawnmower(
     area: float,
     altitude: float,
@@ -32,17 +40,8 @@ def lawnmower(
     ground_z: float = 0.0,
     turn_s: float = 8.0,
 ) -> list[Waypoint]:
-    """Trigger positions covering ``[0, area]^2`` at ``altitude`` above ``ground_z``.
-
-    Spacing follows the pinhole footprint at the nominal altitude: along-track from the image
-    height, across-track from the image width.
-    """
-    along = altitude * camera.height / camera.fy
-    across = altitude * camera.width / camera.fx
-    step = (1.0 - forward_overlap) * along
-    spacing = (1.0 - side_overlap) * across
-    n_lines = int(np.ceil(area / spacing)) + 1
-    n_frames = int(np.ceil(area / step)) + 1
+    """Trigger positions covering ``[0, area]^2`` at ``altitude`` above ``ground_z`` (:func:`plan_size` of them)."""
+    n_lines, n_frames = plan_size(area, altitude, camera, forward_overlap, side_overlap)
     ys = np.linspace(0.0, area, n_lines)
     xs = np.linspace(0.0, area, n_frames)
     dt = (xs[1] - xs[0]) / speed

@@ -7,7 +7,8 @@ frame, and the world geometry. No pipeline stage reads ``truth/`` except oracle 
 evaluation.
 
 The survey is built in ``.<name>.partial`` beside the target and renamed into place when complete;
-an interrupted run resumes there, skipping frames already written.
+an interrupted run resumes there, skipping frames already written. An existing target is replaced only when it
+is this generator's own earlier output (its ``survey.yaml`` says so and it holds nothing else), or with ``force``.
 """
 
 from __future__ import annotations
@@ -16,17 +17,17 @@ import dataclasses
 import json
 import logging
 import multiprocessing as mp
-import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
+import yaml
 
 from .. import __version__
 from ..camera import Camera, Pose, axis_angle_to_matrix
-from ..io import write_csv, write_image, write_label, write_yaml
+from ..io import replace_folder, write_csv, write_image, write_label, write_yaml
 from ..progress import Progress
 from ..survey import FORMAT, poses_table, write_cameras
 from ..taxonomy import Taxonomy
@@ -163,7 +164,7 @@ def _metadata(scene: str, cfg: SynthConfig, world) -> dict:
             "axes": "x east, y north, z up; metres",
             "origin_wgs84": {"lat": lat, "lon": lon, "height_m": h},
         },
-        "source": {"generator": "segfly.synth", "version": __version__, "config": dataclasses.asdict(cfg)},
+        "source": {"generator": GENERATOR, "version": __version__, "config": dataclasses.asdict(cfg)},
         "truth": {
             "poses": "truth/poses.csv",
             "labels": "truth/labels/<frame_id>.png",
@@ -176,11 +177,49 @@ def _metadata(scene: str, cfg: SynthConfig, world) -> dict:
     }
 
 
-def _staging_dir(out_dir: Path, cfg: SynthConfig, scene: str) -> Path:
+GENERATOR = "segfly.synth"  # survey.yaml source.generator of what this module writes
+STAMP = ".settings.json"  # the settings a build folder was started with
+WRITTEN = {"images", "truth", "poses.csv", "cameras.yaml", "survey.yaml", STAMP, ".snakemake_timestamp"}
+
+
+class OutputFolderError(ValueError):
+    """An output folder that holds what replacing it would lose."""
+
+
+def _foreign(folder: Path) -> list[str]:
+    """What in an existing ``folder`` this generator did not write (all of it unless its survey.yaml is ours)."""
+    entries = sorted(p.name for p in folder.iterdir())
+    try:
+        source = (yaml.safe_load((folder / "survey.yaml").read_text()) or {}).get("source") or {}
+    except (OSError, yaml.YAMLError, AttributeError):
+        source = {}
+    ours = isinstance(source, dict) and source.get("generator") == GENERATOR
+    return [e for e in entries if not ours or e not in WRITTEN]
+
+
+def check_output_folder(out_dir: Path, force: bool = False) -> None:
+    """Refuse to replace a file, or a folder holding anything but this generator's earlier output, unless
+    ``force``."""
+    if not (out_dir.exists() or out_dir.is_symlink()):
+        return
+    foreign = ["(a file, not a folder)"] if not out_dir.is_dir() else _foreign(out_dir)
+    if foreign and not force:
+        shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+        raise OutputFolderError(
+            f"{out_dir}: already holds what segfly synth did not write ({shown}): refusing to replace it "
+            "(choose another output folder, or pass --force to replace it and everything in it)"
+        )
+    if foreign:
+        log.warning("%s: replacing it and what it holds (--force)", out_dir)
+
+
+def _staging_dir(out_dir: Path, cfg: SynthConfig, scene: str, force: bool) -> Path:
     """The resumable build folder; cleared when it was started with other settings."""
     staging = out_dir.parent / f".{out_dir.name}.partial"
     stamp = json.dumps({"scene": scene, "config": dataclasses.asdict(cfg), "version": __version__}, sort_keys=True)
-    stamp_file = staging / ".settings.json"
+    stamp_file = staging / STAMP
+    if staging.is_dir() and any(staging.iterdir()) and not stamp_file.exists() and not force:
+        raise OutputFolderError(f"{staging}: is not a build folder of segfly synth: refusing to clear it (--force)")
     if staging.exists() and (not stamp_file.exists() or stamp_file.read_text() != stamp):
         log.info("discarding %s: it was started with other settings", staging)
         shutil.rmtree(staging)
@@ -189,9 +228,13 @@ def _staging_dir(out_dir: Path, cfg: SynthConfig, scene: str) -> Path:
     return staging
 
 
-def generate_survey(out_dir: str | Path, scene: str, cfg: SynthConfig, taxonomy: Taxonomy, workers: int = 1) -> Path:
+def generate_survey(
+    out_dir: str | Path, scene: str, cfg: SynthConfig, taxonomy: Taxonomy, workers: int = 1, force: bool = False
+) -> Path:
+    """Write the survey into ``out_dir`` (module docstring); ``force`` replaces a folder that is not ours."""
     out_dir = Path(out_dir)
-    staging = _staging_dir(out_dir, cfg, scene)
+    check_output_folder(out_dir, force)
+    staging = _staging_dir(out_dir, cfg, scene, force)
     log.info(
         "synthetic scene %s: seed %d, %.0f m, altitudes %s, thermal %s",
         scene,
@@ -229,9 +272,7 @@ def generate_survey(out_dir: str | Path, scene: str, cfg: SynthConfig, taxonomy:
     write_cameras(staging / "cameras.yaml", cfg.cameras())
     world.save(staging / "truth" / "world.npz")
     write_yaml(staging / "survey.yaml", _metadata(scene, cfg, world))
-    (staging / ".settings.json").unlink()
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    os.replace(staging, out_dir)
+    replace_folder(staging, out_dir)
+    (out_dir / STAMP).unlink()  # after the swap: a build folder always holds its stamp
     log.info("wrote %s (%d frames)", out_dir, len(tasks))
     return out_dir

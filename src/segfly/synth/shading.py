@@ -8,7 +8,8 @@ surface faces the sun (those pixels get a shadow ray).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ..jit import njit
 
 
 @njit(inline="always", cache=True)
