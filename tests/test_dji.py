@@ -10,7 +10,8 @@ import pytest
 from conftest import folder_state
 from PIL import Image
 
-from segfly.dji.ingest import altitude_levels, camera_from_metadata, ingest_folder, rotation_from_gimbal
+from segfly.dji.cameras import camera_from_metadata, load_table
+from segfly.dji.ingest import altitude_levels, ingest_folder, rotation_from_gimbal
 from segfly.dji.metadata import MetadataError, read_metadata
 from segfly.geodesy import E2, A, EnuFrame
 from segfly.survey import load_cameras, load_poses, pose_of, validate_survey
@@ -78,8 +79,12 @@ def test_brighton_metadata_and_camera():
     assert meta.longitude == pytest.approx(-(91 + 59 / 60 + 40.4156 / 3600))
     assert meta.xmp_float("RelativeAltitude") == pytest.approx(39.8)
     assert meta.xmp_float("GimbalPitchDegree") == pytest.approx(-89.9)
-    camera = camera_from_metadata(meta, "rgb")
-    assert camera.fx == pytest.approx(2222.2, abs=0.1) and camera.cx == pytest.approx(1999.5)
+    camera, focal = camera_from_metadata(meta, "rgb", "rgb", load_table())
+    # the table's 1/2.3" sensor (6.17 mm wide) under EXIF's 3.61 mm: 2340 px (the 35 mm equivalent on the width
+    # gave 2222, 5 % short); a 16:9 crop of the 4:3 sensor keeps its width
+    assert camera.fx == pytest.approx(3.61 / 6.17 * 4000) and camera.cx == pytest.approx(1999.5)
+    assert focal.source.startswith("camera table (Phantom 3 Advanced/Professional: EXIF FocalLength 3.61 mm")
+    assert not focal.refine
 
 
 def test_dewarp_data_gives_the_calibrated_lens():
@@ -99,7 +104,8 @@ def test_dewarp_data_gives_the_calibrated_lens():
         None,
         {"DewarpData": "2022-06-08;720.5,719.8,2.1,-1.4,-0.24,0.14,0.001,0.0012,-0.04"},
     )
-    camera = camera_from_metadata(meta, "thermal")
+    camera, focal = camera_from_metadata(meta, "thermal", "thermal", load_table())
+    assert focal.source.startswith("DJI DewarpData") and not focal.refine
     assert (camera.fx, camera.fy) == (720.5, 719.8)
     assert (camera.cx, camera.cy) == pytest.approx((319.5 + 2.1, 255.5 - 1.4))
     assert camera.dist == (-0.24, 0.14, 0.001, 0.0012, -0.04)
@@ -183,7 +189,7 @@ def test_command_line_ingest(brighton_copy, tmp_path, capsys):
 
 
 @needs_brighton
-def test_mixed_cameras_in_one_folder_are_kept_apart_and_named(brighton_copy, tmp_path, caplog):
+def test_a_second_camera_of_one_modality_is_skipped_by_name(brighton_copy, tmp_path, caplog):
     source = sorted(brighton_copy.glob("*.JPG"))[0]
     data = source.read_bytes()
     xmp = data[data.find(b"<x:xmpmeta") : data.find(b"</x:xmpmeta>") + len(b"</x:xmpmeta>")]
@@ -191,11 +197,14 @@ def test_mixed_cameras_in_one_folder_are_kept_apart_and_named(brighton_copy, tmp
     exif = image.getexif()
     exif[0x0110] = "FC6310"  # another drone's camera, flown into the same folder
     image.resize((2000, 1125)).save(brighton_copy / "OTHER_0001.JPG", exif=exif, xmp=xmp, quality=80)
-    ingest_folder(brighton_copy, tmp_path / "survey", "mixed")
-    cameras = load_cameras(tmp_path / "survey" / "cameras.yaml")
-    assert sorted(cameras) == ["rgb_FC300S_4000x2250", "rgb_FC6310_2000x1125"]
-    assert cameras["rgb_FC6310_2000x1125"].fx == pytest.approx(1111.1, abs=0.1)
-    assert "rgb frames come from 2 cameras" in caplog.text
+    report = ingest_folder(brighton_copy, tmp_path / "survey", "mixed")
+    assert sorted(load_cameras(tmp_path / "survey" / "cameras.yaml")) == ["rgb_FC300S_4000x2250"]
+    assert list(report.file) == [str(brighton_copy / "OTHER_0001.JPG")]
+    assert report.problem[0] == (
+        "another rgb camera (FC6310 2000x1125, 1 frames) than the folder's 4 frames of FC300S_4000x2250: put its "
+        "flight in a scene of its own"
+    )
+    assert "OTHER_0001.JPG: another rgb camera" in caplog.text
 
 
 # The user's data is never written through (issue 19): each probe through the command line, checking the

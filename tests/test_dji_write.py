@@ -5,7 +5,8 @@ import pandas as pd
 import pytest
 
 from segfly.camera import rotation_angle_deg
-from segfly.dji.ingest import camera_from_metadata, ingest_folder, rotation_from_gimbal
+from segfly.dji.cameras import camera_from_metadata, load_table
+from segfly.dji.ingest import ingest_folder, rotation_from_gimbal
 from segfly.dji.metadata import pose_accuracy, read_metadata
 from segfly.dji.write import gimbal_from_rotation, with_metadata
 from segfly.geodesy import EnuFrame
@@ -58,7 +59,8 @@ def test_written_pairs_read_back_with_their_gps_and_gimbal(tiny_survey, dji_fold
         gimbal = [m.xmp_float(f"Gimbal{k}Degree") for k in ("Yaw", "Pitch", "Roll")]
         assert gimbal == pytest.approx(gimbal_from_rotation(pose.R), abs=0.005)
         assert m.xmp["RtkFlag"] == "0" and m.xmp_float("FlightYawDegree") == gimbal[0]
-        assert camera_from_metadata(m, row.camera_id) == cameras[row.camera_id]  # DewarpData: the lens exactly
+        camera, focal = camera_from_metadata(m, row.camera_id, row.modality, load_table())
+        assert camera == cameras[row.camera_id] and focal.source.startswith("DJI DewarpData")  # the lens exactly
         expected = truth.read_label(tiny_survey, frame_id)
         assert np.array_equal(read_image(dji_folder / "tiny_truth" / "labels" / f"{path.stem}.png", True), expected)
         if row.modality == "rgb":  # the survey's JPEG bytes: pixels not encoded again

@@ -16,6 +16,7 @@ from .survey import SurveyError, read_yaml
 from .taxonomy import Taxonomy, TaxonomyError
 
 DEFAULT_TAXONOMY = "config/taxonomy.yaml"
+CAMERAS_HELP = "YAML of DJI cameras over the camera table (its form: MODEL: {rgb|thermal: {sensor_mm, pixels, ...}})"
 
 
 def _synth(args) -> None:
@@ -65,8 +66,12 @@ def _outputs_and_inputs(args) -> tuple[list[str], list[str]]:
         return [args.out, *log], [p for p in (args.config, args.taxonomy) if p]
     if args.command == "ingest":
         return [p for p in (args.out, *log) if p], [args.survey, args.taxonomy]
-    if args.command == "ingest-dji":
-        return log, [args.folder]  # the survey folder: the ingest's own checks (segfly.dji.ingest.check_output_folder)
+    cameras = [args.cameras] if getattr(args, "cameras", None) else []
+    if args.command == "check":
+        plot = args.plot or f"{Path(args.folder).resolve().name}-flight-plan.png"
+        return [plot, *log], [args.folder, *cameras]
+    if args.command == "ingest-dji":  # the survey folder: the ingest's own checks (dji.ingest.check_output_folder)
+        return log, [args.folder, *cameras]
     if args.command == "firefly":
         return [args.out, *log], [args.dataset, args.config, *(args.start or [])]
     return log, []
@@ -88,11 +93,30 @@ def _writes_onto_inputs(args) -> str | None:
     return None
 
 
+def _dji_settings(args):
+    """The DJI ingest's settings: the camera table extended by ``--cameras`` (a YAML file of its form)."""
+    from .dji.ingest import IngestSettings
+
+    return IngestSettings(cameras=(read_yaml(args.cameras) or {}) if args.cameras else {})
+
+
 def _ingest_dji(args) -> None:
     from .dji.ingest import ingest_folder
 
-    report = ingest_folder(args.folder, args.out, args.scene or Path(args.out).name, force=args.force)
+    report = ingest_folder(
+        args.folder, args.out, args.scene or Path(args.out).name, _dji_settings(args), force=args.force
+    )
     print(f"{len(report)} image(s) skipped" + (f"; see {Path(args.out) / 'ingest_report.md'}" if len(report) else ""))
+
+
+def _check(args) -> None:
+    from .dji.check import check_folder, plot_flight
+
+    check = check_folder(args.folder, _dji_settings(args))
+    print(check.text())
+    plot = args.plot or f"{Path(args.folder).resolve().name}-flight-plan.png"
+    plot_flight(check, plot)
+    print(f"Flight plan: {plot}")
 
 
 def _firefly(args) -> None:
@@ -147,12 +171,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("folder", help="DJI images (searched recursively; never modified)")
     p.add_argument("out", help="survey folder to write (images are linked, not copied)")
     p.add_argument("--scene", help="scene name (default: the output folder's name)")
+    p.add_argument("--cameras", help=CAMERAS_HELP)
     p.add_argument(
         "--force",
         action="store_true",
         help="replace an output folder that holds something other than this ingest's earlier output",
     )
     p.set_defaults(func=_ingest_dji)
+
+    p = sub.add_parser(
+        "check", help="read a DJI folder before a build: cameras, RTK, levels, overlaps, gaps, a verdict (seconds)"
+    )
+    p.add_argument("folder", help="DJI images (searched recursively; never modified)")
+    p.add_argument("--plot", help="flight-plan picture to write (default: <folder name>-flight-plan.png here)")
+    p.add_argument("--cameras", help=CAMERAS_HELP)
+    p.set_defaults(func=_check)
 
     p = sub.add_parser(
         "firefly", help="train or evaluate Firefly on a dataset in SegFly's layout (ours or the download)"

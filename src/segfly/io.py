@@ -191,17 +191,6 @@ def link(source: str | Path, target: str | Path, symbolic: bool = False) -> None
         raise
 
 
-JPEG_END = b"\xff\xd9"  # end-of-image marker
-
-
-def jpeg_cut_short(path: str | Path) -> bool:
-    """Whether a JPEG file lacks its end-of-image marker (a broken copy or download). Decoders only
-    warn about it and fill the rest grey, so readers check it explicitly."""
-    with open(path, "rb") as f:
-        f.seek(-2, os.SEEK_END)
-        return f.read(2) != JPEG_END
-
-
 _STDERR = threading.Lock()
 
 

@@ -114,6 +114,7 @@ def check_with_config(sheet: pd.DataFrame, config: dict, surveys_root: str, dji_
     """What neither schema can see, checked at start-up: a taxonomy that does not load, a user's folder the
     workflow would write into or delete (segfly.ownership), a synthetic scene whose settings make no plan; raises
     ConfigError naming every problem. Returns the warnings: per-scene synthetic overrides no scene uses."""
+    from .dji.cameras import table_problems
     from .ownership import overlap_problems, owned_folders, user_paths
     from .synth.config import SynthConfig
     from .taxonomy import Taxonomy, TaxonomyError
@@ -139,6 +140,7 @@ def check_with_config(sheet: pd.DataFrame, config: dict, surveys_root: str, dji_
         Taxonomy.load(config["taxonomy"])
     except TaxonomyError as err:
         problems.append(f"taxonomy: {err}")
+    problems += table_problems(config.get("ingest", {}).get("cameras", {}), "ingest.cameras")
     problems += overlap_problems(user_paths(sheet, config), owned_folders(sheet, surveys_root, dji_root))
     if problems:
         raise ConfigError("\n".join(problems))

@@ -31,7 +31,8 @@ import yaml
 from PIL import Image
 
 from .camera import POSE_FIELDS, QUATERNION_FIELDS, Camera, Pose, camera_problems, finite_number
-from .io import IMAGE_SUFFIXES, ImageReadError, decode_strictly, jpeg_cut_short, write_yaml
+from .io import IMAGE_SUFFIXES, ImageReadError, decode_strictly, write_yaml
+from .jpeg import cut_short
 from .labels_io import LabelFileError, read_label_file
 from .names import name_problem
 from .taxonomy import Taxonomy
@@ -90,27 +91,32 @@ def load_metadata(root: Path) -> dict:
 POSE_SOURCES = ("rtk", "gnss")  # survey.yaml pose_accuracy.source: RTK-corrected or plain (consumer) GNSS
 
 
-def pose_accuracy(root: str | Path) -> dict | None:
+def pose_accuracy(root: str | Path, modality: str | None = None) -> dict | None:
     """survey.yaml's optional ``pose_accuracy`` (source, position_m, attitude_deg: how far the recorded
-    poses may be off, one standard deviation), checked; None when the survey states none."""
+    poses may be off, one standard deviation), checked; None when the survey states none. A modality may
+    state its own ``position_m`` (``thermal: {position_m: 1.6}``: an unsynchronised camera's frames carry
+    another trigger's position); with ``modality``, that one is the ``prior_position_m`` of its frames."""
     path = Path(root) / "survey.yaml"
     stated = (read_yaml(path) or {}).get("pose_accuracy")
     if stated is None:
         return None
     values = [finite_number(stated.get(k)) for k in ("position_m", "attitude_deg")] if isinstance(stated, dict) else []
-    if not values or stated.get("source") not in POSE_SOURCES or any(v is None or v < 0 for v in values):
+    own = {m: stated.get(m) for m in MODALITIES if isinstance(stated, dict) and m in stated}
+    own_values = [finite_number(v.get("position_m")) if isinstance(v, dict) else None for v in own.values()]
+    own_ok = all(v is not None and v >= 0 for v in own_values)
+    if not values or stated.get("source") not in POSE_SOURCES or any(v is None or v < 0 for v in values) or not own_ok:
         raise SurveyError(
             Path(root),
             [
                 f"{path}: pose_accuracy must be {{source: {' | '.join(POSE_SOURCES)}, "
-                f"position_m: metres >= 0, attitude_deg: degrees >= 0}}, got {stated!r}"
+                f"position_m: metres >= 0, attitude_deg: degrees >= 0}} (and optionally per modality "
+                f"{{position_m: metres >= 0}}), got {stated!r}"
             ],
         )
-    return {
-        "source": stated["source"],
-        "position_m": float(stated["position_m"]),
-        "attitude_deg": float(stated["attitude_deg"]),
-    }
+    accuracy = {"source": stated["source"], "position_m": values[0], "attitude_deg": values[1]}
+    if modality in own:
+        accuracy["prior_position_m"] = float(own[modality]["position_m"])
+    return accuracy
 
 
 def read_cameras(path: Path) -> tuple[dict[str, Camera], list[str]]:
@@ -140,8 +146,17 @@ def load_cameras(path: Path) -> dict[str, Camera]:
     return cameras
 
 
-def write_cameras(path: Path, cameras: dict[str, Camera]) -> None:
-    write_yaml(path, {cid: cam.to_dict() for cid, cam in cameras.items()})
+def write_cameras(path: Path, cameras: dict[str, Camera], notes: dict[str, dict] | None = None) -> None:
+    """cameras.yaml; ``notes``: per camera id, keys written beside its calibration (the DJI ingest's
+    ``focal_from`` and ``refine_focal``)."""
+    notes = notes or {}
+    write_yaml(path, {cid: {**cam.to_dict(), **notes.get(cid, {})} for cid, cam in cameras.items()})
+
+
+def focal_to_refine(path: Path) -> set[str]:
+    """The camera ids of cameras.yaml whose focal no calibration backs (``refine_focal: true``)."""
+    data = read_yaml(path) or {}
+    return {str(cid) for cid, spec in data.items() if isinstance(spec, dict) and spec.get("refine_focal") is True}
 
 
 def load_poses(path: Path) -> pd.DataFrame:
@@ -289,7 +304,7 @@ def _image_size(path: Path, decode: bool) -> tuple[int, int]:
     try:
         with Image.open(path) as im:
             size, jpeg = im.size, im.format in ("JPEG", "MPO")
-            if jpeg and jpeg_cut_short(path):
+            if jpeg and cut_short(path):
                 raise ImageReadError(f"{path}: JPEG is cut short (no end-of-image marker): a broken copy or download")
             im.load() if decode and not jpeg else im.verify()
     except ImageReadError:

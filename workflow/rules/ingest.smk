@@ -59,5 +59,7 @@ rule ingest_dji:
     resources:
         mem_mb=1000,
         runtime=30,
+    params:
+        cameras=config["ingest"]["cameras"],
     script:
         "../scripts/ingest_dji.py"

@@ -19,6 +19,19 @@ properties:
         description: 'false: check each image''s header (size, format); true: decode every image fully (slow at scale)'
         type: boolean
         default: false
+      cameras:
+        description: >-
+          DJI cameras over the shipped camera table (src/segfly/dji/cameras.yaml, the same form): EXIF Model ->
+          rgb | thermal -> {name, sensor_mm: [w, h] and pixels: [w, h], or pixel_um; focal_mm}
+        type: object
+        default: {}
+        additionalProperties:
+          type: object
+          description: one camera model's cameras
+          properties:
+            rgb: {$ref: "#/$defs/dji_camera"}
+            thermal: {$ref: "#/$defs/dji_camera"}
+          additionalProperties: false
     additionalProperties: false
   synthetic:
     type: object
@@ -66,6 +79,9 @@ properties:
                                      description: 'recorded thermal attitude noise (std, degrees)'}
             jpeg_quality: {type: integer, minimum: 1, maximum: 100, description: JPEG quality of the RGB images}
             origin_wgs84: {type: array, items: {type: number}, minItems: 3, maxItems: 3, description: lat lon height}
+            dji_model: {type: string,
+                        description: 'a scene of format dji: the RGB-T camera model whose EXIF it is written with (camera table)'}
+            dji_dewarp: {type: boolean, description: 'a scene of format dji: its photos hold DJI''s DewarpData'}
           additionalProperties: false
       <<: *synth_fields
     additionalProperties: false
@@ -116,7 +132,7 @@ properties:
         properties:
           rgb: {$ref: "#/$defs/sfm", default: {}}
           thermal: {$ref: "#/$defs/sfm",
-                    default: {prior_position_std_m: 2.0, peak_threshold: 0.001, rounds: 3}}
+                    default: {peak_threshold: 0.001, rounds: 3}}
         additionalProperties: false
       gates:
         type: object
@@ -144,6 +160,12 @@ properties:
             description: share of the cells in the camera centres' hull holding dense points
           coverage_cell_m: {type: number, exclusiveMinimum: 0, default: 2.0, description: min_cloud_coverage's cell}
         additionalProperties: false
+      heal:
+        type: boolean
+        default: true
+        description: >-
+          a stage that misses its gate runs once more with what segfly can change (segfly.recon.healing: the focal
+          freed, more features, full-size stereo, more stereo partners); the better attempt stands, both reported
       accept_poor:
         type: boolean
         default: false
@@ -383,9 +405,12 @@ properties:
         description: per scene, its classified cloud (fields of segfly.classified.CloudSource, and manual_labels)
         additionalProperties:
           type: object
-          required: [path]
+          oneOf: [{required: [path]}, {required: [scene]}]
+          description: 'path: a classified cloud file, or scene: another scene of the sheet whose semantic cloud it is'
           properties:
             path: {type: string, description: LAS/LAZ with a classification, or PLY with a label property}
+            scene: {type: string,
+                    description: 'another scene of the sheet (an RGB flight of the same site) whose semantic cloud labels this one'}
             crs: {type: [string, "null"],
                   description: "e.g. EPSG:32615; left out: the LAS header's; world: the survey's frame"}
             offset: {type: array, items: {type: number}, minItems: 3, maxItems: 3, description: added before the CRS}
@@ -509,8 +534,9 @@ $defs:
         default: null
         description: position prior std (m); null follows survey.yaml pose_accuracy (RTK cm, GNSS m; none stated 3 m)
       refine_distortion: {type: boolean, description: bundle adjustment refines the distortion}
-      refine_focal: {type: boolean,
-                     description: bundle adjustment refines the focal length (drifts on flat nadir blocks)}
+      refine_focal: {type: [boolean, "null"], default: null,
+                     description: 'bundle adjustment refines the focal length; null: only a focal no calibration
+                       backs (cameras.yaml refine_focal: true, the DJI ingest''s 35 mm equivalent)'}
       rounds: {type: integer, minimum: 1, description: triangulate -> bundle-adjust rounds}
       ba_iterations: {type: integer, minimum: 1, description: solver iterations per bundle adjustment}
       min_observations: {type: integer, minimum: 1, description: a frame with fewer 3D observations failed to register}
@@ -542,6 +568,19 @@ $defs:
         maximum: 1
         default: 0.1
         description: 'start auto: or one triangulating less than this share of the features'
+    additionalProperties: false
+  dji_camera:
+    type: object
+    description: one DJI camera of the camera table (segfly.dji.cameras)
+    properties:
+      name: {type: string, description: what the camera is called}
+      sensor_mm: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 2, maxItems: 2,
+                  description: the active sensor's width and height (mm)}
+      pixels: {type: array, items: {type: integer, minimum: 1}, minItems: 2, maxItems: 2,
+               description: its full-resolution image's width and height (the sensor's aspect)}
+      pixel_um: {type: number, exclusiveMinimum: 0,
+                 description: 'instead: the size of an image pixel on the sensor (uncropped thermal cores)'}
+      focal_mm: {type: number, exclusiveMinimum: 0, description: 'the fixed lens (left out: EXIF FocalLength)'}
     additionalProperties: false
   camera:
     type: object

@@ -3,10 +3,11 @@
 - Poses: the camera centre from EXIF GPS in a local ENU frame (origin: the first image's position,
   kept in ``survey.yaml`` to map back to WGS84); the attitude from the gimbal's yaw, pitch and roll
   (DJI: degrees, Z-Y-X Euler angles in North-East-Down, yaw from north clockwise, pitch -90 = nadir).
-- Cameras: one per camera model and image size; intrinsics from DJI's calibrated ``DewarpData``
-  where present, else from the 35 mm-equivalent focal length (``fx = f35 / 36 mm x width``) with the
-  principal point at the image centre and no distortion, which SfM then refines (focal fixed: a
-  free focal drifts on flat nadir blocks).
+- Cameras: one per camera model and image size, its focal from the best source the photos have
+  (:mod:`segfly.dji.cameras`: DewarpData, the camera table, the 35 mm equivalent on the diagonal), named in
+  ``cameras.yaml`` (``focal_from``, and ``refine_focal`` where SfM should free a focal no calibration backs)
+  and in the report. One camera per modality: the frames of a second camera of the same modality (another
+  drone's photos in the folder) are skipped by name, to be ingested as a scene of their own.
 - Modalities: ``_T`` frames are thermal, ``_W`` / ``_V`` (and unsuffixed) RGB; a thermal frame pairs
   with the RGB frame of the same capture (file name without the suffix, else the nearest capture
   time within ``pair_window_s``). Zoom (``_Z``) and other frames are skipped and named.
@@ -30,7 +31,7 @@ from __future__ import annotations
 import logging
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -39,9 +40,10 @@ import yaml
 
 from ..camera import Camera, Pose
 from ..geodesy import EnuFrame
-from ..io import IMAGE_SUFFIXES, atomic_folder, link, write_csv, write_table, write_yaml
+from ..io import IMAGE_SUFFIXES, atomic_folder, link, markdown_table, write_csv, write_parquet, write_text, write_yaml
 from ..names import safe_name
 from ..survey import FORMAT, poses_table, write_cameras
+from .cameras import camera_from_metadata, load_table
 from .metadata import ImageMetadata, MetadataError, pose_accuracy, read_metadata
 
 log = logging.getLogger(__name__)
@@ -70,6 +72,7 @@ class IngestError(ValueError):
 class IngestSettings:
     level_gap_m: float = 5.0
     pair_window_s: float = 1.0
+    cameras: dict = field(default_factory=dict)  # entries over the camera table (segfly.dji.cameras)
 
 
 def rotation_from_gimbal(yaw_deg: float, pitch_deg: float, roll_deg: float) -> np.ndarray:
@@ -81,21 +84,6 @@ def rotation_from_gimbal(yaw_deg: float, pitch_deg: float, roll_deg: float) -> n
     enu_from_ned = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])
     body_from_camera = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])  # camera x right, y down, z forward
     return (enu_from_ned @ rz @ ry @ rx @ body_from_camera).T
-
-
-def camera_from_metadata(meta: ImageMetadata, camera_id: str) -> Camera:
-    """Intrinsics from DewarpData, else from the 35 mm-equivalent focal length (module docstring)."""
-    w, h = meta.width, meta.height
-    dewarp = meta.xmp.get("DewarpData", "")
-    if ";" in dewarp:
-        values = [float(v) for v in dewarp.split(";", 1)[1].split(",")]
-        if len(values) == 9:
-            fx, fy, dcx, dcy, k1, k2, p1, p2, k3 = values
-            return Camera(w, h, fx, fy, (w - 1) / 2 + dcx, (h - 1) / 2 + dcy, (k1, k2, p1, p2, k3), id=camera_id)
-    if not meta.focal_35mm:
-        raise MetadataError(meta.path, "no focal length: neither DewarpData nor a 35 mm-equivalent focal in EXIF")
-    f = meta.focal_35mm / 36.0 * w
-    return Camera(w, h, f, f, (w - 1) / 2, (h - 1) / 2, id=camera_id)
 
 
 def _modality(meta: ImageMetadata) -> tuple[str | None, str]:
@@ -255,8 +243,39 @@ def _pairs(rows: list[dict], window_s: float) -> None:
             r["pair_id"], twin["pair_id"] = twin["frame_id"], r["frame_id"]
 
 
-def _frames(metas: list[ImageMetadata], settings: IngestSettings) -> tuple[EnuFrame, dict, list[dict]]:
-    """The ENU frame, the cameras and one pose row per image (``capture`` kept for pairing)."""
+def camera_id_of(meta: ImageMetadata) -> str:
+    return f"{_modality(meta)[0]}_{safe_name(meta.camera_key)}"
+
+
+def one_camera_per_modality(metas: list[ImageMetadata]) -> tuple[list[ImageMetadata], list[dict]]:
+    """The photos of each modality's most frequent camera, and the others as skipped with the reason: the
+    reconstruction takes one camera a modality, and another drone's photos make a scene of their own."""
+    counts = pd.Series([camera_id_of(m) for m in metas]).value_counts()
+    kept_of = {}
+    for camera_id in counts.index:  # most frames first
+        kept_of.setdefault(camera_id.split("_", 1)[0], camera_id)
+    kept, skipped = [], []
+    for meta in metas:
+        camera_id, modality = camera_id_of(meta), _modality(meta)[0]
+        if camera_id == kept_of[modality]:
+            kept.append(meta)
+            continue
+        skipped.append(
+            {
+                "file": str(meta.path),
+                "problem": f"another {modality} camera ({meta.model} {meta.width}x{meta.height}, "
+                f"{counts[camera_id]} frames) than the folder's {counts[kept_of[modality]]} frames of "
+                f"{kept_of[modality].split('_', 1)[1]}: put its flight in a scene of its own",
+            }
+        )
+    return kept, skipped
+
+
+def posed_frames(
+    metas: list[ImageMetadata], settings: IngestSettings, table: dict
+) -> tuple[EnuFrame, dict, dict, list[dict]]:
+    """The ENU frame, the cameras (their focal from the camera ``table``), where each camera's focal came from,
+    and one pose row per image (``capture`` kept for pairing)."""
     frame = EnuFrame(metas[0].latitude, metas[0].longitude, metas[0].altitude_m)
     centres = frame.from_geodetic(
         np.array([m.latitude for m in metas]),
@@ -265,13 +284,13 @@ def _frames(metas: list[ImageMetadata], settings: IngestSettings) -> tuple[EnuFr
     )
     levels = altitude_levels(np.array([m.xmp_float("RelativeAltitude") for m in metas]), settings.level_gap_m)
     start = min((m.time for m in metas if m.time), default=None)
-    cameras, rows = {}, []
+    cameras, focals, rows = {}, {}, []
     for meta, centre, level in zip(metas, centres, levels):
         modality, capture = _modality(meta)
-        camera_id = f"{modality}_{safe_name(meta.camera_key)}"
+        camera_id = camera_id_of(meta)
         frame_id = safe_name(meta.path.stem)  # a file name with a space or a bracket: the id names output files
         if camera_id not in cameras:
-            cameras[camera_id] = camera_from_metadata(meta, camera_id)
+            cameras[camera_id], focals[camera_id] = camera_from_metadata(meta, camera_id, modality, table)
         R = rotation_from_gimbal(
             meta.xmp_float("GimbalYawDegree"), meta.xmp_float("GimbalPitchDegree"), meta.xmp_float("GimbalRollDegree")
         )
@@ -290,7 +309,33 @@ def _frames(metas: list[ImageMetadata], settings: IngestSettings) -> tuple[EnuFr
             )
         )
     _pairs(rows, settings.pair_window_s)
-    return frame, cameras, rows
+    return frame, cameras, focals, rows
+
+
+def camera_table(cameras: dict[str, Camera], focals: dict, rows: list[dict]) -> pd.DataFrame:
+    """The ingest report's cameras: size, focal in pixels, where it came from, frames."""
+    return pd.DataFrame(
+        [
+            {
+                "camera_id": cid,
+                "width": cam.width,
+                "height": cam.height,
+                "fx": round(cam.fx, 2),
+                "focal_from": focals[cid].source,
+                "refine_focal": focals[cid].refine,
+                "frames": sum(r["camera_id"] == cid for r in rows),
+            }
+            for cid, cam in cameras.items()
+        ]
+    )
+
+
+def write_report(stem: Path, cameras: pd.DataFrame, skipped: pd.DataFrame) -> None:
+    """``<stem>.md`` (the cameras, then the skipped images) and ``<stem>.parquet`` (the skipped images)."""
+    write_parquet(stem.with_suffix(".parquet"), skipped)
+    parts = ["## Cameras\n", markdown_table(cameras), f"\n## Skipped images ({len(skipped)})\n"]
+    parts += [markdown_table(skipped) if len(skipped) else "none\n"]
+    write_text(stem.with_suffix(".md"), "\n".join(parts))
 
 
 def ingest_folder(
@@ -304,6 +349,7 @@ def ingest_folder(
 
     ``out_dir`` is replaced as a whole, atomically; ``force`` replaces one that holds something else."""
     folder, out_dir = Path(folder), Path(out_dir)
+    table = load_table(settings.cameras)  # a camera given that gives no focal is refused first
     forced = check_output_folder(folder, out_dir, force)
     metas, skipped = scan(folder, skip={out_dir.resolve()})
     inside = [m.path for m in metas if out_dir.resolve() in m.path.resolve().parents]
@@ -313,31 +359,29 @@ def ingest_folder(
             f"holds the photos that {_some([str(p) for p in inside], 3)} link to: "
             "replacing it would delete them (refused, also with --force)",
         )
+    metas, other_cameras = one_camera_per_modality(metas)
+    skipped += other_cameras
     for s in skipped:
         log.warning("%s: %s (skipped)", s["file"], s["problem"])
     if not metas:
         raise MetadataError(folder, f"no usable DJI image ({len(skipped)} skipped; see the messages above)")
-    frame, cameras, rows = _frames(metas, settings)
-    for modality in {r["modality"] for r in rows}:
-        used = sorted({r["camera_id"] for r in rows if r["modality"] == modality})
-        if len(used) > 1:  # kept apart, never merged into one calibration
-            log.warning(
-                "%s: %s frames come from %d cameras %s; each keeps its own calibration, and the "
-                "reconstruction needs them in separate scenes",
-                folder,
-                modality,
-                len(used),
-                used,
-            )
+    frame, cameras, focals, rows = posed_frames(metas, settings, table)
     table = poses_table([{k: v for k, v in r.items() if k not in ("capture", "source")} for r in rows])
     report = pd.DataFrame(skipped, columns=["file", "problem"])
+    camera_report = camera_table(cameras, focals, rows)
+    for camera in camera_report.itertuples():
+        log.info("camera %s: focal %.1f px from %s", camera.camera_id, camera.fx, camera.focal_from)
     if forced:  # said only now that nothing else refuses the folder
         log.warning("%s: %s; replacing it (--force)", out_dir, forced)
     with atomic_folder(out_dir.resolve()) as staging:  # resolved: a symlinked output folder stays a link
         for r in rows:
             link(r["source"], staging / r["image"], symbolic=True)  # inputs are never copied or changed
         write_csv(staging / "poses.csv", table)
-        write_cameras(staging / "cameras.yaml", cameras)
+        write_cameras(
+            staging / "cameras.yaml",
+            cameras,
+            {c: {"focal_from": f.source, "refine_focal": f.refine} for c, f in focals.items()},
+        )
         write_yaml(
             staging / "survey.yaml",
             {
@@ -355,7 +399,7 @@ def ingest_folder(
                 },
             },
         )
-        write_table(staging / "ingest_report", report)
+        write_report(staging / "ingest_report", camera_report, report)
     log.info(
         "%s: %d images ingested (%s), %d skipped",
         folder,

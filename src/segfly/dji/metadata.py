@@ -16,7 +16,7 @@ from pathlib import Path
 
 from PIL import ExifTags, Image, UnidentifiedImageError
 
-from ..io import jpeg_cut_short
+from ..jpeg import cut_short
 
 HEADER_BYTES = 128 * 1024
 _XMP = re.compile(rb"<x:xmpmeta.*?</x:xmpmeta>", re.S)
@@ -109,7 +109,7 @@ def read_metadata(path: str | Path) -> ImageMetadata:
             width, height, exif, kind = *image.size, image.getexif(), image.format
     except (OSError, UnidentifiedImageError, SyntaxError) as err:
         raise MetadataError(path, f"not a readable image ({err})") from err
-    if kind in ("JPEG", "MPO") and jpeg_cut_short(path):  # MPO: the multi-picture JPEG DJI writes
+    if kind in ("JPEG", "MPO") and cut_short(path):  # MPO: the multi-picture JPEG DJI writes
         raise MetadataError(path, "JPEG is cut short (no end-of-image marker): a broken copy or download")
     gps = exif.get_ifd(ExifTags.IFD.GPSInfo)
     sub = exif.get_ifd(ExifTags.IFD.Exif)

@@ -10,6 +10,7 @@ so the pixels are not encoded again (:func:`with_metadata`).
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -41,10 +42,11 @@ class DjiShot:
     gimbal_deg: tuple  # yaw, pitch, roll (DJI: NED, yaw from north clockwise, pitch -90 nadir)
     flight_deg: tuple  # the aircraft's yaw, pitch, roll
     camera: Camera  # image size and calibrated lens (XMP DewarpData)
-    focal_35mm: int
-    focal_mm: float
+    focal_35mm: int | None  # EXIF FocalLengthIn35mmFilm; None: not written (as some thermal cameras do)
+    focal_mm: float | None  # EXIF FocalLength; None: not written
     image_source: str  # XMP ImageSource: WideCamera, InfraredCamera
     rtk_flag: int = 0  # XMP RtkFlag: 0 no RTK (50 fixed)
+    dewarp: bool = True  # XMP DewarpData (an Enterprise drone's calibrated lens); consumer drones write none
 
 
 def _wrap(deg: float) -> float:
@@ -80,8 +82,10 @@ def exif_bytes(shot: DjiShot) -> bytes:
     exif[ExifTags.Base.DateTime], exif[ExifTags.Base.Orientation] = stamp, 1
     sub = exif.get_ifd(ExifTags.IFD.Exif)
     sub[ExifTags.Base.DateTimeOriginal] = sub[ExifTags.Base.DateTimeDigitized] = stamp
-    sub[ExifTags.Base.FocalLength] = IFDRational(round(shot.focal_mm * 100), 100)
-    sub[ExifTags.Base.FocalLengthIn35mmFilm] = int(shot.focal_35mm)
+    if shot.focal_mm is not None:
+        sub[ExifTags.Base.FocalLength] = IFDRational(round(shot.focal_mm * 100), 100)
+    if shot.focal_35mm is not None:
+        sub[ExifTags.Base.FocalLengthIn35mmFilm] = int(shot.focal_35mm)
     sub[ExifTags.Base.ExifImageWidth], sub[ExifTags.Base.ExifImageHeight] = shot.camera.width, shot.camera.height
     gps = exif.get_ifd(ExifTags.IFD.GPSInfo)
     gps[ExifTags.GPS.GPSVersionID] = b"\x02\x03\x00\x00"
@@ -133,7 +137,7 @@ def xmp_fields(shot: DjiShot) -> dict[str, str]:
         "GimbalReverse": "0",
         "RtkFlag": str(int(shot.rtk_flag)),
         "DewarpFlag": "0",
-        "DewarpData": dewarp_data(shot.camera, shot.time),
+        **({"DewarpData": dewarp_data(shot.camera, shot.time)} if shot.dewarp else {}),
         "ImageSource": shot.image_source,
     }
 
@@ -171,3 +175,36 @@ def with_metadata(jpeg: bytes, exif: bytes, xmp: bytes) -> bytes:
 def shot_jpeg(jpeg: bytes, shot: DjiShot) -> bytes:
     """An encoded JPEG as the DJI camera of ``shot`` would have written it."""
     return with_metadata(jpeg, exif_bytes(shot), xmp_bytes(shot))
+
+
+R_JPEG_BLOCK = 4096  # DJI pads its R-JPEGs to a multiple of this
+
+
+def _mpf(first_size: int, second_offset: int, second_size: int) -> bytes:
+    """An APP2 MPF payload indexing two pictures (offsets from the TIFF header, which starts 8 bytes into the
+    segment: marker, length and ``MPF\\0``)."""
+    entries = struct.pack("<IIIHH", 0x030000, first_size, 0, 0, 0) + struct.pack(
+        "<IIIHH", 0x010001, second_size, second_offset, 0, 0
+    )
+    ifd = struct.pack("<H", 3) + struct.pack("<HHI4s", 0xB000, 7, 4, b"0100") + struct.pack("<HHII", 0xB001, 4, 1, 2)
+    ifd += struct.pack("<HHII", 0xB002, 7, len(entries), 8 + 2 + 3 * 12 + 4) + struct.pack("<I", 0)
+    return b"MPF\x00" + b"II*\x00" + struct.pack("<I", 8) + ifd + entries
+
+
+def r_jpeg(visual: bytes, raw: np.ndarray, second: bytes) -> bytes:
+    """DJI's R-JPEG layout around an encoded ``visual`` (with its metadata segments): the MPF index and the raw
+    uint16 frame in APP3 segments after the metadata, a second picture after the first (padded to a block),
+    and the file padded to a multiple of R_JPEG_BLOCK, so its last bytes are not the end-of-image marker."""
+    at = 2
+    while visual[at : at + 2] == _EXIF_APP1:
+        at += 2 + int.from_bytes(visual[at + 2 : at + 4], "big")
+    data = np.ascontiguousarray(raw, "<u2").tobytes()
+    app3 = b"".join(_segment(b"\xff\xe3", data[k : k + 65532]) for k in range(0, len(data), 65532))
+    mpf_length = 4 + len(_mpf(0, 0, 0))
+    first_size = len(visual) + mpf_length + len(app3)
+    first_padded = -(-first_size // R_JPEG_BLOCK) * R_JPEG_BLOCK
+    mpf_start = at + 8  # the TIFF header inside the MPF segment
+    mpf = _segment(b"\xff\xe2", _mpf(first_padded, first_padded - mpf_start, len(second)))
+    first = visual[:at] + mpf + app3 + visual[at:]
+    body = first + b"\x00" * (first_padded - len(first)) + second
+    return body + b"\x00" * (-len(body) % R_JPEG_BLOCK)

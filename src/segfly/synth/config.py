@@ -65,6 +65,11 @@ def _value_problem(name: str, value, hint) -> str | None:
         return next((p for p in (_number_problem(v, {}) for v in value) if p), None)
     if name == "gnss":
         return None if value in ("rtk", "consumer") else f"{value!r} is not rtk or consumer"
+    if name == "dji_model":
+        from ..dji.cameras import load_table
+
+        known = sorted(m for m, c in load_table().items() if {"rgb", "thermal"} <= set(c))
+        return None if value in known else f"{value!r} is not an RGB-T model of the camera table ({', '.join(known)})"
     if hint is bool:
         return None if isinstance(value, bool) else f"{value!r} is not true or false"
     if value is None and name == "margin_m":
@@ -142,6 +147,10 @@ class SynthConfig:
     thermal_pose_noise_deg: float = 0.2
     jpeg_quality: int = 95
     origin_wgs84: list = field(default_factory=lambda: [48.2620, 11.6670, 480.0])
+    # A scene of format dji: the camera model whose EXIF it is written with (segfly.dji.cameras; the model's
+    # table entry gives its focal lengths) and whether its photos hold DJI's DewarpData (calibrated lens).
+    dji_model: str = "M3T"
+    dji_dewarp: bool = True
 
     @classmethod
     def from_dict(cls, values: dict) -> SynthConfig:
@@ -166,11 +175,17 @@ class SynthConfig:
         return cfg
 
     def pose_accuracy(self) -> dict:
-        """What the survey states about its recorded poses (survey.yaml ``pose_accuracy``)."""
+        """What the survey states about its recorded poses (survey.yaml ``pose_accuracy``). The thermal frames'
+        are the RGB trigger's: the late trigger and the lever arm put them that much further off."""
         if self.gnss == "rtk":
-            return {"source": "rtk", "position_m": self.rgb_pose_noise_m, "attitude_deg": self.rgb_pose_noise_deg}
-        position = float(np.hypot(self.gnss_bias_m, self.gnss_jitter_m))
-        return {"source": "gnss", "position_m": round(position, 3), "attitude_deg": self.heading_error_deg}
+            stated = {"source": "rtk", "position_m": self.rgb_pose_noise_m, "attitude_deg": self.rgb_pose_noise_deg}
+        else:
+            position = float(np.hypot(self.gnss_bias_m, self.gnss_jitter_m))
+            stated = {"source": "gnss", "position_m": round(position, 3), "attitude_deg": self.heading_error_deg}
+        if self.thermal:
+            late = self.speed_mps * abs(self.thermal_time_offset_s) + float(np.linalg.norm(self.thermal_lever_arm_m))
+            stated["thermal"] = {"position_m": round(stated["position_m"] + late + self.thermal_pose_noise_m, 2)}
+        return stated
 
     def ground_margin(self) -> float:
         """Metres of ground needed beyond the flown area so that no ray misses the terrain."""

@@ -9,7 +9,9 @@ recorded poses and late thermal trigger) and then written as DJI writes a flight
   precision of DJI's EXIF; the thermal frame states the RGB trigger's position, as the drone does;
 - attitude: the recorded rotation as gimbal yaw/pitch/roll (0.01 degree); the aircraft's yaw along track;
 - RelativeAltitude: the barometer's height of the aircraft above take-off (the ground at the scene centre);
-- lens: the generator's calibration as DJI's DewarpData; ``RtkFlag`` 0 (no RTK).
+- lens: the generator's calibration as DJI's DewarpData, and its focal as EXIF FocalLength and 35 mm equivalent
+  through the camera table's sensor of the model written (segfly.dji.cameras); ``RtkFlag`` 0 (no RTK);
+- thermal frames as DJI's R-JPEG: the 8-bit visual, raw counts in APP3, a second picture, padding.
 
 RGB pixels are the survey's JPEG bytes (not encoded again); the 8-bit thermal PNG becomes a JPEG, as DJI's
 ``_T`` visual. A real DJI folder has no truth, so it goes beside the folder (``truth_dir``): ``labels/`` and
@@ -30,7 +32,8 @@ import numpy as np
 import pandas as pd
 
 from ..camera import Camera
-from ..dji.write import DjiShot, gimbal_from_rotation, shot_jpeg
+from ..dji.cameras import FILM_DIAGONAL_MM, load_table
+from ..dji.write import DjiShot, gimbal_from_rotation, r_jpeg, shot_jpeg
 from ..geodesy import EnuFrame
 from ..io import atomic_folder, link, read_image, write_csv, write_yaml
 from ..progress import Progress
@@ -43,8 +46,8 @@ log = logging.getLogger(__name__)
 MODEL = "M3T"
 START = datetime(2026, 12, 16, 10, 15, 0)  # the first flight's take-off
 FLIGHT_GAP_S = 120.0  # landing, battery, take-off between two altitude flights
-SENSOR_WIDTH_MM = {"rgb": 17.3, "thermal": 7.68}  # 4/3" wide sensor; 640 px of 12 um
 CAMERAS = {"rgb": ("W", "WideCamera"), "thermal": ("T", "InfraredCamera")}
+RAW_OFFSET, RAW_GAIN = 19000, 4  # the raw counts of DJI's R-JPEG from the 8-bit thermal image (a DJI core's range)
 
 
 def dji_names(recorded: pd.DataFrame, start: datetime = START) -> pd.DataFrame:
@@ -78,13 +81,27 @@ def _paired(row) -> bool:
     return isinstance(getattr(row, "pair_id", None), str) and row.pair_id != ""
 
 
-def _shot(row, names, frame: EnuFrame, camera: Camera, relative_m: float) -> DjiShot:
+def lens_exif(camera: Camera, entry: dict) -> tuple[float, int]:
+    """(FocalLength in mm, FocalLengthIn35mmFilm) a camera of the table ``entry`` writes for ``camera``'s focal:
+    through the size of its pixels (segfly.dji.cameras in reverse), on the 35 mm film's diagonal."""
+    if "pixel_um" in entry:
+        pixel_mm = entry["pixel_um"] / 1000.0
+    else:
+        (sensor_w, sensor_h), (pixels_w, pixels_h) = entry["sensor_mm"], entry["pixels"]
+        spans_width = camera.width / camera.height >= pixels_w / pixels_h - 1e-3
+        pixel_mm = sensor_w / camera.width if spans_width else sensor_h / camera.height
+    focal_mm = camera.fx * pixel_mm
+    sensor_diagonal = float(np.hypot(camera.width, camera.height)) * pixel_mm
+    return focal_mm, int(round(focal_mm * FILM_DIAGONAL_MM / sensor_diagonal))
+
+
+def _shot(row, names, frame: EnuFrame, camera: Camera, relative_m: float, model: str, dewarp: bool) -> DjiShot:
     lat, lon, h = frame.to_geodetic(pose_of(row).center)
     gimbal = gimbal_from_rotation(pose_of(row).R)
-    focal_35 = int(round(camera.fx / camera.width * 36.0))
+    focal_mm, focal_35 = lens_exif(camera, load_table()[model][row.modality])
     return DjiShot(
         "DJI",
-        MODEL,
+        model,
         names.time,
         float(lat),
         float(lon),
@@ -94,8 +111,9 @@ def _shot(row, names, frame: EnuFrame, camera: Camera, relative_m: float) -> Dji
         (gimbal[0], 0.0, 0.0),
         camera,
         focal_35,
-        camera.fx / camera.width * SENSOR_WIDTH_MM[row.modality],
+        focal_mm,
         CAMERAS[row.modality][1],
+        dewarp=dewarp,
     )
 
 
@@ -108,6 +126,16 @@ def _jpeg(survey: Path, row, quality: int) -> bytes:
     if not ok:
         raise ValueError(f"{path}: cannot encode as JPEG")
     return encoded.tobytes()
+
+
+def _file(survey: Path, row, shot: DjiShot, quality: int) -> bytes:
+    """The photo's bytes as the drone writes them: the JPEG with its metadata, a thermal one as an R-JPEG (raw
+    counts in APP3, a second picture, padding)."""
+    visual = shot_jpeg(_jpeg(survey, row, quality), shot)
+    if row.modality == "rgb":
+        return visual
+    grey = read_image(survey / row.image, grayscale=True)
+    return r_jpeg(visual, RAW_OFFSET + RAW_GAIN * grey.astype(np.uint16), _jpeg(survey, row, quality))
 
 
 def _relative_altitudes(recorded: pd.DataFrame, true: pd.DataFrame) -> dict[str, float]:
@@ -123,9 +151,17 @@ def _relative_altitudes(recorded: pd.DataFrame, true: pd.DataFrame) -> dict[str,
     return heights
 
 
-def write_dji_folder(survey: str | Path, dji_dir: str | Path, truth_dir: str | Path, jpeg_quality: int = 95) -> int:
-    """The generated ``survey`` as a DJI folder ``dji_dir`` and its truth ``truth_dir`` (both replaced
-    atomically); returns the number of images written."""
+def write_dji_folder(
+    survey: str | Path,
+    dji_dir: str | Path,
+    truth_dir: str | Path,
+    jpeg_quality: int = 95,
+    model: str = MODEL,
+    dewarp: bool = True,
+) -> int:
+    """The generated ``survey`` as a DJI folder ``dji_dir`` of the camera ``model`` (segfly.dji.cameras: its EXIF
+    focal lengths; ``dewarp``: DewarpData written, as an Enterprise drone calibrated in DJI Terra does) and its
+    truth ``truth_dir`` (both replaced atomically); returns the number of images written."""
     survey, dji_dir, truth_dir = Path(survey), Path(dji_dir), Path(truth_dir)
     origin = load_metadata(survey)["world_frame"]["origin_wgs84"]
     frame = EnuFrame(origin["lat"], origin["lon"], origin["height_m"])
@@ -137,10 +173,10 @@ def write_dji_folder(survey: str | Path, dji_dir: str | Path, truth_dir: str | P
     with atomic_folder(dji_dir) as images, atomic_folder(truth_dir) as staging:
         for row in recorded.itertuples(index=False):
             n = names.loc[row.frame_id]
-            shot = _shot(row, n, frame, cameras[row.camera_id], round(relative[row.frame_id], 2))
+            shot = _shot(row, n, frame, cameras[row.camera_id], round(relative[row.frame_id], 2), model, dewarp)
             target = images / n.folder / f"{n.dji_id}.JPG"
             target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(shot_jpeg(_jpeg(survey, row, jpeg_quality), shot))
+            target.write_bytes(_file(survey, row, shot, jpeg_quality))
             for kind in ("labels", "depth"):
                 link(survey / "truth" / kind / f"{row.frame_id}.png", staging / kind / f"{n.dji_id}.png")
             progress.step()
@@ -190,6 +226,6 @@ def generate_dji_folder(
     survey = dji_dir.parent / f".{dji_dir.name}.survey"
     if not _generated_with(survey, cfg):  # a run interrupted while writing the DJI folder keeps its survey
         generate_survey(survey, scene, cfg, taxonomy, workers)
-    count = write_dji_folder(survey, dji_dir, truth_dir, cfg.jpeg_quality)
+    count = write_dji_folder(survey, dji_dir, truth_dir, cfg.jpeg_quality, cfg.dji_model, cfg.dji_dewarp)
     shutil.rmtree(survey)
     return count
