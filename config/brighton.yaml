@@ -8,7 +8,8 @@ reconstruction:
   sfm:
     # The XMP has no RTK fix, so start: auto begins from COLMAP's incremental mapping fitted to the GPS
     # and adjusts with consumer-GNSS position priors (3 m): the report.md of the SfM says so.
-    # The focal stays fixed at the EXIF value (35 mm equivalent): a free focal drifts on nadir blocks.
+    # The focal stays fixed at the camera table's (FC300S: 3.61 mm on a 6.17 mm wide sensor): a free focal
+    # drifts on nadir blocks with metres-loose priors; a gate that misses frees it once (reconstruction.heal).
     rgb: {neighbours: 8, min_footprint_overlap: 0.2}
   # 4000x2250 frames matched at half size; 4 stereo partners of 7 px windows (default 2, 5 px) fill the lawn
   # and asphalt at the flight's edges: the cloud covers 87% of the classified cloud's footprint, not 59%.

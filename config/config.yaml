@@ -52,9 +52,10 @@ reconstruction:
   # prior follows the stated accuracy (prior_position_std_m: null). The choice is in sparse/report.md.
   sfm:
     rgb: {}
-    # Unsynchronised thermal triggers put the priors metres off; flat, blurred frames need a low SIFT
-    # contrast threshold, more features than their size gives (2,000), and a third round.
-    thermal: {prior_position_std_m: 2.0, peak_threshold: 0.001, max_features: 3000, rounds: 3}
+    # Flat, blurred thermal frames need a low SIFT contrast threshold, more features than their size gives
+    # (2,000), and a third round. The priors follow survey.yaml: a thermal camera whose frames carry the RGB
+    # trigger's position states its own, looser accuracy there (the synthetic RGB-T scenes do).
+    thermal: {peak_threshold: 0.001, max_features: 3000, rounds: 3}
   # Quality gates before labels (fields of segfly.recon.gates.GateSettings): a scene whose geometry
   # misses one stops before lifting (thermal: before registration) with the figures named and the
   # setting to try. accept_poor: true makes labels anyway and the dataset manifest marks the frames.

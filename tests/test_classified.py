@@ -288,6 +288,8 @@ def test_a_classified_cloud_can_stand_in_for_a_real_scenes_manual_labels(tmp_pat
     )
     (root / "cloud.ply").write_text("")
     shutil.copytree(tiny_survey, root / "field_survey", ignore=shutil.ignore_patterns("truth"))
+    ingested = snakemake(root, "-j1", "results/field/frames.parquet")  # the manifest says what the scene builds
+    assert ingested.returncode == 0, ingested.stderr
     plan = snakemake(root, "-n", "all")
     assert plan.returncode == 0, plan.stderr
     assert re.search(r"classified_labels\s+1\n", plan.stdout) and re.search(r"lift_labels\s+1\n", plan.stdout)
@@ -307,3 +309,21 @@ def test_contradictory_classified_cloud_settings_stop_before_any_job(tmp_path):
     assert plan.returncode != 0 and "Building DAG" not in said, said
     assert "semantic.clouds.tiny_rgb: manual_labels is for lifting, but semantic.source is cloud (no lifting)" in said
     assert "semantic.clouds.nowhere: no scene nowhere in config/scenes.tsv" in said
+
+
+def test_another_scenes_cloud_goes_through_wgs84_into_this_survey(tmp_path, taxonomy):
+    """An RGB flight's semantic cloud in its own ENU frame, placed on a thermal flight's survey 300 m east."""
+    other = EnuFrame(ORIGIN.latitude, ORIGIN.longitude, ORIGIN.height_m)
+    here = EnuFrame(*other.to_geodetic(np.array([300.0, 0.0, 0.0])))
+    xyz = terrain()
+    write_ply(tmp_path / "semantic.ply", xyz, label=np.full(len(xyz), taxonomy.id_of("dirt"), np.uint8))
+    source = CloudSource(str(tmp_path / "semantic.ply"), {taxonomy.id_of("dirt"): "dirt"}, scene="site_rgb")
+    world = to_world(read_classified(source.path), source, here, other)
+    np.testing.assert_allclose(world[:, :2], xyz[:, :2] - [300.0, 0.0], atol=0.05)  # 300 m west of here
+    survey = world + [0.8, -0.5, 0.2]  # this survey's own cloud, the georeference a metre off
+    placed, labels, _ = place_classified(
+        source, {"world_frame": here.to_dict()}, survey, taxonomy, {"world_frame": other.to_dict()}
+    )
+    assert np.median(np.linalg.norm(placed - survey, axis=1)) < 0.05 and set(labels) == {taxonomy.id_of("dirt")}
+    with pytest.raises(ClassifiedCloudError, match="scene site_rgb keeps no geodetic world frame"):
+        place_classified(source, {"world_frame": here.to_dict()}, survey, taxonomy, {})

@@ -303,7 +303,8 @@ def test_a_dji_scene_is_ingested_then_reconstructed(tmp_path):
     (root / "dji_images").mkdir()
     plan = snakemake(root, "-n", "all")
     assert plan.returncode == 0, plan.stderr
-    assert re.search(r"ingest_dji\s+1\n", plan.stdout) and re.search(r"sfm\s+1\n", plan.stdout), plan.stdout
+    # what it reconstructs its manifest says (a checkpoint): its gates are planned, the SfM once it is ingested
+    assert re.search(r"ingest_dji\s+1\n", plan.stdout) and re.search(r"reconstruction_gates\s+1\n", plan.stdout)
     both = make_project(tmp_path / "both", "scene\tdji\tsurvey\tsplit\nfield\tdji_images\tsurvey\ttest\n")
     run = snakemake(both, "-n", "all")
     assert run.returncode != 0 and "give one of survey, dji, synthetic" in run.stdout + run.stderr
@@ -314,14 +315,13 @@ def test_a_synthetic_scene_written_as_a_dji_folder_plans_ingest_dji_and_the_real
     root = make_project(tmp_path / "project", sheet)
     plan = snakemake(root, "-n", "all")
     assert plan.returncode == 0, plan.stderr
-    for rule in (
+    for rule in (  # the SfM and the lifting once the manifest (a checkpoint) says what the scene was flown with
         "synth_dji",
         "ingest_dji",
         "ingest",
-        "sfm",
+        "reconstruction_gates",
         "select_sources",
         "accept_labels",
-        "lift_labels",
         "evaluate_held_out",
         "scene_summary",
     ):
@@ -442,6 +442,8 @@ def test_a_mixed_sheet_plans_every_scene_the_whole_way(tmp_path, tiny_survey):
     shutil.copy(label, root / "field_survey" / "labels" / label.name)
     (root / "dji_images").mkdir()
     (root / "reference.ply").write_text("")
+    ingested = snakemake(root, "-j1", "results/field/frames.parquet")  # its manifest: what it builds
+    assert ingested.returncode == 0, ingested.stdout[-3000:]
     plan = snakemake(root, "-n", "all")
     assert plan.returncode == 0, plan.stderr
     jobs = plan.stdout.split("\nrule ")
@@ -454,7 +456,8 @@ def test_a_mixed_sheet_plans_every_scene_the_whole_way(tmp_path, tiny_survey):
     for scene in ("field", "drone"):  # the real scenes: labelling loop, lifting and their summary
         assert f"output: results/{scene}/sources/to_label" in plan.stdout
         assert f"output: results/{scene}/summary.md" in plan.stdout
-    assert re.search(r"lift_labels\s+3\n", plan.stdout) and re.search(r"accept_labels\s+2\n", plan.stdout)
+    # lifting: tiny_rgb and field; the DJI scene's once its manifest (a checkpoint) says what it was flown with
+    assert re.search(r"lift_labels\s+2\n", plan.stdout) and re.search(r"accept_labels\s+2\n", plan.stdout)
     assert re.search(r"evaluate_scene\s+1\n", plan.stdout) and re.search(r"evaluate_held_out\s+2\n", plan.stdout)
 
 

@@ -50,10 +50,12 @@ class ClassifiedCloudError(ValueError):
 
 @dataclass(frozen=True)
 class CloudSource:
-    """One scene's classified cloud as config gives it (``semantic.clouds.<scene>``)."""
+    """One scene's classified cloud as config gives it (``semantic.clouds.<scene>``): a file, or the semantic cloud
+    of another scene of the sheet (``scene``: an RGB flight of the same site labelling a thermal-only one)."""
 
     path: str
     classes: dict  # class code -> taxonomy class name
+    scene: str = ""  # another scene whose semantic cloud this is (its world frame, its taxonomy ids)
     crs: str | None = None  # None: the LAS header's; "world": the survey's own frame
     offset: tuple = (0.0, 0.0, 0.0)  # added to the coordinates before the CRS applies
     min_overlap: float = 0.3  # footprint overlap with the survey cloud (check_overlap)
@@ -134,17 +136,31 @@ def map_classes(
 
 
 def survey_frame(survey_meta: dict, source: str = "survey.yaml") -> EnuFrame | None:
-    """The survey's geodetic ENU world frame from ``survey.yaml``, or None where it keeps no origin."""
+    """The survey's geodetic ENU world frame from ``survey.yaml`` (the DJI ingest's ``ENU`` origin, or the
+    synthetic generator's ``local_enu`` ``origin_wgs84``), or None where it keeps no origin."""
     frame = survey_meta.get("world_frame") or {}
-    if frame.get("type") != "ENU" or "origin_latitude_deg" not in frame:
-        return None
-    return EnuFrame(
-        float(frame["origin_latitude_deg"]), float(frame["origin_longitude_deg"]), float(frame["origin_height_m"])
-    )
+    if frame.get("type") == "ENU" and "origin_latitude_deg" in frame:
+        return EnuFrame(
+            float(frame["origin_latitude_deg"]), float(frame["origin_longitude_deg"]), float(frame["origin_height_m"])
+        )
+    origin = frame.get("origin_wgs84") if frame.get("type") == "local_enu" else None
+    if isinstance(origin, dict) and {"lat", "lon", "height_m"} <= set(origin):
+        return EnuFrame(float(origin["lat"]), float(origin["lon"]), float(origin["height_m"]))
+    return None
 
 
-def to_world(cloud: ClassifiedCloud, source: CloudSource, frame: EnuFrame | None) -> np.ndarray:
-    """The cloud's points in the survey's world frame (the start ICP refines)."""
+def to_world(
+    cloud: ClassifiedCloud, source: CloudSource, frame: EnuFrame | None, source_frame: EnuFrame | None = None
+) -> np.ndarray:
+    """The cloud's points in the survey's world frame (the start ICP refines); ``source_frame``: the world frame
+    of the survey another scene's cloud lies in (through WGS84 into this one's)."""
+    if source_frame is not None:
+        if frame is None:
+            raise ClassifiedCloudError(
+                f"{cloud.path}: scene {source.scene}'s cloud can be placed only on a survey that keeps its geodetic "
+                "world frame (survey.yaml world_frame)"
+            )
+        return frame.from_geodetic(*source_frame.to_geodetic(cloud.xyz + np.asarray(source.offset, np.float64)))
     crs = source.crs or cloud.crs
     if crs is None:
         raise ClassifiedCloudError(
@@ -226,12 +242,20 @@ def alignment_summary(alignment: Alignment) -> dict:
 
 
 def place_classified(
-    source: CloudSource, survey_meta: dict, survey_xyz: np.ndarray, taxonomy: Taxonomy
+    source: CloudSource,
+    survey_meta: dict,
+    survey_xyz: np.ndarray,
+    taxonomy: Taxonomy,
+    source_meta: dict | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(xyz in the survey's world, taxonomy labels, figures) of ``source``: every step above in order."""
+    """(xyz in the survey's world, taxonomy labels, figures) of ``source``: every step above in order;
+    ``source_meta``: the survey.yaml of the scene whose cloud it is (``source.scene``)."""
     cloud = read_classified(source.path)
     labels, unmapped = map_classes(cloud.codes, source.classes, taxonomy, str(cloud.path))
-    world = to_world(cloud, source, survey_frame(survey_meta))
+    source_frame = survey_frame(source_meta) if source_meta is not None else None
+    if source_meta is not None and source_frame is None:
+        raise ClassifiedCloudError(f"{cloud.path}: scene {source.scene} keeps no geodetic world frame to place it from")
+    world = to_world(cloud, source, survey_frame(survey_meta), source_frame)
     over = check_overlap(world, survey_xyz, source)
     alignment = fit_to_survey(world, survey_xyz, source, over)
     xyz = alignment.transform.apply(world)
@@ -264,9 +288,10 @@ def build_semantic_cloud(
     cloud_path: str | Path,
     report_stem: str | Path,
     scene: str,
+    source_meta: dict | None = None,
 ) -> dict:
     """Place ``source`` on the survey and write its semantic cloud and figures (nothing when it fails)."""
-    xyz, labels, figures = place_classified(source, survey_meta, survey_xyz, taxonomy)
+    xyz, labels, figures = place_classified(source, survey_meta, survey_xyz, taxonomy, source_meta)
     counts = np.bincount(labels, minlength=256)
     figures.update({f"points_{taxonomy.name_of(i)}": int(counts[i]) for i in np.flatnonzero(counts)})
     write_semantic_cloud(cloud_path, xyz, labels)

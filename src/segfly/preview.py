@@ -116,13 +116,14 @@ def save_figure(fig, path: Path) -> None:
 
 
 def scene_previews(frames: pd.DataFrame, taxonomy: Taxonomy, out_dir: str | Path, per_altitude: int = 2) -> None:
-    """A scene's pictures: flight plan, sample frames (RGB beside its thermal twin), manual labels."""
+    """A scene's pictures: flight plan, sample frames (RGB beside its thermal twin; thermal where none is RGB),
+    manual labels."""
     out_dir = Path(out_dir)
     scene = frames.scene.iloc[0]
     flight_plan(frames, out_dir / "flight_plan.png", f"{scene}: camera centres (recorded poses)")
     by_id = frames.set_index("frame_id")
-    rows = []
-    for row in sample_frames(frames[frames.modality == "rgb"], per_altitude).itertuples(index=False):
+    rows, lead = [], "rgb" if (frames.modality == "rgb").any() else "thermal"  # a thermal-only flight's own
+    for row in sample_frames(frames[frames.modality == lead], per_altitude).itertuples(index=False):
         tiles = [read_image(row.image_path)]
         if isinstance(row.pair_id, str) and row.pair_id in by_id.index:
             tiles.append(read_image(by_id.loc[row.pair_id, "image_path"]))

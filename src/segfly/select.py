@@ -117,6 +117,13 @@ def coverage(
     return float(seen.mean()) if len(points) else 0.0
 
 
+class LabelSourceMissing(RuntimeError):
+    """A scene with no label source (no RGB frames to label, no classified cloud); the message says what it needs."""
+
+
+LISTING_COLUMNS = ["frame_id", "altitude_m", "image_path", "cell_x", "cell_y", "distance_m"]
+
+
 def write_selection(
     frames: pd.DataFrame,
     points: np.ndarray,
@@ -125,14 +132,27 @@ def write_selection(
     cell_m: float = 25.0,
     altitude_m: int = 50,
     cells_over: str = "cloud",
+    needs: str = "",
 ) -> pd.DataFrame:
-    """``annotation_list.{parquet,csv}`` (frames to label) and ``coverage.{parquet,md}``."""
+    """``annotation_list.{parquet,csv}`` (frames to label) and ``coverage.{parquet,md}``. A scene without RGB
+    frames has none to label: an empty list where its labels come from a classified cloud, else
+    :class:`LabelSourceMissing` with ``needs`` (segfly.plan.ScenePlan.needs), the sentence of what it lacks."""
     if cells_over not in CELL_EXTENTS:
         raise ValueError(f"sources.cells_over is {cells_over!r}; expected one of {CELL_EXTENTS}")
     out_dir = Path(out_dir)
+    if not (frames.modality == "rgb").any():
+        if needs:
+            raise LabelSourceMissing(needs)
+        return _write_listing(
+            out_dir, pd.DataFrame(columns=LISTING_COLUMNS), frames, points, cameras, cell_m, None, cells_over
+        )
     altitude_m = source_altitude(frames, altitude_m)
     chosen = select_sources(frames, cell_m, altitude_m, points[:, :2] if cells_over == "cloud" else None)
-    listing = chosen[["frame_id", "altitude_m", "image_path", "cell_x", "cell_y", "distance_m"]]
+    return _write_listing(out_dir, chosen, frames, points, cameras, cell_m, altitude_m, cells_over)
+
+
+def _write_listing(out_dir, chosen, frames, points, cameras, cell_m, altitude_m, cells_over) -> pd.DataFrame:
+    listing = chosen[LISTING_COLUMNS]
     write_parquet(out_dir / "annotation_list.parquet", listing)
     write_csv(out_dir / "annotation_list.csv", listing)
     n_rgb = int((frames.modality == "rgb").sum())
@@ -142,13 +162,13 @@ def write_selection(
                 "scene": frames.scene.iloc[0],
                 "sources": len(chosen),
                 "rgb_frames": n_rgb,
-                "manual_share": len(chosen) / n_rgb,
+                "manual_share": len(chosen) / n_rgb if n_rgb else float("nan"),
                 "cell_m": cell_m,
                 "altitude_m": altitude_m,
                 "cells_over": cells_over,
                 "points": len(points),
-                "coverage": coverage(points, chosen, cameras, occlusion=False),
-                "coverage_zbuffer": coverage(points, chosen, cameras),
+                "coverage": coverage(points, chosen, cameras, occlusion=False) if len(chosen) else 0.0,
+                "coverage_zbuffer": coverage(points, chosen, cameras) if len(chosen) else 0.0,
             }
         ]
     )

@@ -8,6 +8,7 @@
 rule classified_cloud:
     """The scene's classified cloud in its world frame, aligned to its reconstruction, with taxonomy ids."""
     input:
+        unpack(classified_source_survey),
         survey=survey_folder,
         points=geometry("points"),
         cloud=classified_path,

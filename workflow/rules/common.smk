@@ -11,11 +11,14 @@ from snakemake.utils import validate
 from segfly.config import ConfigError, check_config
 from segfly.integrity import rebuild_damaged
 from segfly.ownership import owned_folders
+from segfly.recon.healing import dense_remedy
 from segfly.recon.mvs_settings import MvsSettings, modality_settings, mvs_memory_mb
 from segfly.scenes import check_with_config, read_scene_sheet
 from segfly.labels_io import label_files
+from segfly.plan import plan_scene
 from segfly.survey import load_cameras
 from segfly.synth import SynthConfig
+from segfly.taxonomy import Taxonomy
 
 try:  # every problem named by its key before any job runs; validate then fills in the schema's defaults
     check_config(config, workflow.source_path("../schemas/config.schema.yaml"), workflow.configfiles)
@@ -91,11 +94,16 @@ def survey_dir(wildcards):
     return SCENES.loc[wildcards.scene, "survey"]
 
 
-def survey_folder(wildcards):
+def survey_folder_of(scene):
     """The survey folder as an input of the jobs that read its images. A real folder is ancient(): its labels/
     live inside it, and a label edit must not rerun reconstruction (the folder's tables are tracked by ingest)."""
-    root = survey_dir(wildcards)
-    return root if wildcards.scene in SYNTHETIC.index or wildcards.scene in DJI.index else ancient(root)
+    root = SCENES.loc[scene, "survey"]
+    return root if scene in SYNTHETIC.index or scene in DJI.index else ancient(root)
+
+
+def survey_folder(wildcards):
+    """Input function: survey_folder_of the job's scene."""
+    return survey_folder_of(wildcards.scene)
 
 
 def survey_inputs(wildcards):
@@ -121,13 +129,18 @@ def dji_folder(wildcards):
     return DJI.loc[wildcards.scene, "dji"]
 
 
-def synth_settings(wildcards):
+def synth_settings_of(scene):
     """The generator's settings for one scene: config defaults, per-scene overrides, sheet seed."""
     settings = {k: v for k, v in config.get("synthetic", {}).items() if k != "scenes"}
-    settings.update(config.get("synthetic", {}).get("scenes", {}).get(wildcards.scene, {}))
-    row = SCENES.loc[wildcards.scene]
+    settings.update(config.get("synthetic", {}).get("scenes", {}).get(scene, {}))
+    row = SCENES.loc[scene]
     settings.update(seed=int(row.seed or 0), thermal=row.synthetic == "rgbt")
     return settings
+
+
+def synth_settings(wildcards):
+    """Param function: synth_settings_of the job's scene."""
+    return synth_settings_of(wildcards.scene)
 
 
 def synth_mem_mb(wildcards, threads):
@@ -179,14 +192,21 @@ def mvs_settings(modality):
     return modality_settings(config["reconstruction"]["mvs"], modality)
 
 
+# The gates a stage checks itself against to retry once with what segfly can change (reconstruction.heal).
+HEALING_GATES = config["reconstruction"]["gates"] if config["reconstruction"]["heal"] else None
+
+
 def mvs_mem_mb(frames_path, cameras_path, modality, threads):
     """segfly.recon.mvs_settings.mvs_memory_mb for the modality's frames (their ground footprint from the sparse
-    stage's cameras; the samples alone bound fusion while those are still to be made)."""
+    stage's cameras; the samples alone bound fusion while those are still to be made), at the larger of the
+    configured settings and those a retry takes (segfly.recon.healing)."""
     frames = _manifest(frames_path, ["modality", "width", "height", "altitude_m", "camera_id"])
     frames = frames[frames.modality == modality]
     cameras = load_cameras(cameras_path) if os.path.exists(cameras_path) else {}
     focal = frames.camera_id.map({k: c.fx for k, c in cameras.items()}).astype(float) if cameras else None
-    return mvs_memory_mb(frames, focal, MvsSettings(**mvs_settings(modality)), threads)
+    settings = MvsSettings(**mvs_settings(modality))
+    tried = [settings, dense_remedy(settings)[0]] if HEALING_GATES is not None else [settings]
+    return max(mvs_memory_mb(frames, focal, s, threads) for s in tried)
 
 
 def render_mem_mb(frames_path, modality, cloud_path, threads=1):
@@ -226,7 +246,8 @@ def reference_cloud(wildcards):
 
 
 def geometry(name):
-    """Input function: the geometry stage's ``name`` (points, visibility, poses, cameras) of a scene."""
+    """Input function: the geometry stage's ``name`` (points, visibility, poses, cameras) of a scene: its base
+    reconstruction's (segfly.plan: the RGB one, a thermal-only flight's thermal one)."""
 
     def path(wildcards):
         folder = {
@@ -235,7 +256,7 @@ def geometry(name):
         }.get(GEOMETRY)
         if folder is None:  # reconstruction: the cloud from the dense stage, poses and cameras from SfM
             stage = "dense" if name in ("points", "visibility") else "sparse"
-            folder = f"results/{wildcards.scene}/reconstruction/rgb/{stage}"
+            folder = f"results/{wildcards.scene}/reconstruction/{scene_plan(wildcards.scene).base}/{stage}"
         return f"{folder}/{GEOMETRY_FILES[name]}"
 
     return path
@@ -252,12 +273,14 @@ def geometry_correspondences(wildcards):
 
 def reconstruction_gate(modality):
     """Input function: the quality gate a scene's {modality} reconstruction must pass before labels are made
-    from it (rule reconstruction_gate); none when the geometry is not our reconstruction."""
+    from it (the reconstruction_gate rule); ``base``: the reconstruction holding its semantic cloud (segfly.plan);
+    none when that geometry is not our reconstruction."""
 
     def path(wildcards):
-        if modality == "rgb" and GEOMETRY != "reconstruction":
+        which = scene_plan(wildcards.scene).base if modality == "base" else modality
+        if which not in scene_plan(wildcards.scene).reconstructed:
             return []
-        return f"results/{wildcards.scene}/reconstruction/{modality}/gate.yaml"
+        return f"results/{wildcards.scene}/reconstruction/{which}/gate.yaml"
 
     return path
 
@@ -273,9 +296,10 @@ def oracle_comparison(wildcards):
 def reconstruction_targets():
     if GEOMETRY != "reconstruction":
         return []
-    # Real scenes: the RGB reconstruction, and its comparison where a reference cloud is configured.
+    # Real scenes: their reconstructions gated (what their manifest says they were flown with), and the RGB
+    # one's comparison where a reference cloud is configured.
     real = [s for s in SCENES.index if s not in SYNTHETIC.index]
-    targets = expand("results/{scene}/reconstruction/rgb/dense/points.ply", scene=real)
+    targets = expand("results/{scene}/reconstruction/gates.md", scene=real)
     targets += expand(
         "results/{scene}/reconstruction/rgb/reference.md",
         scene=[s for s in real if s in config["reconstruction"]["reference"]],
@@ -292,13 +316,33 @@ def reconstruction_targets():
 
 def reconstruction_tables():
     """The tables evaluation_summary gathers: synthetic scenes' evaluation, real scenes' reference comparison."""
-    return [t.replace(".md", ".parquet") for t in reconstruction_targets() if t.endswith(".md")]
+    tables = [t for t in reconstruction_targets() if Path(t).name in ("evaluation.md", "reference.md")]
+    return [t.replace(".md", ".parquet") for t in tables]
+
+
+def scene_plan(scene):
+    """What the scene builds (segfly.plan): its base reconstruction, label source and registration."""
+    modalities, _ = scene_layout(scene)
+    return plan_scene(
+        modalities,
+        RECON_MODALITIES,
+        config["registration"]["enabled"],
+        classified=scene in CLASSIFIED,
+        cloud_labelled=scene in CLOUD_LABELLED,
+        geometry=GEOMETRY,
+    )
+
+
+def scene_gates(wildcards):
+    """Input function: the gate of each modality the scene reconstructs."""
+    plan = scene_plan(wildcards.scene)
+    return [f"results/{wildcards.scene}/reconstruction/{m}/gate.yaml" for m in plan.reconstructed]
 
 
 # ---- RGB-thermal registration
 def registers(scene):
-    """A thermal scene is registered when its thermal frames are reconstructed."""
-    return config["registration"]["enabled"] and "thermal" in RECON_MODALITIES and "thermal" in scene_layout(scene)[0]
+    """A scene's thermal frames are registered to its RGB cloud where it has both and both are reconstructed."""
+    return scene_plan(scene).registered
 
 
 def view_geometry(name):
@@ -355,7 +399,7 @@ def scene_layout(scene):
         frames = pd.read_parquet(checkpoints.ingest.get(scene=scene).output[0], columns=["modality", "altitude_m"])
         modalities = sorted(set(frames.modality), key=MODALITY_ORDER.index)
         return modalities, sorted({int(a) for a in frames.altitude_m})
-    s = synth_settings(type("W", (), {"scene": scene}))
+    s = synth_settings_of(scene)
     modalities = ["rgb", "thermal"] if s["thermal"] else ["rgb"]
     return modalities, [int(a) for a in s.get("altitudes_m", [30, 40, 50])]
 
@@ -363,6 +407,8 @@ def scene_layout(scene):
 # Classified point clouds as a label source (workflow/rules/classified.smk, segfly.classified).
 SEMANTIC = config["semantic"]
 CLASSIFIED = [s for s in SEMANTIC["clouds"] if s in SCENES.index]  # scenes with a classified cloud
+# Another scene's semantic cloud as a classified cloud: its labels are taxonomy ids already.
+TAXONOMY_CODES = {c.id: c.name for c in Taxonomy.load(config["taxonomy"]).classes}
 CLASSIFIED_SCENES = one_of(CLASSIFIED)  # wildcard constraint of their rules
 CLOUD_LABELLED = CLASSIFIED if SEMANTIC["source"] == "cloud" else []  # their semantic cloud: the classified one
 CLOUD_MANUAL = [s for s in CLASSIFIED if SEMANTIC["clouds"][s].get("manual_labels")]  # its renders: manual labels
@@ -382,6 +428,13 @@ def _check_classified():
     problems += [
         f"semantic.clouds.{s}: no scene {s} in {config['scenes']}" for s in SEMANTIC["clouds"] if s not in SCENES.index
     ]
+    for s, entry in SEMANTIC["clouds"].items():  # another scene's cloud: a scene of the sheet, not one it labels
+        other = entry.get("scene")
+        if other and (other not in SCENES.index or other == s or SEMANTIC["clouds"].get(other, {}).get("scene")):
+            problems.append(
+                f"semantic.clouds.{s}.scene: {other} is no other scene of {config['scenes']} that makes its own "
+                "semantic cloud"
+            )
     if problems:
         raise WorkflowError("; ".join(problems))
 
@@ -390,9 +443,18 @@ _check_classified()
 
 
 def classified_source(scene):
-    """The fields of segfly.classified.CloudSource for a scene's cloud (semantic.classes unless it has its own)."""
+    """The fields of segfly.classified.CloudSource for a scene's cloud (semantic.classes unless it has its own);
+    another scene's cloud (``scene``) is its semantic cloud, labelled in taxonomy ids."""
     entry = {k: v for k, v in SEMANTIC["clouds"][scene].items() if k != "manual_labels"}
+    if entry.get("scene"):
+        return {"path": semantic_cloud_of(entry["scene"]), "classes": TAXONOMY_CODES, "crs": None, **entry}
     return {"classes": SEMANTIC["classes"], **entry}
+
+
+def classified_source_survey(wildcards):
+    """Input function: the survey of the scene whose semantic cloud labels this one (its world frame), if any."""
+    other = SEMANTIC["clouds"][wildcards.scene].get("scene")
+    return {"source_survey": survey_folder_of(other)} if other else {}
 
 
 def classified_settings(wildcards):
@@ -405,17 +467,29 @@ def classified_path(wildcards):
     return classified_source(wildcards.scene)["path"]
 
 
-def semantic_cloud(wildcards):
+def semantic_cloud_of(scene):
     """The labelled cloud rendering, evaluation and export read (one place to switch its source): lifting's,
-    or with semantic.source: cloud the scene's classified cloud (workflow/rules/classified.smk)."""
-    if wildcards.scene in CLOUD_LABELLED:
-        return f"results/{wildcards.scene}/classified/semantic.ply"
-    return f"results/{wildcards.scene}/semantic/semantic.ply"
+    or the scene's classified cloud with semantic.source: cloud and for a scene without RGB frames
+    (workflow/rules/classified.smk)."""
+    if scene_plan(scene).labels == "cloud":
+        return f"results/{scene}/classified/semantic.ply"
+    return f"results/{scene}/semantic/semantic.ply"
+
+
+def semantic_cloud(wildcards):
+    """Input function: semantic_cloud_of the job's scene."""
+    return semantic_cloud_of(wildcards.scene)
+
+
+def rendered_of(scene):
+    """A scene's rendered label folders, one per modality and altitude."""
+    modalities, altitudes = scene_layout(scene)
+    return expand("results/{scene}/labels/{modality}/{alt}m", scene=scene, modality=modalities, alt=altitudes)
 
 
 def rendered_targets(wildcards):
-    modalities, altitudes = scene_layout(wildcards.scene)
-    return expand("results/{scene}/labels/{modality}/{alt}m", scene=wildcards.scene, modality=modalities, alt=altitudes)
+    """Input function: rendered_of the job's scene."""
+    return rendered_of(wildcards.scene)
 
 
 def rendered_rgb(wildcards):
@@ -510,7 +584,7 @@ def scene_products(wildcards):
 
 def core_targets():
     """Synthetic scenes' products by name (their layout is known); a real scene's through its summary."""
-    targets = [t for scene in SYNTHETIC.index for t in rendered_targets(type("W", (), {"scene": scene}))]
+    targets = [t for scene in SYNTHETIC.index for t in rendered_of(scene)]
     targets += expand("results/{scene}/sources/to_label", scene=REAL.index)
     targets += expand("results/{scene}/summary.md", scene=REAL.index)
     return targets + evaluation_targets() + reconstruction_targets() + registration_targets()
@@ -521,10 +595,18 @@ SELFCHECK = config["selfcheck"]
 SELFCHECK_SCENES = [s for s in SCENES.index if s not in CLOUD_LABELLED] if SELFCHECK["enabled"] else []
 
 
+def selfchecked():
+    """The scenes whose self-check runs: those whose cloud is lifted (a real scene's plan is known once its
+    manifest is: only inside an input function)."""
+    return [s for s in SELFCHECK_SCENES if scene_plan(s).labels == "lifting"]
+
+
 def selfcheck_targets():
+    """Synthetic scenes' self-checks and the summary, which gathers the real scenes' (selfchecked)."""
     if not SELFCHECK_SCENES:
         return []
-    return expand("results/{scene}/selfcheck/selfcheck.parquet", scene=SELFCHECK_SCENES) + [
+    synthetic = [s for s in SELFCHECK_SCENES if s in SYNTHETIC.index]
+    return expand("results/{scene}/selfcheck/selfcheck.parquet", scene=synthetic) + [
         "results/evaluation/selfcheck.parquet"
     ]
 
@@ -550,7 +632,7 @@ def export_inputs(wildcards):
     inputs["gates"] = [
         g
         for g in (
-            reconstruction_gate("rgb")(wildcards),
+            reconstruction_gate("base")(wildcards),
             modality == "thermal" and registers(wildcards.scene) and reconstruction_gate("thermal")(wildcards),
         )
         if g

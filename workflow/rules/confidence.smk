@@ -59,7 +59,7 @@ rule confidence_evaluation:
     input:
         frames=expand("results/{scene}/frames.parquet", scene=SYNTHETIC.index),
         listings=expand("results/{scene}/sources/annotation_list.parquet", scene=SYNTHETIC.index),
-        rendered=[t for scene in SYNTHETIC.index for t in rendered_targets(type("W", (), {"scene": scene}))],
+        rendered=[t for scene in SYNTHETIC.index for t in rendered_of(scene)],
         table=CONFIDENCE_TABLE,
     output:
         calibration="results/evaluation/confidence_calibration.parquet",

@@ -49,7 +49,7 @@ rule accept_labels:
         labels_dir=given_labels_param,
         listing_csv="results/{scene}/sources/annotation_list.csv",
         taxonomy=config["taxonomy"],
-        lifted=lambda wc: wc.scene not in CLOUD_LABELLED,
+        lifted=lambda wc: scene_plan(wc.scene).labels == "lifting",
     script:
         "../scripts/accept_labels.py"
 

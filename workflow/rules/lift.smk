@@ -7,7 +7,7 @@ rule lift_labels:
     prior, unvoted points by kNN; segfly.lift), and the lifting's figures (lift_stats.md)."""
     input:
         frames="results/{scene}/frames.parquet",
-        gate=reconstruction_gate("rgb"),
+        gate=reconstruction_gate("base"),
         points=geometry("points"),
         visibility=geometry("visibility"),
         poses=geometry("poses"),

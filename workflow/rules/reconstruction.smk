@@ -28,6 +28,7 @@ rule sfm:
         runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 20,
     params:
         settings=lookup(dpath="reconstruction/sfm/{modality}", within=config),
+        gates=HEALING_GATES,
         work="results/{scene}/reconstruction/{modality}/work/sfm",
     script:
         "../scripts/sfm.py"
@@ -57,6 +58,7 @@ rule mvs:
     params:
         method=config["reconstruction"]["dense"],
         settings=lambda wc: mvs_settings(wc.modality),
+        gates=HEALING_GATES,
         work="results/{scene}/reconstruction/{modality}/work",
     script:
         "../scripts/mvs.py"
@@ -145,6 +147,7 @@ rule reconstruction_gate:
         summary="results/{scene}/reconstruction/{modality}/sparse/summary.yaml",
         poses="results/{scene}/reconstruction/{modality}/sparse/poses.parquet",
         points="results/{scene}/reconstruction/{modality}/dense/points.ply",
+        dense_report="results/{scene}/reconstruction/{modality}/dense/report.parquet",
     output:
         "results/{scene}/reconstruction/{modality}/gate.yaml",
     log:
@@ -159,3 +162,20 @@ rule reconstruction_gate:
         mvs=lambda wc: mvs_settings(wc.modality),
     script:
         "../scripts/reconstruction_gate.py"
+
+
+rule reconstruction_gates:
+    """A real scene's reconstructions, one per modality its manifest holds (segfly.plan), each past its gate:
+    their figures in one table (gates.md); a scene whose gate fails stops here, named by the gate's log."""
+    input:
+        scene_gates,
+    output:
+        "results/{scene}/reconstruction/gates.md",
+    log:
+        "logs/reconstruction_gates/{scene}.log",
+    wildcard_constraints:
+        scene=REAL_SCENES,
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/reconstruction_gates.py"

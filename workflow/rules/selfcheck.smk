@@ -8,7 +8,7 @@ rule selfcheck:
     the accuracy of all pixels by the rendered non-source RGB frames' labelled share."""
     input:
         frames="results/{scene}/frames.parquet",
-        gate=reconstruction_gate("rgb"),
+        gate=reconstruction_gate("base"),
         points=geometry("points"),
         visibility=geometry("visibility"),
         poses=geometry("poses"),
@@ -55,9 +55,9 @@ rule selfcheck_summary:
     """Every scene's self-check beside what it estimates: a synthetic scene's true accuracy of its non-source
     RGB frames, a real scene's held-out manual labels (where frames beyond the list are labelled)."""
     input:
-        selfchecks=expand("results/{scene}/selfcheck/selfcheck.parquet", scene=SELFCHECK_SCENES),
+        selfchecks=lambda wc: expand("results/{scene}/selfcheck/selfcheck.parquet", scene=selfchecked()),
         evaluations=expand("results/{scene}/evaluation", scene=[s for s in SELFCHECK_SCENES if s in SYNTHETIC.index]),
-        held_out=expand("results/{scene}/held_out", scene=[s for s in SELFCHECK_SCENES if s in REAL.index]),
+        held_out=lambda wc: expand("results/{scene}/held_out", scene=[s for s in selfchecked() if s in REAL.index]),
     output:
         table="results/evaluation/selfcheck.parquet",
         md="results/evaluation/selfcheck.md",

@@ -6,7 +6,7 @@ checkpoint select_sources:
     cells by the RGB frames that see them, and the coverage it reaches (coverage.md)."""
     input:
         frames="results/{scene}/frames.parquet",
-        gate=reconstruction_gate("rgb"),
+        gate=reconstruction_gate("base"),
         points=geometry("points"),
         cameras=geometry("cameras"),
     output:
@@ -24,6 +24,7 @@ checkpoint select_sources:
         cell_m=config["sources"]["cell_m"],
         altitude_m=config["sources"]["altitude_m"],
         cells_over=config["sources"]["cells_over"],
+        needs=lambda wc: "" if scene_plan(wc.scene).labels else scene_plan(wc.scene).needs(wc.scene),
     script:
         "../scripts/select_sources.py"
 

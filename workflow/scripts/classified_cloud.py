@@ -16,4 +16,5 @@ with logging_to(snakemake.log[0], expected=(ClassifiedCloudError,)):
         o.cloud,
         Path(o.report).with_suffix(""),
         snakemake.wildcards.scene,
+        read_yaml(Path(i.source_survey) / "survey.yaml") if i.get("source_survey") else None,
     )

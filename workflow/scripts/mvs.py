@@ -4,6 +4,7 @@ import pandas as pd
 
 from segfly.logs import logging_to
 from segfly.recon.dense import write_dense
+from segfly.recon.gates import GateSettings
 from segfly.recon.mvs_cpu import MvsSettings
 
 with logging_to(snakemake.log[0]) as log:
@@ -16,5 +17,6 @@ with logging_to(snakemake.log[0]) as log:
         snakemake.params.method,
         MvsSettings(**snakemake.params.settings),
         snakemake.threads,
+        GateSettings(**snakemake.params.gates) if snakemake.params.gates is not None else None,
     )
     log.info("%s", report)

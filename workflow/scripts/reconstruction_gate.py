@@ -14,4 +14,5 @@ with logging_to(snakemake.log[0], expected=(GateError,)):
         GateSettings(**snakemake.params.settings),
         snakemake.params.accept_poor,
         snakemake.params.mvs,
+        [a for a in pd.read_parquet(i.dense_report).attempt if a != "as configured"],
     )

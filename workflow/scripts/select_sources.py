@@ -4,10 +4,10 @@ import pandas as pd
 
 from segfly.cloud import read_ply
 from segfly.logs import logging_to
-from segfly.select import write_selection
+from segfly.select import LabelSourceMissing, write_selection
 from segfly.survey import load_cameras
 
-with logging_to(snakemake.log[0]) as log:
+with logging_to(snakemake.log[0], expected=(LabelSourceMissing,)) as log:
     summary = write_selection(
         pd.read_parquet(snakemake.input.frames),
         read_ply(snakemake.input.points)["xyz"],
@@ -16,5 +16,6 @@ with logging_to(snakemake.log[0]) as log:
         snakemake.params.cell_m,
         snakemake.params.altitude_m,
         snakemake.params.cells_over,
+        snakemake.params.needs,
     )
     log.info("%s", summary.to_dict("records"))

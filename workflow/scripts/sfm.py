@@ -3,8 +3,9 @@ from pathlib import Path
 import pandas as pd
 
 from segfly.logs import logging_to
+from segfly.recon.gates import GateSettings
 from segfly.recon.sfm import SfmSettings, write_sparse
-from segfly.survey import load_cameras, pose_accuracy
+from segfly.survey import focal_to_refine, load_cameras, pose_accuracy
 
 with logging_to(snakemake.log[0]):
     survey = Path(snakemake.input.survey)
@@ -16,5 +17,7 @@ with logging_to(snakemake.log[0]):
         snakemake.params.work,
         SfmSettings(**snakemake.params.settings),
         snakemake.threads,
-        accuracy=pose_accuracy(survey),
+        accuracy=pose_accuracy(survey, snakemake.wildcards.modality),
+        untrusted=focal_to_refine(survey / "cameras.yaml"),
+        gates=GateSettings(**snakemake.params.gates) if snakemake.params.gates is not None else None,
     )

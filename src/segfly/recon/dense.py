@@ -19,6 +19,8 @@ from ..cloud import read_ply, voxel_mean, write_ply
 from ..io import write_table
 from ..survey import load_cameras
 from . import mvs_cpu
+from .gates import GateSettings, cloud_coverage
+from .healing import dense_remedy
 from .sfm import ReconstructionError, SparseModel, image_names
 
 log = logging.getLogger(__name__)
@@ -96,6 +98,26 @@ def colmap_mvs(frames, sparse_dir: Path, work_dir: Path, voxel_m: float, min_vie
     return points, mvs_cpu.estimate_normals(points, voxel_m), visibility
 
 
+def _attempt(frames, camera, poses, model, sparse_dir, work_dir, method, settings, threads, what, cell_m):
+    """One dense run: (points, normals, visibility) and its report row (coverage of the flown area in
+    ``cell_m`` cells)."""
+    start = time.perf_counter()
+    if method == "cpu":
+        xyz, normals, visibility = cpu_mvs(frames, camera, poses, model, work_dir, settings, threads)
+    else:
+        xyz, normals, visibility = colmap_mvs(frames, Path(sparse_dir), work_dir, settings.voxel_m, settings.min_views)
+    centres = np.array([poses[f].center for f in frames.frame_id])
+    row = {
+        "attempt": what,
+        "frames": len(frames),
+        "points": len(xyz),
+        "median_views": float(np.median(np.diff(visibility.indptr))) if len(xyz) else 0.0,
+        "cloud_coverage": round(cloud_coverage(xyz, centres, cell_m), 4) if len(xyz) else 0.0,
+        "seconds": round(time.perf_counter() - start, 1),
+    }
+    return (xyz, normals, visibility), row
+
+
 def write_dense(
     frames: pd.DataFrame,
     sparse_dir: str | Path,
@@ -105,29 +127,39 @@ def write_dense(
     method: str,
     settings: mvs_cpu.MvsSettings,
     threads: int = 2,
+    gates: GateSettings | None = None,
 ) -> dict:
-    """``points.ply`` (xyz + normals), ``visibility.npz`` and ``report`` (.parquet/.md) of one modality."""
+    """``points.ply`` (xyz + normals), ``visibility.npz`` and ``report`` (.parquet/.md, a row per attempt) of one
+    modality. ``gates``: a cloud covering less than they ask is made once more with what segfly can change
+    (segfly.recon.healing: full-size stereo, more partners), and the better one kept; None: no retry."""
     if method not in METHODS:
         raise ReconstructionError(f"reconstruction.dense: {method!r} is not one of {METHODS}")
     out_dir, work_dir = Path(out_dir), Path(work_dir)
-    start = time.perf_counter()
     frames, camera, poses, model = load_sparse(frames, sparse_dir, modality)
-    if method == "cpu":
-        xyz, normals, visibility = cpu_mvs(frames, camera, poses, model, work_dir, settings, threads)
-    else:
-        xyz, normals, visibility = colmap_mvs(frames, Path(sparse_dir), work_dir, settings.voxel_m, settings.min_views)
+    cell_m = (gates or GateSettings()).coverage_cell_m
+    run = lambda tried, what: _attempt(  # noqa: E731
+        frames, camera, poses, model, sparse_dir, work_dir, method, tried, threads, what, cell_m
+    )
+    best, first = run(settings, "as configured")
+    attempts = [first]
+    if gates and method == "cpu" and first["cloud_coverage"] < gates.min_cloud_coverage:
+        healed, said = dense_remedy(settings)
+        log.warning(
+            "%s: the dense cloud covers %.0f%% of the flown area (gate %.0f%%); once more with %s",
+            modality,
+            100 * first["cloud_coverage"],
+            100 * gates.min_cloud_coverage,
+            said,
+        )
+        cloud, second = run(healed, said)
+        attempts.append(second)
+        if second["cloud_coverage"] > first["cloud_coverage"]:
+            best = cloud
+    xyz, normals, visibility = best
     if len(xyz) == 0:
         raise ReconstructionError(f"{modality}: the dense reconstruction is empty (no depth agreed across views)")
     write_ply(out_dir / "points.ply", xyz, normals=normals)
     visibility.save(out_dir / "visibility.npz")
-    views = np.diff(visibility.indptr)
-    report = {
-        "modality": modality,
-        "method": method,
-        "frames": len(frames),
-        "points": len(xyz),
-        "median_views": float(np.median(views)),
-        "seconds": round(time.perf_counter() - start, 1),
-    }
-    write_table(out_dir / "report", pd.DataFrame([report]))
-    return report
+    report = pd.DataFrame(attempts).assign(modality=modality, method=method)
+    write_table(out_dir / "report", report[["modality", "method", *attempts[0]]])
+    return attempts[-1]

@@ -17,7 +17,7 @@ import pandas as pd
 import yaml
 from scipy.spatial import Delaunay
 
-from ..io import write_yaml
+from ..io import markdown_table, write_text, write_yaml
 from ..survey import pose_of
 from .mvs_settings import MvsSettings
 
@@ -139,10 +139,11 @@ def judge(
     accept_poor: bool,
     where: str,
     mvs: dict | None = None,
+    dense_tried: list[str] = (),
 ) -> dict:
     """The gate record of one scene and modality, or GateError naming the figures and the setting to try
     (unless ``accept_poor``: then the record says accepted_poor and lists what failed). ``mvs``: the dense step's
-    fields set in the config, for the advice."""
+    fields set in the config, for the advice; ``dense_tried``: what its retries changed."""
     summary = yaml.safe_load(Path(summary_path).read_text())
     centres = _centres(poses)
     figures = {
@@ -168,10 +169,13 @@ def judge(
     }
     if missed and not accept_poor:
         sparse_passed = not failures({**figures, "cloud_coverage": None}, settings)
+        tried = [a for a in summary.get("attempts", []) if a != "as configured"]
         raise GateError(
             f"{where}: the {summary.get('modality', '')} reconstruction failed its quality gates, so no "
             f"labels are made from it: {'; '.join(missed)}. "
-            f"{advice(summary, summary.get('modality', ''), sparse_passed, mvs)}."
+            + (f"SfM ran again with {', '.join(tried)} (sparse/report.md has both). " if tried else "")
+            + (f"MVS ran again with {', '.join(dense_tried)} (dense/report.md). " if dense_tried else "")
+            + f"{advice(summary, summary.get('modality', ''), sparse_passed, mvs)}."
             " To make labels from it anyway set reconstruction.accept_poor: true (the dataset manifest "
             "then marks its frames)."
         )
@@ -198,9 +202,10 @@ def write_gate(
     settings: GateSettings,
     accept_poor: bool = False,
     mvs: dict | None = None,
+    dense_tried: list[str] = (),
 ) -> dict:
     """Judge one geometry and write ``out_path`` (atomically) when it may be labelled from."""
-    record = judge(summary_path, points, poses, settings, accept_poor, str(Path(out_path).parent), mvs)
+    record = judge(summary_path, points, poses, settings, accept_poor, str(Path(out_path).parent), mvs, dense_tried)
     write_yaml(out_path, record)
     return record
 
@@ -208,3 +213,22 @@ def write_gate(
 def accepted_poor(gate_paths) -> bool:
     """Whether any of these gate files let a failed geometry through (reconstruction.accept_poor)."""
     return any(yaml.safe_load(Path(p).read_text()).get("accepted_poor") for p in gate_paths)
+
+
+def write_gate_table(gate_paths, out_path: str | Path) -> pd.DataFrame:
+    """One row per gate file (modality, passed, accepted_poor, start and figures) as a Markdown table."""
+    rows = []
+    for path in gate_paths:
+        record = yaml.safe_load(Path(path).read_text())
+        rows.append(
+            {
+                "modality": Path(path).parent.name,
+                "passed": record["passed"],
+                "accepted_poor": record["accepted_poor"],
+                "start": record.get("start"),
+                **record["figures"],
+            }
+        )
+    table = pd.DataFrame(rows)
+    write_text(out_path, markdown_table(table))
+    return table

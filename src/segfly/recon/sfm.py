@@ -32,6 +32,8 @@ from ..io import markdown_table, write_parquet, write_text, write_yaml
 from ..manifest import pose_table
 from ..survey import pose_of, write_cameras
 from . import features
+from .gates import GateSettings, failures
+from .healing import better, sparse_remedy
 
 log = logging.getLogger(__name__)
 pycolmap.logging.minloglevel = pycolmap.logging.WARNING  # COLMAP's per-image INFO lines drown the job logs
@@ -47,7 +49,8 @@ class SfmSettings:
     min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
     prior_position_std_m: float | None = None  # position prior (std); None: from the survey's pose_accuracy
     refine_distortion: bool = True  # the paper estimates the RGB distortion here
-    refine_focal: bool = False  # a free focal drifts on flat nadir blocks (see Brighton Beach README)
+    refine_focal: bool | None = None  # None: only a focal no calibration backs (cameras.yaml refine_focal: true,
+    # the DJI ingest's 35 mm equivalent); a free focal drifts on flat nadir blocks with loose priors
     rounds: int = 2  # triangulate -> bundle-adjust rounds
     ba_iterations: int = 15  # per adjustment; starting from GNSS poses it converges early
     min_observations: int = 30  # a frame with fewer 3D observations failed to register
@@ -102,7 +105,9 @@ def choose_start(settings: SfmSettings, accuracy: dict | None) -> StartChoice:
             f"the survey states {accuracy['source']} poses within {accuracy['position_m']:g} m and "
             f"{accuracy['attitude_deg']:g} deg"
         )
-        std = max(accuracy["position_m"], MIN_PRIOR_STD_M)
+        std = max(accuracy.get("prior_position_m", accuracy["position_m"]), MIN_PRIOR_STD_M)
+        if "prior_position_m" in accuracy:
+            stated += f" ({accuracy['prior_position_m']:g} m for these frames)"
     std = settings.prior_position_std_m if settings.prior_position_std_m is not None else std
     if settings.start != "auto":
         return StartChoice(settings.start, f"start: {settings.start} is set in the config", std)
@@ -331,7 +336,7 @@ def _pose_priors(rec: pycolmap.Reconstruction, centres: dict[str, np.ndarray], s
 
 def _adjust(rec: pycolmap.Reconstruction, priors, settings: SfmSettings, threads: int) -> None:
     options = pycolmap.BundleAdjustmentOptions(
-        refine_focal_length=settings.refine_focal,
+        refine_focal_length=bool(settings.refine_focal),
         refine_principal_point=False,
         refine_extra_params=settings.refine_distortion,
         print_summary=False,
@@ -419,7 +424,7 @@ def _rounds(
     """Triangulate -> adjust ``settings.rounds`` times from ``poses`` (or incremental mapping's); (None,
     why) when auto's safeguard finds the recorded poses still fitting poorly by the last round."""
     if choice.start == "incremental":
-        poses = {**poses, **_incremental_poses(db_path, root, workdir, priors_at, threads)}
+        poses = {**poses, **_incremental_poses(db_path, root, workdir, priors_at, threads, settings.refine_focal)}
     guarded = settings.start == "auto" and choice.start == "recorded"
     # The triangulator's own point-only adjustment: one pass is enough before the full adjustment.
     options = _seeded(
@@ -479,12 +484,12 @@ def _rounds(
 
 
 def _incremental_poses(
-    db_path: Path, root: Path, workdir: Path, centres: dict[str, np.ndarray], threads: int
+    db_path: Path, root: Path, workdir: Path, centres: dict[str, np.ndarray], threads: int, refine_focal: bool
 ) -> dict[str, Pose]:
     """Poses of COLMAP's incremental mapping (largest model), moved onto the recorded camera centres by a
     similarity: the rounds that follow then adjust them with the position priors as usual."""
     options = _seeded(pycolmap.IncrementalPipelineOptions(num_threads=threads))
-    options.ba_refine_focal_length = False  # the focal stays as calibrated (a free focal drifts on nadir blocks)
+    options.ba_refine_focal_length = bool(refine_focal)  # as calibrated unless no calibration backs it
     options.ba_refine_principal_point = False
     options.ba_refine_extra_params = False
     models = pycolmap.incremental_mapping(db_path, root, workdir / "mapped", options)
@@ -575,6 +580,14 @@ def sparse_quality(model: SparseModel, frames: pd.DataFrame, report: pd.DataFram
     }
 
 
+def _attempt(frames, camera, work_dir, settings, threads, accuracy):
+    """One SfM run: the model, how it started, its per-frame report and the figures its gates judge."""
+    model, choice = reconstruct_sparse(frames, camera, work_dir, settings, threads, accuracy)
+    report = model.observations()
+    report["registered"] = report.observations >= settings.min_observations
+    return model, choice, report, sparse_quality(model, frames, report)
+
+
 def write_sparse(
     frames: pd.DataFrame,
     cameras: dict[str, Camera],
@@ -585,13 +598,17 @@ def write_sparse(
     threads: int = 2,
     min_registered: float = 0.5,
     accuracy: dict | None = None,
+    untrusted: set[str] = frozenset(),
+    gates: GateSettings | None = None,
 ) -> pd.DataFrame:
     """The sparse stage's outputs for one modality of a scene: ``model/`` (COLMAP binary),
     ``poses.parquet`` (refined, registered frames only), ``cameras.yaml`` (the survey's cameras with
-    this modality's refined), ``report`` (.parquet/.md: how SfM started and why, observations per
-    frame, failures named) and ``summary.yaml`` (the start and the figures the quality gates judge).
-    ``accuracy``: the survey's stated pose accuracy (survey.pose_accuracy), which ``start: auto`` and
-    the position priors follow.
+    this modality's refined), ``report`` (.parquet/.md: how SfM started and why, every attempt's figures,
+    observations per frame, failures named) and ``summary.yaml`` (the start, the figures the quality gates
+    judge, the attempts). ``accuracy``: the survey's stated pose accuracy (survey.pose_accuracy), which
+    ``start: auto`` and the position priors follow. ``untrusted``: the camera ids whose focal no calibration
+    backs (survey.focal_to_refine), refined where ``settings.refine_focal`` is None. ``gates``: a model that
+    misses them is made once more with what segfly can change (segfly.recon.healing); None: no retry.
 
     Raises ReconstructionError when fewer than ``min_registered`` of the frames register.
     """
@@ -603,9 +620,23 @@ def write_sparse(
             f"{modality} frames use {len(camera_ids)} cameras {camera_ids}; "
             "the sparse stage reconstructs one camera per modality"
         )
-    model, choice = reconstruct_sparse(frames, cameras[camera_ids[0]], work_dir, settings, threads, accuracy)
-    report = model.observations()
-    report["registered"] = report.observations >= settings.min_observations
+    camera = cameras[camera_ids[0]]
+    if settings.refine_focal is None:
+        settings = dataclasses.replace(settings, refine_focal=camera_ids[0] in untrusted)
+    if settings.refine_focal:
+        why = "no calibration backs it" if camera_ids[0] in untrusted else "refine_focal: true"
+        log.info("%s: the focal of camera %s is refined (%s)", modality, camera_ids[0], why)
+    model, choice, report, quality = _attempt(frames, camera, work_dir, settings, threads, accuracy)
+    attempts = [{"attempt": "as configured", **quality}]
+    remedy = sparse_remedy(settings, quality, gates, features_for(settings, camera)) if gates else None
+    if remedy and failures(quality, gates):
+        log.warning(
+            "%s: SfM missed its gates (%s); once more with %s", modality, "; ".join(failures(quality, gates)), remedy[1]
+        )
+        second = _attempt(frames, camera, work_dir, remedy[0], threads, accuracy)
+        attempts.append({"attempt": remedy[1], **second[3]})
+        if better(quality, second[3], gates) is second[3]:
+            model, choice, report, quality = second
     share = report.registered.mean() if len(report) else 0.0
     if share < min_registered:
         failed = list(report.frame_id[~report.registered])
@@ -613,12 +644,12 @@ def write_sparse(
             f"{modality}: only {report.registered.sum()} of {len(report)} frames registered "
             f"(failed: {failed[:10]}{' ...' if len(failed) > 10 else ''}); too few matches: "
             "check image overlap, texture and the recorded poses"
+            + (f" (tried again with {remedy[1]})" if len(attempts) > 1 else "")
         )
     refined = dict(cameras)
     refined[camera_ids[0]] = model.camera(camera_ids[0])
     write_parquet(out_dir / "poses.parquet", model.pose_table())
     write_cameras(out_dir / "cameras.yaml", refined)
-    quality = sparse_quality(model, frames, report)
     write_yaml(
         out_dir / "summary.yaml",
         {
@@ -627,15 +658,16 @@ def write_sparse(
             "reason": choice.reason,
             "prior_position_std_m": choice.prior_std_m,
             **quality,
+            "attempts": [a["attempt"] for a in attempts],
         },
     )
     write_parquet(out_dir / "report.parquet", report)
     write_text(
         out_dir / "report.md",
         f"SfM start: {choice.start} ({choice.reason}); position priors "
-        f"{choice.prior_std_m:g} m.\n\n"
-        + "".join(f"- {k}: {v}\n" for k, v in quality.items())
-        + "\n"
+        f"{choice.prior_std_m:g} m.\n\n## Attempts\n\n"
+        + markdown_table(pd.DataFrame(attempts))
+        + "\n## Frames\n\n"
         + markdown_table(report),
     )
     model_dir = out_dir / "model"
