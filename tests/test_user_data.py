@@ -1,10 +1,8 @@
 """Nothing of the user's is lost, nothing is written outside the project, and bad input is refused by name before
 any job: each way a careless or unlucky user could lose a file or meet a traceback, tried as they would."""
 
-import io
 import subprocess
 import sys
-from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -12,12 +10,15 @@ import pandas as pd
 import pytest
 from conftest import REPO, TEST_CONFIG, folder_state, tiny_config
 from PIL.TiffImagePlugin import IFDRational
+from test_bad_survey import edit_poses
+from test_dji_cameras import _jpeg as table_jpeg
+from test_dji_cameras import _shot as table_shot
 
 from segfly.camera import Camera
 from segfly.cli import main
 from segfly.config import ConfigError
 from segfly.dji.ingest import ingest_folder
-from segfly.dji.write import DjiShot, exif_bytes, shot_jpeg, xmp_bytes
+from segfly.dji.write import exif_bytes, r_jpeg, shot_jpeg, xmp_bytes
 from segfly.io import DiskFullError, write_image, write_npy
 from segfly.names import name_problem, safe_name
 from segfly.ownership import overlap_problems, owned_folders, user_paths
@@ -292,32 +293,15 @@ def test_overrides_of_a_scene_the_sheet_lacks_are_said_not_silently_dropped(tmp_
 # ---- 7. DJI metadata that is no number
 
 
-def _shot(**changes) -> DjiShot:
-    camera = Camera(64, 48, 60.0, 60.0, 31.5, 23.5, id="rgb")
-    values = dict(
-        make="DJI",
-        model="FC3582",
-        time=datetime(2024, 8, 6, 17, 34, 49),
-        latitude=50.8,
-        longitude=-0.1,
-        altitude_m=80.0,
-        relative_altitude_m=40.0,
-        gimbal_deg=(10.0, -90.0, 0.0),
-        flight_deg=(10.0, 0.0, 0.0),
-        camera=camera,
-        focal_35mm=24,
-        focal_mm=4.5,
-        image_source="WideCamera",
-    )
-    return DjiShot(**{**values, **changes})
+CAMERA = Camera(64, 48, 60.0, 60.0, 31.5, 23.5, id="rgb")
+
+
+def _shot(**changes):
+    return table_shot("FC3582", "rgb", CAMERA, **changes)
 
 
 def _jpeg() -> bytes:
-    buffer = io.BytesIO()
-    from PIL import Image
-
-    Image.fromarray(np.full((48, 64, 3), 128, np.uint8)).save(buffer, "JPEG")
-    return buffer.getvalue()
+    return table_jpeg(64, 48)
 
 
 def test_an_image_whose_metadata_is_no_number_is_skipped_by_name_and_never_picks_the_origin(tmp_path):
@@ -395,10 +379,13 @@ def test_damaged_outputs_are_found_by_their_format(tmp_path):
         "d.npy": "cut short (4,791 of 4,800 bytes)",
         "v.npz": "not a whole zip archive (its directory is missing)",
         "l.png": "cut short (no PNG end chunk)",
-        "i.jpg": "cut short (no JPEG end-of-image marker)",
+        "i.jpg": "cut short (a picture misses its end-of-image marker)",
     }
     (tmp_path / "e.parquet").write_bytes(b"")
     assert damage(tmp_path / "e.parquet") == "empty"
+    visual = table_jpeg(64, 48)  # DJI's padded R-JPEG is whole, not cut short
+    (tmp_path / "r.jpg").write_bytes(r_jpeg(visual, np.zeros((48, 64), np.uint16), visual))
+    assert damage(tmp_path / "r.jpg") is None
 
 
 def test_a_damaged_file_moves_aside_with_its_folder_output_and_nothing_is_deleted(tmp_path):
@@ -465,18 +452,10 @@ def test_a_numpy_write_cut_short_is_a_disk_full_error_naming_the_file(tmp_path, 
 # ---- 12. a survey folder that says nonsense
 
 
-def _edit(survey: Path, **cells):
-    poses = pd.read_csv(survey / "poses.csv", dtype=str)
-    for column, (row, value) in cells.items():
-        poses.loc[row, column] = value
-    poses.to_csv(survey / "poses.csv", index=False)
-    return poses
-
-
 def test_a_pair_of_two_rgb_frames_and_two_frames_of_one_image_are_refused(survey_copy):
     poses = pd.read_csv(survey_copy / "poses.csv", dtype=str)
     rgb = poses.index[poses.modality == "rgb"]
-    _edit(survey_copy, pair_id=(rgb[0], poses.frame_id[rgb[1]]), image=(rgb[2], poses.image[rgb[3]]))
+    edit_poses(survey_copy, pair_id=(rgb[0], poses.frame_id[rgb[1]]), image=(rgb[2], poses.image[rgb[3]]))
     with pytest.raises(SurveyError) as err:
         validate_survey(survey_copy, _taxonomy())
     message = str(err.value)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .cloud import CloudError, read_ply_header
+from .jpeg import cut_short
 
 PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # the IEND chunk every PNG ends with
 FOLDER_STAMP = ".snakemake_timestamp"  # Snakemake's mark of a directory() output
@@ -77,7 +78,7 @@ def _png(path: Path) -> str | None:
 
 
 def _jpeg(path: Path) -> str | None:
-    return None if _tail(path, 2) == b"\xff\xd9" else "cut short (no JPEG end-of-image marker)"
+    return "cut short (a picture misses its end-of-image marker)" if cut_short(path) else None  # R-JPEGs too
 
 
 CHECKS = {".parquet": _parquet, ".ply": _ply, ".npy": _npy, ".npz": _zip, ".png": _png, ".jpg": _jpeg}
