@@ -6,6 +6,7 @@
 #   make test-fast  the same less the @pytest.mark.slow tests: end-to-end builds, plans of many targets (CI runs `make test`)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
 #   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint (pyproject.toml configures them)
+#   make config-docs  write config/README.md from the schemas
 PYTHON ?= python3.11
 VENV   := .venv
 STAMP  := $(VENV)/.installed
@@ -15,7 +16,7 @@ JOBS   ?= 2
 TEST_WORKERS ?= 2
 PYTEST := $(VENV)/bin/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
-.PHONY: test test-fast run lint bench clean-results system-deps
+.PHONY: test test-fast run lint bench config-docs clean-results system-deps
 
 test: $(TEST_STAMP)
 	$(PYTEST) --durations=15
@@ -35,6 +36,10 @@ lint: $(TEST_STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m segfly.bench
+
+# config/README.md from the schemas (a test holds the two equal)
+config-docs: $(STAMP)
+	$(VENV)/bin/python -m segfly.config_reference
 
 # System packages: libusb-1.0 (open3d links against it at import time) and, where Debian's
 # Python lacks it, the venv module. Installed only when missing.

@@ -419,3 +419,13 @@ def test_segfly_firefly_refuses_a_misspelt_key_of_the_config_it_reads(tmp_path, 
         "; firefly.smoke.encodr: unknown key (did you mean encoder?); allowed in firefly.smoke: cache_inputs, encoder,"
     ) in err
     assert "Traceback" not in err and not (tmp_path / "rgb").exists()
+
+
+def test_config_readme_is_the_schemas_written_out():
+    """config/README.md documents every key and sheet column as the schemas state them (make config-docs)."""
+    from segfly.config_reference import render
+
+    page = render(SCHEMA_PATH, REPO / "workflow" / "schemas" / "scenes.schema.yaml")
+    assert (REPO / "config" / "README.md").read_text() == page, "run `make config-docs`"
+    for key in ("reconstruction.heal", "ingest.cameras", "synthetic.dji_model", "semantic.clouds.<name>.scene"):
+        assert f"| `{key}` |" in page

@@ -27,9 +27,9 @@ properties:
     type: string
     enum: ["", survey, dji]
     description: >-
-      how a synthetic scene is written: survey (segfly's format, the default) or dji (a DJI Mavic 3 Thermal
-      folder of _W/_T JPEG pairs in resources/dji/<scene>, its truth beside it in resources/dji/<scene>_truth,
-      ingested by ingest_dji as a real DJI folder is)
+      how a synthetic scene is written: survey (segfly's format, the default) or dji (a DJI RGB-T drone's
+      folder of _W/_T JPEG pairs, synthetic.dji_model, in resources/dji/<scene>, its truth beside it in
+      resources/dji/<scene>_truth, ingested by ingest_dji as a real DJI folder is)
     default: ""
   seed:
     type: string
@@ -39,10 +39,13 @@ properties:
   split:
     type: string
     enum: [train, val, test]
+    description: the dataset split the scene's frames belong to (the paper splits by scene)
   season:
     type: string
     default: ""
+    description: metadata carried into the manifest and the export
   environment:
     type: string
     default: ""
+    description: metadata carried into the manifest and the export (urban, rural, coastal, ...)
 required: [scene, split]
