@@ -68,8 +68,7 @@ def _outputs_and_inputs(args) -> tuple[list[str], list[str]]:
         return [p for p in (args.out, *log) if p], [args.survey, args.taxonomy]
     cameras = [args.cameras] if getattr(args, "cameras", None) else []
     if args.command == "check":
-        plot = args.plot or f"{Path(args.folder).resolve().name}-flight-plan.png"
-        return [plot, *log], [args.folder, *cameras]
+        return [_plot_path(args), *log], [args.folder, *cameras]
     if args.command == "ingest-dji":  # the survey folder: the ingest's own checks (dji.ingest.check_output_folder)
         return log, [args.folder, *cameras]
     if args.command == "firefly":
@@ -80,17 +79,22 @@ def _outputs_and_inputs(args) -> tuple[list[str], list[str]]:
 def _writes_onto_inputs(args) -> str | None:
     """Why a command would write onto or into one of its inputs (None when it does not)."""
     outputs, inputs = _outputs_and_inputs(args)
+    from .ownership import relation
+
     for output in outputs:
-        out = Path(output).resolve()
         for given in inputs:
-            source = Path(given).resolve()
-            if out == source or source in out.parents or out in source.parents:
-                relation = "is" if out == source else "lies inside" if source in out.parents else "holds"
+            how = relation(Path(output).resolve(), Path(given).resolve())
+            if how:
                 return (
-                    f"{output}: {relation} the input {given}: segfly never writes onto or into what it reads "
+                    f"{output}: {how} the input {given}: segfly never writes onto or into what it reads "
                     "(refused; write it elsewhere)"
                 )
     return None
+
+
+def _plot_path(args) -> str:
+    """Where ``segfly check`` draws the flight plan: --plot, else <folder name>-flight-plan.png here."""
+    return args.plot or f"{Path(args.folder).resolve().name}-flight-plan.png"
 
 
 def _dji_settings(args):
@@ -114,7 +118,7 @@ def _check(args) -> None:
 
     check = check_folder(args.folder, _dji_settings(args))
     print(check.text())
-    plot = args.plot or f"{Path(args.folder).resolve().name}-flight-plan.png"
+    plot = _plot_path(args)
     plot_flight(check, plot)
     print(f"Flight plan: {plot}")
 

@@ -61,6 +61,15 @@ def _resolved(path: str, base: Path) -> Path:
     return Path(os.path.realpath(base / path))
 
 
+def relation(path: Path, other: Path) -> str | None:
+    """How the resolved ``path`` stands to ``other``: "is", "lies inside", "holds", or None when apart."""
+    if path == other:
+        return "is"
+    if other in path.parents:
+        return "lies inside"
+    return "holds" if path in other.parents else None
+
+
 def overlap_problems(given: Mapping[str, str], owned: Mapping[str, str], base: str | Path = ".") -> list[str]:
     """One sentence per user path that is, lies inside or holds a folder the workflow writes."""
     base = Path(base)
@@ -69,15 +78,16 @@ def overlap_problems(given: Mapping[str, str], owned: Mapping[str, str], base: s
     for where, path in given.items():
         mine = _resolved(path, base)
         for theirs, (folder, what) in owned_resolved.items():
-            if mine == theirs or theirs in mine.parents:
-                relation = "is" if mine == theirs else "lies inside"
-                consequence = "Snakemake deletes that folder before it rewrites it"
-            elif mine in theirs.parents:
-                relation, consequence = "holds", "the workflow would write into your folder"
-            else:
+            how = relation(mine, theirs)
+            if how is None:
                 continue
+            consequence = (
+                "the workflow would write into your folder"
+                if how == "holds"
+                else "Snakemake deletes that folder before it rewrites it"
+            )
             problems.append(
-                f"{where}: {path} {relation} {folder}, {what}: {consequence}; move your files to a folder "
+                f"{where}: {path} {how} {folder}, {what}: {consequence}; move your files to a folder "
                 f"outside {folder} and name that one (nothing was run)"
             )
             break

@@ -17,7 +17,7 @@ import pandas as pd
 
 from ..io import atomic_output, markdown_table
 from .cameras import load_table
-from .ingest import IngestSettings, one_camera_per_modality, posed_frames, scan
+from .ingest import IngestSettings, posed_frames, usable_photos
 from .metadata import MetadataError, pose_accuracy
 
 # Below these the defaults may not do: stereo mapping's classic floor is 60 % forward; Brighton's 64 / 62 %
@@ -120,9 +120,8 @@ def check_folder(folder: str | Path, settings: IngestSettings | None = None) -> 
     table = load_table(settings.cameras)
     if not folder.is_dir():
         raise MetadataError(folder, "not a folder of DJI images")
-    metas, skipped = scan(folder)
-    metas, other_cameras = one_camera_per_modality(metas)
-    skipped = pd.DataFrame(skipped + other_cameras, columns=["file", "problem"])
+    metas, skipped = usable_photos(folder)
+    skipped = pd.DataFrame(skipped, columns=["file", "problem"])
     if not metas:
         raise MetadataError(folder, f"no usable DJI image ({len(skipped)} unusable)")
     _, cameras, focals, rows = posed_frames(metas, settings, table)

@@ -271,6 +271,13 @@ def one_camera_per_modality(metas: list[ImageMetadata]) -> tuple[list[ImageMetad
     return kept, skipped
 
 
+def usable_photos(folder: Path, skip: set[Path] = frozenset()) -> tuple[list[ImageMetadata], list[dict]]:
+    """The photos the ingest takes (:func:`scan`, one camera a modality) and the skipped ones with reasons."""
+    metas, skipped = scan(folder, skip)
+    metas, other_cameras = one_camera_per_modality(metas)
+    return metas, skipped + other_cameras
+
+
 def posed_frames(
     metas: list[ImageMetadata], settings: IngestSettings, table: dict
 ) -> tuple[EnuFrame, dict, dict, list[dict]]:
@@ -351,7 +358,7 @@ def ingest_folder(
     folder, out_dir = Path(folder), Path(out_dir)
     table = load_table(settings.cameras)  # a camera given that gives no focal is refused first
     forced = check_output_folder(folder, out_dir, force)
-    metas, skipped = scan(folder, skip={out_dir.resolve()})
+    metas, skipped = usable_photos(folder, skip={out_dir.resolve()})
     inside = [m.path for m in metas if out_dir.resolve() in m.path.resolve().parents]
     if inside:  # links in the DJI folder to photos kept in the output folder
         raise IngestError(
@@ -359,8 +366,6 @@ def ingest_folder(
             f"holds the photos that {_some([str(p) for p in inside], 3)} link to: "
             "replacing it would delete them (refused, also with --force)",
         )
-    metas, other_cameras = one_camera_per_modality(metas)
-    skipped += other_cameras
     for s in skipped:
         log.warning("%s: %s (skipped)", s["file"], s["problem"])
     if not metas:
