@@ -5,7 +5,8 @@
 #               processes (README: the suite's time)
 #   make test-fast  the same less the @pytest.mark.slow tests: end-to-end builds, plans of many targets (CI runs `make test`)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
-#   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint (pyproject.toml configures them)
+#   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint, lint-imports (the layers
+#               and the truth boundary); pyproject.toml configures them
 #   make config-docs  write config/README.md from the schemas
 PYTHON ?= python3.11
 VENV   := .venv
@@ -27,19 +28,21 @@ test-fast: $(TEST_STAMP)
 run: $(STAMP)
 	. $(VENV)/bin/activate && snakemake -j$(JOBS) all
 
-# ruff (lint, then the format check), snakefmt's check of the rules, Snakemake's own lint; CI runs it after the tests.
+# ruff (lint, then the format check), snakefmt's check of the rules, Snakemake's own lint, the import contracts;
+# CI runs it after the tests.
 lint: $(TEST_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/snakefmt --check .
 	. $(VENV)/bin/activate && snakemake --lint
+	$(VENV)/bin/lint-imports
 
 bench: $(STAMP)
-	$(VENV)/bin/python -m segfly.bench
+	$(VENV)/bin/python -m segfly.bench.run
 
 # config/README.md from the schemas (a test holds the two equal)
 config-docs: $(STAMP)
-	$(VENV)/bin/python -m segfly.config_reference
+	$(VENV)/bin/python -m segfly.project.config_reference
 
 # System packages: libusb-1.0 (open3d links against it at import time) and, where Debian's
 # Python lacks it, the venv module. Installed only when missing.

@@ -1,4 +1,4 @@
-# Confidence model per modality (segfly.confidence), fitted by `snakemake confidence_fit` on
+# Confidence model per modality (segfly.render.confidence.model), fitted by `snakemake confidence_fit` on
 # 288000 sampled labelled pixels of the synthetic scenes synth_rgb, synth_rgbt (non-source frames):
 # the feature group of least held-out log loss (fit.md), its bins' logistic weights, then an
 # isotonic (PAV) map of the logistic probability to the measured accuracy.

@@ -75,7 +75,7 @@ reconstruction:
   # import: {my_scene: {cloud: odm/model.ply, poses: colmap/sparse/0}}
 
 # RGB-thermal registration (paper 3.4), for thermal scenes whose thermal frames are reconstructed:
-# the thermal cloud aligned to the RGB cloud by ICP (icp: fields of segfly.register.icp.IcpSettings;
+# the thermal cloud aligned to the RGB cloud by ICP (icp: fields of segfly.geometry.icp.IcpSettings;
 # a similarity at the finest level removes the thermal SfM's scale error), thermal labels rendered with
 # the registered poses, and RGB_aligned images by the paper's box warp (box) or per pixel through the
 # rendered depth (depth, the default: follows parallax and the rotation between the cameras, and the warp
@@ -159,7 +159,7 @@ lift:
 # reconstruction (CRS to the survey's world frame, then ICP) and rendered as it is, no lifting.
 # clouds.<scene>: path (LAS/LAZ classification or PLY label), crs (left out: the LAS header's; world:
 # already in the survey's frame), offset (added to local coordinates before the CRS applies), classes
-# (its own code table), min_overlap, footprint_cell_m, icp (fields of segfly.register.icp.IcpSettings),
+# (its own code table), min_overlap, footprint_cell_m, icp (fields of segfly.geometry.icp.IcpSettings),
 # manual_labels: true (with source: lifting) to make its renders the scene's manual labels.
 semantic:
   source: lifting
@@ -178,7 +178,7 @@ render:
   rgb: {}
   thermal: {}
 
-# Per-pixel confidence of the pseudo labels (segfly.confidence): confidence/<frame_id>.png beside each rendered
+# Per-pixel confidence of the pseudo labels (segfly.render.confidence.model): confidence/<frame_id>.png beside each rendered
 # label (8-bit, v / 255). table: the model per modality (refit: `snakemake confidence_fit`, then copy
 # results/confidence/confidence.yaml over it); fit_frames / fit_pixels: frames per synthetic scene and modality
 # and labelled pixels per frame sampled for that fit.
@@ -200,7 +200,7 @@ evaluation:
   ablation_target_scales: [1, 4]
   ablation_frames: 12
 
-# Leave-one-source-out self-check (segfly.selfcheck): per lifted scene, max_sources source frames (spread
+# Leave-one-source-out self-check (segfly.render.confidence.selfcheck): per lifted scene, max_sources source frames (spread
 # over the list; null: all) each scored against its manual label after lifting the others' labels and
 # rendering into it; accuracy / FWmIoU with a percentile bootstrap interval over the held-out frames.
 selfcheck:

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from segfly.base.taxonomy import Taxonomy
 from segfly.synth import SynthConfig, generate_survey
-from segfly.taxonomy import Taxonomy
 
 pytest.register_assert_rewrite("segfly_release")  # its checks report values, as a test module's do (before import)
 
@@ -101,7 +101,7 @@ def survey_copy(tiny_survey, tmp_path) -> Path:
 def tiny_build(tmp_path_factory) -> Path:
     """.test's configuration built whole (`snakemake -j2 all`: two synthetic scenes, reconstructed), once for the
     suite: the workflow tests each read one promise from it; a test that reruns a step copies it (copy_build)."""
-    from test_workflow import make_project, snakemake
+    from support.projects import make_project, snakemake
 
     root = make_project(tmp_path_factory.mktemp("tiny") / "built")
     run = snakemake(root, "-j2", "all")
@@ -114,7 +114,7 @@ def tiny_oracle_build(tmp_path_factory) -> Path:
     """One synthetic RGB scene built up to its dataset (ORACLE_TARGET, oracle geometry: no reconstruction; not the
     previews, evaluation and self-check of `all`, which tiny_build has), once for the suite: the reference of the
     kill-and-resume test and the starting point of the fault tests. Copy it, never change it."""
-    from test_workflow import ONE_SCENE, ORACLE, ORACLE_TARGET, make_project, snakemake
+    from support.projects import ONE_SCENE, ORACLE, ORACLE_TARGET, make_project, snakemake
 
     root = make_project(tmp_path_factory.mktemp("tiny_oracle") / "built", ONE_SCENE, geometry=ORACLE)
     run = snakemake(root, "-j2", ORACLE_TARGET)

@@ -1,4 +1,4 @@
-# The tiny configuration the workflow tests build (tests/test_workflow.py make_project copies this folder).
+# The tiny configuration the workflow tests build (tests/workflow/test_workflow.py make_project copies this folder).
 # By hand, from the repository root:  snakemake -n --directory .test   (outputs go under .test/)
 # Two synthetic scenes over a 40 m world flown once at 40 m with small cameras: the same code paths as
 # config/config.yaml in a few minutes on two cores.

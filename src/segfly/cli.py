@@ -8,19 +8,19 @@ from pathlib import Path
 
 import yaml
 
-from .config import ConfigError
-from .io import write_parquet
-from .logs import log_refused, logging_to
-from .manifest import scene_manifest, summary
-from .survey import SurveyError, read_yaml
-from .taxonomy import Taxonomy, TaxonomyError
+from segfly.base.config import ConfigError
+from segfly.base.io import write_parquet
+from segfly.base.logs import log_refused, logging_to
+from segfly.base.taxonomy import Taxonomy, TaxonomyError
+from segfly.inputs.manifest import scene_manifest, summary
+from segfly.inputs.survey import SurveyError, read_yaml
 
 DEFAULT_TAXONOMY = "config/taxonomy.yaml"
 CAMERAS_HELP = "YAML of DJI cameras over the camera table (its form: MODEL: {rgb|thermal: {sensor_mm, pixels, ...}})"
 
 
 def _synth(args) -> None:
-    from .synth import SynthConfig, generate_survey
+    from segfly.synth import SynthConfig, generate_survey
 
     settings = {}
     if args.config:
@@ -79,7 +79,7 @@ def _outputs_and_inputs(args) -> tuple[list[str], list[str]]:
 def _writes_onto_inputs(args) -> str | None:
     """Why a command would write onto or into one of its inputs (None when it does not)."""
     outputs, inputs = _outputs_and_inputs(args)
-    from .ownership import relation
+    from segfly.project.ownership import relation
 
     for output in outputs:
         for given in inputs:
@@ -99,13 +99,13 @@ def _plot_path(args) -> str:
 
 def _dji_settings(args):
     """The DJI ingest's settings: the camera table extended by ``--cameras`` (a YAML file of its form)."""
-    from .dji.ingest import IngestSettings
+    from segfly.inputs.dji.ingest import IngestSettings
 
     return IngestSettings(cameras=(read_yaml(args.cameras) or {}) if args.cameras else {})
 
 
 def _ingest_dji(args) -> None:
-    from .dji.ingest import ingest_folder
+    from segfly.inputs.dji.ingest import ingest_folder
 
     report = ingest_folder(
         args.folder, args.out, args.scene or Path(args.out).name, _dji_settings(args), force=args.force
@@ -114,7 +114,7 @@ def _ingest_dji(args) -> None:
 
 
 def _check(args) -> None:
-    from .dji.check import check_folder, plot_flight
+    from segfly.inputs.dji.check import check_folder, plot_flight
 
     check = check_folder(args.folder, _dji_settings(args))
     print(check.text())
@@ -124,7 +124,7 @@ def _check(args) -> None:
 
 
 def _firefly(args) -> None:
-    from .firefly import pipeline
+    from segfly.firefly import pipeline
 
     taxonomy = Taxonomy.load(args.taxonomy)
     if not Path(args.config).exists():
@@ -141,7 +141,7 @@ def _firefly(args) -> None:
 
 
 def _bench(args) -> None:
-    from . import bench
+    from segfly.bench import run as bench
 
     bench.main(args.bench_args)
 

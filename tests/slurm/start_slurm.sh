@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Start a single-node SLURM on this machine (no systemd): munged, slurmctld, slurmd on 127.0.0.1.
-# Used by the SLURM workflow test (tests/test_slurm.py) and by .ci/run; needs root for apt and the daemons.
+# Used by the SLURM workflow test (tests/workflow/test_slurm.py) and by .ci/run; needs root for apt and the daemons.
 # Idempotent: a running cluster is left as it is. Prints the state directory it used.
 set -euo pipefail
 STATE=${SEGFLY_SLURM_STATE:-/tmp/segfly-slurm}

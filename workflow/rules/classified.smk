@@ -1,4 +1,4 @@
-# A classified point cloud as a scene's label source (segfly.classified; config semantic.clouds.<scene>):
+# A classified point cloud as a scene's label source (segfly.labels.classified; config semantic.clouds.<scene>):
 # placed on the scene's own reconstruction (its CRS to the survey's world, then ICP) and written as lifting
 # writes its semantic cloud. With semantic.source: cloud, rendering takes it as the scene's semantic cloud
 # (semantic_cloud in common.smk: no lifting); with manual_labels: true its renders into the RGB frames stand
@@ -47,7 +47,7 @@ rule classified_labels:
         scene=CLASSIFIED_SCENES,
     conda:
         CONDA_ENV
-    threads: job_threads(2)  # frames rendered in parallel (segfly.parallel)
+    threads: job_threads(2)  # frames rendered in parallel (segfly.base.parallel)
     resources:
         mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, "rgb", input.cloud, threads),
         runtime=30,

@@ -8,17 +8,17 @@ from snakemake.exceptions import WorkflowError
 from snakemake.logging import logger
 from snakemake.utils import validate
 
-from segfly.config import ConfigError, check_config
-from segfly.integrity import rebuild_damaged
-from segfly.ownership import owned_folders
+from segfly.base.config import ConfigError, check_config
+from segfly.project.integrity import rebuild_damaged
+from segfly.project.ownership import owned_folders
 from segfly.recon.healing import dense_remedy
 from segfly.recon.mvs_settings import MvsSettings, modality_settings, mvs_memory_mb
-from segfly.scenes import check_with_config, read_scene_sheet
-from segfly.labels_io import label_files
-from segfly.plan import plan_scene
-from segfly.survey import load_cameras
+from segfly.project.scenes import check_with_config, read_scene_sheet
+from segfly.inputs.labels_io import label_files
+from segfly.project.plan import plan_scene
+from segfly.inputs.survey import load_cameras
 from segfly.synth import SynthConfig
-from segfly.taxonomy import Taxonomy
+from segfly.base.taxonomy import Taxonomy
 
 try:  # every problem named by its key before any job runs; validate then fills in the schema's defaults
     check_config(config, workflow.source_path("../schemas/config.schema.yaml"), workflow.configfiles)
@@ -247,7 +247,7 @@ def reference_cloud(wildcards):
 
 def geometry(name):
     """Input function: the geometry stage's ``name`` (points, visibility, poses, cameras) of a scene: its base
-    reconstruction's (segfly.plan: the RGB one, a thermal-only flight's thermal one)."""
+    reconstruction's (segfly.project.plan: the RGB one, a thermal-only flight's thermal one)."""
 
     def path(wildcards):
         folder = {
@@ -273,7 +273,7 @@ def geometry_correspondences(wildcards):
 
 def reconstruction_gate(modality):
     """Input function: the quality gate a scene's {modality} reconstruction must pass before labels are made
-    from it (the reconstruction_gate rule); ``base``: the reconstruction holding its semantic cloud (segfly.plan);
+    from it (the reconstruction_gate rule); ``base``: the reconstruction holding its semantic cloud (segfly.project.plan);
     none when that geometry is not our reconstruction."""
 
     def path(wildcards):
@@ -321,7 +321,7 @@ def reconstruction_tables():
 
 
 def scene_plan(scene):
-    """What the scene builds (segfly.plan): its base reconstruction, label source and registration."""
+    """What the scene builds (segfly.project.plan): its base reconstruction, label source and registration."""
     modalities, _ = scene_layout(scene)
     return plan_scene(
         modalities,
@@ -381,7 +381,7 @@ def registration_targets():
 
 
 # ---- the 2D-3D-2D core
-# The lifting's settings (segfly.lift.LiftSettings) apart from its class prior, which names classes.
+# The lifting's settings (segfly.labels.lift.LiftSettings) apart from its class prior, which names classes.
 LIFT_SETTINGS = {k: v for k, v in config["lift"].items() if k != "class_prior"}
 # Every scene goes the whole way. Synthetic scenes have held-out truth (evaluate_scene); real scenes have
 # manual labels (workflow/rules/labelling.smk) and are scored on the labelled frames beyond the list.
@@ -404,7 +404,7 @@ def scene_layout(scene):
     return modalities, [int(a) for a in s.get("altitudes_m", [30, 40, 50])]
 
 
-# Classified point clouds as a label source (workflow/rules/classified.smk, segfly.classified).
+# Classified point clouds as a label source (workflow/rules/classified.smk, segfly.labels.classified).
 SEMANTIC = config["semantic"]
 CLASSIFIED = [s for s in SEMANTIC["clouds"] if s in SCENES.index]  # scenes with a classified cloud
 # Another scene's semantic cloud as a classified cloud: its labels are taxonomy ids already.
@@ -443,7 +443,7 @@ _check_classified()
 
 
 def classified_source(scene):
-    """The fields of segfly.classified.CloudSource for a scene's cloud (semantic.classes unless it has its own);
+    """The fields of segfly.labels.classified.CloudSource for a scene's cloud (semantic.classes unless it has its own);
     another scene's cloud (``scene``) is its semantic cloud, labelled in taxonomy ids."""
     entry = {k: v for k, v in SEMANTIC["clouds"][scene].items() if k != "manual_labels"}
     if entry.get("scene"):

@@ -1,4 +1,4 @@
-# Per-pixel confidence of the pseudo labels (segfly.confidence): written beside every rendered label by
+# Per-pixel confidence of the pseudo labels (segfly.render.confidence.model): written beside every rendered label by
 # render_labels from config/confidence.yaml; scored here on the synthetic scenes, and refitted on demand.
 
 

@@ -18,7 +18,7 @@ rule export_frames:
         "benchmarks/export/{scene}_{mdir}.tsv"
     conda:
         CONDA_ENV
-    threads: job_threads(2)  # frames exported in parallel (segfly.parallel): one frame's label and RGB_aligned per worker
+    threads: job_threads(2)  # frames exported in parallel (segfly.base.parallel): one frame's label and RGB_aligned per worker
     resources:
         mem_mb=lambda wc, threads: 1500 + 500 * threads,
         runtime=30,

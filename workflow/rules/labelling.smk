@@ -1,4 +1,4 @@
-# The labelling loop of a real scene (survey folder or DJI folder; segfly.labelling). A first run writes
+# The labelling loop of a real scene (survey folder or DJI folder; segfly.labels.labelling). A first run writes
 # the annotation list and the labelling pack, builds everything that needs no label (ingest, previews,
 # reconstruction, source selection) and stops the scene's label targets at accept_labels with one message:
 # how many frames, which file lists them, where the labels go, then rerun. With -k the other scenes go on.

@@ -4,7 +4,7 @@
 rule lift_labels:
     """The semantic cloud (semantic.ply): each point's majority vote of the labelled source frames that see
     it (through the reconstruction's correspondences or a z-buffer test, lift.visibility; ties by the class
-    prior, unvoted points by kNN; segfly.lift), and the lifting's figures (lift_stats.md)."""
+    prior, unvoted points by kNN; segfly.labels.lift), and the lifting's figures (lift_stats.md)."""
     input:
         frames="results/{scene}/frames.parquet",
         gate=reconstruction_gate("base"),

@@ -165,7 +165,7 @@ rule reconstruction_gate:
 
 
 rule reconstruction_gates:
-    """A real scene's reconstructions, one per modality its manifest holds (segfly.plan), each past its gate:
+    """A real scene's reconstructions, one per modality its manifest holds (segfly.project.plan), each past its gate:
     their figures in one table (gates.md); a scene whose gate fails stops here, named by the gate's log."""
     input:
         scene_gates,

@@ -54,7 +54,7 @@ rule rgb_aligned:
         "benchmarks/rgb_aligned/{scene}/{alt}m.tsv"
     conda:
         CONDA_ENV
-    threads: job_threads(2)  # frames aligned in parallel (segfly.parallel): one RGB frame and its maps per worker
+    threads: job_threads(2)  # frames aligned in parallel (segfly.base.parallel): one RGB frame and its maps per worker
     resources:
         mem_mb=lambda wc, threads: 3000 + 1000 * threads,
         runtime=30,
@@ -101,9 +101,9 @@ rule evaluate_registration:
         "../scripts/evaluate_registration.py"
 
 
-# ---- the warp default by measurement (segfly.register.warp_sweep): both warps over small synthetic scenes with
+# ---- the warp default by measurement (segfly.evaluate.warp_sweep): both warps over small synthetic scenes with
 # other thermal lenses and tilts than the demo's; its own target (`snakemake -j2 warp_sweep`, ~5 CPU-minutes).
-from segfly.register.sweep_cases import SweepSettings
+from segfly.evaluate.sweep_cases import SweepSettings
 
 WARP_SWEEP_CASES = SweepSettings.from_dict(config["registration"]["warp_sweep"]).cases()
 

@@ -1,6 +1,6 @@
 # Paper step 3, 3D to 2D: the semantic cloud rendered into every frame as its pseudo label.
 
-# The confidence model (segfly.confidence): the project's confidence.table, else the one shipped with segfly.
+# The confidence model (segfly.render.confidence.model): the project's confidence.table, else the one shipped with segfly.
 CONFIDENCE_TABLE = (
     config["confidence"]["table"]
     if os.path.exists(config["confidence"]["table"])
@@ -11,7 +11,7 @@ CONFIDENCE_TABLE = (
 
 rule render_labels:
     """Pseudo labels of every frame of one scene, modality and altitude, and their confidence maps
-    (confidence/<frame_id>.png, segfly.confidence, the model of config/confidence.yaml)."""
+    (confidence/<frame_id>.png, segfly.render.confidence.model, the model of config/confidence.yaml)."""
     input:
         frames="results/{scene}/frames.parquet",
         cloud=semantic_cloud,
@@ -26,7 +26,7 @@ rule render_labels:
         "benchmarks/render/{scene}/{modality}_{alt}m.tsv"
     conda:
         CONDA_ENV
-    threads: job_threads(2)  # frames rendered in parallel (segfly.parallel)
+    threads: job_threads(2)  # frames rendered in parallel (segfly.base.parallel)
     resources:
         mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, wc.modality, input.cloud, threads),
         runtime=30,

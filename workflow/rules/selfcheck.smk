@@ -1,4 +1,4 @@
-# Leave-one-source-out self-check (segfly.selfcheck): every lifted scene's label accuracy estimated from its
+# Leave-one-source-out self-check (segfly.render.confidence.selfcheck): every lifted scene's label accuracy estimated from its
 # manual labels alone, with an interval over the held-out sources; real scenes too (no truth needed).
 
 

@@ -11,7 +11,7 @@ properties:
     description: path of the class taxonomy (YAML)
     default: config/taxonomy.yaml
   ingest:
-    description: survey validation (segfly.survey) before the frame manifest
+    description: survey validation (segfly.inputs.survey) before the frame manifest
     type: object
     default: {}
     properties:
@@ -21,7 +21,7 @@ properties:
         default: false
       cameras:
         description: >-
-          DJI cameras over the shipped camera table (src/segfly/dji/cameras.yaml, the same form): EXIF Model ->
+          DJI cameras over the shipped camera table (src/segfly/inputs/dji/cameras.yaml, the same form): EXIF Model ->
           rgb | thermal -> {name, sensor_mm: [w, h] and pixels: [w, h], or pixel_um; focal_mm}
         type: object
         default: {}
@@ -105,7 +105,7 @@ properties:
                description: 'reconstruction: SfM and dense MVS; oracle: the synthetic truth; import: its section'}
       compare_oracle: {type: boolean, default: true, description: synthetic scenes also score oracle geometry}
       oracle:
-        description: synthetic scenes' oracle cloud (segfly.oracle), fused from the true depth as MVS fusion does
+        description: synthetic scenes' oracle cloud (segfly.evaluate.oracle), fused from the true depth as MVS fusion does
         type: object
         default: {}
         properties:
@@ -232,7 +232,7 @@ properties:
                           description: 'synthetic scenes, thermal frames per altitude scored against the truth'}
       check_frames: {type: integer, minimum: 0, default: 2, description: of which this many are drawn as check images}
       warp_sweep:
-        description: the warps over thermal lenses and tilts (segfly.register.warp_sweep.SweepSettings)
+        description: the warps over thermal lenses and tilts (segfly.evaluate.warp_sweep.SweepSettings)
         type: object
         default: {}
         properties:
@@ -368,7 +368,7 @@ properties:
                    description: 'cloud: cells over the cloud''s footprint; flown: between the outer camera centres'}
     additionalProperties: false
   lift:
-    description: 2D -> 3D lifting of the manual labels (segfly.lift.LiftSettings)
+    description: 2D -> 3D lifting of the manual labels (segfly.labels.lift.LiftSettings)
     type: object
     default: {}
     properties:
@@ -380,7 +380,7 @@ properties:
       visibility: {type: string, enum: [auto, correspondences, zbuffer], default: zbuffer,
                    description: 'which views vote: zbuffer, auto (correspondences where recorded) or correspondences'}
       class_prior:
-        description: occufly, scene or a non-empty list of class names (the vote tie-break, segfly.lift.class_prior)
+        description: occufly, scene or a non-empty list of class names (the vote tie-break, segfly.labels.lift.class_prior)
         oneOf:
           - {type: string, enum: [occufly, scene]}
           - {type: array, items: {type: string}, minItems: 1}
@@ -389,7 +389,7 @@ properties:
   semantic:
     type: object
     default: {}
-    description: where a scene's semantic cloud comes from (lifting, or a classified cloud; segfly.classified)
+    description: where a scene's semantic cloud comes from (lifting, or a classified cloud; segfly.labels.classified)
     properties:
       source: {type: string, enum: [lifting, cloud], default: lifting,
                description: 'lifting: the manual labels lifted; cloud: the scene''s classified cloud (clouds)'}
@@ -402,7 +402,7 @@ properties:
       clouds:
         type: object
         default: {}
-        description: per scene, its classified cloud (fields of segfly.classified.CloudSource, and manual_labels)
+        description: per scene, its classified cloud (fields of segfly.labels.classified.CloudSource, and manual_labels)
         additionalProperties:
           type: object
           oneOf: [{required: [path]}, {required: [scene]}]
@@ -431,7 +431,7 @@ properties:
       thermal: {$ref: "#/$defs/render", default: {}}
     additionalProperties: false
   confidence:
-    description: per-pixel confidence maps of the pseudo labels (segfly.confidence)
+    description: per-pixel confidence maps of the pseudo labels (segfly.render.confidence.model)
     type: object
     default: {}
     properties:
@@ -460,7 +460,7 @@ properties:
   selfcheck:
     type: object
     default: {}
-    description: leave-one-source-out self-check per lifted scene (fields of segfly.selfcheck.SelfcheckSettings)
+    description: leave-one-source-out self-check per lifted scene (fields of segfly.render.confidence.selfcheck.SelfcheckSettings)
     properties:
       enabled: {type: boolean, default: true, description: run it for every scene whose cloud is lifted}
       max_sources:
@@ -478,7 +478,7 @@ additionalProperties: false
 $defs:
   icp:
     type: object
-    description: fields of segfly.register.icp.IcpSettings
+    description: fields of segfly.geometry.icp.IcpSettings
     properties:
       voxels_m: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1,
                  description: 'voxel sizes, coarse to fine; each level starts from the last (m)'}
@@ -571,7 +571,7 @@ $defs:
     additionalProperties: false
   dji_camera:
     type: object
-    description: one DJI camera of the camera table (segfly.dji.cameras)
+    description: one DJI camera of the camera table (segfly.inputs.dji.cameras)
     properties:
       name: {type: string, description: what the camera is called}
       sensor_mm: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 2, maxItems: 2,
@@ -584,7 +584,7 @@ $defs:
     additionalProperties: false
   camera:
     type: object
-    description: pinhole intrinsics and OpenCV's five distortion terms (the camera model of src/segfly/camera.py)
+    description: pinhole intrinsics and OpenCV's five distortion terms (the camera model of src/segfly/base/camera.py)
     properties:
       width: {type: integer, minimum: 1, description: image width (pixels)}
       height: {type: integer, minimum: 1, description: image height (pixels)}

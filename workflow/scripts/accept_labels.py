@@ -1,8 +1,8 @@
 import pandas as pd
 
-from segfly.labelling import LabelsMissing, accept_labels
-from segfly.logs import logging_to
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.labels.labelling import LabelsMissing, accept_labels
 
 i, p = snakemake.input, snakemake.params
 with logging_to(snakemake.log[0], expected=(LabelsMissing,)):

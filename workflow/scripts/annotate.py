@@ -1,5 +1,5 @@
-from segfly.io import write_label
-from segfly.logs import logging_to
+from segfly.base.io import write_label
+from segfly.base.logs import logging_to
 from segfly.synth import truth
 
 with logging_to(snakemake.log[0]):

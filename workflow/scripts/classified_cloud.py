@@ -1,10 +1,10 @@
 from pathlib import Path
 
-from segfly.classified import ClassifiedCloudError, CloudSource, build_semantic_cloud
-from segfly.cloud import read_ply
-from segfly.logs import logging_to
-from segfly.survey import read_yaml
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.survey import read_yaml
+from segfly.labels.classified import ClassifiedCloudError, CloudSource, build_semantic_cloud
 
 i, o, p = snakemake.input, snakemake.output, snakemake.params
 with logging_to(snakemake.log[0], expected=(ClassifiedCloudError,)):

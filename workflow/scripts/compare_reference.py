@@ -3,9 +3,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.io import write_table
-from segfly.logs import logging_to
+from segfly.base.io import write_table
+from segfly.base.logs import logging_to
+from segfly.geometry.cloud import read_ply
 from segfly.recon.compare import camera_residuals, compare_clouds
 from segfly.recon.imports import read_cloud
 

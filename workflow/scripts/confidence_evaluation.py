@@ -2,10 +2,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.confidence_scores import confidence_plot, confidence_tables
-from segfly.io import write_table
-from segfly.logs import logging_to
-from segfly.taxonomy import Taxonomy
+from segfly.base.io import write_table
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.evaluate.confidence_scores import confidence_plot, confidence_tables
 
 i, p, o = snakemake.input, snakemake.params, snakemake.output
 with logging_to(snakemake.log[0]):

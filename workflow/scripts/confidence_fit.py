@@ -1,9 +1,9 @@
 import pandas as pd
 import yaml
 
-from segfly.confidence_scores import choose_and_fit
-from segfly.io import markdown_table, write_text
-from segfly.logs import logging_to
+from segfly.base.io import markdown_table, write_text
+from segfly.base.logs import logging_to
+from segfly.evaluate.confidence_scores import choose_and_fit
 
 with logging_to(snakemake.log[0]) as log:
     samples = pd.concat([pd.read_parquet(p) for p in snakemake.input], ignore_index=True)
@@ -15,7 +15,7 @@ with logging_to(snakemake.log[0]) as log:
         log.info("%s: %s", modality, comparison.to_dict("records"))
     scenes = ", ".join(sorted(samples.scene.unique()))
     header = (
-        f"# Confidence model per modality (segfly.confidence), fitted by `snakemake confidence_fit` on\n"
+        f"# Confidence model per modality (segfly.render.confidence.model), fitted by `snakemake confidence_fit` on\n"
         f"# {len(samples)} sampled labelled pixels of the synthetic scenes {scenes} (non-source frames):\n"
         "# the feature group of least held-out log loss (fit.md), its bins' logistic weights, then an\n"
         "# isotonic (PAV) map of the logistic probability to the measured accuracy.\n"

@@ -2,15 +2,15 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.confidence import POINT_FEATURES
-from segfly.confidence_scores import frame_samples
-from segfly.io import write_parquet
-from segfly.logs import logging_to
-from segfly.manifest import frame_poses
+from segfly.base.io import write_parquet
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.evaluate.confidence_scores import frame_samples
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.manifest import frame_poses
+from segfly.inputs.survey import load_cameras
+from segfly.render.confidence.evidence import POINT_FEATURES
 from segfly.render.semantic import RenderSettings
-from segfly.survey import load_cameras
-from segfly.taxonomy import Taxonomy
 
 i, p, w = snakemake.input, snakemake.params, snakemake.wildcards
 with logging_to(snakemake.log[0]):

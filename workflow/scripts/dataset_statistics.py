@@ -2,10 +2,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.layout import MODALITY_DIRS, write_card, write_index
-from segfly.logs import logging_to
-from segfly.stats import write_statistics
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.dataset.layout import MODALITY_DIRS, write_card, write_index
+from segfly.dataset.stats import write_statistics
 
 i, o = snakemake.input, snakemake.output
 with logging_to(snakemake.log[0]):

@@ -2,9 +2,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.labelling import write_held_out
-from segfly.logs import logging_to
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.labels.labelling import write_held_out
 
 i, p = snakemake.input, snakemake.params
 with logging_to(snakemake.log[0]):

@@ -2,11 +2,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.io import write_table
-from segfly.logs import logging_to
-from segfly.recon.geometry_scores import evaluate
-from segfly.survey import load_cameras
+from segfly.base.io import write_table
+from segfly.base.logs import logging_to
+from segfly.evaluate.geometry_scores import evaluate
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.survey import load_cameras
 
 i, modality = snakemake.input, snakemake.wildcards.modality
 with logging_to(snakemake.log[0]) as log:

@@ -2,12 +2,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.logs import logging_to
-from segfly.manifest import frame_poses
-from segfly.register.alignment_scores import evaluate_registration
-from segfly.survey import load_cameras
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.evaluate.alignment_scores import evaluate_registration
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.manifest import frame_poses
+from segfly.inputs.survey import load_cameras
 
 i, p = snakemake.input, snakemake.params
 with logging_to(snakemake.log[0]):

@@ -3,15 +3,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.io import write_table
-from segfly.lift import LiftSettings, class_prior, load_sources, voting_views
-from segfly.logs import logging_to
-from segfly.manifest import frame_poses
+from segfly.base.io import write_table
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.evaluate.transfer_scores import SceneData, ablation, evaluate_scene, with_geometry
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.manifest import frame_poses
+from segfly.inputs.survey import load_cameras
+from segfly.labels.lift import LiftSettings, class_prior, load_sources, voting_views
 from segfly.render.semantic import RenderSettings
-from segfly.survey import load_cameras
-from segfly.taxonomy import Taxonomy
-from segfly.transfer_scores import SceneData, ablation, evaluate_scene, with_geometry
 
 p, i = snakemake.params, snakemake.input
 with logging_to(snakemake.log[0]) as log:

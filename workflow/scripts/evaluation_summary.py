@@ -2,8 +2,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.io import write_html_tables, write_optional_table, write_table
-from segfly.logs import logging_to
+from segfly.base.io import write_html_tables, write_optional_table, write_table
+from segfly.base.logs import logging_to
 
 
 def gather(paths):

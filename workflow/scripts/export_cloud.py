@@ -1,6 +1,6 @@
-from segfly.export import export_cloud
-from segfly.logs import logging_to
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.dataset.export import export_cloud
 
 with logging_to(snakemake.log[0]) as log:
     log.info(

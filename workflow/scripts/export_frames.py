@@ -2,12 +2,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.export import export_frames
-from segfly.io import write_parquet
-from segfly.labelling import manual_label_files
-from segfly.logs import logging_to
+from segfly.base.io import write_parquet
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.dataset.export import export_frames
+from segfly.labels.labelling import manual_label_files
 from segfly.recon.gates import accepted_poor
-from segfly.taxonomy import Taxonomy
 
 i, p = snakemake.input, snakemake.params
 with logging_to(snakemake.log[0]):

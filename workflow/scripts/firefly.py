@@ -1,7 +1,7 @@
 from pathlib import Path
 
-from segfly.logs import logging_to
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
 
 with logging_to(snakemake.log[0]):
     import torch

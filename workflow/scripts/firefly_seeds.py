@@ -1,4 +1,4 @@
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
 
 with logging_to(snakemake.log[0]):
     from segfly.firefly.seeds import write_summary

@@ -1,7 +1,7 @@
 import pandas as pd
 
-from segfly.logs import logging_to
-from segfly.oracle import write_oracle_geometry
+from segfly.base.logs import logging_to
+from segfly.evaluate.oracle import write_oracle_geometry
 
 with logging_to(snakemake.log[0]):
     write_oracle_geometry(

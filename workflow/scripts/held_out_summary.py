@@ -1,8 +1,8 @@
 from pathlib import Path
 
-from segfly.io import write_table
-from segfly.labelling import gather_held_out
-from segfly.logs import logging_to
+from segfly.base.io import write_table
+from segfly.base.logs import logging_to
+from segfly.labels.labelling import gather_held_out
 
 with logging_to(snakemake.log[0]):
     table = gather_held_out(snakemake.input)

@@ -2,10 +2,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.inputs.survey import load_cameras
 from segfly.recon.imports import write_import
 from segfly.recon.mvs_cpu import MvsSettings
-from segfly.survey import load_cameras
 
 i = snakemake.input
 with logging_to(snakemake.log[0]) as log:

@@ -1,7 +1,7 @@
-from segfly.io import write_parquet
-from segfly.logs import logging_to
-from segfly.manifest import scene_manifest
-from segfly.taxonomy import Taxonomy
+from segfly.base.io import write_parquet
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.inputs.manifest import scene_manifest
 
 p = snakemake.params
 with logging_to(snakemake.log[0]) as log:

@@ -1,5 +1,5 @@
-from segfly.dji.ingest import IngestSettings, ingest_folder
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.inputs.dji.ingest import IngestSettings, ingest_folder
 
 with logging_to(snakemake.log[0]):
     ingest_folder(

@@ -3,14 +3,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from segfly.cloud import read_ply, write_ply
-from segfly.confidence import point_evidence
-from segfly.io import unchanged_during, write_table
-from segfly.lift import LiftSettings, class_prior, labels_from_votes, load_sources, vote, voting_views
-from segfly.logs import logging_to
-from segfly.manifest import frame_poses
-from segfly.survey import load_cameras
-from segfly.taxonomy import Taxonomy
+from segfly.base.io import unchanged_during, write_table
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.geometry.cloud import read_ply, write_ply
+from segfly.inputs.manifest import frame_poses
+from segfly.inputs.survey import load_cameras
+from segfly.labels.lift import LiftSettings, class_prior, labels_from_votes, load_sources, vote, voting_views
+from segfly.render.confidence.evidence import point_evidence
 
 p = snakemake.params
 with logging_to(snakemake.log[0]) as log:
@@ -39,7 +39,7 @@ with logging_to(snakemake.log[0]) as log:
             "class_prior": p.prior if isinstance(p.prior, str) else "list",
             **stats,
         }
-    # Per point what segfly.confidence reads: votes, vote margin, kNN distance, neighbour agreement.
+    # Per point what segfly.render.confidence.model reads: votes, vote margin, kNN distance, neighbour agreement.
     write_ply(
         snakemake.output.cloud,
         points,

@@ -1,8 +1,8 @@
 import pandas as pd
 
-from segfly.io import markdown_table, write_parquet, write_text
-from segfly.logs import logging_to
-from segfly.manifest import combine, summary
+from segfly.base.io import markdown_table, write_parquet, write_text
+from segfly.base.logs import logging_to
+from segfly.inputs.manifest import combine, summary
 
 with logging_to(snakemake.log[0]) as log:
     frames = combine([pd.read_parquet(path) for path in snakemake.input])

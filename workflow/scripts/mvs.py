@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
 from segfly.recon.dense import write_dense
 from segfly.recon.gates import GateSettings
 from segfly.recon.mvs_cpu import MvsSettings

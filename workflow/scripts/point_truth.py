@@ -1,9 +1,9 @@
 import numpy as np
 
-from segfly.cloud import read_ply
-from segfly.io import write_npy
-from segfly.logs import logging_to
-from segfly.oracle import transfer_labels
+from segfly.base.io import write_npy
+from segfly.base.logs import logging_to
+from segfly.evaluate.oracle import transfer_labels
+from segfly.geometry.cloud import read_ply
 
 with logging_to(snakemake.log[0]) as log:
     labels = transfer_labels(

@@ -1,9 +1,9 @@
 import pandas as pd
 
-from segfly.labelling import with_given_labels
-from segfly.logs import logging_to
-from segfly.preview import scene_previews
-from segfly.taxonomy import Taxonomy
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.inputs.preview import scene_previews
+from segfly.labels.labelling import with_given_labels
 
 p = snakemake.params
 with logging_to(snakemake.log[0]):

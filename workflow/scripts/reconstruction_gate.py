@@ -1,7 +1,7 @@
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.geometry.cloud import read_ply
 from segfly.recon.gates import GateError, GateSettings, write_gate
 
 i = snakemake.input

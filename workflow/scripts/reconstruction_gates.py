@@ -1,4 +1,4 @@
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
 from segfly.recon.gates import write_gate_table
 
 with logging_to(snakemake.log[0]):

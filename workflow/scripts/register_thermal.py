@@ -2,12 +2,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.geometry.cloud import read_ply
+from segfly.geometry.icp import IcpSettings
+from segfly.inputs.survey import load_cameras
 from segfly.recon.dense import load_sparse
-from segfly.register.icp import IcpSettings
 from segfly.register.scene import merged_cameras, register_scene
-from segfly.survey import load_cameras
 
 i = snakemake.input
 with logging_to(snakemake.log[0]):

@@ -1,13 +1,14 @@
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.confidence import POINT_FEATURES, ConfidenceModelError, modality_model
-from segfly.logs import logging_to
-from segfly.manifest import frame_poses
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.manifest import frame_poses
+from segfly.inputs.survey import load_cameras
+from segfly.render.confidence.evidence import POINT_FEATURES
+from segfly.render.confidence.model import ConfidenceModelError, modality_model
 from segfly.render.frames import render_frames
 from segfly.render.semantic import RenderSettings
-from segfly.survey import load_cameras
-from segfly.taxonomy import Taxonomy
 
 w = snakemake.wildcards
 with logging_to(snakemake.log[0], expected=(ConfidenceModelError,)):

@@ -1,10 +1,10 @@
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.logs import logging_to
-from segfly.manifest import frame_poses
+from segfly.base.logs import logging_to
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.manifest import frame_poses
+from segfly.inputs.survey import load_cameras
 from segfly.register.scene import write_aligned
-from segfly.survey import load_cameras
 
 i = snakemake.input
 with logging_to(snakemake.log[0]):

@@ -2,9 +2,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.io import write_table
-from segfly.labelling import scene_summary
-from segfly.logs import logging_to
+from segfly.base.io import write_table
+from segfly.base.logs import logging_to
+from segfly.labels.labelling import scene_summary
 
 i = snakemake.input
 with logging_to(snakemake.log[0]) as log:

@@ -2,10 +2,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.logs import logging_to
-from segfly.select import LabelSourceMissing, write_selection
-from segfly.survey import load_cameras
+from segfly.base.logs import logging_to
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.survey import load_cameras
+from segfly.labels.select import LabelSourceMissing, write_selection
 
 with logging_to(snakemake.log[0], expected=(LabelSourceMissing,)) as log:
     summary = write_selection(

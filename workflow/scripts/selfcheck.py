@@ -2,15 +2,21 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.cloud import read_ply
-from segfly.io import unchanged_during, write_html_tables, write_table
-from segfly.lift import LiftSettings, class_prior, load_sources, voting_views
-from segfly.logs import logging_to
-from segfly.manifest import frame_poses
+from segfly.base.io import unchanged_during, write_html_tables, write_table
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.geometry.cloud import read_ply
+from segfly.inputs.manifest import frame_poses
+from segfly.inputs.survey import load_cameras
+from segfly.labels.lift import LiftSettings, class_prior, load_sources, voting_views
+from segfly.render.confidence.selfcheck import (
+    SelfcheckSettings,
+    held_out_scores,
+    labelled_share,
+    selfcheck_summary,
+    strata_weights,
+)
 from segfly.render.semantic import RenderSettings
-from segfly.selfcheck import SelfcheckSettings, held_out_scores, labelled_share, selfcheck_summary, strata_weights
-from segfly.survey import load_cameras
-from segfly.taxonomy import Taxonomy
 
 p, i = snakemake.params, snakemake.input
 scene = snakemake.wildcards.scene

@@ -2,9 +2,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.io import write_html_tables, write_table
-from segfly.logs import logging_to
-from segfly.selfcheck import with_truth
+from segfly.base.io import write_html_tables, write_table
+from segfly.base.logs import logging_to
+from segfly.render.confidence.selfcheck import with_truth
 
 i = snakemake.input
 with logging_to(snakemake.log[0]) as log:

@@ -2,10 +2,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.inputs.survey import focal_to_refine, load_cameras, pose_accuracy
 from segfly.recon.gates import GateSettings
 from segfly.recon.sfm import SfmSettings, write_sparse
-from segfly.survey import focal_to_refine, load_cameras, pose_accuracy
 
 with logging_to(snakemake.log[0]):
     survey = Path(snakemake.input.survey)

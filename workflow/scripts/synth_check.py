@@ -1,8 +1,8 @@
 import pandas as pd
 
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
 from segfly.synth.check import synth_check
-from segfly.taxonomy import Taxonomy
 
 with logging_to(snakemake.log[0]):
     synth_check(

@@ -1,7 +1,7 @@
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
 from segfly.synth import SynthConfig
 from segfly.synth.dji_folder import generate_dji_folder
-from segfly.taxonomy import Taxonomy
 
 with logging_to(snakemake.log[0]):
     generate_dji_folder(

@@ -1,6 +1,6 @@
-from segfly.logs import logging_to
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
 from segfly.synth import SynthConfig, generate_survey
-from segfly.taxonomy import Taxonomy
 
 with logging_to(snakemake.log[0]):
     generate_survey(

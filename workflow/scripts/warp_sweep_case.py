@@ -1,8 +1,8 @@
-from segfly.io import write_parquet
-from segfly.logs import logging_to
-from segfly.register.sweep_cases import SweepSettings
-from segfly.register.warp_sweep import measure_case
-from segfly.taxonomy import Taxonomy
+from segfly.base.io import write_parquet
+from segfly.base.logs import logging_to
+from segfly.base.taxonomy import Taxonomy
+from segfly.evaluate.sweep_cases import SweepSettings
+from segfly.evaluate.warp_sweep import measure_case
 
 p = snakemake.params
 with logging_to(snakemake.log[0]):

@@ -1,7 +1,7 @@
 """Frames of a dataset in SegFly's published layout, as training samples.
 
 Reads every ``<root>/<RGB|thermal>/<scene>/<alt>m/metadata.csv`` (``file_name, label, RGB_aligned,
-scene, altitude, modality``; paths relative to its folder, ``segfly.layout.read_metadata``), the split
+scene, altitude, modality``; paths relative to its folder, ``segfly.dataset.layout.read_metadata``), the split
 lists ``<root>/statistics/splits/<DIR>_<split>.txt`` (or a ``split`` column of the metadata.csv files),
 and, for the manual-labels regime, ``label_source`` from ``<root>/statistics/frames.parquet``: the
 metadata.csv files are SegFly's download's, the statistics our export's.
@@ -9,7 +9,7 @@ Images are resized to the training size (a multiple of the patch); labels stay a
 evaluation and are resized (nearest) for training. Targets are the index of the SegFly class id in
 ``class_ids`` (the taxonomy's SegFly classes, in order); unlabeled and unknown ids are IGNORE.
 With ``confidence``, a sample also holds its label's per-pixel confidence (0..1, resized as the target) from
-the ``confidence`` column of our export (segfly.confidence), for a loss that weights or drops pixels by it.
+the ``confidence`` column of our export (segfly.render.confidence.model), for a loss that weights or drops pixels by it.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import torch
 import yaml
 from torch.utils.data import Dataset
 
-from ..io import read_image, read_thermal
-from ..layout import MODALITY_DIRS, read_metadata
+from segfly.base.io import read_image, read_thermal
+from segfly.dataset.layout import MODALITY_DIRS, read_metadata
 
 IGNORE = 255
 IMAGENET_MEAN, IMAGENET_STD = np.array([0.485, 0.456, 0.406]), np.array([0.229, 0.224, 0.225])

@@ -14,7 +14,7 @@ import logging
 import torch
 from torch.utils.data import Dataset
 
-from ..progress import Progress
+from segfly.base.progress import Progress
 
 log = logging.getLogger(__name__)
 

@@ -16,10 +16,10 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ..io import atomic_output
-from .checkpoint import read_checkpoint
-from .rein import Rein
-from .vit import DinoV3, VitConfig, load_encoder
+from segfly.base.io import atomic_output
+from segfly.firefly.checkpoint import read_checkpoint
+from segfly.firefly.rein import Rein
+from segfly.firefly.vit import DinoV3, VitConfig, load_encoder
 
 NUM_CLASSES = 15  # logits for SegFly ids 1..15 (index = id - 1); 0 = unlabeled is never a target
 

@@ -20,15 +20,15 @@ import numpy as np
 import pandas as pd
 import torch
 
-from ..config import ConfigError, unknown_keys
-from ..io import markdown_table, write_table, write_text
-from ..metrics import scores
-from ..taxonomy import Taxonomy
-from .data import InMemory, SegFlyFrames, label_counts
-from .model import Firefly, load_model, parameter_counts, save_model
-from .standin import PretrainSettings, load_standin, pretrain_encoder
-from .train import TrainSettings, _loader, evaluate, run_stage
-from .vit import VitConfig, find_checkpoint, load_encoder
+from segfly.base.config import ConfigError, unknown_keys
+from segfly.base.io import markdown_table, write_table, write_text
+from segfly.base.metrics import scores
+from segfly.base.taxonomy import Taxonomy
+from segfly.firefly.data import InMemory, SegFlyFrames, label_counts
+from segfly.firefly.model import Firefly, load_model, parameter_counts, save_model
+from segfly.firefly.standin import PretrainSettings, load_standin, pretrain_encoder
+from segfly.firefly.train import TrainSettings, _loader, evaluate, run_stage
+from segfly.firefly.vit import VitConfig, find_checkpoint, load_encoder
 
 THERMAL_REGIMES = ("scratch", "pretrained", "adapted")  # "fusion" (train_fusion) is evaluated beside them
 # The workflow config's firefly section: FireflyConfig's fields, and what the workflow itself reads.

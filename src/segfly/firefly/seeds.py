@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..io import markdown_table, write_text
-from .pipeline import MAJORITY
+from segfly.base.io import markdown_table, write_text
+from segfly.firefly.pipeline import MAJORITY
 
 RGB_ACCURACY = 0.85
 FIGURES = ["accuracy", "fwmiou"]

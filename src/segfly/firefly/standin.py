@@ -29,11 +29,11 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ..io import atomic_output, read_image, write_csv
-from ..layout import MODALITY_DIRS
-from .checkpoint import read_checkpoint
-from .data import IMAGENET_MEAN, IMAGENET_STD, dataset_frames, resize_image
-from .vit import DinoV3, VitConfig, load_encoder
+from segfly.base.io import atomic_output, read_image, write_csv
+from segfly.dataset.layout import MODALITY_DIRS
+from segfly.firefly.checkpoint import read_checkpoint
+from segfly.firefly.data import IMAGENET_MEAN, IMAGENET_STD, dataset_frames, resize_image
+from segfly.firefly.vit import DinoV3, VitConfig, load_encoder
 
 log = logging.getLogger(__name__)
 OBJECTIVE = "SimMIM masked patch reconstruction (L1, per-patch normalised pixels) on the RGB train split"

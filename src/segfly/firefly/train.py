@@ -26,14 +26,14 @@ import pandas as pd
 import torch
 from torch.utils.data import DataLoader
 
-from ..io import atomic_output, write_csv
-from ..metrics import confusion, scores
-from ..progress import Progress
-from .checkpoint import read_checkpoint
-from .data import IGNORE
-from .frozen import FrozenFeatures, frozen_encodings
-from .losses import dice_loss, feature_alignment_loss
-from .model import Firefly
+from segfly.base.io import atomic_output, write_csv
+from segfly.base.metrics import confusion, scores
+from segfly.base.progress import Progress
+from segfly.firefly.checkpoint import read_checkpoint
+from segfly.firefly.data import IGNORE
+from segfly.firefly.frozen import FrozenFeatures, frozen_encodings
+from segfly.firefly.losses import dice_loss, feature_alignment_loss
+from segfly.firefly.model import Firefly
 
 log = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .checkpoint import read_checkpoint
+from segfly.firefly.checkpoint import read_checkpoint
 
 # The checkpoint's file name in the official release; looked up in torch.hub's cache.
 DINOV3_VITB16_CHECKPOINT = "dinov3_vitb16_pretrain_lvd1689m-73cec8be.pth"

@@ -1,7 +1,7 @@
 """Our dense cloud against another tool's (OpenDroneMap, Metashape, Pix4D) of the same flight.
 
 The reference usually comes in another frame (UTM against our local ENU): it is moved onto ours by
-its median offset, then by rigid ICP (``segfly.register.icp``, no scale), which also takes up the
+its median offset, then by rigid ICP (``segfly.geometry.icp``, no scale), which also takes up the
 small rotation between the frames (UTM's grid convergence, under a degree). Distances are measured
 from each reference point to our nearest point over the common footprint: the reference points
 whose ground cell (``cell_m``) holds points of ours.
@@ -15,10 +15,10 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from ..camera import Similarity
-from ..cloud import voxel_keys
-from ..register.icp import IcpSettings, align
-from ..survey import pose_of
+from segfly.base.camera import Similarity
+from segfly.geometry.cloud import voxel_keys
+from segfly.geometry.icp import IcpSettings, align
+from segfly.inputs.survey import pose_of
 
 ICP = IcpSettings(voxels_m=(2.0, 0.8, 0.3), scale=False, max_translation_m=50.0)
 

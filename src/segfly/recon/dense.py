@@ -15,13 +15,13 @@ import numpy as np
 import pandas as pd
 import pycolmap
 
-from ..cloud import read_ply, voxel_mean, write_ply
-from ..io import write_table
-from ..survey import load_cameras
-from . import mvs_cpu
-from .gates import GateSettings, cloud_coverage
-from .healing import dense_remedy
-from .sfm import ReconstructionError, SparseModel, image_names
+from segfly.base.io import write_table
+from segfly.geometry.cloud import read_ply, voxel_mean, write_ply
+from segfly.inputs.survey import load_cameras
+from segfly.recon import mvs_cpu
+from segfly.recon.gates import GateSettings, cloud_coverage
+from segfly.recon.healing import dense_remedy
+from segfly.recon.sfm import ReconstructionError, SparseModel, image_names
 
 log = logging.getLogger(__name__)
 

@@ -24,9 +24,9 @@ import cv2
 import numpy as np
 import pycolmap
 
-from ..camera import Camera
-from ..parallel import map_frames
-from ..progress import Progress
+from segfly.base.camera import Camera
+from segfly.base.parallel import map_frames
+from segfly.base.progress import Progress
 
 log = logging.getLogger(__name__)
 

@@ -17,9 +17,9 @@ import pandas as pd
 import yaml
 from scipy.spatial import Delaunay
 
-from ..io import markdown_table, write_text, write_yaml
-from ..survey import pose_of
-from .mvs_settings import MvsSettings
+from segfly.base.io import markdown_table, write_text, write_yaml
+from segfly.inputs.survey import pose_of
+from segfly.recon.mvs_settings import MvsSettings
 
 log = logging.getLogger(__name__)
 

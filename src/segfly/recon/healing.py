@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from .gates import GateSettings, failures
-from .mvs_settings import MvsSettings
+from segfly.recon.gates import GateSettings, failures
+from segfly.recon.mvs_settings import MvsSettings
 
 MAX_FEATURES = 16384  # the most features a retry asks for (matching grows with their square)
 SPARSE_FIGURES = ("mean_reprojection_error_px", "triangulated_share", "pose_residual_m")

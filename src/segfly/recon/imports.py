@@ -15,16 +15,16 @@ import laspy
 import numpy as np
 import pandas as pd
 
-from ..camera import Camera
-from ..cloud import Visibility, read_ply, voxel_mean, write_ply
-from ..io import write_parquet
-from ..manifest import POSE_TABLE_COLUMNS
-from ..progress import Progress
-from ..render.zbuffer import visible_points
-from ..survey import pose_of, write_cameras
-from .dense import cpu_mvs
-from .mvs_cpu import MvsSettings
-from .sfm import ReconstructionError, SparseModel
+from segfly.base.camera import Camera
+from segfly.base.io import write_parquet
+from segfly.base.progress import Progress
+from segfly.geometry.cloud import Visibility, read_ply, voxel_mean, write_ply
+from segfly.geometry.zbuffer import visible_points
+from segfly.inputs.manifest import POSE_TABLE_COLUMNS
+from segfly.inputs.survey import pose_of, write_cameras
+from segfly.recon.dense import cpu_mvs
+from segfly.recon.mvs_cpu import MvsSettings
+from segfly.recon.sfm import ReconstructionError, SparseModel
 
 log = logging.getLogger(__name__)
 

@@ -26,13 +26,13 @@ import numpy as np
 import open3d as o3d
 import scipy.sparse
 
-from ..camera import Camera, Pose, project, unproject_normalized
-from ..cloud import Visibility, voxel_keys, voxel_mean
-from ..io import read_image, write_npy
-from ..parallel import map_frames
-from ..progress import Progress
-from ..render.zbuffer import zbuffer
-from .mvs_settings import FUSION_STRIP, MvsSettings
+from segfly.base.camera import Camera, Pose, project, unproject_normalized
+from segfly.base.io import read_image, write_npy
+from segfly.base.parallel import map_frames
+from segfly.base.progress import Progress
+from segfly.geometry.cloud import Visibility, voxel_keys, voxel_mean
+from segfly.geometry.zbuffer import zbuffer
+from segfly.recon.mvs_settings import FUSION_STRIP, MvsSettings
 
 log = logging.getLogger(__name__)
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..survey import MODALITIES
+from segfly.inputs.survey import MODALITIES
 
 
 @dataclass(frozen=True)

@@ -27,13 +27,13 @@ import pandas as pd
 import pycolmap
 from scipy.spatial import cKDTree
 
-from ..camera import Camera, Pose, Similarity
-from ..io import markdown_table, write_parquet, write_text, write_yaml
-from ..manifest import pose_table
-from ..survey import pose_of, write_cameras
-from . import features
-from .gates import GateSettings, failures
-from .healing import better, sparse_remedy
+from segfly.base.camera import Camera, Pose, Similarity
+from segfly.base.io import markdown_table, write_parquet, write_text, write_yaml
+from segfly.inputs.manifest import pose_table
+from segfly.inputs.survey import pose_of, write_cameras
+from segfly.recon import features
+from segfly.recon.gates import GateSettings, failures
+from segfly.recon.healing import better, sparse_remedy
 
 log = logging.getLogger(__name__)
 pycolmap.logging.minloglevel = pycolmap.logging.WARNING  # COLMAP's per-image INFO lines drown the job logs

@@ -9,16 +9,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..camera import Camera, Pose, rotation_angle_deg
-from ..io import markdown_table, read_image, write_image, write_parquet, write_table, write_yaml
-from ..logs import naming_frame
-from ..manifest import pose_table
-from ..parallel import map_frames
-from ..progress import Progress
-from ..render.tiles import PointTiles
-from ..survey import pose_of, write_cameras
-from .icp import Alignment, IcpSettings, RegistrationError, align, registered_poses
-from .warp import Twin, apply, warp_maps
+from segfly.base.camera import Camera, Pose, rotation_angle_deg
+from segfly.base.io import markdown_table, read_image, write_image, write_parquet, write_table, write_yaml
+from segfly.base.logs import naming_frame
+from segfly.base.parallel import map_frames
+from segfly.base.progress import Progress
+from segfly.geometry.icp import Alignment, IcpSettings, RegistrationError, align, registered_poses
+from segfly.geometry.tiles import PointTiles
+from segfly.inputs.manifest import pose_table
+from segfly.inputs.survey import pose_of, write_cameras
+from segfly.register.warp import Twin, apply, warp_maps
 
 log = logging.getLogger(__name__)
 

@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..camera import Camera, Pose, project, unproject_normalized
-from ..render.semantic import RenderSettings, render_depth
-from ..render.tiles import PointTiles
-from ..render.zbuffer import visible_points
+from segfly.base.camera import Camera, Pose, project, unproject_normalized
+from segfly.geometry.tiles import PointTiles
+from segfly.geometry.zbuffer import visible_points
+from segfly.render.semantic import RenderSettings, render_depth
 
 WARPS = ("box", "depth")
 

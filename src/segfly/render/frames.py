@@ -8,15 +8,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..confidence import ConfidenceModel, confidence_map, pixel_evidence
-from ..io import write_image, write_label, write_parquet
-from ..logs import naming_frame
-from ..parallel import map_frames
-from ..progress import Progress
-from ..strata import STRATA, strata_rows
-from ..taxonomy import Taxonomy
-from .semantic import RenderSettings, render_labels
-from .tiles import PointTiles
+from segfly.base.io import write_image, write_label, write_parquet
+from segfly.base.logs import naming_frame
+from segfly.base.parallel import map_frames
+from segfly.base.progress import Progress
+from segfly.base.taxonomy import Taxonomy
+from segfly.geometry.tiles import PointTiles
+from segfly.render.confidence.evidence import pixel_evidence
+from segfly.render.confidence.model import ConfidenceModel, confidence_map
+from segfly.render.confidence.strata import STRATA, strata_rows
+from segfly.render.semantic import RenderSettings, render_labels
 
 log = logging.getLogger(__name__)
 
@@ -36,8 +37,8 @@ def render_frames(
 ) -> pd.DataFrame:
     """``<frame_id>.png`` (class ids), ``previews/<frame_id>.png`` (colours) and ``coverage.parquet``;
     the frames rendered ``threads`` at a time. With a ``confidence`` model also ``confidence/<frame_id>.png``
-    (segfly.confidence), from the cloud's per-point lifting ``evidence`` where it has them, and
-    ``strata.parquet``: each frame's labelled pixels per stratum (segfly.strata, what the self-check weighs by)."""
+    (segfly.render.confidence.model), from the cloud's per-point lifting ``evidence`` where it has them, and
+    ``strata.parquet``: each frame's labelled pixels per stratum (confidence.strata, what the self-check weighs by)."""
     out_dir = Path(out_dir)
     tiles = PointTiles(points)
     tiles.in_tile_order(labels)  # once here, so the workers inherit it

@@ -22,10 +22,10 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from ..camera import Camera, Pose
-from ..jit import njit
-from .tiles import PointTiles
-from .zbuffer import label_index_zbuffer, label_zbuffer
+from segfly.base.camera import Camera, Pose
+from segfly.base.jit import njit
+from segfly.geometry.tiles import PointTiles
+from segfly.geometry.zbuffer import label_index_zbuffer, label_zbuffer
 
 # Stage 4 fills a hole from labelled pixels up to FILL_SHARE of the frame's width away; farther from any label
 # a pixel is outside the reconstructed scene and stays 0 (a nadir survey has no sky: a hole that large is
@@ -34,7 +34,7 @@ FILL_SHARE = 0.125
 # Reference renders of a classified cloud (the labels it stands in for) stay where the cloud is: a tight fill.
 REFERENCE_FILL_SHARE = 0.01
 _MAJORITY_RADIUS_PX = 12  # the final kNN looks this far for a labelled pixel's k nearest labelled pixels
-# A traced render's stage map: the stage that gave each pixel its final label (segfly.confidence.STAGES).
+# A traced render's stage map: the stage that gave each pixel its final label (confidence.evidence.STAGES).
 PROJECTED, SPLATTED, FILLED, CHANGED_BY_KNN = 1, 2, 3, 4
 _UNTRACED_INDEX = np.zeros((0, 0), np.int32)  # the occlusion filter's index argument when nothing is traced
 # The kernels compile with numpy's error model: no zero-divisor test in the integer divisions of their inner
@@ -536,7 +536,7 @@ def render_labels(
 
     With ``tiles`` (an index over ``points``) only the points under the frustum are projected.
     An empty view (no point in front of the camera inside the image) gives an all-zero label map.
-    A ``trace`` dict receives what segfly.confidence needs: ``index``, the point of each pixel projected
+    A ``trace`` dict receives what segfly.render.confidence.model needs: ``index``, the point of each pixel projected
     and kept by the occlusion filter (in tile order with ``tiles``, -1 none), and ``stage``, the stage that
     gave each pixel its final label (PROJECTED ... CHANGED_BY_KNN, 0 unlabeled).
     ``point_labels`` None renders the cloud as one class (label 1): its label passes, the occlusion filter (a nearer

@@ -15,12 +15,12 @@ import numpy as np
 import pandas as pd
 from matplotlib.collections import PolyCollection
 
-from ..camera import Camera, Pose, pose_error, project, unproject
-from ..io import read_image, write_image, write_table
-from ..preview import depth_preview, overlay, panel, sample_frames, save_figure
-from ..survey import load_cameras, pose_of
-from ..taxonomy import Taxonomy
-from . import truth
+from segfly.base.camera import Camera, Pose, pose_error, project, unproject
+from segfly.base.io import read_image, write_image, write_table
+from segfly.base.taxonomy import Taxonomy
+from segfly.inputs.preview import depth_preview, overlay, panel, sample_frames, save_figure
+from segfly.inputs.survey import load_cameras, pose_of
+from segfly.synth import truth
 
 log = logging.getLogger(__name__)
 

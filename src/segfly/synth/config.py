@@ -9,12 +9,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera import Camera, camera_problems, finite_number
-from ..config import ConfigError
-from .flight import plan_size
+from segfly.base.camera import Camera, camera_problems, finite_number
+from segfly.base.config import ConfigError
+from segfly.synth.flight import plan_size
 
 # The numeric settings' bounds, in JSON Schema's words: the schema's synthetic fields state the same
-# (tests/test_config.py holds them equal), and they check the command line's --set and --config too.
+# (tests/base/test_config.py holds them equal), and they check the command line's --set and --config too.
 BOUNDS = {
     "size_m": {"exclusiveMinimum": 0, "maximum": 20000},
     "margin_m": {"minimum": 0},
@@ -66,7 +66,7 @@ def _value_problem(name: str, value, hint) -> str | None:
     if name == "gnss":
         return None if value in ("rtk", "consumer") else f"{value!r} is not rtk or consumer"
     if name == "dji_model":
-        from ..dji.cameras import load_table
+        from segfly.inputs.dji.cameras import load_table
 
         known = sorted(m for m, c in load_table().items() if {"rgb", "thermal"} <= set(c))
         return None if value in known else f"{value!r} is not an RGB-T model of the camera table ({', '.join(known)})"
@@ -147,7 +147,7 @@ class SynthConfig:
     thermal_pose_noise_deg: float = 0.2
     jpeg_quality: int = 95
     origin_wgs84: list = field(default_factory=lambda: [48.2620, 11.6670, 480.0])
-    # A scene of format dji: the camera model whose EXIF it is written with (segfly.dji.cameras; the model's
+    # A scene of format dji: the camera model whose EXIF it is written with (segfly.inputs.dji.cameras; the model's
     # table entry gives its focal lengths) and whether its photos hold DJI's DewarpData (calibrated lens).
     dji_model: str = "M3T"
     dji_dewarp: bool = True

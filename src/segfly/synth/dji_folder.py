@@ -3,14 +3,14 @@
 The scene is generated in segfly's survey format (:func:`segfly.synth.generate_survey`: same world, flight,
 recorded poses and late thermal trigger) and then written as DJI writes a flight: per altitude one folder
 ``DJI_<yyyymmddHHMM>_<nnn>/`` of ``DJI_<yyyymmddHHMMSS>_<nnnn>_W.JPG`` (wide camera) and ``..._T.JPG``
-(thermal twin) pairs, each with EXIF GPS and DJI's XMP (:mod:`segfly.dji.write`):
+(thermal twin) pairs, each with EXIF GPS and DJI's XMP (:mod:`segfly.inputs.dji.write`):
 
 - position: the recorded camera centre (consumer GNSS noise where ``gnss: consumer``) as WGS84 in the
   precision of DJI's EXIF; the thermal frame states the RGB trigger's position, as the drone does;
 - attitude: the recorded rotation as gimbal yaw/pitch/roll (0.01 degree); the aircraft's yaw along track;
 - RelativeAltitude: the barometer's height of the aircraft above take-off (the ground at the scene centre);
 - lens: the generator's calibration as DJI's DewarpData, and its focal as EXIF FocalLength and 35 mm equivalent
-  through the camera table's sensor of the model written (segfly.dji.cameras); ``RtkFlag`` 0 (no RTK);
+  through the camera table's sensor of the model written (segfly.inputs.dji.cameras); ``RtkFlag`` 0 (no RTK);
 - thermal frames as DJI's R-JPEG: the 8-bit visual, raw counts in APP3, a second picture, padding.
 
 RGB pixels are the survey's JPEG bytes (not encoded again); the 8-bit thermal PNG becomes a JPEG, as DJI's
@@ -31,15 +31,15 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from ..camera import Camera
-from ..dji.cameras import FILM_DIAGONAL_MM, load_table
-from ..dji.write import DjiShot, gimbal_from_rotation, r_jpeg, shot_jpeg
-from ..geodesy import EnuFrame
-from ..io import atomic_folder, link, read_image, write_csv, write_yaml
-from ..progress import Progress
-from ..survey import load_cameras, load_metadata, load_poses, pose_of
-from ..taxonomy import Taxonomy
-from .generate import SynthConfig, generate_survey
+from segfly.base.camera import Camera
+from segfly.base.geodesy import EnuFrame
+from segfly.base.io import atomic_folder, link, read_image, write_csv, write_yaml
+from segfly.base.progress import Progress
+from segfly.base.taxonomy import Taxonomy
+from segfly.inputs.dji.cameras import FILM_DIAGONAL_MM, load_table
+from segfly.inputs.dji.write import DjiShot, gimbal_from_rotation, r_jpeg, shot_jpeg
+from segfly.inputs.survey import load_cameras, load_metadata, load_poses, pose_of
+from segfly.synth.generate import SynthConfig, generate_survey
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +83,7 @@ def _paired(row) -> bool:
 
 def lens_exif(camera: Camera, entry: dict) -> tuple[float, int]:
     """(FocalLength in mm, FocalLengthIn35mmFilm) a camera of the table ``entry`` writes for ``camera``'s focal:
-    through the size of its pixels (segfly.dji.cameras in reverse), on the 35 mm film's diagonal."""
+    through the size of its pixels (segfly.inputs.dji.cameras in reverse), on the 35 mm film's diagonal."""
     if "pixel_um" in entry:
         pixel_mm = entry["pixel_um"] / 1000.0
     else:
@@ -159,7 +159,7 @@ def write_dji_folder(
     model: str = MODEL,
     dewarp: bool = True,
 ) -> int:
-    """The generated ``survey`` as a DJI folder ``dji_dir`` of the camera ``model`` (segfly.dji.cameras: its EXIF
+    """The generated ``survey`` as a DJI folder ``dji_dir`` of the camera ``model`` (segfly.inputs.dji.cameras: its EXIF
     focal lengths; ``dewarp``: DewarpData written, as an Enterprise drone calibrated in DJI Terra does) and its
     truth ``truth_dir`` (both replaced atomically); returns the number of images written."""
     survey, dji_dir, truth_dir = Path(survey), Path(dji_dir), Path(truth_dir)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import Camera, Pose, axis_angle_to_matrix
+from segfly.base.camera import Camera, Pose, axis_angle_to_matrix
 
 
 @dataclass(frozen=True)

@@ -25,17 +25,17 @@ import cv2
 import numpy as np
 import yaml
 
-from .. import __version__
-from ..camera import Camera, Pose, axis_angle_to_matrix
-from ..io import replace_folder, write_csv, write_image, write_label, write_yaml
-from ..progress import Progress
-from ..survey import FORMAT, poses_table, write_cameras
-from ..taxonomy import Taxonomy
-from .config import SynthConfig
-from .flight import consumer_gnss_error, lawnmower, nadir_rotation, perturb, speed_vector
-from .render import Renderer
-from .truth import DEPTH_UNIT_M, depth_path, encode_depth, label_path
-from .world import generate_world
+from segfly import __version__
+from segfly.base.camera import Camera, Pose, axis_angle_to_matrix
+from segfly.base.io import replace_folder, write_csv, write_image, write_label, write_yaml
+from segfly.base.progress import Progress
+from segfly.base.taxonomy import Taxonomy
+from segfly.inputs.survey import FORMAT, poses_table, write_cameras
+from segfly.synth.config import SynthConfig
+from segfly.synth.flight import consumer_gnss_error, lawnmower, nadir_rotation, perturb, speed_vector
+from segfly.synth.render import Renderer
+from segfly.synth.truth import DEPTH_UNIT_M, depth_path, encode_depth, label_path
+from segfly.synth.world import generate_world
 
 log = logging.getLogger(__name__)
 

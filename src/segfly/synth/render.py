@@ -1,7 +1,7 @@
 """Ray-cast rendering of the synthetic world through the full camera model (open3d's RaycastingScene).
 
 Each pixel centre's ray comes from :meth:`Camera.ray_directions` (the iterative undistortion), so
-images, labels and depth are exactly consistent with :func:`segfly.camera.project`. Appearance is a
+images, labels and depth are exactly consistent with :func:`segfly.base.camera.project`. Appearance is a
 function of the world point only (albedo, world-anchored texture, Lambertian sun with cast
 shadows), so a surface point looks alike from every view and feature matching works.
 """
@@ -14,10 +14,10 @@ import cv2
 import numpy as np
 import open3d as o3d
 
-from ..camera import Camera, Pose
-from ..taxonomy import Taxonomy
-from .shading import apply_shadow_map, surface_attributes
-from .world import MATERIALS, Raster, World
+from segfly.base.camera import Camera, Pose
+from segfly.base.taxonomy import Taxonomy
+from segfly.synth.shading import apply_shadow_map, surface_attributes
+from segfly.synth.world import MATERIALS, Raster, World
 
 SUN = np.array([0.35, 0.25, 0.9]) / np.linalg.norm([0.35, 0.25, 0.9])
 SKY_RGB = (135, 170, 210)

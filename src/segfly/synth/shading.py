@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import njit
+from segfly.base.jit import njit
 
 
 @njit(inline="always", cache=True)

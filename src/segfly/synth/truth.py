@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..io import read_image
+from segfly.base.io import read_image
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from ..camera import Pose
+    from segfly.base.camera import Pose
 
 DEPTH_UNIT_M = 0.002  # depth PNGs: uint16 camera-frame z in 2 mm steps (to 131 m), 0 = no surface
 
@@ -43,7 +43,7 @@ def read_label(survey: Path, frame_id: str) -> np.ndarray:
 
 
 def true_poses(survey: Path) -> dict[str, Pose]:
-    from ..survey import pose_of
+    from segfly.inputs.survey import pose_of
 
     return {row.frame_id: pose_of(row) for row in true_pose_table(survey).itertuples(index=False)}
 
@@ -51,7 +51,7 @@ def true_poses(survey: Path) -> dict[str, Pose]:
 def true_pose_table(survey: Path) -> pd.DataFrame:
     # Imported here: the label and depth readers above serve the one-frame annotation jobs (61 in the demo, 140 in
     # the test suite), which then start in a third of the time, without pandas and numba.
-    from ..survey import load_poses
+    from segfly.inputs.survey import load_poses
 
     return load_poses(Path(survey) / "truth" / "poses.csv")
 

@@ -17,9 +17,9 @@ import cv2
 import numpy as np
 import yaml
 
-from ..io import write_npz
-from ..taxonomy import Taxonomy
-from . import shapes
+from segfly.base.io import write_npz
+from segfly.base.taxonomy import Taxonomy
+from segfly.synth import shapes
 
 MATERIALS = yaml.safe_load((Path(__file__).parent / "materials.yaml").read_text())
 

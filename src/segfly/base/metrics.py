@@ -1,0 +1,79 @@
+"""Segmentation metrics as the SegFly paper defines them (supplement, "Benchmark Implementation Details").
+
+Evaluation runs over the SegFly classes (``Taxonomy.segfly_classes``); pixels whose ground truth is
+unlabeled (0) are ignored, and a prediction of 0 on a labelled pixel counts as wrong.
+
+- global pixel accuracy: correctly labelled pixels / evaluated pixels;
+- per-class IoU: TP / (TP + FP + FN) from the confusion matrix;
+- FWmIoU: the IoUs weighted by each class's ground-truth pixel frequency.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from segfly.base.jit import njit
+
+
+@dataclass
+class Scores:
+    accuracy: float
+    fwmiou: float
+    iou: dict[int, float]  # class id -> IoU (NaN where the class is absent from truth and prediction)
+    frequency: dict[int, float]  # class id -> share of evaluated ground-truth pixels
+    pixels: int
+
+
+def confusion(truth: np.ndarray, prediction: np.ndarray, class_ids, ignore_id: int = 0) -> np.ndarray:
+    """(C + 1) x C matrix: rows = predicted class index (last row: anything else, e.g. 0), cols = true class.
+
+    Pixels whose truth is ``ignore_id`` or outside ``class_ids`` are not counted.
+    """
+    truth, prediction = np.asarray(truth).ravel(), np.asarray(prediction).ravel()
+    if truth.shape != prediction.shape:
+        raise ValueError(f"truth and prediction differ in size: {truth.size} vs {prediction.size}")
+    ids = np.asarray(class_ids, dtype=np.int64)
+    index = np.full(256, len(ids), dtype=np.int64)  # id -> class index; others -> C ("other")
+    index[ids] = np.arange(len(ids))
+    if truth.dtype == prediction.dtype == np.uint8:  # label maps: every (predicted, true) id pair counted in one pass
+        rows = (index == np.arange(len(ids) + 1)[:, None]).astype(np.int64)  # which predicted ids go to which row
+        counts = rows @ _id_pairs(prediction, truth)[:, ids]
+        counts[:, ids == ignore_id] = 0
+        return counts
+    t = index[truth.astype(np.int64)]
+    keep = (t < len(ids)) & (truth != ignore_id)
+    p = index[prediction.astype(np.int64)][keep]
+    counts = np.bincount(p * len(ids) + t[keep], minlength=(len(ids) + 1) * len(ids))
+    return counts.reshape(len(ids) + 1, len(ids))
+
+
+@njit(cache=True)
+def _id_pairs(prediction, truth):
+    """(256, 256) counts of the pixels per (predicted id, true id): one pass over the pixels, where the general path's
+    casts, lookups, mask and bincount make several (a 1000x750 frame: 3 ms against 20)."""
+    counts = np.zeros((256, 256), np.int64)
+    for i in range(truth.size):
+        counts[prediction[i], truth[i]] += 1
+    return counts
+
+
+def scores(matrix: np.ndarray, class_ids) -> Scores:
+    """Accuracy, per-class IoU and FWmIoU of a confusion matrix from :func:`confusion`."""
+    matrix = np.asarray(matrix, dtype=np.float64)
+    n = matrix.shape[1]
+    tp = np.diag(matrix[:n])
+    true_total = matrix.sum(axis=0)  # per class: TP + FN
+    pred_total = matrix[:n].sum(axis=1)  # per class: TP + FP
+    union = true_total + pred_total - tp
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(union > 0, tp / union, np.nan)
+    pixels = true_total.sum()
+    frequency = true_total / pixels if pixels else np.zeros(n)
+    accuracy = tp.sum() / pixels if pixels else np.nan
+    fwmiou = float(np.nansum(frequency * np.nan_to_num(iou))) if pixels else np.nan
+    ids = [int(i) for i in class_ids]
+    return Scores(
+        float(accuracy), fwmiou, dict(zip(ids, iou.tolist())), dict(zip(ids, frequency.tolist())), int(pixels)
+    )
