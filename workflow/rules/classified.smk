@@ -5,6 +5,9 @@
 # in for the scene's manual labels (the annotation list's are lifted, the rest are held out and scored).
 
 
+include: "helpers/classified.smk"
+
+
 rule classified_cloud:
     """The scene's classified cloud in its world frame, aligned to its reconstruction, with taxonomy ids."""
     input:

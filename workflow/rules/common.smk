@@ -11,11 +11,11 @@ from snakemake.utils import validate
 from segfly.base.config import ConfigError, check_config
 from segfly.project.integrity import rebuild_damaged
 from segfly.project.ownership import owned_folders
-from segfly.recon.healing import dense_remedy
-from segfly.recon.mvs_settings import MvsSettings, modality_settings, mvs_memory_mb
+from segfly.recon.mvs_settings import modality_settings
 from segfly.project.scenes import check_with_config, read_scene_sheet
 from segfly.inputs.labels_io import label_files
-from segfly.project.plan import plan_scene
+from segfly.project.plan import manifest_layout, plan_scene, synthetic_layout
+from segfly.project.resources import render_mem_mb
 from segfly.inputs.survey import load_cameras
 from segfly.synth import SynthConfig
 from segfly.base.taxonomy import Taxonomy
@@ -106,29 +106,6 @@ def survey_folder(wildcards):
     return survey_folder_of(wildcards.scene)
 
 
-def survey_inputs(wildcards):
-    """A generated (synthetic, DJI) survey is one directory target; a real one is tracked by its tables (its
-    labels are read by accept_labels, so a label edit never reruns ingest nor what follows from the manifest)."""
-    root = survey_dir(wildcards)
-    if wildcards.scene in SYNTHETIC.index or wildcards.scene in DJI.index:
-        return {"survey": root}
-    return {"tables": [f"{root}/{name}" for name in ("survey.yaml", "cameras.yaml", "poses.csv")]}
-
-
-def sheet_column(column):
-    """Param function of the job's scene's ``column`` in the scene sheet (split, season, environment)."""
-
-    def of_scene(wildcards):
-        return SCENES.loc[wildcards.scene, column]
-
-    return of_scene
-
-
-def dji_folder(wildcards):
-    """Input function: the scene's folder of DJI images (the sheet's dji column)."""
-    return DJI.loc[wildcards.scene, "dji"]
-
-
 def synth_settings_of(scene):
     """The generator's settings for one scene: config defaults, per-scene overrides, sheet seed."""
     settings = {k: v for k, v in config.get("synthetic", {}).items() if k != "scenes"}
@@ -136,26 +113,6 @@ def synth_settings_of(scene):
     row = SCENES.loc[scene]
     settings.update(seed=int(row.seed or 0), thermal=row.synthetic == "rgbt")
     return settings
-
-
-def synth_settings(wildcards):
-    """Param function: synth_settings_of the job's scene."""
-    return synth_settings_of(wildcards.scene)
-
-
-def synth_mem_mb(wildcards, threads):
-    """Per rendering process: world, sun map and buffers of about 150 bytes per pixel of the larger camera."""
-    s = synth_settings(wildcards)
-    cameras = [s.get("rgb_camera", {"width": 1000, "height": 750})]
-    if s["thermal"]:
-        cameras.append(s.get("thermal_camera", {"width": 640, "height": 512}))
-    pixels = max(c["width"] * c["height"] for c in cameras)
-    return int(1500 + threads * (1000 + 150 * pixels / 1e6))
-
-
-def synth_frame_count(wildcards):
-    """Frames a synthetic scene will have (for resources): the generator's own flight plan, nothing rendered."""
-    return SynthConfig.from_dict(synth_settings(wildcards)).frame_count()
 
 
 def all_targets():
@@ -173,52 +130,9 @@ GEOMETRY = config["geometry"]["source"]
 RECON_MODALITIES = config["reconstruction"]["modalities"]
 
 
-def _manifest(frames_path, columns):
-    """A scene's manifest columns; empty while the manifest is still to be built (a dry run plans jobs
-    before it exists; resources are evaluated again when the job starts)."""
-    if not os.path.exists(frames_path):
-        return pd.DataFrame({c: pd.Series(dtype="int64" if c != "modality" else "object") for c in columns})
-    return pd.read_parquet(frames_path, columns=columns)
-
-
-def modality_frames(frames_path, modality):
-    """Frames of one modality in a scene's manifest (sizes resources once the manifest exists)."""
-    frames = _manifest(frames_path, ["modality"])
-    return int((frames.modality == modality).sum())
-
-
 def mvs_settings(modality):
     """reconstruction.mvs for one modality (segfly.recon.mvs_settings.modality_settings)."""
     return modality_settings(config["reconstruction"]["mvs"], modality)
-
-
-# The gates a stage checks itself against to retry once with what segfly can change (reconstruction.heal).
-HEALING_GATES = config["reconstruction"]["gates"] if config["reconstruction"]["heal"] else None
-
-
-def mvs_mem_mb(frames_path, cameras_path, modality, threads):
-    """segfly.recon.mvs_settings.mvs_memory_mb for the modality's frames (their ground footprint from the sparse
-    stage's cameras; the samples alone bound fusion while those are still to be made), at the larger of the
-    configured settings and those a retry takes (segfly.recon.healing)."""
-    frames = _manifest(frames_path, ["modality", "width", "height", "altitude_m", "camera_id"])
-    frames = frames[frames.modality == modality]
-    cameras = load_cameras(cameras_path) if os.path.exists(cameras_path) else {}
-    focal = frames.camera_id.map({k: c.fx for k, c in cameras.items()}).astype(float) if cameras else None
-    settings = MvsSettings(**mvs_settings(modality))
-    tried = [settings, dense_remedy(settings)[0]] if HEALING_GATES is not None else [settings]
-    return max(mvs_memory_mb(frames, focal, s, threads) for s in tried)
-
-
-def render_mem_mb(frames_path, modality, cloud_path, threads=1):
-    """Rendering one modality's frames at their full size, ``threads`` at a time: 60 B a pixel of the largest
-    frame per worker (label, depth, each stage's copies and the temporaries a worker keeps for its next frame),
-    three times the cloud file, 1 GB of interpreter and libraries. Measured: Brighton's 18 frames of 4000x2250
-    with a 210 k-point cloud peaked at 468 MB (sized 1.4 GB); `segfly bench fullres`, one 5472x3648 frame with
-    15 M points in view, 1.2 GB above the loaded cloud (60 B a pixel; 49 before the temporaries were kept)."""
-    frames = _manifest(frames_path, ["modality", "width", "height"])
-    pixels = (frames.width * frames.height)[frames.modality == modality]
-    cloud_mb = os.path.getsize(cloud_path) / 1e6 if os.path.exists(cloud_path) else 0
-    return int(1000 + 60 * threads * (pixels.max() if len(pixels) else 0) / 1e6 + 3 * cloud_mb)
 
 
 GEOMETRY_FILES = {
@@ -238,11 +152,6 @@ def imported(key, default=None):
         return entry[key] if default is None else entry.get(key, default)
 
     return of_scene
-
-
-def reference_cloud(wildcards):
-    """Input function: the other tool's cloud the scene's is compared with (reconstruction.reference)."""
-    return config["reconstruction"]["reference"][wildcards.scene]["cloud"]
 
 
 def geometry(name):
@@ -285,14 +194,6 @@ def reconstruction_gate(modality):
     return path
 
 
-def oracle_comparison(wildcards):
-    """With geometry.compare_oracle, the oracle geometry a synthetic scene is also scored with."""
-    if GEOMETRY == "oracle" or not config["geometry"]["compare_oracle"] or wildcards.scene not in SYNTHETIC.index:
-        return {}
-    s = wildcards.scene
-    return {"oracle_points": f"results/{s}/oracle/points.ply", "oracle_poses": f"results/{s}/oracle/poses.parquet"}
-
-
 def reconstruction_targets():
     if GEOMETRY != "reconstruction":
         return []
@@ -314,12 +215,6 @@ def reconstruction_targets():
     return targets
 
 
-def reconstruction_tables():
-    """The tables evaluation_summary gathers: synthetic scenes' evaluation, real scenes' reference comparison."""
-    tables = [t for t in reconstruction_targets() if Path(t).name in ("evaluation.md", "reference.md")]
-    return [t.replace(".md", ".parquet") for t in tables]
-
-
 def scene_plan(scene):
     """What the scene builds (segfly.project.plan): its base reconstruction, label source and registration."""
     modalities, _ = scene_layout(scene)
@@ -331,12 +226,6 @@ def scene_plan(scene):
         cloud_labelled=scene in CLOUD_LABELLED,
         geometry=GEOMETRY,
     )
-
-
-def scene_gates(wildcards):
-    """Input function: the gate of each modality the scene reconstructs."""
-    plan = scene_plan(wildcards.scene)
-    return [f"results/{wildcards.scene}/reconstruction/{m}/gate.yaml" for m in plan.reconstructed]
 
 
 # ---- RGB-thermal registration
@@ -354,14 +243,6 @@ def view_geometry(name):
         return geometry(name)(wildcards)
 
     return path
-
-
-def registered_thermal(wildcards):
-    """A registered scene's thermal poses and cameras: the trade-off renders thermal frames as render_labels does."""
-    if not registers(wildcards.scene):
-        return {}
-    folder = f"results/{wildcards.scene}/registration"
-    return {"thermal_poses": f"{folder}/poses.parquet", "thermal_cameras": f"{folder}/cameras.yaml"}
 
 
 def registration_evaluations():
@@ -388,20 +269,16 @@ LIFT_SETTINGS = {k: v for k, v in config["lift"].items() if k != "class_prior"}
 CORE = SCENES
 REAL = SCENES[~SCENES.index.isin(SYNTHETIC.index)]
 REAL_SCENES = one_of(REAL.index)  # wildcard constraint of their rules
-MODALITY_ORDER = ["rgb", "thermal"]
 
 
 def scene_layout(scene):
-    """(modalities, altitudes) of a scene. A synthetic scene's come from its settings (the generator flies
-    exactly those, so a dry run plans it whole); a real scene's from its manifest (ingest is a checkpoint:
-    a survey flown at one altitude or at 35/60/80 m plans just those)."""
-    if scene not in SYNTHETIC.index:
-        frames = pd.read_parquet(checkpoints.ingest.get(scene=scene).output[0], columns=["modality", "altitude_m"])
-        modalities = sorted(set(frames.modality), key=MODALITY_ORDER.index)
-        return modalities, sorted({int(a) for a in frames.altitude_m})
-    s = synth_settings_of(scene)
-    modalities = ["rgb", "thermal"] if s["thermal"] else ["rgb"]
-    return modalities, [int(a) for a in s.get("altitudes_m", [30, 40, 50])]
+    """(modalities, altitudes) of a scene: a synthetic scene's from its settings, a real scene's from its
+    manifest (ingest is a checkpoint)."""
+    if scene in SYNTHETIC.index:
+        return synthetic_layout(synth_settings_of(scene))
+    return manifest_layout(
+        pd.read_parquet(checkpoints.ingest.get(scene=scene).output[0], columns=["modality", "altitude_m"])
+    )
 
 
 # Classified point clouds as a label source (workflow/rules/classified.smk, segfly.labels.classified).
@@ -409,7 +286,6 @@ SEMANTIC = config["semantic"]
 CLASSIFIED = [s for s in SEMANTIC["clouds"] if s in SCENES.index]  # scenes with a classified cloud
 # Another scene's semantic cloud as a classified cloud: its labels are taxonomy ids already.
 TAXONOMY_CODES = {c.id: c.name for c in Taxonomy.load(config["taxonomy"]).classes}
-CLASSIFIED_SCENES = one_of(CLASSIFIED)  # wildcard constraint of their rules
 CLOUD_LABELLED = CLASSIFIED if SEMANTIC["source"] == "cloud" else []  # their semantic cloud: the classified one
 CLOUD_MANUAL = [s for s in CLASSIFIED if SEMANTIC["clouds"][s].get("manual_labels")]  # its renders: manual labels
 
@@ -451,22 +327,6 @@ def classified_source(scene):
     return {"classes": SEMANTIC["classes"], **entry}
 
 
-def classified_source_survey(wildcards):
-    """Input function: the survey of the scene whose semantic cloud labels this one (its world frame), if any."""
-    other = SEMANTIC["clouds"][wildcards.scene].get("scene")
-    return {"source_survey": survey_folder_of(other)} if other else {}
-
-
-def classified_settings(wildcards):
-    """Param function: the job's scene's classified-cloud settings (classified_source)."""
-    return classified_source(wildcards.scene)
-
-
-def classified_path(wildcards):
-    """Input function: the job's scene's classified cloud file."""
-    return classified_source(wildcards.scene)["path"]
-
-
 def semantic_cloud_of(scene):
     """The labelled cloud rendering, evaluation and export read (one place to switch its source): lifting's,
     or the scene's classified cloud with semantic.source: cloud and for a scene without RGB frames
@@ -490,17 +350,6 @@ def rendered_of(scene):
 def rendered_targets(wildcards):
     """Input function: rendered_of the job's scene."""
     return rendered_of(wildcards.scene)
-
-
-def rendered_rgb(wildcards):
-    """A scene's rendered RGB label folders, one per altitude (the self-check's coverage is theirs)."""
-    _, altitudes = scene_layout(wildcards.scene)
-    return expand("results/{scene}/labels/rgb/{alt}m", scene=wildcards.scene, alt=altitudes)
-
-
-def rendered_root(wildcards):
-    """The folder holding a scene's rendered labels, one {modality}/{alt}m folder each (rendered_targets)."""
-    return f"results/{wildcards.scene}/labels"
 
 
 def synthetic_dji_truth(scene):
@@ -538,10 +387,6 @@ def labels_dir(wildcards):
     return f"results/{wildcards.scene}/manual"
 
 
-def given_labels_param(wildcards):
-    return given_labels_dir(wildcards.scene)
-
-
 def given_labels(wildcards):
     """A real scene's label files as they are now: adding, removing or editing one reruns accept_labels."""
     if wildcards.scene in CLOUD_MANUAL:  # made by a rule, not by a person
@@ -549,15 +394,6 @@ def given_labels(wildcards):
     if wildcards.scene in SYNTHETIC_DJI.index:  # the truth folder, written with the DJI folder
         return synthetic_dji_truth(wildcards.scene)
     return [str(p) for p in label_files(given_labels_dir(wildcards.scene))]  # a JPEG too: accept_labels names it
-
-
-def preview_labels(wildcards):
-    """The label files a person gave a real scene, as previews' input: adding or editing one rebuilds the
-    previews (not the manifest); none where the workflow makes the labels (classified cloud renders, truth)."""
-    scene = wildcards.scene
-    if scene in SYNTHETIC.index or scene in SYNTHETIC_DJI.index or scene in CLOUD_MANUAL:
-        return {}
-    return {"labels": given_labels(wildcards)}
 
 
 def evaluation_targets():
@@ -588,144 +424,3 @@ def core_targets():
     targets += expand("results/{scene}/sources/to_label", scene=REAL.index)
     targets += expand("results/{scene}/summary.md", scene=REAL.index)
     return targets + evaluation_targets() + reconstruction_targets() + registration_targets()
-
-
-# ---- the leave-one-source-out self-check (workflow/rules/selfcheck.smk): every scene whose cloud is lifted
-SELFCHECK = config["selfcheck"]
-SELFCHECK_SCENES = [s for s in SCENES.index if s not in CLOUD_LABELLED] if SELFCHECK["enabled"] else []
-
-
-def selfchecked():
-    """The scenes whose self-check runs: those whose cloud is lifted (a real scene's plan is known once its
-    manifest is: only inside an input function)."""
-    return [s for s in SELFCHECK_SCENES if scene_plan(s).labels == "lifting"]
-
-
-def selfcheck_targets():
-    """Synthetic scenes' self-checks and the summary, which gathers the real scenes' (selfchecked)."""
-    if not SELFCHECK_SCENES:
-        return []
-    synthetic = [s for s in SELFCHECK_SCENES if s in SYNTHETIC.index]
-    return expand("results/{scene}/selfcheck/selfcheck.parquet", scene=synthetic) + [
-        "results/evaluation/selfcheck.parquet"
-    ]
-
-
-# ---- the dataset export
-EXPORT_DIRS = {"RGB": "rgb", "thermal": "thermal"}
-
-
-def export_inputs(wildcards):
-    """Rendered labels (and, for registered thermal scenes, RGB_aligned) of one scene and modality."""
-    modality = EXPORT_DIRS[wildcards.mdir]
-    _, altitudes = scene_layout(wildcards.scene)
-    inputs = {
-        "rendered": expand(
-            "results/{scene}/labels/{modality}/{alt}m", scene=wildcards.scene, modality=modality, alt=altitudes
-        )
-    }
-    if modality == "thermal" and registers(wildcards.scene):
-        inputs["aligned"] = expand(
-            "results/{scene}/registration/rgb_aligned/{alt}m", scene=wildcards.scene, alt=altitudes
-        )
-    # The gates of the geometry the labels came from: the export marks frames of a poor one (accept_poor).
-    inputs["gates"] = [
-        g
-        for g in (
-            reconstruction_gate("base")(wildcards),
-            modality == "thermal" and registers(wildcards.scene) and reconstruction_gate("thermal")(wildcards),
-        )
-        if g
-    ]
-    return inputs
-
-
-def export_dirs(scenes=None):
-    """results/dataset/<RGB|thermal>/<scene> of every modality each scene (default: all) has; for a real
-    scene only inside an input function (its layout comes from its manifest)."""
-    return [
-        f"results/dataset/{mdir}/{scene}"
-        for scene in (CORE.index if scenes is None else scenes)
-        for mdir, modality in EXPORT_DIRS.items()
-        if modality in scene_layout(scene)[0]
-    ]
-
-
-def export_tables():
-    """Each export's rows (results/<scene>/export/<RGB|thermal>.parquet), out of the published tree."""
-    return [f"results/{Path(d).name}/export/{Path(d).parent.name}.parquet" for d in export_dirs()]
-
-
-def export_targets():
-    clouds = expand("results/dataset/pointclouds/{scene}.ply", scene=CORE.index)
-    return export_dirs(SYNTHETIC.index) + clouds + (["results/dataset/statistics"] if len(CORE) else [])
-
-
-# Both modality folders get an index for Hugging Face datasets, metadata.parquet (no rows where no scene has
-# the modality; SegFly's metadata.csv files are in the scene folders): the outputs of dataset_statistics
-# must be known before a real scene's manifest says which modalities it has.
-DATASET_METADATA = expand("results/dataset/{mdir}/metadata.parquet", mdir=sorted(EXPORT_DIRS))
-
-
-# ---- Firefly (the segmentation baseline, workflow/rules/firefly.smk)
-FIREFLY_ENV = "../../envs/firefly.yaml"
-FIREFLY_DATASET = {"statistics": "results/dataset/statistics", "metadata": DATASET_METADATA}
-
-
-def firefly_dataset(wildcards, input):
-    """The exported dataset's folder, which the stages train on: the one holding its statistics."""
-    return os.path.dirname(input.statistics)
-
-
-# A GPU for full runs (the SLURM profile names the partition); smoke and cpu runs are CPU-only.
-def firefly_on_cpu(wildcards):
-    return wildcards.run == "smoke" or wildcards.run.startswith("cpu")
-
-
-FIREFLY_RESOURCES = {
-    "gpu": lambda wc: 0 if firefly_on_cpu(wc) else 1,
-    "mem_mb": lambda wc: 4000 if firefly_on_cpu(wc) else 64000,
-    "runtime": lambda wc: 30 if firefly_on_cpu(wc) else 1440,
-}
-# cpu runs: one thread a job, so that `-j2` trains two stages (or seeds) at once on two cores
-FIREFLY_THREADS = lambda wc: 1 if wc.run.startswith("cpu") else 4
-FIREFLY_CPU_SEEDS = config["firefly"].get("cpu", {}).get("seeds", [0, 1])
-FIREFLY_CPU_ENCODER = "results/firefly/cpu/encoder"
-
-
-def firefly_settings(wildcards):
-    """The firefly section as the stage reads it; the run names its overrides (FireflyConfig.from_workflow)."""
-    return {"section": config["firefly"], "run": wildcards.run}
-
-
-def firefly_run_value(run, key):
-    """A firefly setting as ``run`` sees it: firefly.smoke / firefly.cpu over the section."""
-    base = run.partition("-seed")[0]
-    return config["firefly"].get(base, {}).get(key, config["firefly"][key])
-
-
-def firefly_encoder(wildcards):
-    """The stand-in encoder a cpu run builds on (its model.pt names encoder.pt in it); none otherwise."""
-    return FIREFLY_CPU_ENCODER if wildcards.run.startswith("cpu") else []
-
-
-def firefly_thermal_stage(wildcards):
-    """The pipeline stage of finetune_firefly_thermal: the fusion variant or a thermal regime."""
-    return "fusion" if wildcards.regime == "fusion" else "thermal"
-
-
-def firefly_thermal_start(wildcards):
-    """Stage (iii) starts from stage (ii) (adapted, fusion) or from the RGB model (scratch, pretrained)."""
-    if wildcards.regime in ("adapted", "fusion"):
-        return f"results/firefly/{wildcards.run}/adapt"
-    return f"results/firefly/{wildcards.run}/rgb_pseudo"
-
-
-def firefly_thermal_models(wildcards):
-    fusion = firefly_run_value(wildcards.run, "fusion")
-    regimes = list(config["firefly"]["thermal_regimes"]) + (["fusion"] if fusion else [])
-    return expand("results/firefly/{run}/thermal_{regime}", run=wildcards.run, regime=regimes)
-
-
-def firefly_targets():
-    return ["results/firefly/full/evaluation"] if config["firefly"]["enabled"] else []

@@ -1,6 +1,9 @@
 # Scoring the transfer on synthetic scenes, and every scene's figures in one summary.
 
 
+include: "helpers/evaluate.smk"
+
+
 rule evaluate_scene:
     """One synthetic scene's scores (evaluation/): lifted and rendered labels against the truth, the
     frames-vs-accuracy trade-off, the resolution study and the ablations, tables and figures for the report."""

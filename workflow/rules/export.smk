@@ -2,6 +2,9 @@
 # Per scene and modality, so a label edit re-exports that scene only; the dataset-wide tables follow.
 
 
+include: "helpers/export.smk"
+
+
 rule export_frames:
     """Images, SegFly labels (manual where given) and RGB_aligned of one scene and modality."""
     input:

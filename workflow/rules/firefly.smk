@@ -6,6 +6,9 @@
 # and report.md.
 
 
+include: "helpers/firefly.smk"
+
+
 rule pretrain_firefly_encoder:
     """The cpu runs' stand-in for DINOv3: a small ViT pretrained on the RGB train images (masked patch
     reconstruction, no labels), frozen by every stage after it."""

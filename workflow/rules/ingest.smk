@@ -1,6 +1,9 @@
 # Survey validation and the frame manifest.
 
 
+include: "helpers/ingest.smk"
+
+
 # A checkpoint: a real scene's modalities and altitudes (what it renders and exports) come from its manifest.
 checkpoint ingest:
     input:

@@ -20,7 +20,7 @@ rule labelling_pack:
     conda:
         CONDA_ENV
     params:
-        labels_dir=given_labels_param,
+        labels_dir=lambda wc: given_labels_dir(wc.scene),
         taxonomy=config["taxonomy"],
     script:
         "../scripts/labelling_pack.py"
@@ -46,7 +46,7 @@ rule accept_labels:
     resources:
         mem_mb=2000,
     params:
-        labels_dir=given_labels_param,
+        labels_dir=lambda wc: given_labels_dir(wc.scene),
         listing_csv="results/{scene}/sources/annotation_list.csv",
         taxonomy=config["taxonomy"],
         lifted=lambda wc: scene_plan(wc.scene).labels == "lifting",

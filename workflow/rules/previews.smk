@@ -1,6 +1,9 @@
 # Pictures of each scene: flight plan, sample frames, colour previews of the manual labels.
 
 
+include: "helpers/previews.smk"
+
+
 rule previews:
     input:
         unpack(preview_labels),

@@ -4,6 +4,9 @@
 # label edit never reruns reconstruction.
 
 
+include: "helpers/reconstruction.smk"
+
+
 rule sfm:
     """Sparse model, refined poses and refined calibration of one modality of a scene."""
     input:
@@ -53,7 +56,14 @@ rule mvs:
         CONDA_ENV
     threads: job_threads(8)
     resources:
-        mem_mb=lambda wc, input, threads: mvs_mem_mb(input.frames, input.cameras, wc.modality, threads),
+        mem_mb=lambda wc, input, threads: mvs_mem_mb(
+            input.frames,
+            input.cameras,
+            wc.modality,
+            MvsSettings(**mvs_settings(wc.modality)),
+            HEALING_GATES is not None,
+            threads,
+        ),
         runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
     params:
         method=config["reconstruction"]["dense"],

@@ -2,6 +2,9 @@
 # manual labels alone, with an interval over the held-out sources; real scenes too (no truth needed).
 
 
+include: "helpers/selfcheck.smk"
+
+
 rule selfcheck:
     """Lift all sources but one (exactly: its votes subtracted), render into it as the render rule does, score
     against its manual label; per scene the pooled accuracy / FWmIoU with a bootstrap interval over frames, and

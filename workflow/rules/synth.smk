@@ -1,6 +1,9 @@
 # The embedded default data source: synthetic surveys with held-out truth.
 
 
+include: "helpers/synth.smk"
+
+
 rule synth_survey:
     output:
         directory(f"{SYNTHETIC_ROOT}/{{scene}}"),
@@ -14,7 +17,7 @@ rule synth_survey:
         CONDA_ENV
     threads: job_threads(8)
     resources:
-        mem_mb=synth_mem_mb,
+        mem_mb=lambda wc, threads: synth_mem_mb(synth_settings(wc), threads),
         runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
     params:
         settings=synth_settings,
@@ -57,7 +60,7 @@ rule synth_dji:
         CONDA_ENV
     threads: job_threads(8)
     resources:
-        mem_mb=synth_mem_mb,
+        mem_mb=lambda wc, threads: synth_mem_mb(synth_settings(wc), threads),
         runtime=lambda wc: 10 + synth_frame_count(wc) // 60,
     params:
         settings=synth_settings,

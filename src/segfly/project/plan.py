@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from segfly.synth.config import SynthConfig
+
 MODALITIES = ("rgb", "thermal")
 
 
@@ -62,3 +64,17 @@ def plan_scene(
     else:  # an oracle or imported RGB geometry: only the thermal frames registered to it
         reconstructed = ["thermal"] if registered else []
     return ScenePlan(flown, base, labels, registered, tuple(reconstructed))
+
+
+def synthetic_layout(settings: dict) -> tuple[list[str], list[int]]:
+    """(modalities, altitudes) of a synthetic scene from its generator settings: the generator flies exactly
+    those, so a dry run plans the scene whole."""
+    modalities = list(MODALITIES) if settings["thermal"] else ["rgb"]
+    return modalities, [int(a) for a in settings.get("altitudes_m", SynthConfig().altitudes_m)]
+
+
+def manifest_layout(frames) -> tuple[list[str], list[int]]:
+    """(modalities, altitudes) of a real scene from its manifest's ``modality`` and ``altitude_m`` columns: a
+    survey flown at one altitude or at 35/60/80 m plans just those."""
+    modalities = sorted(set(frames.modality), key=MODALITIES.index)
+    return modalities, sorted({int(a) for a in frames.altitude_m})
