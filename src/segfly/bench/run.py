@@ -32,22 +32,29 @@ def _best_of(fn, repeats: int) -> float:
     return best
 
 
-def bench_projection(repeats: int) -> None:
+def bench_projection(repeats: int) -> dict:
     rng = np.random.default_rng(0)
     pose = Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 40.0])
+    figures = {}
     for n in (100_000, 1_000_000, 4_000_000):
         points = np.c_[rng.uniform(-30, 30, (n, 2)), rng.uniform(-2, 5, n)]
         t = _best_of(lambda: project(points, pose, RGB), repeats)
-        print(
-            f"project          {n:>9,d} points  {t * 1e3:8.1f} ms  {n / t / 1e6:6.1f} Mpts/s  "
-            f"{n * 24 * 2 / t / 1e9:5.2f} GB/s in+out"
-        )
+        figures[f"project_{n}_points"] = {
+            "ms": round(t * 1e3, 2),
+            "mpoints_per_s": round(n / t / 1e6, 1),
+            "gb_per_s_in_out": round(n * 24 * 2 / t / 1e9, 2),
+        }
     grid = RGB.pixel_grid().reshape(-1, 2)
     t = _best_of(lambda: RGB.pixels_to_normalized(grid), repeats)
-    print(f"undistort        {len(grid):>9,d} pixels  {t * 1e3:8.1f} ms  {len(grid) / t / 1e6:6.1f} Mpx/s")
+    figures["undistort"] = {
+        "pixels": len(grid),
+        "ms": round(t * 1e3, 2),
+        "mpixels_per_s": round(len(grid) / t / 1e6, 1),
+    }
+    return figures
 
 
-def bench_render(repeats: int) -> None:
+def bench_render(repeats: int) -> dict:
     from segfly.synth.flight import nadir_rotation
     from segfly.synth.render import Renderer
     from segfly.synth.world import generate_world
@@ -55,17 +62,19 @@ def bench_render(repeats: int) -> None:
     taxonomy = Taxonomy.load(REPO_TAXONOMY)
     start = time.perf_counter()
     world = generate_world(1, taxonomy)
-    print(f"world generation (150 m, seed 1)        {time.perf_counter() - start:8.2f} s")
+    figures = {"world_generation_s": round(time.perf_counter() - start, 2), "world": "150 m, seed 1"}
     renderer = Renderer(world, taxonomy, threads=1)
     pose = Pose.from_center(nadir_rotation(0.0, 10.0), [75.0, 75.0, 40.0])
     rng = np.random.default_rng(0)
     for name, cam, shade in (("rgb", RGB, renderer.rgb), ("thermal", THERMAL, renderer.thermal)):
         renderer.cast(cam, pose)  # ray directions cached, numba compiled
         t = _best_of(lambda: shade(renderer.cast(cam, pose), rng), repeats)
-        print(
-            f"render {name:<8} {cam.width}x{cam.height}, 1 thread  {t * 1e3:8.1f} ms  "
-            f"{cam.width * cam.height / t / 1e6:6.2f} Mrays/s (plus sun-map shadows)"
-        )
+        figures[name] = {  # one thread, the sun map's shadows included
+            "size": f"{cam.width}x{cam.height}",
+            "ms": round(t * 1e3, 1),
+            "mrays_per_s": round(cam.width * cam.height / t / 1e6, 2),
+        }
+    return figures
 
 
 def _one_thread() -> None:
@@ -500,13 +509,10 @@ def _synth_keys(config: dict) -> dict:
 def main(argv=None) -> None:
     import json
 
+    from segfly.bench.records import HISTORY, append, record
+
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "what",
-        nargs="?",
-        default="all",
-        choices=["all", "camera", "synth", "render", "fullres", "warp", "ingest", "dag", "firefly", "scale"],
-    )
+    parser.add_argument("what", nargs="?", default="all", choices=["all", *BENCHES, "firefly", "scale"])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--points", type=int, default=5_000_000, help="render: points in view")
     parser.add_argument("--width", type=int, default=4000, help="render: image width")
@@ -518,27 +524,34 @@ def main(argv=None) -> None:
     parser.add_argument("--factors", type=float, nargs="+", default=[1, 4, 16], help="scale: areas, x the demo's")
     parser.add_argument("--workdir", type=Path, help="scale: where the projects are built (results/scale_bench)")
     parser.add_argument("--cores", type=int, default=2, help="scale: snakemake -j")
+    parser.add_argument("--history", type=Path, default=HISTORY, help="where each run's record is appended")
+    parser.add_argument("--no-record", action="store_true", help="print the figures only")
     args = parser.parse_args(argv)
-    if args.what in ("all", "camera"):
-        bench_projection(args.repeats)
-    if args.what in ("all", "synth"):
-        bench_render(args.repeats)
-    if args.what in ("all", "render"):
-        print(json.dumps(bench_semantic_render(args.points, args.width, args.height, args.repeats), indent=2))
-    if args.what in ("all", "fullres"):
-        print(json.dumps(bench_fullres(args.fullres_points), indent=2))
-    if args.what in ("all", "warp"):
-        print(json.dumps(bench_warp(args.repeats), indent=2))
-    if args.what in ("all", "ingest"):
-        print(json.dumps(bench_ingest(), indent=2))
-    if args.what in ("all", "dag"):
-        print(json.dumps(bench_dag(args.frames), indent=2))
-    if args.what == "firefly":  # not in "all": needs the PyTorch extra
-        print(json.dumps(bench_firefly(args.repeats), indent=2))
-    if args.what == "scale":  # not in "all": builds scenes up to 16x the demo's (tens of minutes)
-        from segfly.bench.scale import bench_scale
+    runs = {
+        "camera": lambda: bench_projection(args.repeats),
+        "synth": lambda: bench_render(args.repeats),
+        "render": lambda: bench_semantic_render(args.points, args.width, args.height, args.repeats),
+        "fullres": lambda: bench_fullres(args.fullres_points),
+        "warp": lambda: bench_warp(args.repeats),
+        "ingest": lambda: bench_ingest(),
+        "dag": lambda: bench_dag(args.frames),
+        "firefly": lambda: bench_firefly(args.repeats),  # not in "all": needs the PyTorch extra
+        "scale": lambda: _bench_scale(args),  # not in "all": builds scenes up to 16x the demo's (tens of minutes)
+    }
+    for name in BENCHES if args.what == "all" else [args.what]:
+        figures = runs[name]()
+        print(json.dumps({name: figures}, indent=2), flush=True)
+        if not args.no_record and "skipped" not in figures:
+            print(f"recorded in {append(record(name, figures), args.history)}", flush=True)
 
-        print(json.dumps(bench_scale(args.factors, args.workdir, args.cores), indent=2))
+
+BENCHES = ("camera", "synth", "render", "fullres", "warp", "ingest", "dag")  # what `all` runs
+
+
+def _bench_scale(args) -> dict:
+    from segfly.bench.scale import bench_scale
+
+    return bench_scale(args.factors, args.workdir, args.cores)
 
 
 if __name__ == "__main__":
