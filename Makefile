@@ -2,12 +2,14 @@
 #   make test   create .venv if missing (system library included), install, run the test suite
 #               (the environment includes the Firefly extra, envs/firefly.txt: PyTorch's CPU build,
 #               and the test-only pins, envs/test.txt: Hugging Face datasets, pytest-xdist), on TEST_WORKERS
-#               processes (README: the suite's time)
+#               processes (how long it takes: docs/performance.md)
 #   make test-fast  the same less the @pytest.mark.slow tests: end-to-end builds, plans of many targets (CI runs `make test`)
 #   make run    create .venv if missing, build the default config: snakemake -j2 all
 #   make lint   ruff check, ruff format --check, snakefmt --check, snakemake --lint, lint-imports (the layers
 #               and the truth boundary); pyproject.toml configures them
 #   make config-docs  write config/README.md from the schemas
+#   make perf-docs    write docs/performance.md from the bench records (benchmarks/history/*.jsonl)
+#   make docs   build the handbook (MkDocs, strict: a broken link or a missing page fails) into site/
 PYTHON ?= python3.11
 VENV   := .venv
 STAMP  := $(VENV)/.installed
@@ -17,7 +19,7 @@ JOBS   ?= 2
 TEST_WORKERS ?= 2
 PYTEST := $(VENV)/bin/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
-.PHONY: test test-fast run lint bench config-docs clean-results system-deps
+.PHONY: test test-fast run lint docs bench config-docs perf-docs clean-results system-deps
 
 test: $(TEST_STAMP)
 	$(PYTEST) --durations=15
@@ -36,6 +38,10 @@ lint: $(TEST_STAMP)
 	$(VENV)/bin/snakefmt --check .
 	. $(VENV)/bin/activate && snakemake --lint
 	$(VENV)/bin/lint-imports
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+
+docs: $(TEST_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m segfly.bench.run
@@ -43,6 +49,10 @@ bench: $(STAMP)
 # config/README.md from the schemas (a test holds the two equal)
 config-docs: $(STAMP)
 	$(VENV)/bin/python -m segfly.project.config_reference
+
+# docs/performance.md from the latest bench records (a test holds the two equal)
+perf-docs: $(STAMP)
+	$(VENV)/bin/python -m segfly.bench.records
 
 # System packages: libusb-1.0 (open3d links against it at import time) and, where Debian's
 # Python lacks it, the venv module. Installed only when missing.
@@ -67,5 +77,7 @@ $(TEST_STAMP): $(STAMP) envs/test.txt
 	$(VENV)/bin/python -m pip install -q -r envs/test.txt
 	touch $@
 
+# the bench records (benchmarks/history/) stay: they are tracked
 clean-results:
-	rm -rf results logs benchmarks .snakemake/incomplete
+	rm -rf results logs .snakemake/incomplete
+	find benchmarks -mindepth 1 -maxdepth 1 ! -name history -exec rm -rf {} + 2>/dev/null || true

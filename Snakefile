@@ -1,5 +1,5 @@
 # segfly: aerial RGB / RGB-thermal segmentation datasets by the 2D-3D-2D paradigm.
-# Usage: snakemake -j2 all   (the default config builds two synthetic scenes; see README.md)
+# Usage: snakemake -j2 all   (the default config builds two synthetic scenes; see README.md and docs/quickstart.md)
 from snakemake.utils import min_version
 
 min_version("8.0")

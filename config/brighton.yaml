@@ -12,7 +12,8 @@ reconstruction:
     # drifts on nadir blocks with metres-loose priors; a gate that misses frees it once (reconstruction.heal).
     rgb: {neighbours: 8, min_footprint_overlap: 0.2}
   # 4000x2250 frames matched at half size; 4 stereo partners of 7 px windows (default 2, 5 px) fill the lawn
-  # and asphalt at the flight's edges: the cloud covers 87% of the classified cloud's footprint, not 59%.
+  # and asphalt at the flight's edges, which the defaults leave bare
+  # (docs/decisions/0030-brighton-mvs-four-partners-seven-pixel-windows.md).
   mvs: {scale: 0.5, stereo_neighbours: 4, block_size: 7, consistency_neighbours: 8}
   reference:
     brighton: {cloud: ../shared/data/brighton_beach/model.laz}

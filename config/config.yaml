@@ -12,8 +12,8 @@ ingest:
 
 # The synthetic survey generator (the embedded default data source); keys are those of
 # segfly.synth.SynthConfig. `scenes` holds per-scene overrides; the seed and thermal flag come from
-# the scene sheet. The generator's own default world is 150 m; 100 m keeps the default build to
-# a few minutes on two cores (about 380 frames per scene instead of 760).
+# the scene sheet. The generator's own default world is 150 m; 100 m keeps the default build small
+# (about 380 frames per scene instead of 760; its time: docs/performance.md).
 synthetic:
   size_m: 100
   altitudes_m: [30, 40, 50]
@@ -62,13 +62,12 @@ reconstruction:
   gates: {}
   accept_poor: false
   # mvs: fields for every modality, and rgb / thermal fields for one over them. The demo matches its RGB pairs
-  # at half size: the RGB MVS job 81 s instead of 433 (the stereo 8x cheaper: a quarter of the pixels, half the
-  # disparities), labels 97.8 % against 97.9 %, the cloud a median 3.2 cm from the true surface instead of 2.7 and
-  # 96.4 % complete instead of 98.8 (README). Remove the rgb line for the full-size stereo. The thermal cloud only
-  # starts the registration's ICP (its finest level fits the SfM's tie points): at half size the job takes 23 s
-  # instead of 123 and the registered poses are the same to the millimetre. Half size suits frames of 640x512 and
-  # up: 320x256 thermal frames matched at half size left a cloud over 54 % of the area, which the gate stops
-  # (its message names this setting); give such cameras thermal: {scale: 1}.
+  # at half size: the stereo 8x cheaper (a quarter of the pixels, half the disparities) for labels almost as good
+  # and a slightly coarser cloud. Remove the rgb line for the full-size stereo. The thermal cloud only starts the
+  # registration's ICP (its finest level fits the SfM's tie points): at half size the registered poses are the
+  # same. Half size suits frames of 640x512 and up: smaller thermal frames matched at half size leave a cloud the
+  # coverage gate stops (its message names this setting); give such cameras thermal: {scale: 1}.
+  # The figures: docs/decisions/0011-cpu-mvs-half-size-stereo-built-for-two-cores.md.
   mvs:
     rgb: {scale: 0.5}
     thermal: {scale: 0.5}
@@ -79,10 +78,10 @@ reconstruction:
 # a similarity at the finest level removes the thermal SfM's scale error), thermal labels rendered with
 # the registered poses, and RGB_aligned images by the paper's box warp (box) or per pixel through the
 # rendered depth (depth, the default: follows parallax and the rotation between the cameras, and the warp
-# sweep measured it 3.4 points better over thermal lenses and tilts, README). On synthetic scenes
-# evaluation_frames per altitude are scored, check_frames of them drawn as check images. warp_sweep: the
-# warps measured over every thermal k1 with every tilt_deg off nadir, each a size_m synthetic scene flown at
-# altitude_m (seed), frames thermal frames scored at true poses (`snakemake -j2 warp_sweep`; README).
+# sweep measured it better over thermal lenses and tilts: docs/decisions/0019-rgb-aligned-depth-warp.md).
+# On synthetic scenes evaluation_frames per altitude are scored, check_frames of them drawn as check images.
+# warp_sweep: the warps measured over every thermal k1 with every tilt_deg off nadir, each a size_m synthetic
+# scene flown at altitude_m (seed), frames thermal frames scored at true poses (`snakemake -j2 warp_sweep`).
 registration:
   enabled: true
   icp: {}
@@ -140,9 +139,10 @@ sources:
   cells_over: cloud
 
 # 2D -> 3D lifting. visibility, which source views vote for a point: zbuffer (those whose z-buffer holds
-# it, tolerance_m, window; measured best on the demo, README), auto (the reconstruction's correspondences,
-# the views whose depth maps produced it, as the paper; the z-buffer for oracle geometry and imported
-# clouds) or correspondences (forced).
+# it, tolerance_m, window; measured best on the demo:
+# docs/decisions/0013-sources-over-the-cloud-votes-by-zbuffer-occufly-prior.md), auto (the reconstruction's
+# correspondences, the views whose depth maps produced it, as the paper; the z-buffer for oracle geometry and
+# imported clouds) or correspondences (forced).
 # class_prior breaks vote ties, the more frequent class winning: occufly (OccuFly's class frequencies,
 # the paper's; config/taxonomy.yaml), scene (the pixel frequencies of the scene's manual labels) or a list
 # of class names, earlier classes winning.
@@ -194,8 +194,8 @@ evaluation:
   # multiples of their pixels (in `all`: 1x; at 1000 px occlusion filtering and splatting barely change
   # a pixel). At 4x (4000 px, near the paper's 5472) the cloud is sparser than the pixels, as in the
   # paper, and each stage shows what it does: its own target, `snakemake -j2 rendering_ablation`
-  # (results/<scene>/ablation/ at ablation_target_scales), outside `all` as it took two thirds of the
-  # demo's evaluation time.
+  # (results/<scene>/ablation/ at ablation_target_scales), outside `all` for its cost
+  # (docs/decisions/0014-render-fill-final-k-max-fill-and-ablation-scale.md).
   ablation_scales: [1]
   ablation_target_scales: [1, 4]
   ablation_frames: 12

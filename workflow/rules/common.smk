@@ -38,9 +38,9 @@ def job_threads(most):
     """A rule's threads: up to ``most``; on one machine given a job count as well as cores (`-j2` under the default
     profile's `cores: all`) at most the cores over the jobs that can run side by side, because Snakemake 9 then
     starts that many jobs whatever their threads: two 2-thread jobs on 2 cores each ran slower than two 1-thread
-    ones (README, "Threads of a local run"). The scenes are the DAG's side-by-side chains (SfM, MVS, lifting,
-    rendering in turn): one scene keeps the cores for its jobs. On a cluster (its profile's set-threads) and with
-    --cores alone (threads counted against the cores) ``most``."""
+    ones (docs/running.md, "Threads of a local run"). The scenes are the DAG's side-by-side chains (SfM, MVS,
+    lifting, rendering in turn): one scene keeps the cores for its jobs. On a cluster (its profile's set-threads)
+    and with --cores alone (threads counted against the cores) ``most``."""
     cores, jobs = (workflow.global_resources[name].value for name in ("_cores", "_nodes"))
     if workflow.local_exec and cores and jobs:
         return max(1, min(most, cores // max(1, min(jobs, len(SCENES)))))

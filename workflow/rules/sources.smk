@@ -2,8 +2,8 @@
 
 
 checkpoint select_sources:
-    """The frames a person labels (annotation_list.parquet/.csv): a greedy cover of the scene's ground
-    cells by the RGB frames that see them, and the coverage it reaches (coverage.md)."""
+    """The frames a person labels (annotation_list.parquet/.csv): per ground cell the source-altitude RGB frame
+    nearest its centre (segfly.labels.select), and the coverage they reach (coverage.md)."""
     input:
         frames="results/{scene}/frames.parquet",
         gate=reconstruction_gate("base"),
@@ -30,8 +30,9 @@ checkpoint select_sources:
 
 
 rule annotate_synthetic:
-    """Stands in for the person labelling one selected frame: copies its truth label. A script (1.5 s a job):
-    as a local `run:` rule each job was spawned as a Snakemake process, 5-6 s a job and one at a time."""
+    """Stands in for the person labelling one selected frame: copies its truth label. A script: as a local `run:`
+    rule each job was spawned as a Snakemake process, slower and one at a time
+    (docs/decisions/0006-files-and-jobs.md)."""
     input:
         survey=survey_folder,
         listing="results/{scene}/sources/annotation_list.parquet",

@@ -224,7 +224,7 @@ properties:
     type: object
     default: {}
     properties:
-      enabled: {type: boolean, default: true, description: 'false: no registration, no thermal labels'}
+      enabled: {type: boolean, default: true, description: 'false: no RGB-thermal registration and no RGB_aligned'}
       icp: {$ref: "#/$defs/icp", default: {}}
       warp: {type: string, enum: [box, depth], default: depth,
              description: 'RGB_aligned: per pixel through the rendered depth (measured better), or the paper''s box'}
@@ -520,7 +520,7 @@ $defs:
     properties:
       max_features: {type: [integer, "null"], minimum: 100,
                      description: 'SIFT keypoints per image (matching cost grows with its square); left out or null:
-                       4000 a megapixel of the image SIFT sees (at most 3200 px), from 3000 to 8192'}
+                       2700 a megapixel of the image SIFT sees (at most 3200 px), from 2000 to 8192'}
       peak_threshold: {type: number, exclusiveMinimum: 0,
                        description: "SIFT contrast threshold in COLMAP's units (lower for flat thermal frames)"}
       neighbours: {type: integer, minimum: 1, description: 'image pairs per frame, its nearest footprints'}

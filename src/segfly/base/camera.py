@@ -97,7 +97,7 @@ def project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_ma
     <= ``min_depth`` or beyond the lens's fold. The one projection every compiled kernel calls (or
     :func:`project_rows_chunk`, the same on coordinate rows).
 
-    Without branches, so that the arithmetic runs in SIMD lanes (3x a loop that returns early): the points are
+    Without branches, so that the arithmetic runs in SIMD lanes (docs/decisions/0003-render-kernels.md): the points are
     first copied out of their interleaved rows into ``xyz`` ((3, n) or wider float64 scratch), and the
     NaNs are set after the fact (numpy's error model: a zero depth divides to inf instead of raising)."""
     for q in range(n):
@@ -109,8 +109,8 @@ def project_chunk(points, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_ma
 def project_rows_chunk(coords, start, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, uvz):
     """:func:`project_chunk` of the points ``coords[:, start:start + n]`` held as (3, N) rows of x, y and z (a
     tile index's, or an (N, 3) cloud's transpose): contiguous rows are read in SIMD lanes as they lie, no
-    scratch copy (18 % off the z-buffer's pass against interleaved points; project() keeps (N, 3) and its copy,
-    the transposed view's strided reads being slower there)."""
+    scratch copy (faster in the z-buffer's pass than interleaved points; project() keeps (N, 3) and its copy,
+    the transposed view's strided reads being slower there; docs/decisions/0003-render-kernels.md)."""
     end = start + n  # sliced first: an index of range()'s own needs no test for a negative value, so it vectorises
     xs, ys, zs = coords[0, start:end], coords[1, start:end], coords[2, start:end]
     _project_xyz(xs, ys, zs, n, R, t, fx, fy, cx, cy, dist, min_depth, r2_max, uvz)

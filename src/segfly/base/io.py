@@ -217,8 +217,8 @@ def decode_strictly(path: str | Path) -> np.ndarray:
 
 
 # PNGs (label maps, confidence maps, previews) as zlib level 1 of the row differences (the "up" filter) in runs:
-# on the demo's and the bench's frames 2.7-3.5x faster to write than OpenCV's default and 15-50 % smaller, as label
-# and confidence maps are flat patches (README, render speed). PNG is lossless: the pixels are the same either way.
+# faster to write than OpenCV's default and smaller, as label and confidence maps are flat patches
+# (docs/decisions/0006-files-and-jobs.md). PNG is lossless: the pixels are the same either way.
 PNG_PARAMS = [
     cv2.IMWRITE_PNG_COMPRESSION,
     1,
@@ -329,8 +329,8 @@ def write_npy(path: str | Path, array: np.ndarray) -> None:
 
 
 def write_npz(path: str | Path, **arrays) -> None:
-    """``np.savez_compressed``'s file, deflated at level 1: 5x faster than its level 6 (a demo cloud's 28 M
-    visibility pairs: 1.5 s against 7.8), the file a tenth to a third larger; ``np.load`` reads either."""
+    """``np.savez_compressed``'s file, deflated at level 1: faster than its level 6 for a slightly larger file
+    (docs/decisions/0006-files-and-jobs.md); ``np.load`` reads either."""
     with atomic_output(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as archive:
         for name, array in arrays.items():
             with archive.open(f"{name}.npy", "w", force_zip64=True) as member:

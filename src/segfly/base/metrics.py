@@ -52,7 +52,7 @@ def confusion(truth: np.ndarray, prediction: np.ndarray, class_ids, ignore_id: i
 @njit(cache=True)
 def _id_pairs(prediction, truth):
     """(256, 256) counts of the pixels per (predicted id, true id): one pass over the pixels, where the general path's
-    casts, lookups, mask and bincount make several (a 1000x750 frame: 3 ms against 20)."""
+    casts, lookups, mask and bincount make several (docs/decisions/0005-array-steps.md)."""
     counts = np.zeros((256, 256), np.int64)
     for i in range(truth.size):
         counts[prediction[i], truth[i]] += 1

@@ -119,7 +119,8 @@ class Taxonomy:
         """Apply the SegFly 15-class mapping (merges, ignored classes -> unlabeled)."""
         labels = np.asarray(labels)
         if labels.dtype == np.uint8 and labels.ndim <= 2 and labels.size:  # a label map: OpenCV's table lookup
-            return cv2.LUT(labels, self.segfly_lut).reshape(labels.shape)  # 0.3 ms a 1000x750 frame, indexing 4.9
+            # faster than indexing (docs/decisions/0005-array-steps.md)
+            return cv2.LUT(labels, self.segfly_lut).reshape(labels.shape)
         return self.segfly_lut[labels]
 
     def colorize(self, labels: np.ndarray) -> np.ndarray:
@@ -127,5 +128,6 @@ class Taxonomy:
         labels = np.asarray(labels)
         if labels.dtype == np.uint8 and labels.ndim == 2 and labels.size:  # OpenCV's lookup per channel
             grey = cv2.cvtColor(np.ascontiguousarray(labels), cv2.COLOR_GRAY2RGB)
-            return cv2.LUT(grey, self.color_lut.reshape(1, 256, 3))  # 1.3 ms a 1000x750 frame, indexing 13
+            # faster than indexing (docs/decisions/0005-array-steps.md)
+            return cv2.LUT(grey, self.color_lut.reshape(1, 256, 3))
         return self.color_lut[labels]

@@ -143,7 +143,7 @@ class Visibility:
     @classmethod
     def from_pairs(cls, points: np.ndarray, frames: np.ndarray, n_points: int, frame_ids) -> Visibility:
         """From (point, frame index) pairs, in any order and with repeats."""
-        # One int64 key a pair, sorted once: 7x faster than a lexsort of the two (the oracle's 31 M pairs).
+        # One int64 key a pair, sorted once: faster than a lexsort of the two (docs/decisions/0005-array-steps.md).
         n_frames = max(len(frame_ids), int(frames.max()) + 1 if len(frames) else 1)
         key = np.sort(points.astype(np.int64) * n_frames + frames)
         key = key[np.r_[True, key[1:] != key[:-1]]] if len(key) else key

@@ -3,8 +3,8 @@
 A survey's cloud is a surface seen from above, so its points are bucketed into square columns on the ground
 (about POINTS_PER_COLUMN each, from the cloud's ground extent) and each point searches the columns around its
 own in rings, until the k-th nearest found is nearer than any column not yet searched can be. The cost grows
-with the points, not with the depth of a tree: the demo's 2.6 M-point MVS cloud in 2.4 s against
-5.3-6.0 s for scipy's ``cKDTree`` build and query, with the same neighbours.
+with the points, not with the depth of a tree: faster than scipy's ``cKDTree`` build and query, with the same
+neighbours (docs/decisions/0026-column-grid-neighbours-and-depth-only-warp-maps.md).
 
 Distances are squared Euclidean in float64, summed x, y, z (as cKDTree sums them); equally distant points go
 by index, the lower first, so the answer is defined for clouds with duplicate or grid-aligned points.
@@ -16,7 +16,8 @@ import numpy as np
 
 from segfly.base.jit import njit
 
-POINTS_PER_COLUMN = 4  # fewer columns to look into against more points in each: measured on the demo clouds
+# Fewer columns to look into against more points in each (docs/decisions/0005-array-steps.md)
+POINTS_PER_COLUMN = 4
 
 
 def nearest_of_every_point(points: np.ndarray, k: int) -> np.ndarray:

@@ -15,11 +15,10 @@ from segfly.base.camera import Camera, Pose, project, project_rows_chunk, valid_
 from segfly.base.jit import njit
 from segfly.geometry.prefetch import prefetch_for_write
 
-# Points the z-buffer projects at a time: 1024 (32 KB of scratch) took 7-15 % off stage 1 against
-# project()'s 256 on the bench's 5 M points (random and coherent order); project() itself is faster at 256
+# Points the z-buffer projects at a time (32 KB of scratch); project() keeps 256, faster there
+# (docs/decisions/0003-render-kernels.md)
 ZBUFFER_CHUNK = 1024
-# Points ahead of its write whose pixel the z-buffer prefetches: 128 took about 20 % off stage 1 on the bench
-# (42-52 ms to 33-41, random and coherent order, the same maps); 32 won less, 256 and 512 no more
+# Points ahead of its write whose pixel the z-buffer prefetches (docs/decisions/0003-render-kernels.md)
 PREFETCH_AHEAD = 128
 
 
@@ -108,8 +107,8 @@ def _camera_args(pose: Pose, camera: Camera, min_depth: float = 1e-6):
 def frame_maps(height: int, width: int, index: bool = False):
     """A z-buffer's label (0), depth (inf) and index (-1; 0x0 unless ``index``) maps. Frame-sized arrays are
     allocated by numpy, not in the compiled kernels: numpy asks the kernel for huge pages, numba's allocator
-    does not, and faulting in 4 KB pages cost 34 ms for a 4000x3000 frame's maps against 10 (the z-buffer's
-    whole pass is about 75)."""
+    does not, and faulting in 4 KB pages is a large part of a full-size frame's z-buffer pass
+    (docs/decisions/0003-render-kernels.md)."""
     return (
         np.zeros((height, width), np.uint8),
         np.full((height, width), np.inf, np.float32),

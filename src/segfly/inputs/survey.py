@@ -1,6 +1,6 @@
 """The survey input format: what a drone survey hands over, and its validation.
 
-One scene is one folder (README, "Survey input format")::
+One scene is one folder (docs/formats.md, "The survey input format")::
 
     survey.yaml                         format version, scene name, world frame (metric, z up)
     cameras.yaml                        calibration per camera id (camera.py conventions)

@@ -257,7 +257,7 @@ def write_held_out(
     if table.empty:
         log.warning(
             "scene %s: no labelled frame beyond the annotation list, so none is held out to score the "
-            "pseudo labels against; label a few more frames (see the README) to measure them",
+            "pseudo labels against; label a few more frames (see docs/real-surveys.md) to measure them",
             scene,
         )
         table = pd.DataFrame(columns=["modality", "altitude", "frames", "accuracy", "fwmiou", "pixels"])

@@ -1,9 +1,9 @@
 """2D -> 3D label lifting (paper, section 3.3, after OccuFly).
 
 Every point collects one vote per labelled source view that sees it: by a z-buffer test (default: it
-measured better on the demo scenes, README), or through the reconstruction's correspondences
-(visibility.npz: the views whose depth maps produced the point, as the paper votes) where the geometry
-records them (``LiftSettings.visibility``). The
+measured better on the demo scenes, docs/decisions/0013-sources-over-the-cloud-votes-by-zbuffer-occufly-prior.md),
+or through the reconstruction's correspondences (visibility.npz: the views whose depth maps produced the point, as
+the paper votes) where the geometry records them (``LiftSettings.visibility``). The
 majority wins; ties go to the class that comes first in a class-frequency prior (:func:`class_prior`,
 by default OccuFly's, as the paper). Points without votes take an inverse-distance-weighted kNN vote
 of the labelled points; a second kNN majority pass over all points removes isolated mistakes.
@@ -48,9 +48,10 @@ class LiftSettings:
     visibility: str = "zbuffer"  # which views vote for a point: see VISIBILITY_MODES
 
 
-# zbuffer: every view in whose z-buffer the point is (measured best); auto: the reconstruction's correspondences
-# where the geometry records them (MVS, a densified import), the z-buffer where it does not (oracle, an imported
-# cloud); correspondences: forced.
+# zbuffer: every view in whose z-buffer the point is (measured best:
+# docs/decisions/0013-sources-over-the-cloud-votes-by-zbuffer-occufly-prior.md); auto: the reconstruction's
+# correspondences where the geometry records them (MVS, a densified import), the z-buffer where it does not
+# (oracle, an imported cloud); correspondences: forced.
 VISIBILITY_MODES = ("auto", "correspondences", "zbuffer")
 PRIORS = ("occufly", "scene")  # or an explicit list of class names, most preferred first
 
@@ -172,8 +173,8 @@ def source_votes_of(
 
 def point_tree(points: np.ndarray) -> cKDTree:
     """The k-d tree of the kNN passes between two sets of points (lifting's fill, the self-check's leave-one-out,
-    the confidence features). Sliding-midpoint splits (``balanced_tree=False``) build in half the time of median
-    splits (a demo MVS cloud of 2.6 M points: 0.66 s against 1.33) and query as fast, with the same neighbours;
+    the confidence features). Sliding-midpoint splits (``balanced_tree=False``) build faster than median splits
+    and query as fast, with the same neighbours (docs/decisions/0005-array-steps.md);
     only among equally distant points does the tree's build pick, so every pass builds its trees here."""
     return cKDTree(points, balanced_tree=False)
 

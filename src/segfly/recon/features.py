@@ -1,10 +1,9 @@
 """SIFT features of a survey's images, written into a COLMAP database for COLMAP's matcher and mapper.
 
 OpenCV's SIFT (Lowe's detector, from the image doubled first, as COLMAP's ``first_octave: -1``) instead
-of COLMAP's CPU extractor: Brighton's 18 frames (4000x2250, both downscaled to 3200 px) in 30 s instead of
-51 s on 2 processes, and as many features as asked where COLMAP gave 4,700-6,700 for 3,000 (the matching's
-cost grows with their square): the demo's RGB SfM took 427 s instead of 964 (README). What COLMAP does
-around the detector is kept:
+of COLMAP's CPU extractor: faster, and as many features as asked where COLMAP keeps more (the matching's
+cost grows with their square; docs/decisions/0004-sfm-features.md). What COLMAP does around the detector is
+kept:
 
 - images larger than MAX_IMAGE_SIZE are downscaled first, and their keypoints scaled back;
 - keypoints in COLMAP's pixel convention (the image's corner at (0, 0): ``x_colmap = x_segfly + 0.5``),
@@ -35,7 +34,7 @@ MAX_IMAGE_SIZE = 3200  # COLMAP's default (FeatureExtractionOptions.eff_max_imag
 _SCALES_PER_OCTAVE = 3  # COLMAP's octave_resolution, OpenCV's nOctaveLayers
 _EDGE_THRESHOLD = 10.0  # both libraries' default
 # The half-size image's features are kept when they are this share of those asked: the image doubled costs SIFT
-# four times the pyramid for the last third (the demo's 40 and 50 m frames: 0.61 s a frame instead of 0.16).
+# four times the pyramid for the last third (docs/decisions/0010-sift-largest-scales-sized-by-image-no-cross-check.md).
 HALF_SIZE_SHARE = 2 / 3
 
 
@@ -59,14 +58,15 @@ def sift(image: np.ndarray, max_features: int, peak_threshold: float) -> tuple[n
     """Keypoints ((N, 6) float32: x, y in COLMAP's convention in the pixels of ``image`` as given, and the
     affine shape a11, a12, a21, a22) and descriptors ((N, 128) uint8, L1-root) of at most ``max_features``
     SIFT features, the largest scales first as COLMAP keeps them: the strongest responses instead are mostly
-    the finest scales, which repeat poorly across views (Brighton's pairs: 10 inliers instead of 140).
+    the finest scales, which repeat poorly across views (docs/decisions/0004-sfm-features.md).
 
     The largest scales do not need the image doubled: where the image at half size (doubled by SIFT back to
     the image's own size) holds HALF_SIZE_SHARE of ``max_features`` or more, they are taken from it (up to
     ``max_features``), and SIFT's pyramid costs a quarter. The demo's 1000x750 frames hold 3,200-6,300 there
-    at 30 m for 3,000 asked (the 3,000th largest scale 4.35 px against 4.39 from the image doubled) and
-    2,050-3,200 at 40 and 50 m, Brighton's 20,000 for 8,192; flat thermal frames hold 600-1,600 and are
-    detected from the image doubled (COLMAP's ``first_octave: -1``)."""
+    at 30 m for 3,000 asked (the same largest scales as from the image doubled) and 2,050-3,200 at 40 and
+    50 m, Brighton's 20,000 for 8,192; flat thermal frames hold 600-1,600 and are detected from the image
+    doubled (COLMAP's ``first_octave: -1``;
+    docs/decisions/0010-sift-largest-scales-sized-by-image-no-cross-check.md)."""
     h, w = image.shape
     scale = sift_scale(w, h)
     small = (

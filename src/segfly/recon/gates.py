@@ -26,12 +26,10 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class GateSettings:
-    """Thresholds (reconstruction.gates), from a synthetic consumer-GNSS RGB-T scene (README,
-    Reconstruction): good geometry 0.25-0.46 px with 50-68 % of the features triangulated; the same
-    scene triangulated from its recorded poses under 5 cm priors 1.46 px and 23 % (poses 1.5 m off),
-    which the reprojection error stops. Real frames triangulate far fewer of their features (Brighton,
-    18 DJI frames: 13 %, 0.90 px, its dense cloud 7 cm from OpenDroneMap's), so the share only stops
-    a geometry that barely holds together."""
+    """Thresholds (reconstruction.gates), from a synthetic consumer-GNSS RGB-T scene: the reprojection error
+    stops the scene triangulated from recorded poses metres off and passes its good geometry. Real frames
+    triangulate far fewer of their features than synthetic ones, so the share only stops a geometry that barely
+    holds together (docs/decisions/0012-sfm-start-and-priors-follow-stated-pose-accuracy.md)."""
 
     max_reprojection_error_px: float = 1.0
     min_triangulated_share: float = 0.1  # of each frame's features observing a 3D point (points per frame

@@ -54,8 +54,8 @@ def choose_neighbours(
     triangulation angle (small angles give poor depth) and the scale ratio (similar distance).
 
     The frames' co-visibility is one sparse product (a frame's observations of a point counted as
-    often as they occur) and each frame's candidates are measured together: the demo's 376 frames in 3 s,
-    where a loop over points and candidates took 45 s of every RGB MVS job."""
+    often as they occur) and each frame's candidates are measured together, not a loop over points and
+    candidates (docs/decisions/0011-cpu-mvs-half-size-stereo-built-for-two-cores.md)."""
     n = len(frame_ids)
     observed = [np.asarray(seen.get(f, np.zeros(0, np.int64)), np.int64) for f in frame_ids]
     rows = np.repeat(np.arange(n), [len(o) for o in observed])
@@ -355,7 +355,7 @@ def fuse_voxels(keys, means, counts, frame_ids, voxel_m: float, min_views: int, 
     return np.concatenate([x for x, _ in parts]), Visibility.concatenate([v for _, v in parts])
 
 
-_FUSION_CACHE = 8  # depth maps a fusion worker keeps: a frame and its neighbours (a load from disk costs 1 ms)
+_FUSION_CACHE = 8  # depth maps a fusion worker keeps: a frame and its neighbours (docs/decisions/0005-array-steps.md)
 FUSION_FIELDS = ("fusion_stride", "depth_tolerance", "min_consistent", "voxel_m")
 _MMAP_BYTES = 1 << 20  # frame voxel files at least this large are memory-mapped, not read
 

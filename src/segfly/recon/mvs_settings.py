@@ -56,9 +56,8 @@ def fused_voxel_views(frames: pd.DataFrame, focal_px: pd.Series | None, settings
 def mvs_memory_mb(frames: pd.DataFrame, focal_px: pd.Series | None, settings: MvsSettings, threads: int) -> int:
     """Peak memory of a CPU MVS job: 2 GB of interpreter and libraries, per thread two frames and their maps
     (~60 B a pixel at the MVS scale), and fusion (the fused cloud of fused_voxel_views, and a strip's
-    temporaries). The demo's RGB scene (376 frames of 1000x750 at 30-50 m, 53 M voxel-views) peaked at 1.4 GB of
-    its own and 1.6 GB of the frames' voxel files mapped from disk (pages the kernel may drop); this asks 3.6 GB
-    on 2 threads."""
+    temporaries). The frames' voxel files mapped from disk are not counted: the kernel may drop their pages.
+    What it was sized on: docs/decisions/0002-job-memory-models.md."""
     pixels = (frames.width * frames.height).max() * settings.scale**2 if len(frames) else 0
     fusion = OUTPUT_BYTES * fused_voxel_views(frames, focal_px, settings) + STRIP_BYTES * FUSION_STRIP
     return int(2000 + (threads * 60 * pixels + fusion) / 1e6)

@@ -45,7 +45,8 @@ class SfmSettings:
     peak_threshold: float = 0.0067  # SIFT contrast threshold (COLMAP's units); lower for flat thermal frames
     neighbours: int = 6  # image pairs per frame, nearest footprints in turn from 4 directions
     cross_check: bool = False  # COLMAP's mutual-nearest test before the geometric verification: the verification
-    # keeps the same pairs and as many inliers without it, and matching costs 40 % less (README)
+    # keeps the same pairs and as many inliers without it, and matching costs less
+    # (docs/decisions/0010-sift-largest-scales-sized-by-image-no-cross-check.md)
     min_footprint_overlap: float = 0.3  # pair only footprints overlapping by this share of their width
     prior_position_std_m: float | None = None  # position prior (std); None: from the survey's pose_accuracy
     refine_distortion: bool = True  # the paper estimates the RGB distortion here
@@ -66,10 +67,9 @@ class SfmSettings:
 
 
 # max_features left out: FEATURES_PER_MP of the image as SIFT sees it (downscaled to MAX_IMAGE_SIZE), within
-# [MIN_FEATURES, MAX_FEATURES]. The demo's 1000x750 frames get 2,025 (matching grows with the square): its RGB SfM
-# alone 128 s against 154 at 3,000, centres 0.5 cm from the truth either way (p90 1.0 cm against 0.8), the dense
-# cloud the same. Brighton's 4000x2250 get 8,192, COLMAP's default: 0.81 px and 249 points a frame where 3,000
-# gave 0.97 px (the gate is 1 px) and 101, in the same 39 s.
+# [MIN_FEATURES, MAX_FEATURES] (8,192: COLMAP's default). Matching grows with the square of the features: the
+# demo's 1000x750 frames get 2,025 and lose nothing to 3,000, Brighton's 4000x2250 get 8,192, which fit better
+# than 3,000 in the same time (docs/decisions/0010-sift-largest-scales-sized-by-image-no-cross-check.md).
 FEATURES_PER_MP = 2700
 MIN_FEATURES, MAX_FEATURES = 2000, 8192
 

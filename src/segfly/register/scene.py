@@ -99,8 +99,8 @@ def twins(frames: pd.DataFrame, poses: dict[str, Pose], cameras: dict[str, Camer
 
 
 def _valid_fraction(image: np.ndarray) -> float:
-    """The share of an RGB image's pixels that are not black (channels OR'ed: 0.4 ms a 640x512 frame, a max over
-    the channel axis 12)."""
+    """The share of an RGB image's pixels that are not black (channels OR'ed, faster than a max over the channel
+    axis: docs/decisions/0005-array-steps.md)."""
     return float(np.count_nonzero(image[..., 0] | image[..., 1] | image[..., 2]) / image[..., 0].size)
 
 

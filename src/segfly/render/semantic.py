@@ -29,7 +29,8 @@ from segfly.geometry.zbuffer import label_index_zbuffer, label_zbuffer
 
 # Stage 4 fills a hole from labelled pixels up to FILL_SHARE of the frame's width away; farther from any label
 # a pixel is outside the reconstructed scene and stays 0 (a nadir survey has no sky: a hole that large is
-# where the frame looks past the cloud's edge). Measured on Brighton's held-out frames and the demo (README).
+# where the frame looks past the cloud's edge). Measured on Brighton's held-out frames and the demo
+# (docs/decisions/0014-render-fill-final-k-max-fill-and-ablation-scale.md).
 FILL_SHARE = 0.125
 # Reference renders of a classified cloud (the labels it stands in for) stay where the cloud is: a tight fill.
 REFERENCE_FILL_SHARE = 0.01
@@ -38,7 +39,7 @@ _MAJORITY_RADIUS_PX = 12  # the final kNN looks this far for a labelled pixel's 
 PROJECTED, SPLATTED, FILLED, CHANGED_BY_KNN = 1, 2, 3, 4
 _UNTRACED_INDEX = np.zeros((0, 0), np.int32)  # the occlusion filter's index argument when nothing is traced
 # The kernels compile with numpy's error model: no zero-divisor test in the integer divisions of their inner
-# loops (a fifth of the fill's time); every divisor here is a frame's width or size.
+# loops (docs/decisions/0003-render-kernels.md); every divisor here is a frame's width or size.
 # Their frame-sized outputs come from the wrappers, allocated by numpy (huge pages: see zbuffer.frame_maps).
 _SCRATCH: dict = {}  # the stages' frame-sized temporaries, kept for the next frame (see _scratch)
 
@@ -135,7 +136,7 @@ def _occlusion_filter_kernel(labels, depth, window_min, window, tau, index, out)
                     out[i, j] = 0
                     dropped.append(i * w + j)
                     break
-    for q in dropped:  # after the scan, which reads the depths of the pixels it drops; a mask pass costs 10x
+    for q in dropped:  # after the scan, which reads the depths of the pixels it drops; a mask pass costs more
         depth[q // w, q % w] = np.inf
         if index.shape[0]:
             index[q // w, q % w] = -1
@@ -175,7 +176,7 @@ def _splat_kernel(labels, depth, nearest, off_i, off_j, labelled_depth, out):
     nearest, so that the first in raster order is written last: no search per pixel, and a row's pixels at
     one offset are a loop over contiguous rows. The overwrite is a blend by a byte mask, and a labelled
     pixel's depth (NaN where unlabelled, which equals nothing) is compared alone: a conditional byte store
-    does not vectorise without AVX-512, the blend does (0.06 s against 0.35 s at 4000x3000 on AVX2)."""
+    does not vectorise without AVX-512, the blend does (docs/decisions/0003-render-kernels.md)."""
     h, w = labels.shape
     for i in range(h):
         for j in range(w):

@@ -50,7 +50,8 @@ def true_poses(survey: Path) -> dict[str, Pose]:
 
 def true_pose_table(survey: Path) -> pd.DataFrame:
     # Imported here: the label and depth readers above serve the one-frame annotation jobs (61 in the demo, 140 in
-    # the test suite), which then start in a third of the time, without pandas and numba.
+    # the test suite), which then start faster, without pandas and numba
+    # (docs/decisions/0027-annotation-jobs-start-without-pandas-and-numba.md).
     from segfly.inputs.survey import load_poses
 
     return load_poses(Path(survey) / "truth" / "poses.csv")

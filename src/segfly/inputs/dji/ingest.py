@@ -1,4 +1,4 @@
-"""A folder of DJI images -> a survey in segfly's input format (README, "Survey input format").
+"""A folder of DJI images -> a survey in segfly's input format (docs/formats.md, "The survey input format").
 
 - Poses: the camera centre from EXIF GPS in a local ENU frame (origin: the first image's position,
   kept in ``survey.yaml`` to map back to WGS84); the attitude from the gimbal's yaw, pitch and roll

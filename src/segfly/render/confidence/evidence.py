@@ -75,8 +75,9 @@ def point_evidence(
 
 # --- pixel evidence, from the renderer's trace ---
 
-# Frames above this get their distance features on 2x2 blocks: per pixel they cost a demo frame (1000x750) a third
-# of its render time, on blocks a tenth (issue 16's budget is a fifth). The demo's frames, on which the table is
+# Frames above this get their distance features on 2x2 blocks: per pixel they cost a demo frame (1000x750) more
+# of its render time than issue 16's budget of a fifth
+# (docs/decisions/0016-confidence-from-all-evidence-on-2x2-blocks.md). The demo's frames, on which the table is
 # fitted, and full-size ones then share the blocks. Tiny test frames stay per pixel.
 FULL_RESOLUTION_PX = 250_000
 

@@ -15,18 +15,17 @@ Bias: a held-out frame loses its own votes, so points only it sees (scene border
 lines) are filled by kNN and the estimate is pessimistic there; where many sources overlap, the others
 see almost all of it and the estimate approaches the accuracy of a frame between sources. Pixels where no
 label is rendered (the frame looks past the cloud) are not scored: the sources, spread to the rim at the
-highest altitude, see past it far more often than the frames between them (demo: 1.8 / 5.2 % of the held-out
-pixels against 0.1 / 0.7 % of the non-source frames'), which made the estimate 1.8 / 4.8 points low.
+highest altitude, see past it far more often than the frames between them, which made the estimate low
+(docs/decisions/0017-selfcheck-pooled-estimate-reweighted-beside.md).
 
 The mix of pixels differs too: a source at the rim has more of its frame filled from far off than a frame
 between sources, and a lower frame sees the cloud at a finer pixel, so more of it is filled from near.
 ``accuracy_reweighted`` corrects for that mix (confidence.strata): the held-out pixels' accuracy per stratum (render
 stage and distance to the nearest projected pixel), weighted by how the non-source RGB frames' labelled pixels
-spread over the strata (the render rule counts them, strata.parquet; no truth needed). On six synthetic scenes
-it cut the error from 0.4-1.8 to 0.2-0.8 points; on Brighton (13 sources, 5 held-out frames) it read 2.9 points
-low where the pooled figure read 0.4 high: the frames beyond the list have a third of their pixels filled from
-over 64 px away, where the held-out sources score 87 %. So the pooled ``accuracy`` stays the estimate and the
-reweighted one stands beside it.
+spread over the strata (the render rule counts them, strata.parquet; no truth needed). It brings the synthetic
+scenes' estimates nearer their truth, but reads Brighton's low, whose frames beyond the list have many of their
+pixels filled from far away. So the pooled ``accuracy`` stays the estimate and the reweighted one stands beside
+it (docs/decisions/0017-selfcheck-pooled-estimate-reweighted-beside.md).
 
 The accuracy so measured is that of the labelled pixels, and is compared with the truth's accuracy of the
 pixels it labels; ``coverage`` is the non-source RGB frames' labelled share (known without truth) and
@@ -124,7 +123,8 @@ class AllButOne:
     ones (the k+1-th is farther): among equally distant points a tree's build picks, so with any such tie the fill is
     redone as lifting does it. The denoising changes only where a neighbour's class changed. The neighbour lists of
     lifting with every source are found once, so each held-out source costs what it touches, not a kNN query of the
-    whole cloud: the same labels, 4x faster on the demo, and 3.5x again since held-out sources keep the fill's tree.
+    whole cloud: the same labels, faster still as held-out sources keep the fill's tree
+    (docs/decisions/0017-selfcheck-pooled-estimate-reweighted-beside.md).
     """
 
     def __init__(self, points, sources, class_ids, prior, settings: LiftSettings, seen=None):
@@ -257,7 +257,8 @@ def held_out_scores(
         labels = lifted.without(k)[0]
         rendered, zmap = render_labels(points, labels, pose, camera, render[modality_of[source_ids[k]]], tiles, trace)
         # Pixels the cloud does not reach (no label rendered) are left out: sources are spread to the rim, where
-        # they look past the reconstruction far more than the frames between them (see the README's figures).
+        # they look past the reconstruction far more than the frames between them
+        # (docs/decisions/0017-selfcheck-pooled-estimate-reweighted-beside.md).
         covered = rendered != 0
         truth, pseudo = taxonomy.to_segfly(manual), taxonomy.to_segfly(rendered)
         m = confusion(truth[covered], pseudo[covered], ids)

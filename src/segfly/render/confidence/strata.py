@@ -6,7 +6,8 @@ splatted, depth-guided fill, final kNN) and its distance to the nearest projecte
 these strata: sources are spread to the scene's rim at the highest altitude, where more of a frame is filled
 from far away, and lower frames see the cloud at a finer pixel, so more of theirs is filled from near. Accuracy
 within a stratum carries over on the synthetic scenes, the mix does not; on Brighton's few frames it did not
-carry over (README), so the self-check reports the reweighted accuracy beside its pooled estimate.
+carry over (docs/decisions/0017-selfcheck-pooled-estimate-reweighted-beside.md), so the self-check reports the
+reweighted accuracy beside its pooled estimate.
 """
 
 from __future__ import annotations
