@@ -541,7 +541,7 @@ def main(argv=None) -> None:
     for name in BENCHES if args.what == "all" else [args.what]:
         figures = runs[name]()
         print(json.dumps({name: figures}, indent=2), flush=True)
-        if not args.no_record and "skipped" not in figures:
+        if not args.no_record and not isinstance(figures.get("skipped"), str):  # a bench without its data
             print(f"recorded in {append(record(name, figures), args.history)}", flush=True)
 
 
