@@ -54,8 +54,10 @@ def test_synth_from_the_command_line(tmp_path):
     assert set(poses.modality) == {"rgb"} and set(poses.altitude_m) == {50}
 
 
-def test_bench_render_prints_json():
+def test_bench_render_prints_json_and_records_it(tmp_path):
     import json
+
+    from segfly.bench.records import read_history
 
     run = subprocess.run(
         [
@@ -72,12 +74,17 @@ def test_bench_render_prints_json():
             "150",
             "--repeats",
             "1",
+            "--history",
+            str(tmp_path),  # never the checkout's benchmarks/history
         ],
         capture_output=True,
         text=True,
     )
     assert run.returncode == 0, run.stderr
-    figures = json.loads(run.stdout)
+    printed, recorded = run.stdout.rsplit("recorded in ", 1)
+    figures = json.loads(printed)["render"]
+    assert recorded.strip() == str(tmp_path / "render.jsonl")
+    assert read_history(tmp_path)["render"][0]["figures"] == figures
     assert figures["points"] == 20000 and figures["threads"] == 1
     assert figures["open3d_threads"] == 1  # open3d's side on one thread too (its TBB pool, not OpenMP's)
     for order in ("random", "coherent"):

@@ -14,7 +14,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[3]
-HISTORY = REPO / "benchmarks" / "history"
+# The checkout's history (committed with the code it measured); an installed segfly records where it runs.
+HISTORY = (REPO if (REPO / ".git").exists() else Path.cwd()) / "benchmarks" / "history"
 PAGE = REPO / "docs" / "performance.md"
 
 # What each bench measures, as the page introduces it (the benches' own docstrings say more).
