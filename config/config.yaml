@@ -200,6 +200,11 @@ evaluation:
   ablation_target_scales: [1, 4]
   ablation_frames: 12
 
+# The Hub-ready copy of the dataset (`snakemake -j2 publish` writes results/publish; not in `all`): Parquet
+# shards with the images embedded, the dataset card, id2label.json and croissant.json (segfly.dataset.publish).
+publish:
+  name: segfly-dataset
+
 # Leave-one-source-out self-check (segfly.render.confidence.selfcheck): per lifted scene, max_sources source frames (spread
 # over the list; null: all) each scored against its manual label after lifting the others' labels and
 # rendering into it; accuracy / FWmIoU with a percentile bootstrap interval over the held-out frames.

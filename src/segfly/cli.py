@@ -73,6 +73,8 @@ def _outputs_and_inputs(args) -> tuple[list[str], list[str]]:
         return log, [args.folder, *cameras]
     if args.command == "firefly":
         return [args.out, *log], [args.dataset, args.config, *(args.start or [])]
+    if args.command == "publish":
+        return [args.out, *log], [args.dataset]
     return log, []
 
 
@@ -121,6 +123,16 @@ def _check(args) -> None:
     plot = _plot_path(args)
     plot_flight(check, plot)
     print(f"Flight plan: {plot}")
+
+
+def _publish(args) -> None:
+    from segfly.dataset.publish import check_output_folder, publish
+
+    check_output_folder(args.out, args.force)
+    configs = publish(args.dataset, args.out, args.name)
+    for config, splits in configs.items():
+        print(f"{config}: " + ", ".join(f"{split} ({len(shards)} shard(s))" for split, shards in splits.items()))
+    print(f"Hub-ready copy: {args.out} (upload it with `huggingface-cli upload <repo> {args.out} --repo-type dataset`)")
 
 
 def _firefly(args) -> None:
@@ -190,6 +202,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="flight-plan picture to write (default: <folder name>-flight-plan.png here)")
     p.add_argument("--cameras", help=CAMERAS_HELP)
     p.set_defaults(func=_check)
+
+    p = sub.add_parser(
+        "publish",
+        help="a Hub-ready copy of an exported dataset: Parquet shards with the images, the card, croissant.json",
+    )
+    p.add_argument("dataset", help="the exported dataset (results/dataset: the card, indices, RGB/, thermal/)")
+    p.add_argument("out", help="folder to write (what `huggingface-cli upload` would send; nothing is uploaded)")
+    p.add_argument("--name", default="segfly-dataset", help="the dataset's name in croissant.json")
+    p.add_argument("--force", action="store_true", help="replace an output folder holding something else")
+    p.set_defaults(func=_publish)
 
     p = sub.add_parser(
         "firefly", help="train or evaluate Firefly on a dataset in SegFly's layout (ours or the download)"

@@ -1,51 +1,22 @@
 """The SegFly-layout export and the dataset statistics, on a hand-built two-frame scene."""
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from segfly_release import check_loads, check_tree
+from segfly_release import check_imagefolder, check_loads, check_tree
+from support.exported import GRASS, GROUND_OBSTACLE, ROCK
 
-from segfly.base.io import read_image, write_image, write_label
+from segfly.base.io import read_image
 from segfly.base.logs import FrameError, logging_to, naming_frame
 from segfly.dataset.export import export_cloud, export_frames
-from segfly.dataset.layout import METADATA_COLUMNS, read_metadata, write_card, write_index
+from segfly.dataset.layout import METADATA_COLUMNS, read_metadata
 from segfly.dataset.stats import split_lists, write_statistics
 from segfly.geometry.cloud import read_ply, write_ply
 
-ROCK, GROUND_OBSTACLE, GRASS = 5, 9, 6  # OccuFly ids; SegFly merges rock into ground obstacle
-
-
-@pytest.fixture
-def scene(tmp_path):
-    """One RGB-T capture at 40 m: a manually labelled RGB frame, its thermal twin, rendered labels."""
-    survey = tmp_path / "survey"
-    write_image(survey / "rgb.JPG", np.full((6, 8, 3), 120, np.uint8))
-    write_image(survey / "th.png", np.array([[10, 20], [30, 40]], np.uint8))
-    manual = np.full((6, 8), GRASS, np.uint8)
-    manual[0, 0] = ROCK
-    write_label(tmp_path / "annotations" / "rgb_0.png", manual)
-    write_label(tmp_path / "labels" / "rgb" / "40m" / "rgb_0.png", np.zeros((6, 8), np.uint8))  # rendered: ignored
-    thermal = np.full((2, 2), ROCK, np.uint8)
-    thermal[1, 1] = 0
-    write_label(tmp_path / "labels" / "thermal" / "40m" / "th_0.png", thermal)
-    write_label(
-        tmp_path / "labels" / "thermal" / "40m" / "confidence" / "th_0.png", np.array([[255, 200], [128, 0]], np.uint8)
-    )
-    write_image(tmp_path / "aligned" / "40m" / "th_0.png", np.full((2, 2, 3), 7, np.uint8))
-    frames = pd.DataFrame(
-        {
-            "scene": "demo",
-            "split": "test",
-            "season": "summer",
-            "environment": "rural",
-            "modality": ["rgb", "thermal"],
-            "altitude_m": 40,
-            "frame_id": ["rgb_0", "th_0"],
-            "image_path": [str(survey / "rgb.JPG"), str(survey / "th.png")],
-        }
-    )
-    return tmp_path, frames
+pytest_plugins = ["support.exported"]  # the scene and its export (fixtures)
 
 
 def test_export_keeps_manual_labels_maps_to_segfly_and_links_images(scene, taxonomy):
@@ -85,7 +56,7 @@ def test_export_keeps_manual_labels_maps_to_segfly_and_links_images(scene, taxon
     assert read_metadata(out / "RGB")[paths].values.tolist() == rgb[paths].values.tolist()
 
     stats = root / "statistics"
-    normalisation = write_statistics(pd.concat([rgb, th]), frames, out, taxonomy, stats)
+    normalisation = write_statistics(pd.concat([rgb, th]), frames, out, taxonomy, stats).normalisation
     assert normalisation["mean"] == pytest.approx(np.mean([10, 20, 30, 40]) / 255)
     assert normalisation["std"] == pytest.approx(np.std([10, 20, 30, 40]) / 255)
     assert "no training scene" in yaml.safe_load((stats / "thermal_normalisation.yaml").read_text())["source"]
@@ -97,32 +68,30 @@ def test_export_keeps_manual_labels_maps_to_segfly_and_links_images(scene, taxon
     assert (stats / "class_frequencies.png").stat().st_size > 0
 
 
-def test_the_export_is_segflys_tree_and_loads_with_hugging_face_datasets(scene, taxonomy, tmp_path):
-    root, frames = scene
-    frames = pd.concat([frames, frames.assign(altitude_m=50)], ignore_index=True)  # two altitude folders
-    for alt in ("40m", "50m"):  # rendered labels and registered twins at 50 m as at 40 m
-        for kind in ("labels/rgb", "labels/thermal", "aligned"):
-            for png in (root / kind / "40m").glob("*.png"):
-                (root / kind / alt).mkdir(parents=True, exist_ok=True)
-                (root / kind / alt / png.name).write_bytes(png.read_bytes())
-    (root / "labels/thermal/50m/confidence").mkdir()
-    (root / "labels/thermal/50m/confidence/th_0.png").write_bytes(
-        (root / "labels/thermal/40m/confidence/th_0.png").read_bytes()
-    )
-    out = root / "dataset"
-    rgb = export_frames(frames, "rgb", {}, root / "labels" / "rgb", None, taxonomy, out / "RGB" / "demo")
-    th = export_frames(
-        frames, "thermal", {}, root / "labels" / "thermal", root / "aligned", taxonomy, out / "thermal" / "demo"
-    )
-    exported = pd.concat([rgb, th], ignore_index=True)
-    for modality, folder in (("rgb", "RGB"), ("thermal", "thermal")):
-        write_index(exported[exported.modality == modality], out / folder)
-    card = write_card(exported, out).read_text()
-    assert "- config_name: thermal" in card and "| thermal | demo | 40m, 50m | 2 |" in card
+def test_the_export_is_segflys_tree_and_loads_with_hugging_face_datasets(exported, taxonomy, tmp_path):
+    out, stats = exported
+    assert sorted(p.name for p in out.glob("*.parquet")) == [
+        "RGB-test.parquet",
+        "RGB-train.parquet",
+        "thermal-test.parquet",
+        "thermal-train.parquet",
+    ]
+    assert pd.read_parquet(out / "RGB-test.parquet").file_name.tolist() == [
+        "RGB/demo/40m/images/rgb_0.JPG",
+        "RGB/demo/50m/images/rgb_0.JPG",
+    ]  # paths from the dataset's root
+    card = (out / "README.md").read_text()
+    assert "- config_name: thermal" in card and "| thermal | test | demo | 40m, 50m | 2 |" in card
+    assert "  - split: train\n    path:\n    - RGB-train.parquet\n    - RGB/field/*/images/*" in card
+    assert "| 9 | ground_obstacle | `#ffff00` | 0.00 | 0.00 | 75.00 | 75.00 |" in card  # share per config, split
+    id2label = json.loads((out / "id2label.json").read_text())
+    assert id2label["0"] == "unlabeled" and id2label["9"] == "ground_obstacle" and "5" not in id2label  # rock merged
+    assert json.loads((out / "palette.json").read_text())["6"] == [0, 255, 0]
 
     counted = check_tree(out, image_suffixes={".JPG", ".png"})
-    assert counted == {"RGB": 2, "thermal": 2}
-    check_loads(out, counted, tmp_path / "hf_cache")
+    assert counted == {"RGB": 4, "thermal": 4}
+    check_loads(out, stats.frames, tmp_path / "hf_cache")
+    check_imagefolder(out, counted, tmp_path / "hf_imagefolder")
 
 
 def test_a_dataset_without_segflys_metadata_is_named(tmp_path):

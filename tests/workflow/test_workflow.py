@@ -11,10 +11,11 @@ import pandas as pd
 import pytest
 import yaml
 from conftest import REPO, copy_build
-from segfly_release import check_loads, check_tree
+from segfly_release import check_imagefolder, check_loads, check_tree, datasets, expected_splits
 from support.projects import ONE_SCENE, ORACLE, ORACLE_TARGET, SHEET, SNAKEMAKE, make_project, snakemake
 
 from segfly.base.io import read_image, write_label
+from segfly.dataset.publish import publish
 
 
 def test_lint_is_clean():
@@ -95,7 +96,12 @@ def test_the_dataset_is_segflys_tree_and_loads_as_segfly_does(tiny_build, tmp_pa
     dataset = tiny_build / "results" / "dataset"
     exported = check_tree(dataset, image_suffixes=set(frames.image_path.map(lambda p: Path(p).suffix)))
     assert exported == {"RGB": (frames.modality == "rgb").sum(), "thermal": (frames.modality == "thermal").sum()}
-    check_loads(dataset, exported, tmp_path / "hf_cache")  # load_dataset(dataset, "RGB"|"thermal"), offline
+    check_loads(dataset, frames, tmp_path / "hf_cache")  # load_dataset(dataset, "RGB"|"thermal"), offline, by split
+    check_imagefolder(dataset, exported, tmp_path / "hf_imagefolder")  # as SegFly's download loads
+    publish(dataset, tmp_path / "hub")  # the Hub copy: the same splits from the Parquet shards
+    for config, counts in expected_splits(frames).items():
+        shards = datasets.load_dataset(str(tmp_path / "hub"), config, cache_dir=str(tmp_path / "hub_cache" / config))
+        assert {split: len(rows) for split, rows in shards.items()} == counts
     assert (dataset / "pointclouds" / "tiny_rgb.ply").exists()
     assert (dataset / "statistics" / "sample_counts.md").exists()
 
@@ -118,6 +124,7 @@ SUMMARY_TABLES = (
     "reconstruction",
     "registration_warps",
     "registration_poses",
+    "registration_within_px",
 )
 
 

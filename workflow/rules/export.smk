@@ -50,8 +50,9 @@ rule export_cloud:
 
 
 rule dataset_statistics:
-    """The dataset card (README.md) and index per modality that Hugging Face datasets loads; frames.parquet,
-    split lists, class frequencies, sample counts, thermal mean/std."""
+    """The dataset card (README.md), the index per modality and split that Hugging Face datasets loads, the class
+    names and colours (id2label.json, palette.json); frames.parquet, split lists, class frequencies, sample
+    counts, thermal mean/std."""
     input:
         frames=expand("results/{scene}/frames.parquet", scene=CORE.index),
         exports=lambda wc: export_dirs(),
@@ -76,5 +77,30 @@ rule dataset_statistics:
         runtime=30,
     params:
         taxonomy=config["taxonomy"],
+        splits=DATASET_SPLITS,
     script:
         "../scripts/dataset_statistics.py"
+
+
+rule publish:
+    """The Hub-ready copy of the dataset (not in all): Parquet shards per config and split with the images
+    embedded, the card, id2label.json, palette.json and croissant.json; what an upload would send."""
+    input:
+        card="results/dataset/README.md",
+        metadata=DATASET_METADATA,
+        exports=lambda wc: export_dirs(),
+    output:
+        directory("results/publish"),
+    log:
+        "logs/export/publish.log",
+    benchmark:
+        "benchmarks/export/publish.tsv"
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=3000,
+        runtime=60,
+    params:
+        name=config["publish"]["name"],
+    script:
+        "../scripts/publish.py"

@@ -457,6 +457,15 @@ properties:
       ablation_frames: {type: [integer, "null"], minimum: 1, default: 12,
                         description: 'source views of the rendering ablation (null: all)'}
     additionalProperties: false
+  publish:
+    type: object
+    default: {}
+    description: 'the Hub-ready copy of the dataset (`snakemake -j2 publish`, results/publish; not in all): Parquet
+      shards with the images, the card, croissant.json'
+    properties:
+      name: {type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9._-]*$", default: segfly-dataset,
+             description: the dataset's name in croissant.json}
+    additionalProperties: false
   selfcheck:
     type: object
     default: {}

@@ -9,12 +9,13 @@
 and ours beside it: ``<alt>m/confidence/<frame>.png``, each label's per-pixel confidence (8-bit, v / 255:
 segfly.render.confidence.model; 255 on a manual label's classes), named in metadata.csv's last column ``confidence``
 after SegFly's six (empty where a frame has none); ``<dataset>/README.md``, a dataset card whose YAML header
-Hugging Face ``datasets`` reads (one config per modality), and ``<dataset>/<RGB|thermal>/metadata.parquet``, the
-modality's index it loads. The card cannot point at SegFly's metadata.csv: the image-folder loader turns ``file_name``
-and ``*_file_name`` columns into images, so ``label`` and ``RGB_aligned`` would stay strings. The index
-has the same rows with ``label_file_name`` and ``RGB_aligned_file_name`` (paths relative to the
-modality folder; null for RGB), and typed string columns, so an all-empty ``RGB_aligned`` still loads
-as an image column (of ``None``).
+Hugging Face ``datasets`` reads (one config per modality, a split per split of the scene sheet), the indices it
+loads, ``<dataset>/<RGB|thermal>-<split>.parquet`` (at the root, so that an ImageFolder over ``RGB/`` sees
+SegFly's metadata.csv files alone, as SegFly's download), and ``id2label.json`` / ``palette.json``. The card
+cannot point at SegFly's metadata.csv: the image-folder loader turns ``file_name`` and ``*_file_name`` columns
+into images, so ``label`` and ``RGB_aligned`` would stay strings. The indices have the same rows with
+``label_file_name`` and ``RGB_aligned_file_name`` (paths relative to the dataset's root; null for RGB), and
+typed string columns, so an all-empty ``RGB_aligned`` still loads as an image column (of ``None``).
 
 Tables here use our modality names (``rgb``, ``thermal``) and paths relative to the modality folder
 (``<scene>/<alt>m/images/<frame>.JPG``); the files written use SegFly's (``RGB``, ``thermal``) and theirs.
@@ -22,6 +23,7 @@ Tables here use our modality names (``rgb``, ``thermal``) and paths relative to 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pandas as pd
@@ -29,12 +31,15 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from segfly.base.io import atomic_output, write_csv, write_text
+from segfly.base.taxonomy import Taxonomy
 
 MODALITY_DIRS = {"rgb": "RGB", "thermal": "thermal"}
 METADATA_COLUMNS = ["file_name", "label", "RGB_aligned", "scene", "altitude", "modality"]
 OUR_COLUMNS = ["confidence"]  # after SegFly's, where the table has it
 PATH_COLUMNS = ["file_name", "label", "RGB_aligned", "confidence"]
-INDEX_NAME = "metadata.parquet"
+# The scene sheet's split -> the split name Hugging Face users load (and the order the card lists them in)
+HUB_SPLITS = {"train": "train", "val": "validation", "test": "test"}
+CLASS_FILES = ("id2label.json", "palette.json")  # at the dataset's root: each id's class name and colour
 INDEX_COLUMNS = {
     "file_name": "file_name",
     "label": "label_file_name",
@@ -93,44 +98,111 @@ def read_metadata(modality_dir: str | Path) -> pd.DataFrame:
     return pd.concat(tables, ignore_index=True)
 
 
-def write_index(table: pd.DataFrame, modality_dir: str | Path) -> Path:
-    """``<modality>/metadata.parquet``: the modality's frames as Hugging Face's image-folder loader reads them."""
-    rows = _segfly_rows(table).rename(columns=INDEX_COLUMNS)
-    for column in ("RGB_aligned_file_name", "confidence_file_name"):
-        if column in rows.columns:
-            rows[column] = rows[column].map(lambda p: p or None)
-    schema = pa.schema([(name, pa.string()) for name in rows.columns])
-    path = Path(modality_dir) / INDEX_NAME
-    with atomic_output(path) as tmp:
-        pq.write_table(pa.Table.from_pandas(rows, schema=schema, preserve_index=False), tmp)
-    return path
+def index_name(modality: str, split: str) -> str:
+    """The root-level index of one modality's frames of one split (e.g. ``RGB-validation.parquet``)."""
+    return f"{MODALITY_DIRS[modality]}-{HUB_SPLITS[split]}.parquet"
 
 
-def dataset_card(table: pd.DataFrame) -> str:
-    """README.md of the dataset folder: the YAML header ``datasets.load_dataset(folder, "RGB"|"thermal")``
-    reads, then what the dataset holds."""
-    configs = [(MODALITY_DIRS[m], rows) for m, rows in table.groupby("modality", sort=False) if len(rows)]
-    configs.sort(key=lambda c: list(MODALITY_DIRS.values()).index(c[0]))
+def index_names(splits) -> list[str]:
+    """Every index a dataset of the sheet's ``splits`` has: each modality, each split (empty where no frame)."""
+    return [index_name(m, s) for m in MODALITY_DIRS for s in HUB_SPLITS if s in set(splits)]
+
+
+def write_indices(frames: pd.DataFrame, root: str | Path, splits) -> list[Path]:
+    """``<dataset>/<RGB|thermal>-<split>.parquet`` for each modality and each of ``splits``: the frames (with
+    their ``split`` column, from the scene sheet) as Hugging Face's image-folder loader reads them, paths
+    relative to the dataset's root. Outside the modality folders, so that an ImageFolder over ``RGB/`` finds
+    SegFly's metadata.csv files alone."""
+    written = []
+    for modality, folder in MODALITY_DIRS.items():
+        for split in (s for s in HUB_SPLITS if s in set(splits)):
+            rows = _segfly_rows(frames[(frames.modality == modality) & (frames.split == split)])
+            rows = rows.rename(columns=INDEX_COLUMNS)
+            for column in (c for c in INDEX_COLUMNS.values() if c in rows.columns):
+                rows[column] = rows[column].map(lambda p: f"{folder}/{p}" if p else None)  # noqa: B023 (mapped here)
+            schema = pa.schema([(name, pa.string()) for name in rows.columns])
+            path = Path(root) / index_name(modality, split)
+            with atomic_output(path) as tmp:
+                pq.write_table(pa.Table.from_pandas(rows, schema=schema, preserve_index=False), tmp)
+            written.append(path)
+    return written
+
+
+def class_files(taxonomy: Taxonomy) -> dict[str, dict]:
+    """``id2label.json`` (every id a label uses: unlabeled and the SegFly classes, as the Hub's segmentation
+    datasets name them) and ``palette.json`` (each id's colour, the previews' RGB)."""
+    ids = [taxonomy.unlabeled_id, *taxonomy.segfly_ids]
+    names = {str(i): taxonomy.name_of(i) for i in ids}
+    return dict(zip(CLASS_FILES, (names, {str(i): [int(v) for v in taxonomy.color_lut[i]] for i in ids})))
+
+
+def write_class_files(taxonomy: Taxonomy, root: str | Path) -> list[Path]:
+    written = []
+    for name, mapping in class_files(taxonomy).items():
+        write_text(Path(root) / name, json.dumps(mapping, indent=2) + "\n")
+        written.append(Path(root) / name)
+    return written
+
+
+def _configs(frames: pd.DataFrame) -> list[tuple[str, str, list[tuple[str, pd.DataFrame]]]]:
+    """(modality, folder, [(split, rows)]) of each modality with frames, splits in train/val/test order."""
+    out = []
+    for modality, folder in MODALITY_DIRS.items():
+        rows = frames[frames.modality == modality]
+        splits = [(s, rows[rows.split == s]) for s in HUB_SPLITS if (rows.split == s).any()]
+        if splits:
+            out.append((modality, folder, splits))
+    return out
+
+
+def _card_yaml(frames: pd.DataFrame) -> list[str]:
+    configs = _configs(frames)
     yaml = ["---", "configs:"]
-    for i, (name, _) in enumerate(configs):
-        yaml += [
-            f"- config_name: {name}",
-            "  data_files:",
-            "  - split: train",
-            "    path:",
-            f"    - {name}/{INDEX_NAME}",
-            f"    - {name}/*/*/images/*",
-        ] + (["  default: true"] if i == 0 else [])
+    for i, (modality, folder, splits) in enumerate(configs):
+        yaml += [f"- config_name: {folder}", "  data_files:"]
+        for split, rows in splits:
+            patterns = [f"{folder}/{scene}/*/images/*" for scene in sorted(rows.scene.unique())]
+            yaml += [f"  - split: {HUB_SPLITS[split]}", "    path:", f"    - {index_name(modality, split)}"]
+            yaml += [f"    - {p}" for p in patterns]
+        yaml += ["  metadata_filenames:"] + [f"  - {index_name(modality, s)}" for s, _ in splits]
+        yaml += ["  default: true"] if i == 0 else []
     yaml.append("dataset_info:")
-    for name, _ in configs:  # features only: `datasets` wants splits with num_bytes, known after loading
-        yaml += [f"- config_name: {name}", "  features:"]
-        features = CARD_FEATURES + (OUR_CARD_FEATURES if "confidence" in table.columns else [])
+    features = CARD_FEATURES + (OUR_CARD_FEATURES if "confidence" in frames.columns else [])
+    for _, folder, _ in configs:  # features only: `datasets` wants splits with num_bytes, known after loading
+        yaml += [f"- config_name: {folder}", "  features:"]
         yaml += [line for feature, dtype in features for line in (f"  - name: {feature}", f"    dtype: {dtype}")]
-    yaml.append("---")
+    return yaml + ["---"]
+
+
+def _class_table(frequencies: pd.DataFrame, taxonomy: Taxonomy) -> str:
+    """Each class's pixel share (%) per modality and split, the columns the card's configs and splits."""
+    columns = [
+        (m, s)
+        for m in MODALITY_DIRS
+        for s in HUB_SPLITS
+        if ((frequencies.modality == m) & (frequencies.split == s)).any()
+    ]
+    share = frequencies.set_index(["modality", "split", "class"]).share_pct
+    head = "| id | class | colour | " + " | ".join(f"{MODALITY_DIRS[m]} {HUB_SPLITS[s]} (%)" for m, s in columns) + " |"
+    lines = [head, "| ---: | :--- | :--- |" + " ---: |" * len(columns)]
+    for i in [taxonomy.unlabeled_id, *taxonomy.segfly_ids]:
+        name, colour = taxonomy.name_of(i), "#" + "".join(f"{v:02x}" for v in taxonomy.color_lut[i])
+        cells = [f"{share.get((m, s, name), 0.0):.2f}" for m, s in columns]
+        lines.append(f"| {i} | {name} | `{colour}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def dataset_card(frames: pd.DataFrame, frequencies: pd.DataFrame, taxonomy: Taxonomy) -> str:
+    """README.md of the dataset folder: the YAML header ``datasets.load_dataset(folder, "RGB"|"thermal")``
+    reads (a config per modality, the scene sheet's splits), then what the dataset holds and its classes."""
+    configs = _configs(frames)
     counts = "\n".join(
-        f"| {name} | {', '.join(sorted(rows.scene.unique()))} | {', '.join(_altitudes(rows))} | {len(rows)} |"
-        for name, rows in configs
+        f"| {folder} | {HUB_SPLITS[split]} | {', '.join(sorted(rows.scene.unique()))} | "
+        f"{', '.join(_altitudes(rows))} | {len(rows)} |"
+        for _, folder, splits in configs
+        for split, rows in splits
     )
+    first = configs[0][1] if configs else "RGB"
     body = f"""
 # Dataset in SegFly's layout
 
@@ -141,30 +213,39 @@ Ours beside them: `confidence/` (each label's per-pixel confidence, 8-bit PNG, v
 pixels of confidence c were right about c of the time on the synthetic scenes; 255 on a manual label's
 classes, 0 on unlabeled pixels), named in metadata.csv's last column `confidence`.
 
-| config | scenes | altitudes | frames |
-| :--- | :--- | :--- | ---: |
+| config | split | scenes | altitudes | frames |
+| :--- | :--- | :--- | :--- | ---: |
 {counts}
 
 ```python
 from datasets import load_dataset
-thermal = load_dataset("path/to/this/folder", "thermal")["train"]
-sample = thermal[0]  # image, label, RGB_aligned, confidence (images), scene, altitude, modality (strings)
+
+data = load_dataset("path/to/this/folder", "{first}")  # a DatasetDict of the splits above
+sample = data[next(iter(data))][0]  # image, label, RGB_aligned, confidence (images); scene, altitude, modality
 ```
 
-`<modality>/{INDEX_NAME}` is the index this card's configs load (our addition to SegFly's tree: the same rows
-as the folders' metadata.csv, with `label_file_name`, `RGB_aligned_file_name` and `confidence_file_name` so that
-they load as images).
+As SegFly's download: `load_dataset("imagefolder", data_dir="path/to/this/folder/RGB")` reads the folders'
+metadata.csv files (one `train` split; `label` and `RGB_aligned` as paths).
+
+## Classes
+
+`label` holds these ids (`id2label.json`; colours in `palette.json`); each split's pixel share:
+
+{{classes}}
+
+`<RGB|thermal>-<split>.parquet` are the indices the configs load (ours: the rows of the folders' metadata.csv with
+`label_file_name`, `RGB_aligned_file_name` and `confidence_file_name` so that they load as images).
 `statistics/` (splits, class frequencies, sample counts) and `pointclouds/` are ours as well.
 """
-    return "\n".join(yaml) + "\n" + body
+    return "\n".join(_card_yaml(frames)) + "\n" + body.replace("{classes}", _class_table(frequencies, taxonomy))
 
 
 def _altitudes(rows: pd.DataFrame) -> list[str]:
     return sorted(rows.altitude.unique(), key=lambda a: float(a.removesuffix("m")))
 
 
-def write_card(table: pd.DataFrame, root: str | Path) -> Path:
-    """``<dataset>/README.md`` from the exported frames (atomically)."""
+def write_card(frames: pd.DataFrame, frequencies: pd.DataFrame, taxonomy: Taxonomy, root: str | Path) -> Path:
+    """``<dataset>/README.md`` from the exported frames with their splits (atomically)."""
     path = Path(root) / "README.md"
-    write_text(path, dataset_card(table))
+    write_text(path, dataset_card(frames, frequencies, taxonomy))
     return path

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -123,9 +124,15 @@ def frequency_chart(table: pd.DataFrame, path: Path) -> None:
     save_figure(fig, path)
 
 
+class Statistics(NamedTuple):
+    frames: pd.DataFrame  # the exported frames with their scene's split, season and environment
+    frequencies: pd.DataFrame  # class_frequencies
+    normalisation: dict  # thermal_normalisation
+
+
 def write_statistics(
     exported: pd.DataFrame, manifests: pd.DataFrame, root: str | Path, taxonomy: Taxonomy, out_dir: str | Path
-) -> dict:
+) -> Statistics:
     root, out_dir = Path(root), Path(out_dir)
     frames = dataset_frames(exported, manifests)
     write_parquet(out_dir / "frames.parquet", frames)
@@ -142,4 +149,4 @@ def write_statistics(
     normalisation = thermal_normalisation(frames, root)
     write_yaml(out_dir / "thermal_normalisation.yaml", normalisation)
     log.info("dataset: %d frames; thermal normalisation %s", len(frames), normalisation)
-    return normalisation
+    return Statistics(frames, frequencies, normalisation)

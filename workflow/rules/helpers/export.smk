@@ -1,4 +1,6 @@
 # Input functions and settings of the rules in export.smk (included there).
+from segfly.dataset.layout import CLASS_FILES, index_names
+
 EXPORT_DIRS = {"RGB": "rgb", "thermal": "thermal"}
 
 
@@ -48,7 +50,8 @@ def export_targets():
     return export_dirs(SYNTHETIC.index) + clouds + (["results/dataset/statistics"] if len(CORE) else [])
 
 
-# Both modality folders get an index for Hugging Face datasets, metadata.parquet (no rows where no scene has
-# the modality; SegFly's metadata.csv files are in the scene folders): the outputs of dataset_statistics
-# must be known before a real scene's manifest says which modalities it has.
-DATASET_METADATA = expand("results/dataset/{mdir}/metadata.parquet", mdir=sorted(EXPORT_DIRS))
+# Each modality gets an index per split of the sheet, <RGB|thermal>-<split>.parquet at the dataset's root (no
+# rows where no scene of that split has the modality): the outputs of dataset_statistics must be known before
+# a real scene's manifest says which modalities it has.
+DATASET_SPLITS = sorted(set(SCENES.split))
+DATASET_METADATA = expand("results/dataset/{name}", name=index_names(DATASET_SPLITS) + list(CLASS_FILES))
