@@ -183,7 +183,7 @@ def test_unknown_warp_is_named():
 
 def test_aligned_images_and_evaluation_of_a_tiny_survey_at_true_poses(tiny_survey, taxonomy, tmp_path):
     """With true poses the warps are limited by the cloud only: the box warp scores high, the depth
-    warp at least as high, dropping the distortion transfer costs accuracy; the images are written."""
+    warp at least as high, dropping the distortion transfer costs accuracy and pixels; the images are written."""
     from segfly.base.io import read_image
     from segfly.evaluate.alignment_scores import evaluate_registration
     from segfly.evaluate.oracle import oracle_cloud
@@ -222,6 +222,12 @@ def test_aligned_images_and_evaluation_of_a_tiny_survey_at_true_poses(tiny_surve
     assert errors.loc[("true", "all"), "median_m"] == 0 and errors.loc[("recorded", "all"), "median_m"] > 1.0
     assert len(list((tmp_path / "evaluation" / "checks").glob("*.png"))) == 1
     assert (tmp_path / "evaluation" / "warps.md").exists()
+    within = tables["within_px"].set_index(["warp", "altitude"])  # checkpoints against the true correspondence
+    assert (
+        within.loc[("depth", "combined"), "within_1px"] > 0.95 and within.loc[("box", "combined"), "within_3px"] > 0.95
+    )
+    assert within.loc[("box, no distortion transfer", "combined"), "within_1px"] < 0.2  # its lens left in: px off
+    assert (tmp_path / "evaluation" / "within_px.md").exists()
 
 
 def test_a_thermal_view_without_cloud_gets_a_black_aligned_image(tmp_path):
@@ -325,3 +331,48 @@ def test_the_warp_sweep_target_plans_a_job_per_case(tmp_path):
     assert plan.returncode == 0, plan.stderr
     assert re.search(r"\nwarp_sweep_case\s+2\n", plan.stdout) and re.search(r"\nwarp_sweep\s+1\n", plan.stdout)
     assert "results/evaluation/warp_sweep/k1_-0.30_tilt_5.parquet" in plan.stdout
+
+
+def test_checkpoint_errors_are_thermal_pixels_against_a_hand_made_warp():
+    """A warp of scale 2 (RGB pixels a thermal pixel) and the truth 2 RGB px to its right: 1 thermal px each;
+    a checkpoint the warp leaves outside the RGB frame is missed (inf); one without truth is not counted."""
+    from segfly.evaluate.alignment_scores import checkpoint_errors, within_table
+
+    rows, cols = np.mgrid[0:32, 0:32].astype(np.float64)
+    maps = (2 * cols + 1.0, 2 * rows + 3.0)
+    true_px = np.stack([maps[0] + 2.0, maps[1]], axis=-1)
+    maps[0][4, 4] = -10.0  # the first checkpoint (step 8: rows and columns 4, 12, 20, 28) left empty
+    true_px[12, 12] = np.nan  # no truth there (the thermal ray hit nothing)
+    errors = checkpoint_errors(maps, true_px, rgb_size=(64, 64))
+    assert len(errors) == 15 and np.isinf(errors).sum() == 1
+    assert np.allclose(errors[np.isfinite(errors)], 1.0)
+    table = within_table({("depth", 40): [errors], ("depth", 50): [np.array([0.5, 4.0])]}).set_index("altitude")
+    assert table.loc["40m", "within_1px"] == pytest.approx(14 / 15) and table.loc["40m", "checkpoints"] == 15
+    assert table.loc["50m", ["within_1px", "within_3px", "within_5px"]].tolist() == [0.5, 0.5, 1.0]
+    assert table.loc["combined", "checkpoints"] == 17 and table.loc["combined", "median_px"] == 1.0
+
+
+def test_the_true_correspondence_carries_the_rgb_truth_onto_the_thermal_truth(tiny_survey, taxonomy):
+    """Independent of every warp: the RGB truth labels sampled at each thermal pixel's true RGB pixel (true depth,
+    poses and cameras) agree with the thermal truth labels wherever the correspondence exists."""
+    import cv2
+
+    from segfly.evaluate.alignment_scores import true_rgb_pixels
+    from segfly.inputs.manifest import scene_manifest
+    from segfly.inputs.survey import load_cameras
+    from segfly.register.scene import twins
+    from segfly.synth import truth
+
+    frames = scene_manifest("tiny", tiny_survey, taxonomy, "test")
+    pairs = twins(frames, truth.true_poses(tiny_survey), load_cameras(tiny_survey / "cameras.yaml"))
+    thermal_id = next(iter(pairs))
+    rgb_id = frames.set_index("frame_id").pair_id[thermal_id]
+    px = true_rgb_pixels(tiny_survey, thermal_id, rgb_id, pairs[thermal_id]).astype(np.float32)
+    known = np.isfinite(px).all(axis=-1)
+    assert known.mean() > 0.8
+    rgb_truth = truth.read_label(tiny_survey, rgb_id)
+    carried = cv2.remap(
+        rgb_truth, np.nan_to_num(px[..., 0], nan=-10), np.nan_to_num(px[..., 1], nan=-10), cv2.INTER_NEAREST
+    )
+    thermal_truth = truth.read_label(tiny_survey, thermal_id)
+    assert (carried[known] == thermal_truth[known]).mean() > 0.95

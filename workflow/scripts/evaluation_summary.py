@@ -25,6 +25,7 @@ with logging_to(snakemake.log[0]):
         ("reconstruction", gather(snakemake.input.reconstructions)),
         ("registration_warps", gather([d / "warps.parquet" for d in registrations])),
         ("registration_poses", gather([d / "poses.parquet" for d in registrations])),
+        ("registration_within_px", gather([d / "within_px.parquet" for d in registrations])),
     ):
         write_optional_table(out / name, table)
         if table is not None:

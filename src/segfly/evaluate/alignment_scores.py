@@ -5,6 +5,10 @@
   the thermal ground truth (the paper's registration accuracy), for the box warp, the box warp without
   the thermal distortion transfer (the paper's ablation) and the depth warp. Pixels a warp leaves
   empty count as wrong, so a warp cannot win by abstaining.
+- Checkpoints within 1, 3 and 5 px: on a grid of thermal pixels, where each warp sends the pixel in the RGB image
+  against where the truth sends it (its true depth, the true poses and cameras), the distance expressed in
+  thermal pixels: the form cross-spectral registration results are published in. A checkpoint the warp leaves
+  empty counts as missed.
 - Check images: per warp, the thermal frame and its registered RGB image as a checkerboard, with the
   RGB image's strong edges drawn over it.
 """
@@ -17,12 +21,13 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from segfly.base.camera import Pose, pose_error
+from segfly.base.camera import Pose, pose_error, project, unproject_normalized
 from segfly.base.io import read_image, write_image, write_table
 from segfly.base.metrics import confusion, scores
 from segfly.base.taxonomy import Taxonomy
 from segfly.geometry.tiles import PointTiles
 from segfly.inputs.preview import panel, sample_frames
+from segfly.inputs.survey import load_cameras
 from segfly.register.scene import twins
 from segfly.register.warp import Twin, apply, box_maps, depth_maps
 from segfly.synth import truth
@@ -32,6 +37,63 @@ VARIANTS = {
     "box, no distortion transfer": lambda p, t, tiles: box_maps(p, t, tiles, distortion_transfer=False),
     "depth": lambda p, t, tiles: depth_maps(p, t, tiles),
 }
+
+
+CHECKPOINT_STEP_PX = 8  # thermal pixels between checkpoints, both ways
+WITHIN_PX = (1, 3, 5)
+OCCLUSION_TOLERANCE = 0.02  # of the depth: a true point farther than this behind the RGB truth is hidden there
+
+
+def true_rgb_pixels(survey: Path, thermal_id: str, rgb_id: str, twin: Twin) -> np.ndarray:
+    """(H, W, 2): where each thermal pixel of ``thermal_id`` lies in the RGB frame ``rgb_id`` (distorted pixel
+    coordinates), by the thermal truth depth and ``twin``'s true poses and cameras; NaN where the thermal ray hit
+    nothing, or the point falls outside the RGB frame or is hidden there (behind the RGB truth depth)."""
+    camera = twin.thermal_camera
+    depth = truth.read_depth(survey, thermal_id).ravel()
+    hit = depth > 0
+    world = unproject_normalized(camera.normalized_grid().reshape(-1, 2)[hit], depth[hit], twin.thermal_pose)
+    uv, z = project(world, twin.rgb_pose, twin.rgb_camera)
+    rgb_depth = truth.read_depth(survey, rgb_id)
+    inside = twin.rgb_camera.contains(uv) & (z > 0)
+    i = np.clip(np.rint(np.nan_to_num(uv[:, 1])), 0, twin.rgb_camera.height - 1).astype(np.int64)
+    j = np.clip(np.rint(np.nan_to_num(uv[:, 0])), 0, twin.rgb_camera.width - 1).astype(np.int64)
+    seen = inside & (z <= rgb_depth[i, j] * (1 + OCCLUSION_TOLERANCE))
+    out = np.full((depth.size, 2), np.nan)
+    out[np.flatnonzero(hit)[seen]] = uv[seen]
+    return out.reshape(camera.height, camera.width, 2)
+
+
+def checkpoint_errors(maps, true_px: np.ndarray, rgb_size: tuple[int, int], step: int = CHECKPOINT_STEP_PX):
+    """Per checkpoint with a true correspondence: the distance between the warp's RGB pixel and the true one,
+    in thermal pixels (divided by the warp's median local scale, RGB pixels per thermal pixel); inf where the
+    warp sends the checkpoint outside the RGB frame (left empty)."""
+    mx, my = (np.asarray(m, np.float64) for m in maps)
+    rows, cols = np.arange(step // 2, mx.shape[0], step), np.arange(step // 2, mx.shape[1], step)
+    warp = np.stack([mx, my], axis=-1)
+    at, truth_at = warp[np.ix_(rows, cols)], true_px[np.ix_(rows, cols)]
+    known = np.isfinite(truth_at).all(axis=-1)
+    width, height = rgb_size
+    filled = (at[..., 0] >= -0.5) & (at[..., 0] < width - 0.5) & (at[..., 1] >= -0.5) & (at[..., 1] < height - 0.5)
+    (dxdy, dxdx), (dydy, dydx) = np.gradient(mx), np.gradient(my)
+    scale = np.sqrt(np.abs(dxdx * dydy - dxdy * dydx))[np.ix_(rows, cols)]
+    usable = known & filled & np.isfinite(scale) & (scale > 0)
+    s = float(np.median(scale[usable])) if usable.any() else 1.0
+    error = np.linalg.norm(at - truth_at, axis=-1) / s
+    return np.where(filled, error, np.inf)[known]
+
+
+def within_table(errors: dict[tuple[str, object], list[np.ndarray]]) -> pd.DataFrame:
+    """Share of checkpoints within each of WITHIN_PX per warp and altitude (and combined), their median."""
+    rows = []
+    for name in dict.fromkeys(k[0] for k in errors):
+        keys = [k for k in errors if k[0] == name]
+        for label, selected in [*[(f"{k[1]}m", [k]) for k in sorted(keys)], ("combined", keys)]:
+            e = np.concatenate([v for k in selected for v in errors[k]])
+            row = dict(warp=name, altitude=label, checkpoints=len(e))
+            row.update({f"within_{px}px": float((e <= px).mean()) if len(e) else np.nan for px in WITHIN_PX})
+            row["median_px"] = float(np.median(e)) if len(e) else np.nan
+            rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def thermal_pose_errors(thermal: pd.DataFrame, stages: dict[str, dict[str, Pose]], survey: Path) -> pd.DataFrame:
@@ -57,20 +119,31 @@ def thermal_pose_errors(thermal: pd.DataFrame, stages: dict[str, dict[str, Pose]
 
 
 def warp_scores(
-    points: np.ndarray, pairs: dict[str, Twin], sample: pd.DataFrame, survey: Path, taxonomy: Taxonomy
-) -> pd.DataFrame:
-    """Warped RGB truth vs thermal truth per warp variant and altitude (accuracy, FWmIoU, filled share)."""
+    points: np.ndarray,
+    pairs: dict[str, Twin],
+    sample: pd.DataFrame,
+    survey: Path,
+    taxonomy: Taxonomy,
+    true_pairs: dict[str, Twin],
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Per warp variant and altitude: warped RGB truth vs thermal truth (accuracy, FWmIoU, filled share), and
+    the checkpoints within 1, 3 and 5 px of the true correspondence (``true_pairs``: the twins at true poses)."""
     ids = taxonomy.segfly_ids
     tiles = PointTiles(points)
-    totals, filled = {}, {}
+    totals, filled, errors = {}, {}, {}
     for row in sample.itertuples(index=False):
         thermal_truth = taxonomy.to_segfly(truth.read_label(survey, row.frame_id))
         rgb_truth = truth.read_label(survey, row.pair_id)
+        true_twin = true_pairs[row.frame_id]
+        true_px = true_rgb_pixels(survey, row.frame_id, row.pair_id, true_twin)
+        rgb_size = (true_twin.rgb_camera.width, true_twin.rgb_camera.height)
         for name, maps_of in VARIANTS.items():
-            warped = taxonomy.to_segfly(apply(rgb_truth, maps_of(points, pairs[row.frame_id], tiles), labels=True))
+            maps = maps_of(points, pairs[row.frame_id], tiles)
+            warped = taxonomy.to_segfly(apply(rgb_truth, maps, labels=True))
             key = (name, row.altitude_m)
             totals[key] = totals.get(key, 0) + confusion(thermal_truth, warped, ids)
             filled[key] = filled.get(key, []) + [float((warped != 0).mean())]
+            errors.setdefault(key, []).append(checkpoint_errors(maps, true_px, rgb_size))
     rows = []
     for name in VARIANTS:
         keys = [k for k in totals if k[0] == name]
@@ -86,7 +159,7 @@ def warp_scores(
                     filled_fraction=float(np.mean([v for k in selected for v in filled[k]])),
                 )
             )
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows), within_table(errors)
 
 
 def check_image(thermal: np.ndarray, aligned: dict[str, np.ndarray], tile_px: int = 64) -> np.ndarray:
@@ -130,15 +203,14 @@ def evaluate_registration(
     frames_per_altitude: int = 10,
     check_frames: int = 2,
 ) -> dict[str, pd.DataFrame]:
-    """``poses`` and ``warps`` tables (Parquet + Markdown) and ``checks/<frame_id>.png``."""
+    """``poses``, ``warps`` and ``within_px`` tables (Parquet + Markdown) and ``checks/<frame_id>.png``."""
     out_dir, scene = Path(out_dir), frames.scene.iloc[0]
     thermal = frames[frames.modality == "thermal"]
     pairs = twins(frames, poses, cameras)
+    true_pairs = twins(frames, truth.true_poses(survey), load_cameras(survey / "cameras.yaml"))
     sample = sample_frames(thermal[thermal.frame_id.isin(pairs)], frames_per_altitude)
-    tables = {
-        "poses": thermal_pose_errors(thermal, stages, survey),
-        "warps": warp_scores(points, pairs, sample, survey, taxonomy),
-    }
+    warps, within = warp_scores(points, pairs, sample, survey, taxonomy, true_pairs)
+    tables = {"poses": thermal_pose_errors(thermal, stages, survey), "warps": warps, "within_px": within}
     for name, table in tables.items():
         write_table(out_dir / name, table.assign(scene=scene)[["scene", *table.columns]])
     write_checks(points, pairs, sample_frames(sample, check_frames), frames, out_dir / "checks")

@@ -52,7 +52,7 @@ def case_scores(survey: Path, taxonomy: Taxonomy, frames: int) -> pd.DataFrame:
     table, twins = true_twins(survey)
     points = oracle_cloud(survey, table[table.modality == "rgb"], voxel_m=0.1, stride=3, min_views=5)[0]
     sample = sample_frames(table[table.modality == "thermal"], frames)
-    scores = warp_scores(points, twins, sample, survey, taxonomy)
+    scores = warp_scores(points, twins, sample, survey, taxonomy, twins)[0]  # at true poses: the twins are true
     return scores[scores.altitude == "combined"].drop(columns="altitude").reset_index(drop=True)
 
 
