@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 from support.views import CAM, down_at
 
-from segfly.base.metrics import scores
+from segfly.base.metrics import confusion, scores
+from segfly.geometry.tiles import PointTiles
 from segfly.labels.lift import LiftSettings, lift, point_tree
 from segfly.render.confidence import selfcheck
 from segfly.render.confidence.selfcheck import (
@@ -22,7 +23,7 @@ from segfly.render.confidence.selfcheck import (
     spread,
     with_truth,
 )
-from segfly.render.semantic import RenderSettings
+from segfly.render.semantic import RenderSettings, render_labels
 
 SETTINGS = LiftSettings(fill_k=4, denoise_k=5)
 
@@ -89,7 +90,7 @@ def test_held_out_scores_table_and_summary(taxonomy):
     points, sources = scene(np.random.default_rng(2), classes, n_sources=6, noise=0.0)
     ids = [f"f{k}" for k in range(len(sources))]
     render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
-    per_frame, matrices, tallies = held_out_scores(
+    per_frame, matrices, tallies, in_sample, in_sample_tallies = held_out_scores(
         points,
         sources,
         ids,
@@ -105,8 +106,16 @@ def test_held_out_scores_table_and_summary(taxonomy):
         points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy, prior, SETTINGS, 4, None, 2
     )
     pd.testing.assert_frame_equal(on_two[0], per_frame)  # two workers: the same frames in the same order
-    assert all((a == b).all() for a, b in zip(on_two[1] + on_two[2], matrices + tallies))
-    assert list(per_frame.columns) == ["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"]
+    assert all((a == b).all() for a, b in zip(on_two[1] + on_two[2] + on_two[3], matrices + tallies + in_sample))
+    assert list(per_frame.columns) == ["frame_id", "accuracy", "fwmiou", "pixels", "uncovered", "accuracy_in_sample"]
+    # In sample: each source rendered from lifting with every source (its own votes too), as the lift rule lifts.
+    full, _ = lift(points, sources, taxonomy.ids[1:], [int(c) for c in classes], SETTINGS)
+    pose, camera, manual = sources[2]  # f2, the second held out
+    rendered, _ = render_labels(points, full, pose, camera, render["rgb"], PointTiles(points))
+    covered, segfly_ids = rendered != 0, [c.id for c in taxonomy.segfly_classes]
+    expected = confusion(taxonomy.to_segfly(manual)[covered], taxonomy.to_segfly(rendered)[covered], segfly_ids)
+    np.testing.assert_array_equal(in_sample[1], expected)
+    assert len(in_sample_tallies) == 4 and (per_frame.accuracy_in_sample >= per_frame.accuracy - 0.01).all()
     assert list(per_frame.frame_id) == ["f0", "f2", "f3", "f5"]
     # Noise-free, world-consistent labels: the others' lifting renders back almost exactly.
     # Scored where a label is rendered: every labelled pixel is either scored or counted as uncovered.
@@ -133,6 +142,12 @@ def test_held_out_scores_table_and_summary(taxonomy):
         "fwmiou",
         "fwmiou_low",
         "fwmiou_high",
+        "accuracy_in_sample",
+        "accuracy_in_sample_low",
+        "accuracy_in_sample_high",
+        "accuracy_in_sample_reweighted",
+        "accuracy_in_sample_reweighted_low",
+        "accuracy_in_sample_reweighted_high",
         "coverage",
         "accuracy_all",
         "accuracy_all_low",
@@ -176,7 +191,7 @@ def test_pixels_past_the_cloud_are_left_out_and_counted(taxonomy):
     points = points[points[:, 0] < 1.0]  # the last frames (centred at x 2.4 and 4) look past the cloud's end
     ids = [f"f{k}" for k in range(len(sources))]
     render = {"rgb": RenderSettings.for_modality("rgb", CAM.width)}
-    per_frame, _, _ = held_out_scores(
+    per_frame, *_ = held_out_scores(
         points, sources, ids, dict.fromkeys(ids, "rgb"), render, taxonomy, [int(c) for c in classes], SETTINGS
     )
     last = per_frame.iloc[-1]

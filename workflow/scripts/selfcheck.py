@@ -38,8 +38,8 @@ with logging_to(snakemake.log[0]) as log:
         m: RenderSettings.for_modality(m, cameras[g.camera_id.iloc[0]].width, **p.render[m])
         for m, g in frames.groupby("modality")
     }
-    per_frame = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels", "uncovered"])
-    matrices, tallies = [], []
+    per_frame = pd.DataFrame(columns=["frame_id", "accuracy", "fwmiou", "pixels", "uncovered", "accuracy_in_sample"])
+    matrices, tallies, in_sample, in_sample_tallies = [], [], None, None
     if len(sources) < 2:
         log.warning(
             "scene %s: the self-check needs at least 2 source frames, the annotation list has %d; "
@@ -51,7 +51,7 @@ with logging_to(snakemake.log[0]) as log:
         lift = LiftSettings(**p.lift)  # votes and tie-break as the lift rule's
         seen, how = voting_views(lift.visibility, i.visibility, p.correspondences, list(listing.frame_id), len(points))
         log.info("lift: %s", how)
-        per_frame, matrices, tallies = held_out_scores(
+        per_frame, matrices, tallies, in_sample, in_sample_tallies = held_out_scores(
             points,
             sources,
             list(listing.frame_id),
@@ -72,7 +72,18 @@ with logging_to(snakemake.log[0]) as log:
     flown = sorted({int(a) for a in frames.altitude_m[frames.frame_id.isin(listing.frame_id)]})
     altitude = f"{flown[0]}m" if len(flown) == 1 else "combined"  # the sources' (source selection's) altitude
     summary = selfcheck_summary(
-        scene, per_frame, matrices, len(sources), taxonomy.segfly_ids, settings, coverage, altitude, tallies, weights
+        scene,
+        per_frame,
+        matrices,
+        len(sources),
+        taxonomy.segfly_ids,
+        settings,
+        coverage,
+        altitude,
+        tallies,
+        weights,
+        in_sample,
+        in_sample_tallies,
     )
     out = Path(snakemake.output.summary).parent
     write_table(out / "frames", per_frame.assign(scene=scene)[["scene", *per_frame.columns]])

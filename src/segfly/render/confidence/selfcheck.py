@@ -38,6 +38,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -229,6 +230,14 @@ def spread(n_items: int, k: int | None) -> np.ndarray:
     return np.unique(np.linspace(0, n_items - 1, k).round().astype(int))
 
 
+class HeldOut(NamedTuple):
+    per_frame: pd.DataFrame  # frame_id, accuracy, fwmiou, pixels, uncovered, accuracy_in_sample
+    matrices: list[np.ndarray]  # each held-out frame's confusion, lifted without it
+    tallies: list[np.ndarray]  # its (2, STRATA) correct and scored pixels
+    in_sample: list[np.ndarray]  # the same frames' confusion rendered from every source's lifting (its own too)
+    in_sample_tallies: list[np.ndarray]
+
+
 def held_out_scores(
     points: np.ndarray,
     sources: list,
@@ -241,7 +250,7 @@ def held_out_scores(
     max_sources: int | None = None,
     seen=None,
     threads: int = 1,
-) -> tuple[pd.DataFrame, list[np.ndarray], list[np.ndarray]]:
+) -> HeldOut:
     """Per held-out source frame: accuracy, FWmIoU and pixels scored on its manual label where a label is rendered,
     the share of its labelled pixels left out as no label is rendered there (uncovered); its confusion; and its
     correct and scored pixels per stratum ((2, STRATA) counts, confidence.strata). The held-out sources are lifted
@@ -251,10 +260,12 @@ def held_out_scores(
     tiles = PointTiles(points)
     lifted = AllButOne(points, sources, taxonomy.ids[1:], prior, lift, seen)
 
-    def held_out(k):
+    full = lifted.class_ids[lifted.denoised].astype(np.uint8)  # lifting with every source: the shipped cloud
+
+    def scored(k, labels):
+        """(confusion, strata tally, accuracy figures) of source k rendered from ``labels``."""
         pose, camera, manual = sources[k]
         trace = {}
-        labels = lifted.without(k)[0]
         rendered, zmap = render_labels(points, labels, pose, camera, render[modality_of[source_ids[k]]], tiles, trace)
         # Pixels the cloud does not reach (no label rendered) are left out: sources are spread to the rim, where
         # they look past the reconstruction far more than the frames between them
@@ -263,12 +274,23 @@ def held_out_scores(
         truth, pseudo = taxonomy.to_segfly(manual), taxonomy.to_segfly(rendered)
         m = confusion(truth[covered], pseudo[covered], ids)
         evidence = pixel_evidence(trace, rendered, zmap)
-        scored = covered & (truth != 0)  # as the confusion scores them: a pseudo 0 (a class SegFly drops) is wrong
-        tally = np.stack([stratum_counts(evidence, scored & (truth == pseudo)), stratum_counts(evidence, scored)])
-        s = scores(m, ids)
+        hit = covered & (truth != 0)  # as the confusion scores them: a pseudo 0 (a class SegFly drops) is wrong
+        tally = np.stack([stratum_counts(evidence, hit & (truth == pseudo)), stratum_counts(evidence, hit)])
         uncovered = float(((~covered) & (manual != 0)).sum() / max(1, int((manual != 0).sum())))
-        row = dict(frame_id=source_ids[k], accuracy=s.accuracy, fwmiou=s.fwmiou, pixels=s.pixels, uncovered=uncovered)
-        return row, m, tally
+        return m, tally, scores(m, ids), uncovered
+
+    def held_out(k):
+        m, tally, s, uncovered = scored(k, lifted.without(k)[0])
+        m_in, tally_in, s_in, _ = scored(k, full)  # with its own votes: the bound from above
+        row = dict(
+            frame_id=source_ids[k],
+            accuracy=s.accuracy,
+            fwmiou=s.fwmiou,
+            pixels=s.pixels,
+            uncovered=uncovered,
+            accuracy_in_sample=s_in.accuracy,
+        )
+        return row, np.stack([m, m_in]), np.stack([tally, tally_in])
 
     rows, matrices, tallies = [], [], []
     progress = Progress("self-check", len(picks), log)
@@ -277,7 +299,13 @@ def held_out_scores(
         matrices.append(m)
         tallies.append(tally)
         progress.step()
-    return pd.DataFrame(rows), matrices, tallies
+    return HeldOut(
+        pd.DataFrame(rows),
+        [m[0] for m in matrices],
+        [t[0] for t in tallies],
+        [m[1] for m in matrices],
+        [t[1] for t in tallies],
+    )
 
 
 def bootstrap_interval(
@@ -288,6 +316,8 @@ def bootstrap_interval(
     seed: int = 0,
     tallies: list[np.ndarray] | None = None,
     weights: np.ndarray | None = None,
+    in_sample: list[np.ndarray] | None = None,
+    in_sample_tallies: list[np.ndarray] | None = None,
 ) -> dict[str, float]:
     """Pooled accuracy / FWmIoU of the frames' confusion matrices and their percentile bootstrap interval; with
     the frames' ``tallies`` (held_out_scores) and the population's ``weights`` (pixels per stratum) also the
@@ -315,6 +345,21 @@ def bootstrap_interval(
             else [np.nan] * 2
         )
 
+    inside = None if in_sample is None else np.asarray(in_sample, np.float64)
+    inside_strata = None if in_sample_tallies is None or weights is None else np.asarray(in_sample_tallies, np.float64)
+
+    def in_sample_of(frames) -> tuple[float, float]:
+        if inside is None:
+            return float("nan"), float("nan")
+        pooled_in = scores(inside[frames].sum(axis=0), ids).accuracy
+        if inside_strata is None:
+            return pooled_in, float("nan")
+        right, pixels = inside_strata[frames].sum(axis=0)
+        return pooled_in, stratified_accuracy(right, pixels, weights)
+
+    boot_in = np.array([in_sample_of(d) for d in draws]) if inside is not None else np.full((1, 2), np.nan)
+    in_lo, in_hi = interval(boot_in[:, 0])
+    in_re_lo, in_re_hi = interval(boot_in[:, 1])
     acc_lo, acc_hi = interval([b.accuracy for b in boot])
     fw_lo, fw_hi = interval([b.fwmiou for b in boot])
     re_lo, re_hi = interval([reweighted(d) for d in draws]) if per_stratum is not None else (np.nan, np.nan)
@@ -328,6 +373,12 @@ def bootstrap_interval(
         "fwmiou": pooled.fwmiou,
         "fwmiou_low": fw_lo,
         "fwmiou_high": fw_hi,
+        "accuracy_in_sample": in_sample_of(np.arange(len(stack)))[0],
+        "accuracy_in_sample_low": in_lo,
+        "accuracy_in_sample_high": in_hi,
+        "accuracy_in_sample_reweighted": in_sample_of(np.arange(len(stack)))[1],
+        "accuracy_in_sample_reweighted_low": in_re_lo,
+        "accuracy_in_sample_reweighted_high": in_re_hi,
     }
 
 
@@ -360,6 +411,8 @@ def selfcheck_summary(
     altitude: str = "combined",
     tallies: list[np.ndarray] | None = None,
     weights: np.ndarray | None = None,
+    in_sample: list[np.ndarray] | None = None,
+    in_sample_tallies: list[np.ndarray] | None = None,
 ) -> pd.DataFrame:
     """One row: the scene's estimated accuracy / FWmIoU of the labelled pixels with the interval (and the accuracy
     reweighted to the non-source frames' strata where ``tallies`` and ``weights`` are given and hold pixels), the
@@ -368,6 +421,8 @@ def selfcheck_summary(
     NaN where no frame was held out (an annotation list of one frame)."""
     keys = ("accuracy", "accuracy_low", "accuracy_high", "accuracy_reweighted", "accuracy_reweighted_low")
     keys += ("accuracy_reweighted_high", "fwmiou", "fwmiou_low", "fwmiou_high")
+    keys += tuple(f"accuracy_in_sample{k}" for k in ("", "_low", "_high", "_reweighted", "_reweighted_low"))
+    keys += ("accuracy_in_sample_reweighted_high",)
     reweighted = tallies is not None and weights is not None and np.sum(weights) > 0
     estimate = (
         bootstrap_interval(
@@ -378,6 +433,8 @@ def selfcheck_summary(
             settings.seed,
             tallies if reweighted else None,
             weights if reweighted else None,
+            in_sample,
+            in_sample_tallies if reweighted else None,
         )
         if matrices
         else dict.fromkeys(keys, np.nan)
