@@ -86,3 +86,37 @@ def test_the_resolution_study_lifts_and_renders_at_half_width_and_height(tiny_sc
     )
     assert 3.5 < table.loc["full", "pixels"] / table.loc["quarter", "pixels"] < 4.5  # a quarter of the pixels scored
     assert table.accuracy.min() > 0.8 and abs(table.accuracy.diff().iloc[-1]) < 0.05
+
+
+def test_transfer_scores_classes_and_edges_against_the_truth(tiny_scene, tmp_path):
+    """Pseudo labels equal to the truth score 1 everywhere (accuracy, every present class's IoU, the boundary
+    F-score, accuracy at every edge distance); the same labels moved 2 px lose edges first: the F-score within
+    1 px drops below the one within 3 px, and the pixels on an edge below those far from one."""
+    import dataclasses
+
+    from segfly.base.io import write_label
+    from segfly.evaluate.transfer_scores import transfer
+    from segfly.synth import truth
+
+    targets = tiny_scene.frames[~tiny_scene.frames.frame_id.isin(tiny_scene.source_ids)]
+
+    def rendered(folder, shift):
+        for row in targets.itertuples(index=False):
+            label = truth.read_label(tiny_scene.survey, row.frame_id)
+            write_label(folder / row.modality / f"{row.altitude_m}m" / f"{row.frame_id}.png", np.roll(label, shift, 1))
+        return dataclasses.replace(tiny_scene, rendered_dir=folder)
+
+    exact = transfer(rendered(tmp_path / "exact", 0))
+    combined = exact["transfer"].set_index(["modality", "altitude"]).loc[("rgb", "combined")]
+    assert combined.accuracy == 1.0 and combined.boundary_f1px == 1.0 and combined.boundary_f3px == 1.0
+    iou = exact["class_iou"]
+    present = iou[(iou.truth_share > 0) & (iou.altitude == "combined")]
+    assert len(present) >= 3 and (present.iou == 1.0).all()
+    assert (exact["edge_distance"].dropna().accuracy == 1.0).all()
+    assert set(exact["edge_distance"].distance) == {"<= 1 px", "<= 3 px", "<= 5 px", "<= 10 px", "> 10 px"}
+
+    moved = transfer(rendered(tmp_path / "moved", 2))
+    row = moved["transfer"].set_index(["modality", "altitude"]).loc[("rgb", "combined")]
+    assert row.boundary_f1px < row.boundary_f3px < 1.0 and row.accuracy < 1.0
+    by_distance = moved["edge_distance"].set_index(["modality", "altitude", "distance"]).accuracy
+    assert by_distance["rgb", "combined", "<= 1 px"] < by_distance["rgb", "combined", "> 10 px"]

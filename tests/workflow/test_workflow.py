@@ -118,6 +118,8 @@ def test_the_report_holds_the_figures(tiny_build, tmp_path):
 # Written by evaluation_summary only when a scene has them (which the scenes' own evaluations decide), so not
 # declared: a run without one removes an earlier run's (io.write_optional_table).
 SUMMARY_TABLES = (
+    "class_iou",
+    "edge_distance",
     "geometry_comparison",
     "tradeoff",
     "resolution",

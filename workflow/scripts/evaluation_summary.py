@@ -19,6 +19,8 @@ with logging_to(snakemake.log[0]):
     # Beside transfer when the scenes have them (compare_oracle, reconstruction, registration), else none.
     registrations = [Path(d) for d in snakemake.input.registrations]
     for name, table in (
+        ("class_iou", gather([d / "class_iou.parquet" for d in evaluations])),
+        ("edge_distance", gather([d / "edge_distance.parquet" for d in evaluations])),
         ("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
         ("tradeoff", gather([d / "tradeoff.parquet" for d in evaluations])),
         ("resolution", gather([d / "resolution.parquet" for d in evaluations])),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from segfly.base.jit import njit
@@ -77,3 +78,64 @@ def scores(matrix: np.ndarray, class_ids) -> Scores:
     return Scores(
         float(accuracy), fwmiou, dict(zip(ids, iou.tolist())), dict(zip(ids, frequency.tolist())), int(pixels)
     )
+
+
+# ---- edges: where the small classes and the errors are
+
+
+EDGE_TOLERANCES_PX = (1, 3)  # a predicted edge within this many pixels of a true one matches it (and back)
+EDGE_DISTANCE_BINS_PX = (1, 3, 5, 10)  # accuracy by distance to the nearest true edge: <= 1, <= 3, ..., beyond
+
+
+def class_edges(labels: np.ndarray, ignore_id: int = 0) -> np.ndarray:
+    """Pixels on a class boundary: labelled, with a labelled 4-neighbour of another class (the edge of the
+    labelled area against ``ignore_id`` is no class boundary)."""
+    labels = np.asarray(labels)
+    edge = np.zeros(labels.shape, bool)
+    across = (labels[:, :-1] != labels[:, 1:]) & (labels[:, :-1] != ignore_id) & (labels[:, 1:] != ignore_id)
+    down = (labels[:-1] != labels[1:]) & (labels[:-1] != ignore_id) & (labels[1:] != ignore_id)
+    edge[:, :-1] |= across
+    edge[:, 1:] |= across
+    edge[:-1] |= down
+    edge[1:] |= down
+    return edge
+
+
+def _distance_to(mask: np.ndarray) -> np.ndarray:
+    """Each pixel's Euclidean distance to the nearest pixel of ``mask`` (inf where the mask is empty)."""
+    if not mask.any():
+        return np.full(mask.shape, np.inf, np.float32)
+    return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+
+
+def edge_counts(truth: np.ndarray, prediction: np.ndarray, ignore_id: int = 0) -> dict[str, np.ndarray]:
+    """What the boundary F-score and the accuracy by edge distance add up from, per frame (summed over frames):
+    ``boundary`` (len(EDGE_TOLERANCES_PX), 4): predicted edge pixels within the tolerance of a true edge, predicted
+    edge pixels, true edge pixels within the tolerance of a predicted edge, true edge pixels (predicted edges only
+    where the truth is labelled); ``distance`` (len(EDGE_DISTANCE_BINS_PX) + 1, 2): correct and scored pixels by
+    their distance to the nearest true edge (scored: labelled in the truth, as :func:`confusion` counts)."""
+    truth, prediction = np.asarray(truth), np.asarray(prediction)
+    labelled = truth != ignore_id
+    true_edge = class_edges(truth, ignore_id)
+    pred_edge = class_edges(prediction, ignore_id) & labelled
+    to_true, to_pred = _distance_to(true_edge), _distance_to(pred_edge)
+    boundary = np.array(
+        [
+            [(pred_edge & (to_true <= d)).sum(), pred_edge.sum(), (true_edge & (to_pred <= d)).sum(), true_edge.sum()]
+            for d in EDGE_TOLERANCES_PX
+        ],
+        np.int64,
+    )
+    bins = np.searchsorted(np.asarray(EDGE_DISTANCE_BINS_PX, np.float64), to_true[labelled], side="left")
+    right = (truth == prediction)[labelled]
+    n = len(EDGE_DISTANCE_BINS_PX) + 1
+    distance = np.stack([np.bincount(bins, right, n), np.bincount(bins, minlength=n)], axis=1).astype(np.int64)
+    return {"boundary": boundary, "distance": distance}
+
+
+def boundary_f(boundary: np.ndarray) -> np.ndarray:
+    """Boundary F-score per tolerance from summed :func:`edge_counts` ``boundary`` rows (NaN without edges)."""
+    b = np.asarray(boundary, np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision, recall = b[:, 0] / b[:, 1], b[:, 2] / b[:, 3]
+        return np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), np.nan)

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from segfly.base.io import read_image, write_html_tables, write_image, write_table
-from segfly.base.metrics import confusion, scores
+from segfly.base.metrics import EDGE_DISTANCE_BINS_PX, EDGE_TOLERANCES_PX, boundary_f, confusion, edge_counts, scores
 from segfly.base.progress import Progress
 from segfly.base.taxonomy import Taxonomy
 from segfly.geometry.tiles import PointTiles
@@ -82,21 +82,44 @@ def _per_altitude(frames: pd.DataFrame, frame_confusion, ids, **keys) -> list[di
     return rows
 
 
-def transfer(d: SceneData) -> pd.DataFrame:
-    """Accuracy / FWmIoU of the pipeline's pseudo labels of every non-source frame, per altitude."""
+def transfer(d: SceneData) -> dict[str, pd.DataFrame]:
+    """The pipeline's pseudo labels of every non-source frame against the truth, per modality and altitude:
+    ``transfer`` (accuracy, FWmIoU, the boundary F-score at each of EDGE_TOLERANCES_PX), ``class_iou`` (each
+    class's IoU and truth share) and ``edge_distance`` (accuracy by distance to the nearest true class edge)."""
     ids = d.taxonomy.segfly_ids
     targets = d.frames[~d.frames.frame_id.isin(d.source_ids)]
     n_rgb = int((d.frames.modality == "rgb").sum())
-
-    def frame_confusion(row):
-        path = d.rendered_dir / row.modality / f"{row.altitude_m}m" / f"{row.frame_id}.png"
-        return confusion(_truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(read_image(path, True)), ids)
-
-    rows = []
+    tables = {"transfer": [], "class_iou": [], "edge_distance": []}
+    bins = [f"<= {b} px" for b in EDGE_DISTANCE_BINS_PX] + [f"> {EDGE_DISTANCE_BINS_PX[-1]} px"]
     for modality, group in targets.groupby("modality"):
-        rows += _per_altitude(group, frame_confusion, ids, modality=modality)
-        rows[-1]["manual_share"] = len(d.source_ids) / n_rgb if modality == "rgb" else 0.0
-    return pd.DataFrame(rows)
+        per_altitude = {}
+        for row in group.itertuples(index=False):
+            path = d.rendered_dir / row.modality / f"{row.altitude_m}m" / f"{row.frame_id}.png"
+            true, pseudo = _truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(read_image(path, True))
+            edges = edge_counts(true, pseudo)
+            m, boundary, distance = per_altitude.get(row.altitude_m, (0, 0, 0))
+            per_altitude[row.altitude_m] = (
+                m + confusion(true, pseudo, ids),
+                boundary + edges["boundary"],
+                distance + edges["distance"],
+            )
+        levels = [(f"{a}m", [a], int((group.altitude_m == a).sum())) for a in sorted(per_altitude)]
+        for altitude, keys, frames in [*levels, ("combined", sorted(per_altitude), len(group))]:
+            m, boundary, distance = (sum(per_altitude[a][i] for a in keys) for i in range(3))
+            keys_ = dict(modality=modality, altitude=altitude)
+            row = _score_row(m, ids, **keys_, frames=frames)
+            row.update({f"boundary_f{tol}px": float(f) for tol, f in zip(EDGE_TOLERANCES_PX, boundary_f(boundary))})
+            tables["transfer"].append(row)
+            s = scores(m, ids)
+            tables["class_iou"] += [
+                {**keys_, "class": d.taxonomy.name_of(c), "iou": s.iou[c], "truth_share": s.frequency[c]} for c in ids
+            ]
+            tables["edge_distance"] += [
+                {**keys_, "distance": name, "pixels": int(n), "accuracy": float(r / n) if n else np.nan}
+                for name, (r, n) in zip(bins, distance)
+            ]
+        tables["transfer"][-1]["manual_share"] = len(d.source_ids) / n_rgb if modality == "rgb" else 0.0
+    return {name: pd.DataFrame(rows) for name, rows in tables.items()}
 
 
 def _render_confusion(
@@ -368,7 +391,7 @@ def evaluate_scene(
     out_dir = Path(out_dir)
     scene = d.frames.scene.iloc[0]
     tables = {
-        "transfer": transfer(d),
+        **transfer(d),
         "thermal_true_poses": thermal_true_poses(d),
         "ablation": ablation(d, ablation_scales, ablation_frames),
         "tradeoff": tradeoff(d, tradeoff_fractions, tradeoff_frames),
