@@ -133,6 +133,11 @@ def test_held_out_scores_table_and_summary(taxonomy):
         "altitude",
         "sources",
         "held_out",
+        "estimate",
+        "estimate_low",
+        "estimate_high",
+        "interval_width",
+        "estimate_method",
         "accuracy",
         "accuracy_low",
         "accuracy_high",
@@ -225,6 +230,31 @@ def test_bootstrap_interval_covers_the_population_accuracy():
     assert narrow["accuracy_high"] - narrow["accuracy_low"] < est["accuracy_high"] - est["accuracy_low"]
 
 
+def test_the_estimate_is_in_sample_and_its_interval_widened_by_the_left_out_gap():
+    from segfly.render.confidence.selfcheck import estimate_interval
+
+    figures = dict(
+        accuracy=0.96,
+        accuracy_reweighted=0.97,
+        accuracy_in_sample=0.965,
+        accuracy_in_sample_low=0.96,
+        accuracy_in_sample_high=0.97,
+        accuracy_in_sample_reweighted=0.975,
+        accuracy_in_sample_reweighted_low=0.972,
+        accuracy_in_sample_reweighted_high=0.978,
+    )
+    got = estimate_interval(figures)  # reweighted: 0.975, gap 0.005 each side of [0.972, 0.978]
+    assert got == pytest.approx(
+        {"estimate": 0.975, "estimate_low": 0.967, "estimate_high": 0.983, "interval_width": 0.016}
+    )
+    pooled = estimate_interval({**figures, "accuracy_in_sample_reweighted": np.nan})  # no strata: the pooled ones
+    assert pooled == pytest.approx(
+        {"estimate": 0.965, "estimate_low": 0.955, "estimate_high": 0.975, "interval_width": 0.02}
+    )
+    capped = estimate_interval({**figures, "accuracy_in_sample_reweighted_high": 0.999})
+    assert capped["estimate_high"] == 1.0
+
+
 def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
     summary = pd.DataFrame(
         {
@@ -234,6 +264,9 @@ def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
             "accuracy_reweighted": [0.89, np.nan],  # to the frames' strata
             "accuracy_low": [0.88, 0.7],
             "accuracy_high": [0.92, 0.85],
+            "estimate": [0.935, 0.8],
+            "estimate_low": [0.925, 0.7],  # a: holds the truth, 0.93, where the left-out interval misses it
+            "estimate_high": [0.95, 0.85],
         }
     )
     truth = pd.DataFrame(
@@ -250,7 +283,7 @@ def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():
     out = with_truth(summary, truth)
     a, b = out.iloc[0], out.iloc[1]
     assert a.true_accuracy == pytest.approx(0.9207) and a.true_accuracy_labelled == pytest.approx(0.93)
-    assert a.accuracy_error == pytest.approx(-0.03) and not a.truth_in_interval
+    assert a.accuracy_error == pytest.approx(-0.03) and a.estimate_error == pytest.approx(0.005) and a.truth_in_interval
     assert a.reweighted_error == pytest.approx(-0.04)  # the scene's truth, not the 40 m row's
     assert a.truth == "synthetic truth" and np.isnan(b.true_accuracy) and pd.isna(b.truth_in_interval)
 

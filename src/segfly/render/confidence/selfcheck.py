@@ -66,6 +66,7 @@ from segfly.render.semantic import RenderSettings, render_labels
 log = logging.getLogger(__name__)
 
 METHOD = "percentile bootstrap over held-out source frames"
+ESTIMATE = "in sample, reweighted where strata are known; its interval widened by the leave-one-out gap"
 
 
 @dataclass(frozen=True)
@@ -400,6 +401,24 @@ def strata_weights(tables, frame_ids) -> np.ndarray | None:
     return np.bincount(rows.stratum.to_numpy(np.int64), rows.pixels.to_numpy(np.float64), minlength=STRATA)
 
 
+def estimate_interval(figures: dict) -> dict[str, float]:
+    """The self-check's estimate and interval from :func:`bootstrap_interval`'s figures: the in-sample accuracy
+    (reweighted where the strata are known, else pooled) and its interval widened on both sides by the gap to the
+    leave-one-out accuracy. A frame between sources has the others' votes and not its own, so the truth lies near
+    the in-sample figure; the sources, at the rim and at the top altitude, read below the frames between them even
+    in sample, by about what a frame's own votes add (docs/decisions/0037-selfcheck-in-sample-bound.md)."""
+    end = "_reweighted" if np.isfinite(figures.get("accuracy_in_sample_reweighted", np.nan)) else ""
+    inside, left_out = figures[f"accuracy_in_sample{end}"], figures[f"accuracy{end}"]
+    gap = max(0.0, inside - left_out) if np.isfinite(inside) and np.isfinite(left_out) else np.nan
+    low, high = figures[f"accuracy_in_sample{end}_low"] - gap, figures[f"accuracy_in_sample{end}_high"] + gap
+    return {
+        "estimate": inside,
+        "estimate_low": low,
+        "estimate_high": min(high, 1.0),
+        "interval_width": min(high, 1.0) - low,
+    }
+
+
 def selfcheck_summary(
     scene: str,
     per_frame: pd.DataFrame,
@@ -446,6 +465,8 @@ def selfcheck_summary(
                 "altitude": altitude,
                 "sources": n_sources,
                 "held_out": len(per_frame),
+                **estimate_interval(estimate),
+                "estimate_method": ESTIMATE,
                 **estimate,
                 "coverage": coverage,
                 **{f"accuracy_all{end}": estimate[f"accuracy{end}"] * coverage for end in ("", "_low", "_high")},
@@ -474,9 +495,10 @@ def with_truth(summary: pd.DataFrame, truth: pd.DataFrame | None) -> pd.DataFram
     combined = rgb[rgb.altitude == "combined"].drop(columns="altitude")
     named = {"accuracy": "true_accuracy", "fwmiou": "true_fwmiou", "labelled": "true_accuracy_labelled"}
     out = out.merge(combined.rename(columns=named).drop(columns="labelled_share"), on="scene", how="left")
+    out["estimate_error"] = out.estimate - out.true_accuracy_labelled
     out["accuracy_error"] = out.accuracy - out.true_accuracy_labelled
     out["reweighted_error"] = out.accuracy_reweighted - out.true_accuracy_labelled
     labelled_truth = out.true_accuracy_labelled
-    inside = (out.accuracy_low <= labelled_truth) & (labelled_truth <= out.accuracy_high)
+    inside = (out.estimate_low <= labelled_truth) & (labelled_truth <= out.estimate_high)
     out["truth_in_interval"] = inside.astype("boolean").mask(labelled_truth.isna())
     return out
