@@ -230,7 +230,7 @@ def test_bootstrap_interval_covers_the_population_accuracy():
     assert narrow["accuracy_high"] - narrow["accuracy_low"] < est["accuracy_high"] - est["accuracy_low"]
 
 
-def test_the_estimate_is_in_sample_and_its_interval_widened_by_the_left_out_gap():
+def test_the_estimate_is_pooled_in_sample_and_its_interval_widened_by_the_left_out_gap():
     from segfly.render.confidence.selfcheck import estimate_interval
 
     figures = dict(
@@ -243,16 +243,12 @@ def test_the_estimate_is_in_sample_and_its_interval_widened_by_the_left_out_gap(
         accuracy_in_sample_reweighted_low=0.972,
         accuracy_in_sample_reweighted_high=0.978,
     )
-    got = estimate_interval(figures)  # reweighted: 0.975, gap 0.005 each side of [0.972, 0.978]
+    got = estimate_interval(figures)  # pooled: 0.965, gap 0.005 each side of [0.96, 0.97]; the reweighted unused
     assert got == pytest.approx(
-        {"estimate": 0.975, "estimate_low": 0.967, "estimate_high": 0.983, "interval_width": 0.016}
-    )
-    pooled = estimate_interval({**figures, "accuracy_in_sample_reweighted": np.nan})  # no strata: the pooled ones
-    assert pooled == pytest.approx(
         {"estimate": 0.965, "estimate_low": 0.955, "estimate_high": 0.975, "interval_width": 0.02}
     )
-    capped = estimate_interval({**figures, "accuracy_in_sample_reweighted_high": 0.999})
-    assert capped["estimate_high"] == 1.0
+    capped = estimate_interval({**figures, "accuracy_in_sample_high": 0.999})
+    assert capped["estimate_high"] == 1.0 and capped["interval_width"] == pytest.approx(0.045)
 
 
 def test_with_truth_puts_the_measured_accuracy_beside_the_estimate():

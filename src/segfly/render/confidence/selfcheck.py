@@ -66,7 +66,7 @@ from segfly.render.semantic import RenderSettings, render_labels
 log = logging.getLogger(__name__)
 
 METHOD = "percentile bootstrap over held-out source frames"
-ESTIMATE = "in sample, reweighted where strata are known; its interval widened by the leave-one-out gap"
+ESTIMATE = "in sample, pooled; its interval widened by the gap to the leave-one-out accuracy"
 
 
 @dataclass(frozen=True)
@@ -402,21 +402,16 @@ def strata_weights(tables, frame_ids) -> np.ndarray | None:
 
 
 def estimate_interval(figures: dict) -> dict[str, float]:
-    """The self-check's estimate and interval from :func:`bootstrap_interval`'s figures: the in-sample accuracy
-    (reweighted where the strata are known, else pooled) and its interval widened on both sides by the gap to the
-    leave-one-out accuracy. A frame between sources has the others' votes and not its own, so the truth lies near
-    the in-sample figure; the sources, at the rim and at the top altitude, read below the frames between them even
-    in sample, by about what a frame's own votes add (docs/decisions/0037-selfcheck-in-sample-bound.md)."""
-    end = "_reweighted" if np.isfinite(figures.get("accuracy_in_sample_reweighted", np.nan)) else ""
-    inside, left_out = figures[f"accuracy_in_sample{end}"], figures[f"accuracy{end}"]
+    """The self-check's estimate and interval from :func:`bootstrap_interval`'s figures: the pooled in-sample
+    accuracy and its interval widened on both sides by the gap to the pooled leave-one-out accuracy. A frame between
+    sources has the others' votes and not its own, so the truth lies near the in-sample figure; the sources, at the
+    rim and at the top altitude, read below the frames between them even in sample, by about what a frame's own
+    votes add. Pooled, not reweighted: the reweighting read Brighton's held-out frames 2.7 points low
+    (docs/decisions/0037-selfcheck-in-sample-bound.md)."""
+    inside, left_out = figures["accuracy_in_sample"], figures["accuracy"]
     gap = max(0.0, inside - left_out) if np.isfinite(inside) and np.isfinite(left_out) else np.nan
-    low, high = figures[f"accuracy_in_sample{end}_low"] - gap, figures[f"accuracy_in_sample{end}_high"] + gap
-    return {
-        "estimate": inside,
-        "estimate_low": low,
-        "estimate_high": min(high, 1.0),
-        "interval_width": min(high, 1.0) - low,
-    }
+    low, high = figures["accuracy_in_sample_low"] - gap, min(figures["accuracy_in_sample_high"] + gap, 1.0)
+    return {"estimate": inside, "estimate_low": low, "estimate_high": high, "interval_width": high - low}
 
 
 def selfcheck_summary(
