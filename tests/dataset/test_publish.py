@@ -40,6 +40,16 @@ def test_the_copy_holds_the_card_the_classes_croissant_and_a_shard_per_split(exp
     assert "  - split: test\n    path: thermal/test-*.parquet" in card and "## Classes" in card
 
 
+def test_an_index_the_card_does_not_list_is_left_out(exported, tmp_path):
+    """A build of another sheet left RGB-validation.parquet behind: the card is what the dataset holds."""
+    out, _ = exported
+    (out / "RGB-validation.parquet").write_bytes((out / "RGB-train.parquet").read_bytes())
+    assert set(publish(out, tmp_path / "hub")["RGB"]) == {"train", "test"}
+    (out / "README.md").write_text("no card\n")
+    with pytest.raises(PublishError, match="README.md: no dataset card with configs"):
+        publish(out, tmp_path / "hub2")
+
+
 def test_shards_and_row_groups_follow_their_limits(exported, tmp_path):
     out, _ = exported
     configs = publish(out, tmp_path / "hub", shard_bytes=1, row_group_rows=1)  # a shard a frame, a group a row

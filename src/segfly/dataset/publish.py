@@ -22,11 +22,12 @@ from pathlib import Path
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+import yaml
 
 from segfly import __version__
 from segfly.base.io import atomic_folder, write_text
 from segfly.base.progress import Progress
-from segfly.dataset.layout import CARD_FEATURES, CLASS_FILES, HUB_SPLITS, MODALITY_DIRS, OUR_CARD_FEATURES, index_name
+from segfly.dataset.layout import CARD_FEATURES, CLASS_FILES, MODALITY_DIRS, OUR_CARD_FEATURES
 
 log = logging.getLogger(__name__)
 
@@ -114,15 +115,22 @@ def _write_shard(rows: pd.DataFrame, root: Path, images: list[str], path: Path, 
 
 
 def _indices(root: Path) -> dict[str, dict[str, pd.DataFrame]]:
-    """{config: {Hub split: index rows}} of the splits with frames."""
+    """{config: {Hub split: index rows}} as the dataset's card lists them (the first path of each split's data
+    files is its index): an index a build of another scene sheet left beside them is no part of this dataset."""
+    card = root / "README.md"
+    text = card.read_text() if card.exists() else ""
+    if not text.startswith("---\n"):
+        raise PublishError(f"{card}: no dataset card with configs; is {root} a dataset segfly exported?")
     out = {}
-    for modality, folder in MODALITY_DIRS.items():
-        for split, hub in HUB_SPLITS.items():
-            path = root / index_name(modality, split)
-            if path.exists() and len(rows := pd.read_parquet(path)):
-                out.setdefault(folder, {})[hub] = rows.astype(object).where(rows.notna(), None)  # nulls as None
+    for config in yaml.safe_load(text.split("\n---\n", 1)[0].removeprefix("---\n")).get("configs") or []:
+        for entry in config["data_files"]:
+            rows = pd.read_parquet(root / entry["path"][0])
+            if len(rows):
+                out.setdefault(config["config_name"], {})[entry["split"]] = rows.astype(object).where(
+                    rows.notna(), None
+                )
     if not out:
-        raise PublishError(f"{root}: no <RGB|thermal>-<split>.parquet with frames; is it a dataset segfly exported?")
+        raise PublishError(f"{card}: its configs list no frames; is {root} a dataset segfly exported?")
     return out
 
 
