@@ -23,6 +23,7 @@ from segfly.evaluate.oracle import oracle_cloud
 from segfly.evaluate.sweep_cases import SweepSettings, case_config, case_name
 from segfly.inputs.preview import sample_frames
 from segfly.inputs.survey import load_cameras
+from segfly.register.scene import twins
 from segfly.register.warp import Twin
 from segfly.synth import generate_survey, truth
 
@@ -34,25 +35,16 @@ TIE_POINTS = 0.5
 
 def true_twins(survey: Path) -> tuple[pd.DataFrame, dict[str, Twin]]:
     """The survey's frames (true pose table) and each thermal frame's twin at the true poses."""
-    table, poses = truth.true_pose_table(survey), truth.true_poses(survey)
-    cameras = load_cameras(survey / "cameras.yaml")
-    camera_of = dict(zip(table.frame_id, table.camera_id))
-    thermal = table[table.modality == "thermal"]
-    twins = {
-        row.frame_id: Twin(
-            poses[row.frame_id], cameras[row.camera_id], poses[row.pair_id], cameras[camera_of[row.pair_id]]
-        )
-        for row in thermal.itertuples(index=False)
-    }
-    return table, twins
+    table = truth.true_pose_table(survey)
+    return table, twins(table, truth.true_poses(survey), load_cameras(survey / "cameras.yaml"))
 
 
 def case_scores(survey: Path, taxonomy: Taxonomy, frames: int) -> pd.DataFrame:
     """Every warp variant's combined scores over ``frames`` thermal frames of one case's survey."""
-    table, twins = true_twins(survey)
+    table, pairs = true_twins(survey)
     points = oracle_cloud(survey, table[table.modality == "rgb"], voxel_m=0.1, stride=3, min_views=5)[0]
     sample = sample_frames(table[table.modality == "thermal"], frames)
-    scores = warp_scores(points, twins, sample, survey, taxonomy, twins)[0]  # at true poses: the twins are true
+    scores = warp_scores(points, pairs, sample, survey, taxonomy, pairs)[0]  # at true poses: the twins are true
     return scores[scores.altitude == "combined"].drop(columns="altitude").reset_index(drop=True)
 
 

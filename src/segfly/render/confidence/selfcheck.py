@@ -364,6 +364,7 @@ def bootstrap_interval(
     acc_lo, acc_hi = interval([b.accuracy for b in boot])
     fw_lo, fw_hi = interval([b.fwmiou for b in boot])
     re_lo, re_hi = interval([reweighted(d) for d in draws]) if per_stratum is not None else (np.nan, np.nan)
+    every_in_sample = in_sample_of(np.arange(len(stack)))
     return {
         "accuracy": pooled.accuracy,
         "accuracy_low": acc_lo,
@@ -374,10 +375,10 @@ def bootstrap_interval(
         "fwmiou": pooled.fwmiou,
         "fwmiou_low": fw_lo,
         "fwmiou_high": fw_hi,
-        "accuracy_in_sample": in_sample_of(np.arange(len(stack)))[0],
+        "accuracy_in_sample": every_in_sample[0],
         "accuracy_in_sample_low": in_lo,
         "accuracy_in_sample_high": in_hi,
-        "accuracy_in_sample_reweighted": in_sample_of(np.arange(len(stack)))[1],
+        "accuracy_in_sample_reweighted": every_in_sample[1],
         "accuracy_in_sample_reweighted_low": in_re_lo,
         "accuracy_in_sample_reweighted_high": in_re_hi,
     }
