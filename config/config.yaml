@@ -80,6 +80,9 @@ reconstruction:
 # rendered depth (depth, the default: follows parallax and the rotation between the cameras, and the warp
 # sweep measured it better over thermal lenses and tilts: docs/decisions/0019-rgb-aligned-depth-warp.md).
 # On synthetic scenes evaluation_frames per altitude are scored, check_frames of them drawn as check images.
+# Every registered scene, real ones too, is measured on checkpoints matched between RGB_aligned and thermal
+# frames (feature_check: fields of segfly.register.feature_check.FeatureCheckSettings;
+# docs/decisions/0038-registration-on-matched-features.md).
 # warp_sweep: the warps measured over every thermal k1 with every tilt_deg off nadir, each a size_m synthetic
 # scene flown at altitude_m (seed), frames thermal frames scored at true poses (`snakemake -j2 warp_sweep`).
 registration:
@@ -88,6 +91,7 @@ registration:
   warp: depth
   evaluation_frames: 10
   check_frames: 2
+  feature_check: {}
   warp_sweep: {k1: [-0.05, -0.15, -0.30], tilt_deg: [0, 10, 20], size_m: 40, altitude_m: 30, frames: 8, seed: 5}
 
 # Firefly, the paper's segmentation baseline (needs the PyTorch extra, envs/firefly.txt; a GPU for

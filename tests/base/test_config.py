@@ -34,6 +34,7 @@ SECTIONS = [
     ("registration.icp", "segfly.geometry.icp.IcpSettings", set(), set()),
     ("reconstruction.gates", "segfly.recon.gates.GateSettings", set(), set()),
     ("registration.warp_sweep", "segfly.evaluate.warp_sweep.SweepSettings", set(), set()),
+    ("registration.feature_check", "segfly.register.feature_check.FeatureCheckSettings", set(), set()),
     ("semantic.clouds.*", "segfly.labels.classified.CloudSource", set(), {"manual_labels"}),
     ("semantic.clouds.*.icp", "segfly.geometry.icp.IcpSettings", set(), set()),
     ("lift", "segfly.labels.lift.LiftSettings", set(), {"class_prior"}),

@@ -184,6 +184,8 @@ def test_thermal_labels_wait_for_registration_and_rgb_labels_do_not(tmp_path):
     assert re.search(r"register_thermal\s+1\n", thermal) and re.search(r"sfm\s+2\n", thermal), thermal
     everything = snakemake(root, "-n", "all").stdout
     assert re.search(r"rgb_aligned\s+1\n", everything) and re.search(r"evaluate_registration\s+1\n", everything)
+    assert re.search(r"registration_features\s+1\n", everything), everything  # measured without truth too
+    assert re.search(r"registration_summary\s+1\n", everything), everything
 
 
 @pytest.mark.slow

@@ -256,9 +256,24 @@ def rgb_aligned_targets(scene):
     return expand("results/{scene}/registration/rgb_aligned/{alt}m", scene=scene, alt=scene_layout(scene)[1])
 
 
+def feature_check_targets(scene):
+    return [f"results/{scene}/registration/features"] if registers(scene) else []
+
+
+def feature_checks(wildcards):
+    """Input function: every registered scene's feature check (a real scene's known once its manifest is)."""
+    return [t for scene in SCENES.index for t in feature_check_targets(scene)]
+
+
 def registration_targets():
-    """Synthetic scenes' (a real scene's come with its summary, see scene_products)."""
-    return [t for scene in SYNTHETIC.index for t in rgb_aligned_targets(scene)] + registration_evaluations()
+    """Synthetic scenes' (a real scene's come with its summary, see scene_products), and the feature checks of
+    every scene gathered where one may register."""
+    targets = [t for scene in SYNTHETIC.index for t in rgb_aligned_targets(scene) + feature_check_targets(scene)]
+    may_register = len(REAL) or any(map(registers, SYNTHETIC.index))
+    gathered = (
+        ["results/evaluation/registration_features.md"] if config["registration"]["enabled"] and may_register else []
+    )
+    return targets + registration_evaluations() + gathered
 
 
 # ---- the 2D-3D-2D core
@@ -413,6 +428,7 @@ def scene_products(wildcards):
     return {
         "rendered": rendered_targets(wildcards),
         "aligned": rgb_aligned_targets(scene),
+        "feature_checks": feature_check_targets(scene),
         "exports": export_dirs([scene]),
         "held_out": f"results/{scene}/held_out",
     }

@@ -64,6 +64,51 @@ rule rgb_aligned:
         "../scripts/rgb_aligned.py"
 
 
+rule registration_features:
+    """The registration measured without truth, real scenes too (segfly.register.feature_check): checkpoints
+    matched between each RGB_aligned image and its thermal frame, within 1, 3 and 5 px."""
+    input:
+        frames="results/{scene}/frames.parquet",
+        aligned=lambda wc: rgb_aligned_targets(wc.scene),
+    output:
+        report(
+            directory("results/{scene}/registration/features"),
+            patterns=["checks/{name}.png"],
+            caption="../report/registration_features.rst",
+            category="Registration",
+            subcategory="{scene}",
+        ),
+    log:
+        "logs/registration_features/{scene}.log",
+    benchmark:
+        "benchmarks/registration_features/{scene}.tsv"
+    conda:
+        CONDA_ENV
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    params:
+        settings=config["registration"]["feature_check"],
+        check_frames=config["registration"]["check_frames"],
+    script:
+        "../scripts/registration_features.py"
+
+
+rule registration_summary:
+    """Every registered scene's feature check in one table (results/evaluation/registration_features)."""
+    input:
+        feature_checks,
+    output:
+        "results/evaluation/registration_features.parquet",
+        "results/evaluation/registration_features.md",
+    log:
+        "logs/registration_summary.log",
+    conda:
+        CONDA_ENV
+    script:
+        "../scripts/registration_summary.py"
+
+
 rule evaluate_registration:
     """Thermal pose errors and warped RGB truth vs thermal truth for every warp, with check images."""
     input:

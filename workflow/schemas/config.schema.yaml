@@ -231,6 +231,24 @@ properties:
       evaluation_frames: {type: integer, minimum: 1, default: 10,
                           description: 'synthetic scenes, thermal frames per altitude scored against the truth'}
       check_frames: {type: integer, minimum: 0, default: 2, description: of which this many are drawn as check images}
+      feature_check:
+        description: 'every registered scene, real ones too: checkpoints matched between RGB_aligned and thermal
+          (segfly.register.feature_check.FeatureCheckSettings)'
+        type: object
+        default: {}
+        properties:
+          sigma_px: {type: number, exclusiveMinimum: 0, description: Gaussian smoothing before the gradient (px)}
+          template_px: {type: integer, minimum: 5, description: the matched square's side (thermal px)}
+          search_px: {type: integer, minimum: 2, description: 'largest offset looked for, each way (px)'}
+          cell_px: {type: integer, minimum: 8, description: one checkpoint per cell of this side at most (px)}
+          min_corner: {type: number, minimum: 0, maximum: 1,
+                       description: 'a checkpoint''s corner strength, of the frame''s strongest'}
+          min_ncc: {type: number, minimum: -1, maximum: 1, description: the correlation a match needs}
+          cross_check_px: {type: number, exclusiveMinimum: 0,
+                           description: matching back from the RGB side returns within this (px)}
+          min_valid: {type: number, minimum: 0, maximum: 1,
+                      description: share of the search window RGB_aligned covers}
+        additionalProperties: false
       warp_sweep:
         description: the warps over thermal lenses and tilts (segfly.evaluate.warp_sweep.SweepSettings)
         type: object

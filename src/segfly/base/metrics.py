@@ -139,3 +139,15 @@ def boundary_f(boundary: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         precision, recall = b[:, 0] / b[:, 1], b[:, 2] / b[:, 3]
         return np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), np.nan)
+
+
+WITHIN_PX = (1, 3, 5)  # registration checkpoints within this many pixels: the form cross-spectral results take
+
+
+def within_shares(errors_px: np.ndarray) -> dict:
+    """The checkpoints' count, the share within each of WITHIN_PX and the median error (inf: missed)."""
+    e = np.asarray(errors_px, np.float64)
+    row = dict(checkpoints=len(e))
+    row.update({f"within_{px}px": float((e <= px).mean()) if len(e) else np.nan for px in WITHIN_PX})
+    row["median_px"] = float(np.median(e)) if len(e) else np.nan
+    return row

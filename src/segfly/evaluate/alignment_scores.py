@@ -23,7 +23,7 @@ import pandas as pd
 
 from segfly.base.camera import Pose, pose_error, project, unproject_normalized
 from segfly.base.io import read_image, write_image, write_table
-from segfly.base.metrics import confusion, scores
+from segfly.base.metrics import confusion, scores, within_shares
 from segfly.base.taxonomy import Taxonomy
 from segfly.geometry.tiles import PointTiles
 from segfly.inputs.preview import panel, sample_frames
@@ -40,7 +40,6 @@ VARIANTS = {
 
 
 CHECKPOINT_STEP_PX = 8  # thermal pixels between checkpoints, both ways
-WITHIN_PX = (1, 3, 5)
 OCCLUSION_TOLERANCE = 0.02  # of the depth: a true point farther than this behind the RGB truth is hidden there
 
 
@@ -83,16 +82,13 @@ def checkpoint_errors(maps, true_px: np.ndarray, rgb_size: tuple[int, int], step
 
 
 def within_table(errors: dict[tuple[str, object], list[np.ndarray]]) -> pd.DataFrame:
-    """Share of checkpoints within each of WITHIN_PX per warp and altitude (and combined), their median."""
+    """Share of checkpoints within 1, 3 and 5 px per warp and altitude (and combined), their median."""
     rows = []
     for name in dict.fromkeys(k[0] for k in errors):
         keys = [k for k in errors if k[0] == name]
         for label, selected in [*[(f"{k[1]}m", [k]) for k in sorted(keys)], ("combined", keys)]:
             e = np.concatenate([v for k in selected for v in errors[k]])
-            row = dict(warp=name, altitude=label, checkpoints=len(e))
-            row.update({f"within_{px}px": float((e <= px).mean()) if len(e) else np.nan for px in WITHIN_PX})
-            row["median_px"] = float(np.median(e)) if len(e) else np.nan
-            rows.append(row)
+            rows.append(dict(warp=name, altitude=label, **within_shares(e)))
     return pd.DataFrame(rows)
 
 
