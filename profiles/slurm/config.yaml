@@ -1,4 +1,4 @@
-# SLURM cluster runs: snakemake --profile profiles/slurm all
+# SLURM cluster runs: snakemake --workflow-profile profiles/slurm all
 # Needs the executor plugin (pip install snakemake-executor-plugin-slurm==2.8.0, pinned in
 # envs/requirements.txt). Each job is one sbatch submission; its threads become --cpus-per-task,
 # mem_mb --mem and runtime (minutes) -t. Rules size mem_mb/runtime from the scene (frames per
@@ -7,6 +7,10 @@
 # needs none) in default-resources.
 executor: slurm
 jobs: 100                      # jobs in the queue at once
+# Cores of all queued jobs together (jobs x the most threads a job asks, set-threads below). Left out,
+# Snakemake 8+ takes the cores of the machine it runs on and cuts every job's threads, and so its sbatch
+# --cpus-per-task, to them (snakemake/snakemake#2997): on a 4-core login node SfM and MVS got 4, not 16.
+cores: 1600
 latency-wait: 60               # shared file systems show outputs late
 keep-going: true
 rerun-incomplete: true

@@ -56,7 +56,7 @@ def test_lifting_and_rendering_of_one_scene_through_slurm(slurm, tiny_oracle_bui
     command = SNAKEMAKE + [
         "--directory",
         str(root),
-        "--profile",
+        "--workflow-profile",
         str(REPO / "profiles" / "slurm"),
         TARGET,
         "--forcerun",

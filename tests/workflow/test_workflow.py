@@ -331,6 +331,24 @@ def test_the_default_profile_plans_the_build(tmp_path):
     assert re.search(r"synth_survey\s+2\n", plan.stdout), plan.stdout
 
 
+def test_the_slurm_profile_gives_jobs_their_threads_whatever_cores_the_planning_machine_has(tmp_path):
+    """On this 2-core machine the SLURM profile's SfM job still asks for its 16 threads (sbatch --cpus-per-task): as
+    the workflow profile it replaces the default one's `cores: all`, which would cut them to this machine's cores."""
+    root = make_project(tmp_path / "project", reconstruction={"modalities": ["rgb"]})
+    plan = snakemake(
+        root,
+        "--workflow-profile",
+        str(REPO / "profiles" / "slurm"),
+        "-n",
+        "results/tiny_rgb/reconstruction/rgb/sparse/model",
+    )
+    assert plan.returncode == 0, plan.stderr[-2000:]
+    sfm = plan.stdout.split("\nrule sfm:")[1].split("\n\n")[0]
+    assert re.search(r"threads: 16\n", sfm), sfm
+    for page in ("README.md", "docs/running.md", "docs/firefly.md"):  # the command the pages give
+        assert "--profile profiles/slurm" not in (REPO / page).read_text(), page
+
+
 def _pins(name: str) -> set[str]:
     """Pins of envs/<name>, following ``-r`` includes."""
     pins = set()
