@@ -74,3 +74,37 @@ def test_a_real_scene_is_laid_out_from_its_manifest(manifest):
     frames = pd.read_parquet(manifest)
     assert manifest_layout(frames) == (["rgb", "thermal"], [35, 60])
     assert manifest_layout(frames[frames.modality == "thermal"]) == (["thermal"], [60])
+
+
+def test_a_synthetic_scenes_planned_frames_are_those_its_survey_gets(tiny_survey, taxonomy):
+    """The flight plan read before anything is generated gives the generated survey's frames, per modality and
+    altitude, at its cameras' sizes."""
+    from conftest import tiny_config
+
+    from segfly.inputs.manifest import scene_manifest
+    from segfly.project.resources import PLAN_COLUMNS, PlannedScene
+
+    settings = dict(vars(tiny_config()))
+    planned = PlannedScene.synthetic(settings)
+    built = scene_manifest("tiny", tiny_survey, taxonomy, "test")
+    count = lambda frames: frames.groupby(["modality", "altitude_m", "width", "height"]).size().to_dict()  # noqa: E731
+    assert list(planned.frames.columns) == PLAN_COLUMNS and count(planned.frames) == count(built)
+    assert set(planned.cameras) == {"rgb", "thermal"} and planned.cameras["rgb"].fx == settings["rgb_camera"]["fx"]
+
+
+def test_before_its_manifest_a_synthetic_scene_is_sized_as_after(tiny_survey, taxonomy, tmp_path):
+    """SfM's frames and MVS's memory planned from the flight plan equal those from the built manifest and cameras."""
+    from conftest import tiny_config
+
+    from segfly.inputs.manifest import scene_manifest
+    from segfly.project.resources import PlannedScene
+
+    planned = PlannedScene.synthetic(vars(tiny_config()))
+    missing, built = str(tmp_path / "none.parquet"), tmp_path / "frames.parquet"
+    scene_manifest("tiny", tiny_survey, taxonomy, "test").to_parquet(built)
+    cameras = str(tiny_survey / "cameras.yaml")
+    assert modality_frames(missing, "thermal", planned) == modality_frames(str(built), "thermal") > 0
+    settings = MvsSettings(scale=0.5)
+    before = mvs_mem_mb(missing, str(tmp_path / "no_cameras.yaml"), "rgb", settings, False, 2, planned)
+    assert before == mvs_mem_mb(str(built), cameras, "rgb", settings, False, 2)
+    assert before > mvs_mem_mb(missing, str(tmp_path / "no_cameras.yaml"), "rgb", settings, False, 2)  # unplanned

@@ -52,7 +52,9 @@ rule classified_labels:
         CONDA_ENV
     threads: job_threads(2)  # frames rendered in parallel (segfly.base.parallel)
     resources:
-        mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, "rgb", input.cloud, threads),
+        mem_mb=lambda wc, input, threads: render_mem_mb(
+            input.frames, "rgb", input.cloud, threads, planned_scene(wc.scene)
+        ),
         runtime=30,
     params:
         settings=config["render"]["rgb"],

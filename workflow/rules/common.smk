@@ -1,4 +1,5 @@
 # Configuration, the scene sheet, and the input functions every rule file uses.
+import functools
 import os
 import re
 from pathlib import Path
@@ -15,7 +16,7 @@ from segfly.recon.mvs_settings import modality_settings
 from segfly.project.scenes import check_with_config, read_scene_sheet
 from segfly.inputs.labels_io import label_files
 from segfly.project.plan import manifest_layout, plan_scene, synthetic_layout
-from segfly.project.resources import render_mem_mb
+from segfly.project.resources import PlannedScene, render_mem_mb
 from segfly.inputs.survey import load_cameras
 from segfly.synth import SynthConfig
 from segfly.base.taxonomy import Taxonomy
@@ -113,6 +114,13 @@ def synth_settings_of(scene):
     row = SCENES.loc[scene]
     settings.update(seed=int(row.seed or 0), thermal=row.synthetic == "rgbt")
     return settings
+
+
+@functools.cache
+def planned_scene(scene):
+    """A synthetic scene's frames from its flight plan, for the memory models of a plan made before anything
+    exists (segfly.project.resources.PlannedScene); a real scene's are its manifest's."""
+    return PlannedScene.synthetic(synth_settings_of(scene)) if scene in SYNTHETIC.index else PlannedScene()
 
 
 def all_targets():

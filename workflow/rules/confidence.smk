@@ -22,7 +22,9 @@ rule confidence_samples:
         CONDA_ENV
     threads: job_threads(2)
     resources:
-        mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, wc.modality, input.cloud, threads),
+        mem_mb=lambda wc, input, threads: render_mem_mb(
+            input.frames, wc.modality, input.cloud, threads, planned_scene(wc.scene)
+        ),
         runtime=30,
     params:
         settings=lookup(dpath="render/{modality}", within=config),

@@ -27,8 +27,8 @@ rule sfm:
         CONDA_ENV
     threads: job_threads(8)
     resources:
-        mem_mb=lambda wc, input: 1500 + 6 * modality_frames(input.frames, wc.modality),
-        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 20,
+        mem_mb=lambda wc, input: 1500 + 6 * modality_frames(input.frames, wc.modality, planned_scene(wc.scene)),
+        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality, planned_scene(wc.scene)) // 20,
     params:
         settings=lookup(dpath="reconstruction/sfm/{modality}", within=config),
         gates=HEALING_GATES,
@@ -63,8 +63,9 @@ rule mvs:
             MvsSettings(**mvs_settings(wc.modality)),
             HEALING_GATES is not None,
             threads,
+            planned_scene(wc.scene),
         ),
-        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality) // 10,
+        runtime=lambda wc, input: 10 + modality_frames(input.frames, wc.modality, planned_scene(wc.scene)) // 10,
     params:
         method=config["reconstruction"]["dense"],
         settings=lambda wc: mvs_settings(wc.modality),

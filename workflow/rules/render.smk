@@ -28,7 +28,9 @@ rule render_labels:
         CONDA_ENV
     threads: job_threads(2)  # frames rendered in parallel (segfly.base.parallel)
     resources:
-        mem_mb=lambda wc, input, threads: render_mem_mb(input.frames, wc.modality, input.cloud, threads),
+        mem_mb=lambda wc, input, threads: render_mem_mb(
+            input.frames, wc.modality, input.cloud, threads, planned_scene(wc.scene)
+        ),
         runtime=30,
     params:
         settings=lookup(dpath="render/{modality}", within=config),

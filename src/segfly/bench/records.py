@@ -29,6 +29,8 @@ ABOUT = {
     "warp": "RGB_aligned: an RGB frame warped into its thermal twin (`segfly bench warp`).",
     "ingest": "Reading DJI metadata of a folder of real images (`segfly bench ingest`).",
     "dag": "Planning a scaled scene: Snakemake's dry run of a sheet of many frames (`segfly bench dag`).",
+    "plan": "What a SegFly-sized sheet (20 scenes of 1,750 frames) asks of a SLURM cluster: its dry run on the SLURM "
+    "profile, nothing built (`segfly bench plan`).",
     "firefly": "Firefly training steps on the CPU (`segfly bench firefly`).",
     "scale": "Whole builds of scenes of growing area: each stage's cost per frame and its growth "
     "(`segfly bench scale`).",

@@ -521,6 +521,8 @@ def main(argv=None) -> None:
         "--fullres-points", type=int, default=15_000_000, help="fullres: points in view of the 5472x3648 frame"
     )
     parser.add_argument("--frames", type=int, default=5000, help="dag: frames of the scaled scene")
+    parser.add_argument("--scenes", type=int, default=20, help="plan: scenes of the SegFly-sized sheet")
+    parser.add_argument("--scene-frames", type=int, default=1750, help="plan: frames of each of its scenes")
     parser.add_argument("--factors", type=float, nargs="+", default=[1, 4, 16], help="scale: areas, x the demo's")
     parser.add_argument("--workdir", type=Path, help="scale: where the projects are built (results/scale_bench)")
     parser.add_argument("--cores", type=int, default=2, help="scale: snakemake -j")
@@ -535,6 +537,7 @@ def main(argv=None) -> None:
         "warp": lambda: bench_warp(args.repeats),
         "ingest": lambda: bench_ingest(),
         "dag": lambda: bench_dag(args.frames),
+        "plan": lambda: _bench_plan(args),
         "firefly": lambda: bench_firefly(args.repeats),  # not in "all": needs the PyTorch extra
         "scale": lambda: _bench_scale(args),  # not in "all": builds scenes up to 16x the demo's (tens of minutes)
     }
@@ -545,7 +548,13 @@ def main(argv=None) -> None:
             print(f"recorded in {append(record(name, figures), args.history)}", flush=True)
 
 
-BENCHES = ("camera", "synth", "render", "fullres", "warp", "ingest", "dag")  # what `all` runs
+BENCHES = ("camera", "synth", "render", "fullres", "warp", "ingest", "dag", "plan")  # what `all` runs
+
+
+def _bench_plan(args) -> dict:
+    from segfly.bench.plan import bench_plan
+
+    return bench_plan(args.scenes, args.scene_frames)
 
 
 def _bench_scale(args) -> dict:
