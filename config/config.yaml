@@ -67,10 +67,13 @@ reconstruction:
   # registration's ICP (its finest level fits the SfM's tie points): at half size the registered poses are the
   # same. Half size suits frames of 640x512 and up: smaller thermal frames matched at half size leave a cloud the
   # coverage gate stops (its message names this setting); give such cameras thermal: {scale: 1}.
-  # The figures: docs/decisions/0011-cpu-mvs-half-size-stereo-built-for-two-cores.md.
+  # For the same reason the thermal depth maps are made for the views left when each flight line is thinned to
+  # a 35 % footprint overlap (reference_overlap; 1: every view, as the RGB ones, whose labels lost a point thinned).
+  # The figures: docs/decisions/0011-cpu-mvs-half-size-stereo-built-for-two-cores.md,
+  # docs/decisions/0039-mvs-cost-one-blas-thread-no-normals-thinned-thermal-views.md.
   mvs:
     rgb: {scale: 0.5}
-    thermal: {scale: 0.5}
+    thermal: {scale: 0.5, reference_overlap: 0.35}
   # import: {my_scene: {cloud: odm/model.ply, poses: colmap/sparse/0}}
 
 # RGB-thermal registration (paper 3.4), for thermal scenes whose thermal frames are reconstructed:

@@ -121,13 +121,12 @@ def test_depth_maps_and_fusion_keep_only_consistent_depths(texture, tmp_path):
         p.unlink()
     mvs_cpu.compute_depth_maps(ids, images, CAM, poses, sparse, seen, neighbours, cache, settings, threads=1)
     assert all(np.array_equal(np.load(paths[f]), on_two[f]) for f in ids)  # one process: the same maps
-    xyz, normals, visibility = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "v", threads=2)
-    xyz_1, _, visibility_1 = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "v", threads=1)
+    xyz, visibility = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "v", threads=2)
+    xyz_1, visibility_1 = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "v", threads=1)
     assert np.array_equal(xyz, xyz_1) and np.array_equal(visibility.indices, visibility_1.indices)
     assert not list((tmp_path / "v").iterdir())  # the frames' voxels go once fused
     assert len(xyz) > 10000
     assert np.median(np.abs(xyz[:, 2])) < 0.04  # 10 cm voxels straddling the plane: centroids off by ~1-2 cm
-    assert np.median(normals[:, 2]) > 0.99  # a horizontal plane: normals up
     assert np.diff(visibility.indptr).min() >= 2 and set(visibility.frame_ids) == set(ids)
 
 
@@ -156,7 +155,7 @@ def test_an_interrupted_fusion_resumes_from_the_frames_voxels_on_disk(tmp_path, 
         resumed = mvs_cpu.fuse(ids, CAM, poses, paths, neighbours, settings, tmp_path / "b")
     assert "3 views, 2 done before, 1 to check" in caplog.text
     assert len(whole[0]) > 1000 and np.array_equal(resumed[0], whole[0])
-    assert np.array_equal(resumed[2].indices, whole[2].indices)
+    assert np.array_equal(resumed[1].indices, whole[1].indices)
     assert not list((tmp_path / "b").iterdir())
 
 
@@ -284,6 +283,28 @@ def test_stereo_neighbours_prefer_a_useful_triangulation_angle():
     neighbours = mvs_cpu.choose_neighbours(["f0", "f1", "f2", "f3"], centres, sparse, seen, 3, min_angle_deg=5.0)
     assert neighbours["f0"][0] == "f1"
     assert neighbours["f0"][-1] == "f3"  # twice as far: a different scale, ranked last
+
+
+def test_a_footprint_overlap_is_the_shared_share_of_two_nadir_footprints():
+    """CAM at 30 m sees 36 x 27 m (30 x 480 / 400 by 30 x 360 / 400): 9 m along its image y leave 2/3 of it shared,
+    and 9 m along x as well leave 3/4 x 2/3; a frame beyond the footprint shares nothing."""
+    a = nadir_pose(0, 0, 30)
+    assert mvs_cpu.footprint_overlap(a, nadir_pose(0, -9, 30), CAM, 30.0) == pytest.approx(2 / 3)
+    assert mvs_cpu.footprint_overlap(a, nadir_pose(9, 9, 30), CAM, 30.0) == pytest.approx(3 / 4 * 2 / 3)
+    assert mvs_cpu.footprint_overlap(a, nadir_pose(40, 0, 30), CAM, 30.0) == 0.0
+
+
+def test_reference_views_thin_each_flight_line_to_the_overlap_asked():
+    """Two lines of 8 frames 5.4 m apart (80 % forward overlap of the 27 m footprint side): at 0.55 every second
+    frame of a line is kept (60 % between kept frames), each line's first and the last frame too; at 1 all."""
+    centres = [(0.0, -5.4 * k) for k in range(8)] + [(20.0, -5.4 * k) for k in reversed(range(8))]
+    ids = [f"f{k}" for k in range(16)]
+    poses = {f: nadir_pose(x, y, 30) for f, (x, y) in zip(ids, centres)}
+    heights = dict.fromkeys(ids, 30.0)
+    kept = mvs_cpu.reference_views(ids, poses, CAM, heights, 0.55)
+    assert kept == ["f0", "f2", "f4", "f6", "f7", "f8", "f10", "f12", "f14", "f15"]
+    overlaps = [mvs_cpu.footprint_overlap(poses[a], poses[b], CAM, 30.0) for a, b in zip(kept, kept[1:])]
+    assert all(o >= 0.55 for o in overlaps[:3]) and mvs_cpu.reference_views(ids, poses, CAM, heights, 1.0) == ids
 
 
 def test_mvs_settings_for_every_modality_and_for_one():

@@ -191,6 +191,9 @@ properties:
             fusion_stride: {type: integer, minimum: 1, description: every n-th depth pixel enters fusion}
             voxel_m: {type: number, exclusiveMinimum: 0, description: voxel size of the fused cloud (m)}
             min_views: {type: integer, minimum: 1, description: a voxel needs depths from this many views}
+            reference_overlap: {type: number, exclusiveMinimum: 0, maximum: 1,
+                                description: 'depth maps of the views thinned to this footprint overlap along the
+                                  flight (1: every view); each still matched with its partners among all views'}
           rgb: {type: object, description: the RGB MVS's own fields, properties: *mvs_fields, additionalProperties: false}
           thermal: {type: object, description: the thermal MVS's own fields, properties: *mvs_fields,
                     additionalProperties: false}

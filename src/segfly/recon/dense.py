@@ -1,4 +1,4 @@
-"""The dense stage: a fused point cloud with per-point visibility and normals from the sparse model.
+"""The dense stage: a fused point cloud with per-point visibility from the sparse model.
 
 ``cpu`` is our multi-view stereo (:mod:`segfly.recon.mvs_cpu`); ``colmap`` runs COLMAP's
 patch-match stereo and fusion, which need pycolmap built with CUDA.
@@ -40,29 +40,46 @@ def load_sparse(frames: pd.DataFrame, sparse_dir: str | Path, modality: str):
 
 
 def cpu_mvs(frames, camera, poses, model, work_dir: Path, settings: mvs_cpu.MvsSettings, threads: int):
+    """Depth maps of the reference views (settings.reference_overlap), each matched with its stereo partners among
+    all views, checked against the other reference views' and fused."""
     ids = list(frames.frame_id)
     xyz, seen = model.points()
-    centres = np.array([poses[f].center for f in ids])
-    neighbours = mvs_cpu.choose_neighbours(
-        ids, centres, xyz, seen, settings.consistency_neighbours, settings.min_angle_deg
-    )
-    lonely = [f for f in ids if not neighbours[f]]
+    centres = dict(zip(ids, (poses[f].center for f in ids)))
+
+    def neighbours_among(views):
+        return mvs_cpu.choose_neighbours(
+            views,
+            np.array([centres[f] for f in views]),
+            xyz,
+            seen,
+            settings.consistency_neighbours,
+            settings.min_angle_deg,
+        )
+
+    heights = mvs_cpu.view_heights(ids, poses, camera, xyz, seen)
+    references = mvs_cpu.reference_views(ids, poses, camera, heights, settings.reference_overlap)
+    partners = neighbours_among(ids)
+    lonely = [f for f in references if not partners[f]]
     if lonely:
         log.warning("%d frames share too few points with any other frame for stereo: %s", len(lonely), lonely[:10])
+    log.info(
+        "depth maps of %d of %d views (reference_overlap %.2f)", len(references), len(ids), settings.reference_overlap
+    )
     cache = mvs_cpu.DepthCache(work_dir / "depth", camera, settings)
     paths = mvs_cpu.compute_depth_maps(
-        ids,
+        references,
         dict(zip(frames.frame_id, frames.image_path)),
         camera,
         poses,
         xyz,
         seen,
-        neighbours,
+        partners,
         cache,
         settings,
         threads,
     )
-    return mvs_cpu.fuse(ids, camera, poses, paths, neighbours, settings, work_dir / "fusion", threads)
+    checks = partners if len(references) == len(ids) else neighbours_among(references)
+    return mvs_cpu.fuse(references, camera, poses, paths, checks, settings, work_dir / "fusion", threads)
 
 
 def colmap_mvs(frames, sparse_dir: Path, work_dir: Path, voxel_m: float, min_views: int):
@@ -95,17 +112,17 @@ def colmap_mvs(frames, sparse_dir: Path, work_dir: Path, voxel_m: float, min_vie
         pos += 4 + 4 * n
     samples, owners = np.concatenate(samples), np.concatenate(owners).astype(np.int32)
     points, visibility, _ = voxel_mean(xyz[samples], owners, voxel_m, frame_ids, min_views)
-    return points, mvs_cpu.estimate_normals(points, voxel_m), visibility
+    return points, visibility
 
 
 def _attempt(frames, camera, poses, model, sparse_dir, work_dir, method, settings, threads, what, cell_m):
-    """One dense run: (points, normals, visibility) and its report row (coverage of the flown area in
+    """One dense run: (points, visibility) and its report row (coverage of the flown area in
     ``cell_m`` cells)."""
     start = time.perf_counter()
     if method == "cpu":
-        xyz, normals, visibility = cpu_mvs(frames, camera, poses, model, work_dir, settings, threads)
+        xyz, visibility = cpu_mvs(frames, camera, poses, model, work_dir, settings, threads)
     else:
-        xyz, normals, visibility = colmap_mvs(frames, Path(sparse_dir), work_dir, settings.voxel_m, settings.min_views)
+        xyz, visibility = colmap_mvs(frames, Path(sparse_dir), work_dir, settings.voxel_m, settings.min_views)
     centres = np.array([poses[f].center for f in frames.frame_id])
     row = {
         "attempt": what,
@@ -115,7 +132,7 @@ def _attempt(frames, camera, poses, model, sparse_dir, work_dir, method, setting
         "cloud_coverage": round(cloud_coverage(xyz, centres, cell_m), 4) if len(xyz) else 0.0,
         "seconds": round(time.perf_counter() - start, 1),
     }
-    return (xyz, normals, visibility), row
+    return (xyz, visibility), row
 
 
 def write_dense(
@@ -129,7 +146,7 @@ def write_dense(
     threads: int = 2,
     gates: GateSettings | None = None,
 ) -> dict:
-    """``points.ply`` (xyz + normals), ``visibility.npz`` and ``report`` (.parquet/.md, a row per attempt) of one
+    """``points.ply`` (xyz), ``visibility.npz`` and ``report`` (.parquet/.md, a row per attempt) of one
     modality. ``gates``: a cloud covering less than they ask is made once more with what segfly can change
     (segfly.recon.healing: full-size stereo, more partners), and the better one kept; None: no retry."""
     if method not in METHODS:
@@ -155,10 +172,10 @@ def write_dense(
         attempts.append(second)
         if second["cloud_coverage"] > first["cloud_coverage"]:
             best = cloud
-    xyz, normals, visibility = best
+    xyz, visibility = best
     if len(xyz) == 0:
         raise ReconstructionError(f"{modality}: the dense reconstruction is empty (no depth agreed across views)")
-    write_ply(out_dir / "points.ply", xyz, normals=normals)
+    write_ply(out_dir / "points.ply", xyz)
     visibility.save(out_dir / "visibility.npz")
     report = pd.DataFrame(attempts).assign(modality=modality, method=method)
     write_table(out_dir / "report", report[["modality", "method", *attempts[0]]])

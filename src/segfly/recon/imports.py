@@ -156,8 +156,8 @@ def _densify(
     camera_id = frames.camera_id.iloc[0]
     camera = model_cameras.get(camera_id, cameras[camera_id])
     poses = {row.frame_id: pose_of(row) for row in table.itertuples(index=False)}
-    xyz, normals, visibility = cpu_mvs(frames.reset_index(drop=True), camera, poses, model, work_dir, settings, threads)
-    write_ply(out_dir / "points.ply", xyz, normals=normals)
+    xyz, visibility = cpu_mvs(frames.reset_index(drop=True), camera, poses, model, work_dir, settings, threads)
+    write_ply(out_dir / "points.ply", xyz)
     visibility.save(out_dir / "visibility.npz")
     write_parquet(out_dir / "poses.parquet", table)
     write_cameras(out_dir / "cameras.yaml", {**cameras, **model_cameras})

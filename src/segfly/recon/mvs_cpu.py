@@ -6,7 +6,8 @@ angle (COLMAP's view selection idea) are chosen; with each of the best few, the 
 disparities turned into world points and z-buffered into a depth map of the reference view; pairs
 that disagree cancel. Fusion then keeps a depth only where it agrees with the depth maps of
 ``min_consistent`` other views (geometric consistency), and averages the kept points into voxels,
-recording which views produced each voxel (visibility) and estimating normals (open3d).
+recording which views produced each voxel (visibility). No normals: nothing downstream reads them, and they cost a
+tenth of the stage (docs/decisions/0039-mvs-cost-one-blas-thread-no-normals-thinned-thermal-views.md).
 
 Depth maps are cached per view under a key of the view's pose, camera and settings, so an
 interrupted run resumes and a rerun with the same inputs reuses them; so are the frames' voxels until they
@@ -23,7 +24,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import open3d as o3d
 import scipy.sparse
 
 from segfly.base.camera import Camera, Pose, project, unproject_normalized
@@ -92,6 +92,47 @@ def choose_neighbours(
         scores = shared[candidates] * np.minimum(angle / min_angle_deg, 1.0) ** 2 * np.exp(-4.0 * scale)
         out[f] = [frame_ids[c] for c in candidates[np.argsort(scores)[::-1][:count]]]
     return out
+
+
+def footprint_overlap(a: Pose, b: Pose, camera: Camera, height_m: float) -> float:
+    """The share of ``a``'s ground footprint that ``b``'s covers, both looking down from ``height_m`` above the
+    ground: their offset along ``a``'s image axes against the footprint's sides."""
+    dx, dy, _ = a.R @ (b.center - a.center)
+    side_x, side_y = height_m * camera.width / camera.fx, height_m * camera.height / camera.fy
+    return max(0.0, 1 - abs(dx) / side_x) * max(0.0, 1 - abs(dy) / side_y)
+
+
+def reference_views(
+    frame_ids: list[str], poses: dict[str, Pose], camera: Camera, heights_m: dict[str, float], min_overlap: float
+) -> list[str]:
+    """The views whose depth maps are computed: in flight order, the views thinned so that each kept view's
+    footprint overlaps the last kept one's by at least ``min_overlap`` (the view before the first that would not);
+    every view where ``min_overlap`` >= 1. Flight lines and altitudes follow one another, so a new line starts
+    with a kept view."""
+    if min_overlap >= 1 or len(frame_ids) < 3:
+        return list(frame_ids)
+    kept, previous = [frame_ids[0]], frame_ids[0]
+    for f in frame_ids[1:]:
+        last = kept[-1]
+        if footprint_overlap(poses[last], poses[f], camera, heights_m[last]) < min_overlap:
+            if previous != last:
+                kept.append(previous)
+            if footprint_overlap(poses[kept[-1]], poses[f], camera, heights_m[kept[-1]]) < min_overlap:
+                kept.append(f)
+        previous = f
+    if kept[-1] != frame_ids[-1]:
+        kept.append(frame_ids[-1])
+    return kept
+
+
+def view_heights(frame_ids, poses: dict[str, Pose], camera: Camera, sparse_xyz, seen) -> dict[str, float]:
+    """Per view the median depth of the sparse points it sees (its height above the ground, looking down)."""
+    heights = {}
+    for f in frame_ids:
+        ids = seen.get(f, [])
+        z = project(sparse_xyz[ids], poses[f], camera)[1] if len(ids) else np.zeros(0)
+        heights[f] = float(np.median(z[z > 0])) if (z > 0).any() else np.inf
+    return heights
 
 
 def _ranges(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -406,7 +447,7 @@ def fuse(
     voxels_dir: Path,
     threads: int = 1,
 ):
-    """(xyz, normals, Visibility) of the fused cloud: each frame's consistent depths found on ``threads`` and
+    """(xyz, Visibility) of the fused cloud: each frame's consistent depths found on ``threads`` and
     reduced to voxels in ``voxels_dir`` (removed once fused), then fused a strip at a time from there."""
     cam = camera.scaled(settings.scale)
     store = FrameVoxels(voxels_dir, settings)
@@ -437,7 +478,6 @@ def fuse(
     xyz, visibility = fuse_voxels(keys, means, counts, frame_ids, settings.voxel_m, settings.min_views)
     del loaded, keys, means, counts  # the mapped files, before they go
     store.clear()
-    normals = estimate_normals(xyz, settings.voxel_m)
     log.info(
         "fused cloud: %d points (voxel %.2f m, from >= %d views) from %d consistent depths",
         len(xyz),
@@ -445,12 +485,4 @@ def fuse(
         settings.min_views,
         samples,
     )
-    return xyz, normals, visibility
-
-
-def estimate_normals(xyz: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Unit normals from local planes (open3d), turned upwards: aerial views all look down."""
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
-    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * voxel_m, max_nn=24))
-    normals = np.asarray(cloud.normals)
-    return np.where(normals[:, 2:3] < 0, -normals, normals)
+    return xyz, visibility

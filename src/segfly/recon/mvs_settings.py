@@ -24,6 +24,8 @@ class MvsSettings:
     fusion_stride: int = 2  # every n-th depth pixel enters fusion
     voxel_m: float = 0.1
     min_views: int = 2  # a voxel needs depths from this many views
+    reference_overlap: float = 1.0  # depth maps of the views left when thinned to this footprint overlap along the
+    # flight (1: every view); each still matches its stereo partners among all views (segfly.recon.mvs_cpu)
 
 
 def modality_settings(mvs: dict, modality: str) -> dict:
