@@ -151,6 +151,10 @@ def test_held_out_frames_are_scored_against_their_pseudo_labels(tmp_path, taxono
     assert row.fwmiou == pytest.approx(0.25 * 5 / 10 + 0.75 * 29 / 35)
     assert row.labelled_share == pytest.approx(39 / 40) and row.majority_accuracy == pytest.approx(0.75)
     assert row.pixels_building == 10 and row.pixels_grass == 30
+    # the true edge (columns 1 | 2) and the pseudo one (0 | 1) lie 1 px apart: matched within 1 px both ways
+    assert row.boundary_f1px == 1.0 and row.boundary_f3px == 1.0
+    # within 1 px of the true edge (columns 0-3): 15 of 20 right (column 1's building called grass); none beyond 10 px
+    assert row.accuracy_within_1px_of_edge == pytest.approx(15 / 20) and np.isnan(row.accuracy_beyond_10px)
     summary = scene_summary(
         "field",
         pd.DataFrame({"frame_id": ["a", "b"], "modality": "rgb", "altitude_m": 35}),

@@ -33,7 +33,7 @@ from segfly.base.io import (
     write_table,
     write_text,
 )
-from segfly.base.metrics import confusion, scores
+from segfly.base.metrics import EDGE_DISTANCE_BINS_PX, EDGE_TOLERANCES_PX, boundary_f, confusion, edge_counts, scores
 from segfly.base.taxonomy import Taxonomy
 from segfly.inputs.labels_io import label_files, read_label_file
 from segfly.inputs.preview import legend
@@ -201,6 +201,16 @@ def accept_labels(
     return table
 
 
+def _edge_figures(edges: dict) -> dict:
+    """The boundary F-score at each of EDGE_TOLERANCES_PX, and the accuracy at most the first of
+    EDGE_DISTANCE_BINS_PX from a manual label's class edge and beyond the last (summed edge_counts)."""
+    row = {f"boundary_f{tol}px": float(f) for tol, f in zip(EDGE_TOLERANCES_PX, boundary_f(edges["boundary"]))}
+    (near_right, near), (far_right, far) = edges["distance"][0], edges["distance"][-1]
+    row[f"accuracy_within_{EDGE_DISTANCE_BINS_PX[0]}px_of_edge"] = near_right / near if near else np.nan
+    row[f"accuracy_beyond_{EDGE_DISTANCE_BINS_PX[-1]}px"] = far_right / far if far else np.nan
+    return row
+
+
 def _score_row(matrix: np.ndarray, per_frame: list[float], ids: list[int], taxonomy: Taxonomy, **keys) -> dict:
     s = scores(matrix, ids)
     n = len(per_frame)
@@ -224,23 +234,33 @@ def score_held_out(
     manual: pd.DataFrame, manual_dir: str | Path, rendered_dir: str | Path, taxonomy: Taxonomy
 ) -> pd.DataFrame:
     """Pseudo labels (``rendered_dir/<modality>/<alt>m/<frame>.png``) of the held-out frames against their
-    manual labels, per modality and altitude plus a combined row per modality; empty without held-out frames."""
+    manual labels, per modality and altitude plus a combined row per modality: accuracy, FWmIoU and each class's
+    IoU, the boundary F-score and the accuracy at and away from the manual labels' class edges; empty without
+    held-out frames."""
     ids = taxonomy.segfly_ids
     held = manual[manual.role == "held_out"]
     rows = []
     for modality, group in held.groupby("modality"):
-        total, every = 0, []
+        total, every, all_edges = 0, [], None
         for alt, frames in group.groupby("altitude_m"):
-            matrices = []
+            matrices, edges = [], None
             for row in frames.itertuples(index=False):
                 truth = taxonomy.to_segfly(read_image(Path(manual_dir) / f"{row.frame_id}.png", grayscale=True))
                 pseudo = read_image(Path(rendered_dir) / modality / f"{alt}m" / f"{row.frame_id}.png", grayscale=True)
-                matrices.append(confusion(truth, taxonomy.to_segfly(pseudo), ids))
+                pseudo = taxonomy.to_segfly(pseudo)
+                matrices.append(confusion(truth, pseudo, ids))
+                edges = _summed(edges, edge_counts(truth, pseudo))
             per_frame = [scores(m, ids).accuracy for m in matrices if m.sum()]
-            rows.append(_score_row(sum(matrices), per_frame, ids, taxonomy, modality=modality, altitude=f"{alt}m"))
-            total, every = total + sum(matrices), every + per_frame
-        rows.append(_score_row(total, every, ids, taxonomy, modality=modality, altitude="combined"))
+            keys = dict(modality=modality, altitude=f"{alt}m")
+            rows.append({**_score_row(sum(matrices), per_frame, ids, taxonomy, **keys), **_edge_figures(edges)})
+            total, every, all_edges = total + sum(matrices), every + per_frame, _summed(all_edges, edges)
+        keys = dict(modality=modality, altitude="combined")
+        rows.append({**_score_row(total, every, ids, taxonomy, **keys), **_edge_figures(all_edges)})
     return pd.DataFrame(rows)
+
+
+def _summed(a: dict | None, b: dict) -> dict:
+    return b if a is None else {k: a[k] + b[k] for k in a}
 
 
 def write_held_out(
