@@ -114,9 +114,29 @@ def test_transfer_scores_classes_and_edges_against_the_truth(tiny_scene, tmp_pat
     assert len(present) >= 3 and (present.iou == 1.0).all()
     assert (exact["edge_distance"].dropna().accuracy == 1.0).all()
     assert set(exact["edge_distance"].distance) == {"<= 1 px", "<= 3 px", "<= 5 px", "<= 10 px", "> 10 px"}
+    sources = exact["source_class_recall"]
+    assert len(sources) and (sources.recall == 1.0).all() and "person" not in set(sources.source_class)
 
     moved = transfer(rendered(tmp_path / "moved", 2))
     row = moved["transfer"].set_index(["modality", "altitude"]).loc[("rgb", "combined")]
     assert row.boundary_f1px < row.boundary_f3px < 1.0 and row.accuracy < 1.0
     by_distance = moved["edge_distance"].set_index(["modality", "altitude", "distance"]).accuracy
     assert by_distance["rgb", "combined", "<= 1 px"] < by_distance["rgb", "combined", "> 10 px"]
+
+
+def test_a_merged_class_is_scored_by_each_of_its_sources(taxonomy):
+    """Rock, ground obstacle and cable tower are one SegFly class: each source's share given it is counted apart (the
+    towers' 1 of 3 would hide in the class's IoU); a person (unlabeled in SegFly) is not scored."""
+    from segfly.evaluate.transfer_scores import _source_counts, _source_recall_rows
+
+    raw = np.array([[5, 9, 22, 11], [22, 22, 6, 6]], np.uint8)
+    pseudo = np.array([[9, 9, 6, 0], [9, 6, 6, 6]], np.uint8)
+    merged_to = taxonomy.to_segfly(np.arange(256, dtype=np.uint8))
+    rows = _source_recall_rows(_source_counts(raw, pseudo, merged_to), merged_to, taxonomy, {"altitude": "30m"})
+    recall = {r["source_class"]: (r["segfly_class"], r["pixels"], r["recall"]) for r in rows}
+    assert recall == {
+        "rock": ("ground_obstacle", 1, 1.0),
+        "grass": ("grass", 2, 1.0),
+        "ground_obstacle": ("ground_obstacle", 1, 1.0),
+        "cable_tower": ("ground_obstacle", 3, pytest.approx(1 / 3)),
+    }

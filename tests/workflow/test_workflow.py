@@ -120,6 +120,7 @@ def test_the_report_holds_the_figures(tiny_build, tmp_path):
 SUMMARY_TABLES = (
     "class_iou",
     "edge_distance",
+    "source_class_recall",
     "geometry_comparison",
     "tradeoff",
     "resolution",

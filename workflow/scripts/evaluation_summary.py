@@ -21,6 +21,7 @@ with logging_to(snakemake.log[0]):
     for name, table in (
         ("class_iou", gather([d / "class_iou.parquet" for d in evaluations])),
         ("edge_distance", gather([d / "edge_distance.parquet" for d in evaluations])),
+        ("source_class_recall", gather([d / "source_class_recall.parquet" for d in evaluations])),
         ("geometry_comparison", gather([d / "geometry_comparison.parquet" for d in evaluations])),
         ("tradeoff", gather([d / "tradeoff.parquet" for d in evaluations])),
         ("resolution", gather([d / "resolution.parquet" for d in evaluations])),

@@ -67,8 +67,30 @@ def _score_row(matrix, ids, **keys) -> dict:
     return {**keys, "accuracy": s.accuracy, "fwmiou": s.fwmiou, "pixels": s.pixels, "labelled_share": float(labelled)}
 
 
-def _truth_segfly(d: SceneData, frame_id: str) -> np.ndarray:
-    return d.taxonomy.to_segfly(truth.read_label(d.survey, frame_id))
+def _source_counts(raw: np.ndarray, pseudo: np.ndarray, merged_to: np.ndarray) -> np.ndarray:
+    """(256, 2): per source class id of the truth, its pixels given their SegFly class, and its pixels."""
+    raw = raw.ravel()
+    right = pseudo.ravel() == merged_to[raw]
+    return np.stack([np.bincount(raw, right, 256), np.bincount(raw, minlength=256)], axis=1).astype(np.int64)
+
+
+def _source_recall_rows(counts: np.ndarray, merged_to: np.ndarray, taxonomy: Taxonomy, keys: dict) -> list[dict]:
+    """Per source class in the truth that the SegFly taxonomy keeps: the share of its pixels labelled with its SegFly
+    class. A merged class's IoU hides which of its sources fail (a cable tower is a ground obstacle)."""
+    rows = []
+    for c in np.flatnonzero(counts[:, 1]):
+        if merged_to[c] == 0:
+            continue  # ignored (unlabeled) in SegFly: not scored
+        rows.append(
+            {
+                **keys,
+                "source_class": taxonomy.name_of(int(c)),
+                "segfly_class": taxonomy.name_of(int(merged_to[c])),
+                "pixels": int(counts[c, 1]),
+                "recall": float(counts[c, 0] / counts[c, 1]),
+            }
+        )
+    return rows
 
 
 def _per_altitude(frames: pd.DataFrame, frame_confusion, ids, **keys) -> list[dict]:
@@ -85,28 +107,33 @@ def _per_altitude(frames: pd.DataFrame, frame_confusion, ids, **keys) -> list[di
 def transfer(d: SceneData) -> dict[str, pd.DataFrame]:
     """The pipeline's pseudo labels of every non-source frame against the truth, per modality and altitude:
     ``transfer`` (accuracy, FWmIoU, the boundary F-score at each of EDGE_TOLERANCES_PX), ``class_iou`` (each
-    class's IoU and truth share) and ``edge_distance`` (accuracy by distance to the nearest true class edge)."""
+    class's IoU and truth share), ``edge_distance`` (accuracy by distance to the nearest true class edge) and
+    ``source_class_recall`` (each source class's share labelled with its SegFly class)."""
     ids = d.taxonomy.segfly_ids
     targets = d.frames[~d.frames.frame_id.isin(d.source_ids)]
     n_rgb = int((d.frames.modality == "rgb").sum())
-    tables = {"transfer": [], "class_iou": [], "edge_distance": []}
+    tables = {"transfer": [], "class_iou": [], "edge_distance": [], "source_class_recall": []}
     bins = [f"<= {b} px" for b in EDGE_DISTANCE_BINS_PX] + [f"> {EDGE_DISTANCE_BINS_PX[-1]} px"]
+    merged_to = d.taxonomy.to_segfly(np.arange(256, dtype=np.uint8))  # each source id's SegFly class
     for modality, group in targets.groupby("modality"):
         per_altitude = {}
         for row in group.itertuples(index=False):
             path = d.rendered_dir / row.modality / f"{row.altitude_m}m" / f"{row.frame_id}.png"
-            true, pseudo = _truth_segfly(d, row.frame_id), d.taxonomy.to_segfly(read_image(path, True))
+            raw = truth.read_label(d.survey, row.frame_id)
+            true, pseudo = d.taxonomy.to_segfly(raw), d.taxonomy.to_segfly(read_image(path, True))
             edges = edge_counts(true, pseudo)
-            m, boundary, distance = per_altitude.get(row.altitude_m, (0, 0, 0))
+            m, boundary, distance, sources = per_altitude.get(row.altitude_m, (0, 0, 0, 0))
             per_altitude[row.altitude_m] = (
                 m + confusion(true, pseudo, ids),
                 boundary + edges["boundary"],
                 distance + edges["distance"],
+                sources + _source_counts(raw, pseudo, merged_to),
             )
         levels = [(f"{a}m", [a], int((group.altitude_m == a).sum())) for a in sorted(per_altitude)]
         for altitude, keys, frames in [*levels, ("combined", sorted(per_altitude), len(group))]:
-            m, boundary, distance = (sum(per_altitude[a][i] for a in keys) for i in range(3))
+            m, boundary, distance, sources = (sum(per_altitude[a][i] for a in keys) for i in range(4))
             keys_ = dict(modality=modality, altitude=altitude)
+            tables["source_class_recall"] += _source_recall_rows(sources, merged_to, d.taxonomy, keys_)
             row = _score_row(m, ids, **keys_, frames=frames)
             row.update({f"boundary_f{tol}px": float(f) for tol, f in zip(EDGE_TOLERANCES_PX, boundary_f(boundary))})
             tables["transfer"].append(row)
