@@ -162,8 +162,8 @@ def scene_checkpoints(thermal: pd.DataFrame, aligned_dir_of, s: FeatureCheckSett
 
 
 def within_table(points: pd.DataFrame) -> pd.DataFrame:
-    """Per altitude and combined: the frames, the checkpoints tried, the matched ones and their share, and of the
-    matched ones the share within 1, 3 and 5 px and the median residual."""
+    """Per altitude and combined: the frames with a checkpoint, the checkpoints tried, the matched ones and their
+    share, and of the matched ones the share within 1, 3 and 5 px and the median residual."""
     rows = []
     for label, group in [*[(f"{a}m", g) for a, g in points.groupby("altitude_m")], ("combined", points)]:
         shares = within_shares(group.error_px[group.matched.astype(bool)].to_numpy(np.float64))
