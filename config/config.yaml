@@ -51,9 +51,7 @@ reconstruction:
   # pose_accuracy (and they fit by the last round), else starts from incremental mapping; the position
   # prior follows the stated accuracy (prior_position_std_m: null). The choice is in sparse/report.md.
   sfm:
-    # The RGB bundle adjustments stop after 8 solver iterations: their cost, the refined poses and the labels are
-    # those of 15 (docs/decisions/0040-rgb-bundle-adjustment-eight-iterations.md).
-    rgb: {ba_iterations: 8}
+    rgb: {}
     # Flat, blurred thermal frames need a low SIFT contrast threshold, more features than their size gives
     # (2,000), and a third round. The priors follow survey.yaml: a thermal camera whose frames carry the RGB
     # trigger's position states its own, looser accuracy there (the synthetic RGB-T scenes do).
