@@ -476,7 +476,8 @@ def test_sfm_starts_incremental_without_rtk_and_switches_when_the_recorded_poses
 
 def test_sfm_of_the_same_frames_gives_the_same_model_run_after_run(survey_copy, taxonomy, tmp_path):
     """COLMAP's RANSAC (two-view verification, mapping) is seeded: without it the worker threads' draws made
-    each rebuild's model differ (Brighton: 15 of 59 pairs verified differently)."""
+    each rebuild's model differ (Brighton: 15 of 59 pairs verified differently). The poses agree to 1e-8: Ceres's
+    two-thread reductions may sum in another order (seen: 1.4e-10 apart), a RANSAC difference moves them by far more."""
     from segfly.inputs.manifest import scene_manifest
     from segfly.inputs.survey import load_cameras
     from segfly.recon.sfm import SfmSettings, reconstruct_sparse
@@ -489,5 +490,5 @@ def test_sfm_of_the_same_frames_gives_the_same_model_run_after_run(survey_copy, 
     poses = [{name: (p.R, p.t) for name, p in m.poses().items()} for m in models]
     assert poses[0].keys() == poses[1].keys() and len(poses[0]) >= len(rgb) - 1
     for name, (R, t) in poses[0].items():
-        np.testing.assert_array_equal(R, poses[1][name][0])
-        np.testing.assert_array_equal(t, poses[1][name][1])
+        np.testing.assert_allclose(R, poses[1][name][0], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(t, poses[1][name][1], rtol=0, atol=1e-8)
